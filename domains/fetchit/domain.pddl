@@ -1,0 +1,91 @@
+; The FetchIt! mobile manipulation challenge (ICRA 2019) as a PDDL domain.
+;
+; Locations follow the paper's Table I: the robot is `at` a part when it stands at the
+; station that part is picked from, `at` the caddy when it stands at the caddy (kit) station,
+; and `at` the inspection station after delivering. Operating conditions, success groups,
+; failure modes, priors and the fetch / assemble scripts are in domain.assess beside this
+; file; this file stays plain PDDL that any planner reads.
+(define (domain fetchit)
+  (:requirements :strips :typing :negative-preconditions :disjunctive-preconditions)
+  (:types
+    agent location - object
+    part container station - location
+    screw gear gearbox - part)
+  (:constants
+    screw1 screw2 - screw
+    smallgear largegear - gear
+    gearboxtop gearboxbottom - gearbox
+    inspection - station)
+  (:predicates
+    (at ?a - agent ?l - location)
+    (see ?a - agent ?p - part)
+    (gripper-open ?a - agent)
+    (hand-empty ?a - agent)
+    (grasping ?a - agent ?p - part)
+    (holding ?a - agent ?p - part)
+    (in ?p - part ?c - container)
+    (on ?c - container ?s - station)
+    (dropped ?p - part)
+    (knocked-over ?p - part))
+
+  ; find(agent, object): perceive the part at the station the robot stands at.
+  (:action find
+    :parameters (?a - agent ?p - part)
+    :precondition (and (at ?a ?p) (not (holding ?a ?p)))
+    :effect (see ?a ?p))
+
+  (:action openGripper
+    :parameters (?a - agent)
+    :precondition (hand-empty ?a)
+    :effect (gripper-open ?a))
+
+  (:action closeGripper
+    :parameters (?a - agent)
+    :precondition (gripper-open ?a)
+    :effect (not (gripper-open ?a)))
+
+  ; grasp(agent, object): reach the perceived part and close the fingers on it.
+  (:action grasp
+    :parameters (?a - agent ?p - part)
+    :precondition (and (at ?a ?p) (see ?a ?p) (hand-empty ?a) (gripper-open ?a))
+    :effect (and (grasping ?a ?p) (not (hand-empty ?a)) (not (gripper-open ?a))))
+
+  ; pickup(agent, object): lift the part. Two alternative pre-conditions: the part is already
+  ; grasped, or pickup grasps it itself (reach, close, lift in one motion).
+  (:action pickup
+    :parameters (?a - agent ?p - part)
+    :precondition (or (grasping ?a ?p)
+                      (and (at ?a ?p) (see ?a ?p) (hand-empty ?a) (gripper-open ?a)))
+    :effect (and (holding ?a ?p) (grasping ?a ?p) (not (hand-empty ?a))
+                 (not (gripper-open ?a))))
+
+  (:action release
+    :parameters (?a - agent ?p - part)
+    :precondition (or (grasping ?a ?p) (holding ?a ?p))
+    :effect (and (not (grasping ?a ?p)) (not (holding ?a ?p)) (hand-empty ?a)
+                 (gripper-open ?a)))
+
+  ; goTo(agent, location1, location2): drive from location2 to location1, hand empty.
+  (:action goTo
+    :parameters (?a - agent ?to - location ?from - location)
+    :precondition (and (at ?a ?from) (hand-empty ?a))
+    :effect (and (at ?a ?to) (not (at ?a ?from))))
+
+  ; carry(agent, object, location): drive from the part's station to a location holding it.
+  (:action carry
+    :parameters (?a - agent ?p - part ?l - location)
+    :precondition (and (holding ?a ?p) (at ?a ?p))
+    :effect (and (at ?a ?l) (not (at ?a ?p)) (holding ?a ?p)))
+
+  ; place(agent, object, caddy): put the held part into its caddy compartment.
+  (:action place
+    :parameters (?a - agent ?p - part ?c - container)
+    :precondition (and (holding ?a ?p) (at ?a ?c))
+    :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p)) (hand-empty ?a)
+                 (gripper-open ?a)))
+
+  ; deliver(agent, caddy): grasp the caddy and carry it onto the inspection station.
+  (:action deliver
+    :parameters (?a - agent ?c - container)
+    :precondition (and (at ?a ?c) (hand-empty ?a))
+    :effect (and (on ?c inspection) (at ?a inspection) (not (at ?a ?c)))))

@@ -1,0 +1,7 @@
+; Fetch the gearboxbottom into the caddy and return to the caddy station. The robot starts as in the
+; paper's protocol: at the caddy station, hand empty.
+(define (problem fetch-gearboxbottom)
+  (:domain fetchit)
+  (:objects robot - agent caddy - container)
+  (:init (at robot caddy) (hand-empty robot))
+  (:goal (and (in gearboxbottom caddy) (at robot caddy))))

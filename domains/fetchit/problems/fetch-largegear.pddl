@@ -1,0 +1,7 @@
+; Fetch the largegear into the caddy and return to the caddy station. The robot starts as in the
+; paper's protocol: at the caddy station, hand empty.
+(define (problem fetch-largegear)
+  (:domain fetchit)
+  (:objects robot - agent caddy - container)
+  (:init (at robot caddy) (hand-empty robot))
+  (:goal (and (in largegear caddy) (at robot caddy))))

@@ -1,0 +1,274 @@
+"""Formulas: checked against the domain's signature with positions, normalised to DNF by
+unified-planning's ``Dnf`` walker.
+
+A formula is first read from its s-expression into a small tree, with every predicate, arity,
+object and type checked (so the error can name ``file:line:col``); it is then built as a
+unified-planning expression and put into disjunctive normal form by unified-planning itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from selfassess.domains.errors import DomainError, choices
+from selfassess.domains.model import Atom, Conj, Dnf, Literal, Param
+from selfassess.domains.sexp import SExp, SList, Sym, describe
+
+CONNECTIVES = ("and", "or", "not", "imply")
+
+
+@dataclass(frozen=True)
+class Signature:
+    """What a formula may mention: types (with parents), predicates, and objects."""
+
+    types: Mapping[str, str | None]
+    predicates: Mapping[str, tuple[Param, ...]]
+    objects: Mapping[str, str]
+
+    def is_subtype(self, typ: str, of: str) -> bool:
+        """Whether ``typ`` is ``of`` or one of its descendants."""
+        seen: set[str] = set()
+        cur: str | None = typ
+        while cur is not None and cur not in seen:
+            if cur == of:
+                return True
+            seen.add(cur)
+            cur = self.types.get(cur)
+        return of == "object"
+
+
+@dataclass(frozen=True)
+class FAtom:
+    """A checked literal of the formula tree."""
+
+    literal: Literal
+
+
+@dataclass(frozen=True)
+class FOp:
+    """A connective of the formula tree: and, or, not, imply."""
+
+    op: str
+    args: tuple[Formula, ...]
+
+
+Formula = FAtom | FOp
+
+
+def parse_typed_list(node: SList, *, variables: bool, types: Mapping[str, str | None],
+                     what: str) -> list[tuple[Sym, str]]:
+    """Read ``a b - t c`` (or ``?a ?b - t``) into (name, type) pairs; untyped is ``object``."""
+    out: list[tuple[Sym, str]] = []
+    pending: list[Sym] = []
+    items = list(node.items)
+    i = 0
+    while i < len(items):
+        item = items[i]
+        if not isinstance(item, Sym):
+            raise DomainError(f"expected a name in {what}, found {describe(item)}", item.pos)
+        if item.text == "-":
+            if i + 1 >= len(items) or not isinstance(items[i + 1], Sym):
+                raise DomainError(f"'-' in {what} must be followed by a type", item.pos)
+            tsym = items[i + 1]
+            assert isinstance(tsym, Sym)
+            if tsym.lower not in types and tsym.lower != "object":
+                raise DomainError(
+                    f"unknown type '{tsym.text}'; valid types: {choices([*types, 'object'])}",
+                    tsym.pos,
+                )
+            if not pending:
+                raise DomainError(f"'-' in {what} has no names before it", item.pos)
+            out.extend((s, tsym.lower) for s in pending)
+            pending = []
+            i += 2
+            continue
+        if variables != item.text.startswith("?"):
+            want = "a variable such as '?x'" if variables else "a name (no '?')"
+            raise DomainError(f"expected {want} in {what}, found '{item.text}'", item.pos)
+        pending.append(item)
+        i += 1
+    out.extend((s, "object") for s in pending)
+    seen: set[str] = set()
+    for sym, _ in out:
+        if sym.lower in seen:
+            raise DomainError(f"'{sym.text}' is declared twice in {what}", sym.pos)
+        seen.add(sym.lower)
+    return out
+
+
+def read_atom(node: SList, scope: Mapping[str, str], sig: Signature) -> Atom:
+    """Check one atom ``(pred arg ...)``: the predicate, its arity, and each argument's type."""
+    head = node.items[0]
+    assert isinstance(head, Sym)
+    pred = head.lower
+    if pred not in sig.predicates:
+        raise DomainError(
+            f"unknown predicate '{head.text}'; valid predicates: {choices(sig.predicates)}",
+            head.pos,
+        )
+    params = sig.predicates[pred]
+    args = node.items[1:]
+    if len(args) != len(params):
+        sig_text = " ".join(f"{p.name} - {p.type}" for p in params)
+        raise DomainError(
+            f"predicate '{pred}' takes {len(params)} argument(s) ({sig_text}), "
+            f"given {len(args)}",
+            head.pos,
+        )
+    out: list[str] = []
+    for arg, param in zip(args, params, strict=True):
+        if not isinstance(arg, Sym):
+            raise DomainError(f"argument of '{pred}' must be a name, found {describe(arg)}",
+                              arg.pos)
+        name = arg.lower
+        if name.startswith("?"):
+            if name not in scope:
+                raise DomainError(
+                    f"unknown variable '{arg.text}'; variables in scope: {choices(scope)}",
+                    arg.pos,
+                )
+            typ = scope[name]
+        else:
+            if name not in sig.objects:
+                raise DomainError(
+                    f"unknown object '{arg.text}'; valid objects: {choices(sig.objects)}",
+                    arg.pos,
+                )
+            typ = sig.objects[name]
+        if not sig.is_subtype(typ, param.type):
+            raise DomainError(
+                f"type mismatch: '{arg.text}' is a {typ}, but argument {param.name} of "
+                f"'{pred}' must be a {param.type}",
+                arg.pos,
+            )
+        out.append(name)
+    return Atom(pred, tuple(out))
+
+
+def read_formula(node: SExp, scope: Mapping[str, str], sig: Signature) -> Formula:
+    """Check a formula built of atoms and and/or/not/imply; return its tree."""
+    if isinstance(node, Sym):
+        raise DomainError(
+            f"expected a formula such as '(pred ...)' or '(and ...)', found {describe(node)}",
+            node.pos,
+        )
+    if not node.items:
+        return FOp("and", ())
+    head = node.items[0]
+    if not isinstance(head, Sym):
+        raise DomainError("a formula must start with a connective or a predicate name",
+                          node.pos)
+    op = head.lower
+    if op in ("and", "or"):
+        return FOp(op, tuple(read_formula(a, scope, sig) for a in node.items[1:]))
+    if op in ("not", "imply"):
+        want = 1 if op == "not" else 2
+        if len(node.items) - 1 != want:
+            raise DomainError(f"'{op}' takes {want} formula(s), given {len(node.items) - 1}",
+                              head.pos)
+        return FOp(op, tuple(read_formula(a, scope, sig) for a in node.items[1:]))
+    if op in ("exists", "forall", "when", "=", "increase", "decrease", "assign"):
+        raise DomainError(
+            f"'{head.text}' is not supported here; valid connectives: "
+            + ", ".join(CONNECTIVES),
+            head.pos,
+        )
+    return FAtom(Literal(read_atom(node, scope, sig)))
+
+
+def read_conjunction(node: SExp, scope: Mapping[str, str], sig: Signature, *,
+                     what: str) -> Conj:
+    """Read a formula that must be a conjunction of literals (effects, failure modes)."""
+    tree = read_formula(node, scope, sig)
+    lits = _literals(tree)
+    if lits is None:
+        raise DomainError(f"{what} must be a conjunction of literals ('and', 'not' and atoms)",
+                          node.pos)
+    return lits
+
+
+def _literals(tree: Formula) -> Conj | None:
+    if isinstance(tree, FAtom):
+        return (tree.literal,)
+    if tree.op == "not" and isinstance(tree.args[0], FAtom):
+        lit = tree.args[0].literal
+        return (Literal(lit.atom, not lit.positive),)
+    if tree.op == "and":
+        out: list[Literal] = []
+        for a in tree.args:
+            sub = _literals(a)
+            if sub is None:
+                return None
+            out.extend(sub)
+        return tuple(out)
+    return None
+
+
+def to_up(tree: Formula, problem: Any, params: Mapping[str, Any]) -> Any:
+    """Build a unified-planning expression of a checked formula.
+
+    ``params`` maps variable names (``?x``) to unified-planning ``Parameter`` objects.
+    """
+    em = problem.environment.expression_manager
+    if isinstance(tree, FAtom):
+        lit = tree.literal
+        fluent = problem.fluent(lit.atom.pred)
+        args = [em.ParameterExp(params[a]) if a.startswith("?") else
+                em.ObjectExp(problem.object(a)) for a in lit.atom.args]
+        exp = fluent(*args)
+        return exp if lit.positive else em.Not(exp)
+    args = [to_up(a, problem, params) for a in tree.args]
+    if tree.op == "and":
+        return em.And(args)
+    if tree.op == "or":
+        return em.Or(args)
+    if tree.op == "not":
+        return em.Not(args[0])
+    return em.Implies(args[0], args[1])
+
+
+def dnf_of(expression: Any, environment: Any) -> Dnf:
+    """Normalise a unified-planning expression with its ``Dnf`` walker; read the disjuncts.
+
+    Disjuncts that contain a literal and its negation are dropped; duplicate disjuncts too.
+    """
+    from unified_planning.model.walkers import Dnf as DnfWalker
+
+    exp = DnfWalker(environment).get_dnf_expression(expression)
+    disjuncts = list(exp.args) if exp.is_or() else [exp]
+    out: list[Conj] = []
+    for d in disjuncts:
+        conj = _conj_of_up(d)
+        if conj is None:
+            continue
+        if conj not in out:
+            out.append(conj)
+    return tuple(out)
+
+
+def _conj_of_up(exp: Any) -> Conj | None:
+    """One disjunct of a DNF as literals; None if it is unsatisfiable."""
+    if exp.is_bool_constant():
+        return () if exp.bool_constant_value() else None
+    parts = list(exp.args) if exp.is_and() else [exp]
+    lits: dict[Atom, bool] = {}
+    for p in parts:
+        if p.is_bool_constant():
+            if not p.bool_constant_value():
+                return None
+            continue
+        positive = not p.is_not()
+        fl = p if positive else p.arg(0)
+        atom = Atom(fl.fluent().name.lower(), tuple(_arg_name(a) for a in fl.args))
+        if lits.get(atom, positive) != positive:
+            return None
+        lits[atom] = positive
+    return tuple(Literal(a, v) for a, v in lits.items())
+
+
+def _arg_name(exp: Any) -> str:
+    if exp.is_parameter_exp():
+        return "?" + exp.parameter().name.lower()
+    return str(exp.object().name).lower()

@@ -1,0 +1,254 @@
+"""Typed objects of a self-assessment domain: literals in DNF, actions, scripts, problems.
+
+Names are kept lower-case (PDDL is case-insensitive). Variables keep their leading ``?``;
+anything else in an argument position is an object (a constant of the domain or an object of
+the problem). A DNF is a tuple of conjunctions: ``()`` is *false*, ``((),)`` is *true*.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from selfassess.domains.errors import Position
+
+
+@dataclass(frozen=True, order=True)
+class Atom:
+    """A predicate applied to arguments (variables or objects)."""
+
+    pred: str
+    args: tuple[str, ...] = ()
+
+    def __str__(self) -> str:
+        return f"{self.pred}({', '.join(self.args)})"
+
+    def ground(self, binding: Mapping[str, str]) -> Atom:
+        """Replace variables by the objects ``binding`` maps them to."""
+        return Atom(self.pred, tuple(binding.get(a, a) for a in self.args))
+
+
+@dataclass(frozen=True, order=True)
+class Literal:
+    """An atom or its negation."""
+
+    atom: Atom
+    positive: bool = True
+
+    def __str__(self) -> str:
+        return str(self.atom) if self.positive else f"¬{self.atom}"
+
+    def ground(self, binding: Mapping[str, str]) -> Literal:
+        """Replace variables by objects."""
+        return Literal(self.atom.ground(binding), self.positive)
+
+    def holds(self, state: frozenset[Atom] | set[Atom]) -> bool:
+        """Closed world: a positive literal holds iff its atom is in the state."""
+        return (self.atom in state) == self.positive
+
+
+Conj = tuple[Literal, ...]
+Dnf = tuple[Conj, ...]
+TRUE: Dnf = ((),)
+
+
+def conj_holds(conj: Iterable[Literal], state: frozenset[Atom] | set[Atom]) -> bool:
+    """Whether every literal of a conjunction holds in ``state``."""
+    return all(lit.holds(state) for lit in conj)
+
+
+def dnf_holds(dnf: Dnf, state: frozenset[Atom] | set[Atom]) -> bool:
+    """Whether some disjunct of a DNF holds in ``state``."""
+    return any(conj_holds(c, state) for c in dnf)
+
+
+def ground_conj(conj: Conj, binding: Mapping[str, str]) -> Conj:
+    """Ground every literal of a conjunction."""
+    return tuple(lit.ground(binding) for lit in conj)
+
+
+def ground_dnf(dnf: Dnf, binding: Mapping[str, str]) -> Dnf:
+    """Ground every literal of a DNF."""
+    return tuple(ground_conj(c, binding) for c in dnf)
+
+
+def apply(state: frozenset[Atom], literals: Iterable[Literal]) -> frozenset[Atom]:
+    """STRIPS update: deletions first, then additions (PDDL's add-after-delete)."""
+    lits = list(literals)
+    dels = {lit.atom for lit in lits if not lit.positive}
+    adds = {lit.atom for lit in lits if lit.positive}
+    return frozenset((state - dels) | adds)
+
+
+def dnf_str(dnf: Dnf) -> str:
+    """Readable text of a DNF formula."""
+    if not dnf:
+        return "false"
+    parts = [" ∧ ".join(str(lit) for lit in c) or "true" for c in dnf]
+    return " ∨ ".join(f"({p})" if len(dnf) > 1 and "∧" in p else p for p in parts)
+
+
+@dataclass(frozen=True)
+class Param:
+    """A typed parameter, e.g. ``?a - agent``."""
+
+    name: str
+    type: str
+
+
+@dataclass(frozen=True)
+class SuccessGroup:
+    """A conditionally independent group Σ_c of an action's success literals."""
+
+    name: str
+    literals: Conj
+
+
+@dataclass(frozen=True)
+class FailureMode:
+    """A named failure Φ: the literals that hold when ``group`` fails in this way."""
+
+    name: str
+    group: str
+    literals: Conj
+
+
+@dataclass(frozen=True)
+class Prior:
+    """A declared prior: the last level of back-off when no experience exists.
+
+    ``weight`` is the number of pseudo-observations the success probability is worth, which
+    sets how wide its uncertainty is.
+    """
+
+    success: float
+    weight: float
+    duration_mean: float
+    duration_std: float
+
+
+@dataclass(frozen=True)
+class Action:
+    """A primitive action: Π from PDDL, Ω, Σ groups, Φ modes and prior from the companion."""
+
+    name: str
+    params: tuple[Param, ...]
+    pre: Dnf
+    operating: Dnf
+    groups: tuple[SuccessGroup, ...]
+    failures: tuple[FailureMode, ...]
+    prior: Prior | None
+    pos: Position
+
+    @property
+    def effects(self) -> Conj:
+        """All success literals Σ, in group order."""
+        return tuple(lit for g in self.groups for lit in g.literals)
+
+    def failures_of(self, group: str) -> tuple[FailureMode, ...]:
+        """The failure modes declared for one success group."""
+        return tuple(f for f in self.failures if f.group == group)
+
+
+@dataclass(frozen=True)
+class Call:
+    """A step of a script body that calls an action or a script."""
+
+    name: str
+    args: tuple[str, ...]
+    pos: Position
+
+    def __str__(self) -> str:
+        return f"{self.name}({', '.join(self.args)})"
+
+
+@dataclass(frozen=True)
+class Goto:
+    """``IF φ GOTO n``: resume at body entry ``target`` (1-based) when φ holds."""
+
+    condition: Dnf
+    target: int
+    pos: Position
+
+    def __str__(self) -> str:
+        return f"IF {dnf_str(self.condition)} GOTO {self.target}"
+
+
+Step = Call | Goto
+
+
+@dataclass(frozen=True)
+class Script:
+    """An action script ⟨args, body, Π, Ω, Σ, Φ⟩ with the bounds that keep every run finite."""
+
+    name: str
+    params: tuple[Param, ...]
+    pre: Dnf
+    operating: Dnf
+    effect: Conj
+    failures: tuple[FailureMode, ...]
+    body: tuple[Step, ...]
+    max_steps: int
+    max_depth: int | None
+    pos: Position
+
+
+@dataclass(frozen=True)
+class Domain:
+    """A domain: PDDL signature and actions, plus the companion's scripts and extras."""
+
+    name: str
+    types: Mapping[str, str | None]
+    predicates: Mapping[str, tuple[Param, ...]]
+    constants: Mapping[str, str]
+    actions: Mapping[str, Action]
+    scripts: Mapping[str, Script]
+    domain_path: str
+    companion_path: str | None
+    up_problem: Any = field(default=None, compare=False, repr=False)
+
+    def ancestors(self, typ: str) -> list[str]:
+        """``typ`` and its super-types, nearest first."""
+        out: list[str] = []
+        cur: str | None = typ
+        while cur is not None and cur not in out:
+            out.append(cur)
+            cur = self.types.get(cur)
+        return out
+
+    def is_subtype(self, typ: str, of: str) -> bool:
+        """Whether an object of type ``typ`` may stand where ``of`` is expected."""
+        return of == "object" or of in self.ancestors(typ)
+
+    def callables(self) -> list[str]:
+        """Names of every action and script, for error messages."""
+        return sorted([*self.actions, *self.scripts])
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A problem of a domain: its objects (constants included), initial state and goal."""
+
+    name: str
+    domain: Domain
+    objects: Mapping[str, str]
+    init: frozenset[Atom]
+    goal: Dnf
+    path: str
+    up_problem: Any = field(default=None, compare=False, repr=False)
+
+
+def binding_of(params: tuple[Param, ...], args: tuple[str, ...]) -> dict[str, str]:
+    """Map parameter names to the call's arguments (arity checked by the caller)."""
+    return {p.name: a for p, a in zip(params, args, strict=True)}
+
+
+def action_atoms(action: Action, binding: Mapping[str, str]) -> frozenset[Atom]:
+    """The ground atoms an action's Π, Ω, Σ and Φ mention: the *relevant* atoms it records."""
+    lits: list[Literal] = []
+    for dnf in (action.pre, action.operating):
+        lits.extend(lit for c in dnf for lit in c)
+    lits.extend(action.effects)
+    lits.extend(lit for f in action.failures for lit in f.literals)
+    return frozenset(lit.atom.ground(binding) for lit in lits)
