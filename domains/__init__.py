@@ -48,10 +48,11 @@ def load_domain(path: str) -> Domain:
     pddl = read_domain_file(domain_path)
     extras = {}
     scripts = {}
+    default_problem = None
     if companion_path is not None:
         comp = read_companion(companion_path, pddl.name, pddl.signature, pddl.actions,
                               pddl.up_problem)
-        extras, scripts = comp.actions, comp.scripts
+        extras, scripts, default_problem = comp.actions, comp.scripts, comp.default_problem
     actions: dict[str, Action] = {}
     for name, pa in pddl.actions.items():
         ex = extras.get(name)
@@ -67,7 +68,7 @@ def load_domain(path: str) -> Domain:
         )
     sig = pddl.signature
     return Domain(pddl.name, sig.types, sig.predicates, sig.objects, actions, scripts,
-                  domain_path, companion_path, pddl.up_problem)
+                  domain_path, companion_path, default_problem, pddl.up_problem)
 
 
 def load_problem(domain: Domain, path: str) -> Problem:

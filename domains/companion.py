@@ -22,6 +22,7 @@ PDDL domain and reports mistakes at their ``file:line:col``.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -73,6 +74,7 @@ class Companion:
 
     actions: dict[str, ActionExtras]
     scripts: dict[str, Script]
+    default_problem: str | None
 
 
 class _Reader:
@@ -110,11 +112,15 @@ class _Reader:
             raise DomainError("expected one '(define (assessment NAME) ...)'", pos)
         extras: dict[str, ActionExtras] = {}
         script_nodes: list[tuple[Sym, SList]] = []
+        default_problem: str | None = None
         for item in nodes[0].items[2:]:
             head = item.head() if isinstance(item, SList) else None
             if head == ":domain":
                 assert isinstance(item, SList)
                 self._check_domain(item)
+            elif head == ":problem":
+                assert isinstance(item, SList)
+                default_problem = self._problem(item)
             elif head == ":action":
                 assert isinstance(item, SList)
                 name, ex = self._action(item)
@@ -124,7 +130,7 @@ class _Reader:
                 script_nodes.append((self._name(item, "script"), item))
             else:
                 raise DomainError(f"unexpected {describe(item)}; valid sections: :domain, "
-                                  ":action, :script", item.pos)
+                                  ":problem, :action, :script", item.pos)
         # Scripts may call scripts defined later: read all signatures first.
         sigs: dict[str, tuple[Param, ...]] = {}
         for sym, node in script_nodes:
@@ -134,7 +140,17 @@ class _Reader:
             sigs[sym.lower] = self._params(node)
         scripts = {sym.lower: self._script(sym, node, sigs) for sym, node in script_nodes}
         _check_recursion(scripts)
-        return Companion(extras, scripts)
+        return Companion(extras, scripts, default_problem)
+
+    def _problem(self, item: SList) -> str:
+        """``(:problem problems/x.pddl)``: the problem used when none is named."""
+        psym = item.items[1] if len(item.items) == 2 else None
+        if not isinstance(psym, Sym):
+            raise DomainError("':problem' takes one path, relative to this file", item.pos)
+        path = os.path.join(os.path.dirname(self.path), psym.text.strip('"'))
+        if not os.path.isfile(path):
+            raise DomainError(f"default problem '{psym.text}' does not exist", psym.pos)
+        return path
 
     def _check_domain(self, item: SList) -> None:
         dsym = item.items[1] if len(item.items) == 2 else None
@@ -207,6 +223,8 @@ class _Reader:
                     or not isinstance(f.items[0], Sym):
                 raise DomainError("a failure mode is '(NAME [GROUP] formula)'", f.pos)
             fname = f.items[0].lower
+            if fname == "success":
+                raise DomainError("a failure mode cannot be named 'success'", f.items[0].pos)
             if any(m.name == fname for m in out):
                 raise DomainError(f"failure mode '{fname}' is declared twice", f.items[0].pos)
             group = ""

@@ -192,6 +192,7 @@ class Script:
     max_steps: int
     max_depth: int | None
     pos: Position
+    goal: Dnf | None = None
 
 
 @dataclass(frozen=True)
@@ -206,6 +207,7 @@ class Domain:
     scripts: Mapping[str, Script]
     domain_path: str
     companion_path: str | None
+    default_problem: str | None = None
     up_problem: Any = field(default=None, compare=False, repr=False)
 
     def ancestors(self, typ: str) -> list[str]:

@@ -1,0 +1,119 @@
+"""Expected against actual: the paper's Tables III and IV, with the figures that make the
+comparison honest (intervals, a documented duration divergence, a location distance)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from selfassess.domains.errors import ExperienceError, Position
+
+from selfassess.assess.interpreter import Run, location
+from selfassess.assess.stats import kl_gaussian, kl_knn, summarize, total_variation, wilson
+
+SCHEMA = "selfassess.comparison/1"
+RUNS_SCHEMA = "selfassess.run/1"
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """What one execution of a task came to: the unit both sides of a comparison count."""
+
+    task: str
+    success: bool
+    duration: float
+    failure_location: str
+    root_cause: str
+
+    @classmethod
+    def of(cls, task: str, run: Run) -> RunRecord:
+        """The record of a run of the interpreter."""
+        return cls(task, run.success, run.duration, location(run.stop), location(run.root))
+
+    def to_json(self) -> dict[str, Any]:
+        """One line of a runs file (docs/json.md)."""
+        return {"schema": RUNS_SCHEMA, "task": self.task, "success": self.success,
+                "duration": self.duration, "failure_location": self.failure_location,
+                "root_cause": self.root_cause}
+
+
+def read_runs(path: str) -> list[RunRecord]:
+    """Read a runs file (JSON Lines, one run a line), checking every field."""
+    out: list[RunRecord] = []
+    try:
+        with open(path, encoding="utf-8") as f:
+            lines = f.read().splitlines()
+    except OSError as exc:
+        raise ExperienceError(f"cannot read runs file: {exc.strerror}",
+                              Position(path, 1, 1)) from exc
+    for i, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        pos = Position(path, i, 1)
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise ExperienceError(f"not valid JSON: {exc.msg}", Position(path, i, exc.colno)) \
+                from None
+        if not isinstance(rec, dict):
+            raise ExperienceError("a run is a JSON object", pos)
+        for key, typ in (("success", bool), ("duration", (int, float))):
+            if key not in rec or not isinstance(rec[key], typ) or \
+                    (key == "duration" and isinstance(rec[key], bool)):
+                raise ExperienceError(f"field '{key}' is missing or not a "
+                                      f"{'boolean' if typ is bool else 'number'}", pos)
+        dur = float(rec["duration"])
+        if not math.isfinite(dur) or dur < 0:
+            raise ExperienceError(f"field 'duration' must be finite and non-negative, found "
+                                  f"{rec['duration']!r}", pos)
+        loc = rec.get("failure_location") or ("success" if rec["success"] else "unknown")
+        out.append(RunRecord(str(rec.get("task", "")), rec["success"], dur, str(loc),
+                             str(rec.get("root_cause") or loc)))
+    if not out:
+        raise ExperienceError("the runs file holds no runs", Position(path, 1, 1))
+    return out
+
+
+def _side(runs: Sequence[RunRecord]) -> dict[str, Any]:
+    n = len(runs)
+    k = sum(r.success for r in runs)
+    dur = summarize([r.duration for r in runs])
+    fails = Counter(r.failure_location for r in runs if not r.success)
+    top = sorted(fails.items(), key=lambda kv: (-kv[1], kv[0]))
+    return {
+        "runs": n,
+        "success_probability": k / n,
+        "success_interval": list(wilson(k, n)),
+        "duration": dur.to_json() if dur else None,
+        "most_likely_failure": top[0][0] if top else None,
+        "failure_locations": {loc: c / n for loc, c in top},
+    }
+
+
+def compare(expected: Sequence[RunRecord], actual: Sequence[RunRecord]) -> dict[str, Any]:
+    """Compare simulated (expected) with executed (actual) runs of one task."""
+    exp, act = _side(expected), _side(actual)
+    dist_e = {**exp["failure_locations"], "success": exp["success_probability"]}
+    dist_a = {**act["failure_locations"], "success": act["success_probability"]}
+    ed = [r.duration for r in expected]
+    ad = [r.duration for r in actual]
+    kl: dict[str, Any] = {"estimator": "gaussian", "value": None, "knn": None}
+    if len(ed) >= 2 and len(ad) >= 2:
+        kl["value"] = kl_gaussian(ad, ed)
+        kl["knn"] = kl_knn(ad, ed)
+    n = len(actual)
+    lo, hi = act["success_interval"]
+    return {
+        "schema": SCHEMA,
+        "expected": exp,
+        "actual": act,
+        "duration_kl": kl,
+        "failure_location_tv": total_variation(dist_e, dist_a),
+        "expected_inside_actual_interval": lo <= exp["success_probability"] <= hi,
+        "note": f"with {n} actual runs the 95% interval of the actual success rate is "
+                f"{hi - lo:.2f} wide",
+    }

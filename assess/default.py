@@ -1,0 +1,84 @@
+"""Regenerate the embedded default experience and its provenance.
+
+    python -m selfassess.assess.default [--out-dir DIR]
+
+executes the paper's training protocol (fetch each part 25 times, then assemble 25 times,
+seed 2019) against the stand-in stochastic world (:mod:`selfassess.assess.standin`) and
+writes ``default_experience.jsonl.gz`` and ``default_experience.json`` (provenance: seed,
+protocol, world, command, observation count, SHA-256 of the data). The same code and seed
+give the same bytes; a test checks the shipped file against a fresh run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import tempfile
+
+from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+
+from selfassess.assess.experience import (
+    DEFAULT_DATA,
+    DEFAULT_PROVENANCE,
+    ExperienceStore,
+    write_jsonl,
+)
+from selfassess.assess.standin import LABEL, StandinWorld
+from selfassess.assess.training import paper_protocol, train
+
+SEED = 2019
+FETCHES = 25
+ASSEMBLES = 25
+COMMAND = "python -m selfassess.assess.default --out-dir assess/data"
+
+
+def generate(out_dir: str) -> dict[str, object]:
+    """Train on the stand-in world and write the data file and its provenance."""
+    domain = load_domain(bundled_domain_dir())
+    problem = load_problem(domain, domain.default_problem or "")
+    episodes = paper_protocol(fetches=FETCHES, assembles=ASSEMBLES, name=f"paper-standin-{SEED}")
+    with tempfile.TemporaryDirectory() as tmp:
+        db = os.path.join(tmp, "train.db")
+        with ExperienceStore(db) as store:
+            train(problem, episodes, store, lambda rng: StandinWorld(domain, rng), seed=SEED,
+                  source="standin")
+            observations = store.observations()
+    data_path = os.path.join(out_dir, DEFAULT_DATA)
+    write_jsonl(observations, data_path)
+    with open(data_path, "rb") as f:
+        digest = hashlib.sha256(f.read()).hexdigest()
+    provenance: dict[str, object] = {
+        "label": LABEL,
+        "standin": True,
+        "world": "selfassess.assess.standin.StandinWorld",
+        "protocol": {"name": "paper", "fetches_per_part": FETCHES, "assembles": ASSEMBLES,
+                     "semantics": "strict"},
+        "seed": SEED,
+        "domain": "fetchit",
+        "problem": "problems/assemble.pddl",
+        "observations": len(observations),
+        "episodes": len(episodes),
+        "sha256": digest,
+        "command": COMMAND,
+    }
+    with open(os.path.join(out_dir, DEFAULT_PROVENANCE), "w", encoding="utf-8") as f:
+        json.dump(provenance, f, indent=2)
+        f.write("\n")
+    return provenance
+
+
+def main() -> None:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--out-dir", default=os.path.join(os.path.dirname(__file__), "data"))
+    args = parser.parse_args()
+    os.makedirs(args.out_dir, exist_ok=True)
+    prov = generate(args.out_dir)
+    print(f"wrote {prov['observations']} observations to {args.out_dir} (sha256 "
+          f"{str(prov['sha256'])[:12]}...)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,439 @@
+"""Experience: one observation per execution of a primitive action, kept in SQLite.
+
+The store is the robot's memory: statistics are derived from it, never stored instead of it,
+so a changed domain is re-read from the same data. Every record the store acknowledges is
+committed (WAL journal, ``synchronous=FULL``) before ``add`` returns. JSON Lines is the
+exchange format (``docs/experience.md``); an import takes the whole file or nothing.
+"""
+
+from __future__ import annotations
+
+import gzip
+import hashlib
+import json
+import math
+import os
+import re
+import sqlite3
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
+from importlib import resources
+from typing import Any
+
+from selfassess.domains.errors import ExperienceError, Position, choices
+from selfassess.domains.model import Atom, Domain
+
+SCHEMA_VERSION = 1
+ENV_DB = "SELFASSESS_DB"
+_ATOM = re.compile(r"^\s*([A-Za-z][\w-]*)\s*(?:\((.*)\))?\s*$")
+REQUIRED = ("action", "args", "before", "after", "duration")
+OPTIONAL = ("time", "source", "path", "episode", "tag", "uid")
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One execution of one primitive action, as the robot saw it.
+
+    ``before`` and ``after`` hold the atoms that were true (closed world: an atom not listed
+    was false); the learner looks only at the atoms the action's conditions mention.
+    """
+
+    action: str
+    args: tuple[str, ...]
+    before: frozenset[Atom]
+    after: frozenset[Atom]
+    duration: float
+    time: str | None = None
+    source: str = "import"
+    path: str = ""
+    episode: str | None = None
+    tag: str = "train"
+    uid: str = field(default="", compare=False)
+
+    def with_uid(self) -> Observation:
+        """This observation with its content hash as ``uid`` if it has none."""
+        return self if self.uid else replace(self, uid=content_uid(self))
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON Lines record of this observation (docs/experience.md)."""
+        return {
+            "action": self.action,
+            "args": list(self.args),
+            "before": sorted(str(a) for a in self.before),
+            "after": sorted(str(a) for a in self.after),
+            "duration": self.duration,
+            "time": self.time,
+            "source": self.source,
+            "path": self.path,
+            "episode": self.episode,
+            "tag": self.tag,
+            "uid": self.with_uid().uid,
+        }
+
+
+def content_uid(obs: Observation) -> str:
+    """A hash of everything an observation says: the same record imported twice is one."""
+    body = json.dumps([obs.action, list(obs.args), sorted(map(str, obs.before)),
+                       sorted(map(str, obs.after)), repr(obs.duration), obs.time, obs.source,
+                       obs.path, obs.episode, obs.tag], separators=(",", ":"))
+    return hashlib.sha256(body.encode()).hexdigest()[:32]
+
+
+def now_iso() -> str:
+    """The current time, UTC, ISO 8601."""
+    return datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def parse_atom(text: str) -> Atom:
+    """Read ``pred(a, b)`` (paper notation) into an atom."""
+    m = _ATOM.match(text)
+    if not m:
+        raise ValueError(f"cannot read atom '{text}'; write it as pred(arg, ...)")
+    args = tuple(a.strip().lower() for a in m.group(2).split(",")) if m.group(2) else ()
+    if any(not a for a in args):
+        raise ValueError(f"empty argument in atom '{text}'")
+    return Atom(m.group(1).lower(), args)
+
+
+# --- validation -------------------------------------------------------------------------------
+
+def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> Observation:
+    """Check one JSON record and build its observation; errors name the field."""
+    def fail(msg: str) -> ExperienceError:
+        return ExperienceError(msg, pos)
+
+    if not isinstance(record, dict):
+        raise fail("a record must be a JSON object")
+    missing = [k for k in REQUIRED if k not in record]
+    if missing:
+        raise fail(f"missing field(s) {', '.join(missing)}; required: {', '.join(REQUIRED)}")
+    unknown = [k for k in record if k not in REQUIRED + OPTIONAL]
+    if unknown:
+        raise fail(f"unknown field(s) {', '.join(unknown)}; valid: "
+                   f"{', '.join(REQUIRED + OPTIONAL)}")
+    action = record["action"]
+    if not isinstance(action, str) or not action:
+        raise fail(f"field 'action' must be a non-empty string, found {action!r}")
+    args = record["args"]
+    if not isinstance(args, list) or not all(isinstance(a, str) and a for a in args):
+        raise fail(f"field 'args' must be a list of names, found {args!r}")
+    duration = record["duration"]
+    if isinstance(duration, bool) or not isinstance(duration, int | float):
+        raise fail(f"field 'duration' must be a number of seconds, found {duration!r}")
+    if not math.isfinite(duration) or duration < 0:
+        raise fail(f"field 'duration' must be finite and non-negative, found {duration!r}")
+    atoms: dict[str, frozenset[Atom]] = {}
+    for key in ("before", "after"):
+        value = record[key]
+        if not isinstance(value, list) or not all(isinstance(a, str) for a in value):
+            raise fail(f"field '{key}' must be a list of atoms such as \"at(robot, caddy)\"")
+        try:
+            atoms[key] = frozenset(parse_atom(a) for a in value)
+        except ValueError as exc:
+            raise fail(f"field '{key}': {exc}") from None
+    for key in OPTIONAL:
+        value = record.get(key)
+        if value is not None and not isinstance(value, str):
+            raise fail(f"field '{key}' must be a string or null, found {value!r}")
+    obs = Observation(action.lower(), tuple(a.lower() for a in args), atoms["before"],
+                      atoms["after"], float(duration), record.get("time"),
+                      record.get("source") or "import", record.get("path") or "",
+                      record.get("episode"), record.get("tag") or "train",
+                      record.get("uid") or "")
+    if domain is not None:
+        check_against_domain(obs, domain, pos)
+    return obs.with_uid()
+
+
+def check_against_domain(obs: Observation, domain: Domain, pos: Position | None) -> None:
+    """An observation must name a primitive action of the domain, with its arity, and atoms
+    of declared predicates with their arity."""
+    act = domain.actions.get(obs.action)
+    if act is None:
+        raise ExperienceError(f"unknown action '{obs.action}'; actions of domain "
+                              f"'{domain.name}': {choices(domain.actions)}", pos)
+    if len(obs.args) != len(act.params):
+        raise ExperienceError(f"arity mismatch: '{obs.action}' takes {len(act.params)} "
+                              f"argument(s), the record gives {len(obs.args)}", pos)
+    for atom in obs.before | obs.after:
+        params = domain.predicates.get(atom.pred)
+        if params is None:
+            raise ExperienceError(f"unknown predicate '{atom.pred}' in atom '{atom}'; valid: "
+                                  f"{choices(domain.predicates)}", pos)
+        if len(params) != len(atom.args):
+            raise ExperienceError(f"arity mismatch in atom '{atom}': '{atom.pred}' takes "
+                                  f"{len(params)} argument(s)", pos)
+
+
+def _open_text(path: str) -> Any:
+    if path.endswith(".gz"):
+        return gzip.open(path, "rt", encoding="utf-8")
+    return open(path, encoding="utf-8")
+
+
+def read_jsonl(path: str, domain: Domain | None) -> list[Observation]:
+    """Read and check a whole JSON Lines file (``.gz`` too); the first bad line is an error."""
+    out: list[Observation] = []
+    try:
+        with _open_text(path) as f:
+            text = f.read()
+    except (OSError, EOFError) as exc:
+        raise ExperienceError(f"cannot read experience file: {exc}", Position(path, 1, 1)) \
+            from exc
+    except UnicodeDecodeError as exc:
+        raise ExperienceError("experience file is not UTF-8 text", Position(path, 1, 1)) \
+            from exc
+    lines = text.split("\n")
+    for i, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        pos = Position(path, i, 1)
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as exc:
+            last = i == len(lines) or (i == len(lines) - 1 and not lines[-1])
+            hint = " (the last line is cut short: was the log truncated?)" if last else ""
+            raise ExperienceError(f"not valid JSON: {exc.msg}{hint}",
+                                  Position(path, i, exc.colno)) from None
+        out.append(observation_from_json(record, domain, pos))
+    return out
+
+
+def write_jsonl(observations: Iterable[Observation], path: str | None) -> int:
+    """Write observations as JSON Lines to ``path`` (atomically) or to standard output."""
+    import sys
+
+    n = 0
+    if path is None:
+        for obs in observations:
+            sys.stdout.write(json.dumps(obs.to_json(), sort_keys=True) + "\n")
+            n += 1
+        return n
+    tmp = f"{path}.tmp-{os.getpid()}"
+    try:
+        with open(tmp, "wb") as raw:
+            # mtime=0: the same observations give the same bytes, so shipped data is checkable.
+            sink: Any = gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) \
+                if path.endswith(".gz") else raw
+            for obs in observations:
+                sink.write((json.dumps(obs.to_json(), sort_keys=True) + "\n").encode())
+                n += 1
+            if sink is not raw:
+                sink.close()
+        os.replace(tmp, path)
+    except OSError as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise ExperienceError(f"cannot write: {exc.strerror}", Position(path, 1, 1)) from exc
+    return n
+
+
+# --- the SQLite store -------------------------------------------------------------------------
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS observations (
+    id INTEGER PRIMARY KEY,
+    uid TEXT NOT NULL UNIQUE,
+    action TEXT NOT NULL,
+    args TEXT NOT NULL,
+    before TEXT NOT NULL,
+    after TEXT NOT NULL,
+    duration REAL NOT NULL CHECK (duration >= 0),
+    time TEXT,
+    source TEXT NOT NULL,
+    path TEXT NOT NULL,
+    episode TEXT,
+    tag TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS observations_action ON observations (action);
+CREATE INDEX IF NOT EXISTS observations_episode ON observations (episode);
+"""
+
+
+def default_db_path() -> str:
+    """Where the robot's experience lives when no ``--db`` is given: ``$SELFASSESS_DB``,
+    else the user data directory."""
+    env = os.environ.get(ENV_DB)
+    if env:
+        return env
+    import platformdirs
+
+    return os.path.join(platformdirs.user_data_dir("selfassess"), "experience.db")
+
+
+class ExperienceStore:
+    """An experience database file. Use as a context manager, or call :meth:`close`."""
+
+    def __init__(self, path: str, *, create: bool = True) -> None:
+        self.path = path
+        if not create and not os.path.exists(path):
+            raise ExperienceError(f"no experience database at '{path}'", Position(path, 1, 1))
+        parent = os.path.dirname(os.path.abspath(path))
+        try:
+            os.makedirs(parent, exist_ok=True)
+            self._db = sqlite3.connect(path, timeout=60.0, isolation_level=None)
+        except (OSError, sqlite3.Error) as exc:
+            raise ExperienceError(f"cannot open experience database: {exc}",
+                                  Position(path, 1, 1)) from exc
+        try:
+            self._setup()
+        except sqlite3.DatabaseError as exc:
+            self._db.close()
+            raise ExperienceError(f"not a selfassess experience database ({exc})",
+                                  Position(path, 1, 1)) from exc
+
+    def _setup(self) -> None:
+        db = self._db
+        db.execute("PRAGMA busy_timeout = 60000")
+        version = db.execute("PRAGMA user_version").fetchone()[0]
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if version > SCHEMA_VERSION:
+            db.close()
+            raise ExperienceError(
+                f"database schema version {version} is newer than this selfassess supports "
+                f"(version {SCHEMA_VERSION}); upgrade selfassess", Position(self.path, 1, 1))
+        if tables and "observations" not in tables:
+            db.close()
+            raise ExperienceError("an SQLite database, but not a selfassess experience "
+                                  f"database (tables: {', '.join(sorted(tables))})",
+                                  Position(self.path, 1, 1))
+        try:
+            db.execute("PRAGMA journal_mode = WAL")
+        except sqlite3.OperationalError:
+            pass  # a read-only file: reads still work, writes report the error
+        db.execute("PRAGMA synchronous = FULL")
+        if not tables:
+            try:
+                db.execute("BEGIN IMMEDIATE")
+                for stmt in _SCHEMA.split(";"):
+                    if stmt.strip():
+                        db.execute(stmt)
+                db.execute("INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)",
+                           (str(SCHEMA_VERSION),))
+                db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+                db.execute("COMMIT")
+            except sqlite3.Error as exc:
+                if db.in_transaction:
+                    db.execute("ROLLBACK")
+                raise ExperienceError(f"cannot create the experience database: {exc}",
+                                      Position(self.path, 1, 1)) from exc
+
+    def __enter__(self) -> ExperienceStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the database."""
+        self._db.close()
+
+    def add(self, obs: Observation) -> bool:
+        """Store one observation and commit it; False when it was already stored."""
+        inserted, _ = self.add_many([obs])
+        return inserted == 1
+
+    def add_many(self, observations: Iterable[Observation]) -> tuple[int, int]:
+        """Store observations in one transaction: all of them or, on an error, none.
+
+        Returns (inserted, already present).
+        """
+        rows = [_row(o.with_uid()) for o in observations]
+        try:
+            self._db.execute("BEGIN IMMEDIATE")
+            before = self._db.total_changes
+            self._db.executemany(
+                "INSERT OR IGNORE INTO observations (uid, action, args, before, after, "
+                "duration, time, source, path, episode, tag) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
+                rows)
+            inserted = self._db.total_changes - before
+            self._db.execute("COMMIT")
+        except sqlite3.Error as exc:
+            if self._db.in_transaction:
+                self._db.execute("ROLLBACK")
+            raise ExperienceError(f"cannot write to the experience database: {exc}",
+                                  Position(self.path, 1, 1)) from exc
+        return inserted, len(rows) - inserted
+
+    def observations(self, *, tag: str | None = None) -> list[Observation]:
+        """Every observation, oldest first; only those with ``tag`` when given."""
+        return list(self.iter_observations(tag=tag))
+
+    def iter_observations(self, *, tag: str | None = None) -> Iterator[Observation]:
+        """Observations one by one, oldest first."""
+        sql = ("SELECT uid, action, args, before, after, duration, time, source, path, "
+               "episode, tag FROM observations")
+        params: tuple[str, ...] = ()
+        if tag is not None:
+            sql += " WHERE tag = ?"
+            params = (tag,)
+        try:
+            for row in self._db.execute(sql + " ORDER BY id", params):
+                yield _obs(row)
+        except sqlite3.DatabaseError as exc:
+            raise ExperienceError(f"cannot read the experience database: {exc}",
+                                  Position(self.path, 1, 1)) from exc
+
+    def count(self) -> int:
+        """How many observations are stored."""
+        return int(self._db.execute("SELECT COUNT(*) FROM observations").fetchone()[0])
+
+    def episodes(self) -> set[str]:
+        """The episode identifiers present, for resuming long runs."""
+        rows = self._db.execute("SELECT DISTINCT episode FROM observations "
+                                "WHERE episode IS NOT NULL")
+        return {r[0] for r in rows}
+
+
+def _row(o: Observation) -> tuple[Any, ...]:
+    return (o.uid, o.action, json.dumps(list(o.args)),
+            json.dumps(sorted(map(str, o.before))), json.dumps(sorted(map(str, o.after))),
+            o.duration, o.time, o.source, o.path, o.episode, o.tag)
+
+
+def _obs(row: tuple[Any, ...]) -> Observation:
+    uid, action, args, before, after, duration, time, source, path, episode, tag = row
+    return Observation(action, tuple(json.loads(args)),
+                       frozenset(parse_atom(a) for a in json.loads(before)),
+                       frozenset(parse_atom(a) for a in json.loads(after)),
+                       float(duration), time, source, path, episode, tag, uid)
+
+
+# --- where assessments take their experience from ---------------------------------------------
+
+DEFAULT_DATA = "default_experience.jsonl.gz"
+DEFAULT_PROVENANCE = "default_experience.json"
+
+
+@dataclass(frozen=True)
+class Experience:
+    """The observations an assessment learns from, and a line saying where they came from."""
+
+    observations: tuple[Observation, ...]
+    description: str
+    provenance: dict[str, Any] | None = None
+
+
+def embedded_default() -> Experience:
+    """The experience shipped with selfassess, with its provenance."""
+    data = resources.files("selfassess.assess") / "data"
+    with resources.as_file(data / DEFAULT_DATA) as path:
+        obs = read_jsonl(str(path), None)
+    prov = json.loads((data / DEFAULT_PROVENANCE).read_text(encoding="utf-8"))
+    return Experience(tuple(obs), f"embedded default: {prov['label']}", prov)
+
+
+def load_experience(db: str | None, *, tag: str | None = "train") -> Experience:
+    """The experience of ``db``; with no ``db``, the default database if it exists (see
+    :func:`default_db_path`), else the embedded default experience."""
+    if db == "default":
+        return embedded_default()
+    path = db or default_db_path()
+    if db is None and not os.path.exists(path):
+        return embedded_default()
+    with ExperienceStore(path, create=False) as store:
+        obs = tuple(store.observations(tag=tag))
+    what = f"database {path}" + (f", tag '{tag}'" if tag else "")
+    return Experience(obs, f"{what} ({len(obs)} observations)")

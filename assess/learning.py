@@ -1,0 +1,327 @@
+"""The learned model: what the robot's experience says each action will do.
+
+Statistics are derived from observations as FRAMEWORK.md says: conditioned on the action, its
+ground arguments and the *set of pre-condition disjuncts that held* (not on the whole state).
+Each success group is a Beta–Binomial count, failure modes are frequencies over the observed
+post-states, and durations are kept per outcome. Where the robot has no data the estimate
+backs off, ground → typed (same action, arguments of the same types) → the prior the domain
+declares, and every back-off is reported; with nothing left, a :class:`ModelError`.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections import Counter, defaultdict
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from selfassess.domains.errors import ModelError
+from selfassess.domains.model import (
+    Action,
+    Atom,
+    Conj,
+    Domain,
+    binding_of,
+    conj_holds,
+    ground_conj,
+)
+
+from selfassess.assess.experience import Observation
+
+Key = tuple[str, tuple[str, ...], frozenset[int]]
+
+
+def pre_set(action: Action, args: tuple[str, ...], state: frozenset[Atom]) -> frozenset[int]:
+    """Indices of the pre-condition disjuncts Π_i that hold in ``state``."""
+    b = binding_of(action.params, args)
+    return frozenset(i for i, c in enumerate(action.pre) if conj_holds(ground_conj(c, b), state))
+
+
+def pre_set_text(action: Action, piset: frozenset[int]) -> str:
+    """``Π_1`` or ``Π_1+Π_2``: which disjuncts held (1-based, as in the paper)."""
+    if len(action.pre) <= 1:
+        return "Π"
+    return "+".join(f"Π_{i + 1}" for i in sorted(piset)) or "none"
+
+
+@dataclass(frozen=True)
+class Classified:
+    """What an observation says happened: each group's result and the failure mode seen."""
+
+    groups_ok: tuple[bool, ...]
+    modes: tuple[str | None, ...]
+
+
+def outcome_label(ok: tuple[bool, ...], modes: tuple[str | None, ...],
+                  names: tuple[str, ...]) -> str:
+    """The outcome durations are kept for: ``success`` when every group succeeded, else the
+    failure mode of the first failed group, or ``GROUP-failed`` where no mode was seen."""
+    for g_ok, mode, name in zip(ok, modes, names, strict=True):
+        if not g_ok:
+            return mode or ("failed" if name == "success" else f"{name}-failed")
+    return "success"
+
+
+def classify(action: Action, args: tuple[str, ...], after: frozenset[Atom]) -> Classified:
+    """Read each group's success and the failure mode off the state after the action."""
+    b = binding_of(action.params, args)
+    ok: list[bool] = []
+    modes: list[str | None] = []
+    for g in action.groups:
+        good = conj_holds(ground_conj(g.literals, b), after)
+        ok.append(good)
+        mode = None
+        if not good:
+            for f in action.failures_of(g.name):
+                if conj_holds(ground_conj(f.literals, b), after):
+                    mode = f.name
+                    break
+        modes.append(mode)
+    return Classified(tuple(ok), tuple(modes))
+
+
+@dataclass
+class _Counts:
+    n: int = 0
+    success: Counter[int] = field(default_factory=Counter)
+    modes: dict[int, Counter[str | None]] = field(default_factory=lambda: defaultdict(Counter))
+    durations: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    all_durations: list[float] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Backoff:
+    """One estimate that was not learned from data of its own key."""
+
+    call: str
+    pre: str
+    what: str
+    level: str
+
+    def __str__(self) -> str:
+        return f"{self.call} [{self.pre}] {self.what}: backed off to {self.level}"
+
+
+@dataclass(frozen=True)
+class Durations:
+    """A duration distribution: resampled observations, or the prior's gamma."""
+
+    samples: np.ndarray | None
+    mean: float
+    std: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        """One duration in seconds."""
+        if self.samples is not None:
+            return float(self.samples[rng.integers(len(self.samples))])
+        if self.std <= 0:
+            return self.mean
+        shape = (self.mean / self.std) ** 2
+        return float(rng.gamma(shape, self.mean / shape))
+
+
+@dataclass(frozen=True)
+class Branch:
+    """One joint outcome of an action's groups, with its probability and state change."""
+
+    prob: float
+    groups_ok: tuple[bool, ...]
+    modes: tuple[str | None, ...]
+    label: str
+    updates: tuple[Conj, ...]
+
+
+@dataclass(frozen=True)
+class ActionModel:
+    """The learned distribution of one ground action under one set of holding disjuncts."""
+
+    call: str
+    pre: str
+    level: str
+    n: int
+    group_p: tuple[float, ...]
+    branches: tuple[Branch, ...]
+    durations: Mapping[str, Durations]
+    backoffs: tuple[Backoff, ...]
+
+    @property
+    def success_probability(self) -> float:
+        """Probability that every group succeeds."""
+        return float(np.prod(self.group_p))
+
+
+class LearnedModel:
+    """Statistics of a domain's actions learned from observations.
+
+    ``objects`` maps object names to types (a problem's objects); it decides which ground
+    arguments are "of the same types" for the typed back-off.
+    """
+
+    def __init__(self, domain: Domain, observations: Iterable[Observation],
+                 objects: Mapping[str, str]) -> None:
+        self.domain = domain
+        self.objects = dict(objects)
+        self._ground: dict[Key, _Counts] = defaultdict(_Counts)
+        self._typed: dict[Key, _Counts] = defaultdict(_Counts)
+        self._cache: dict[Key, ActionModel] = {}
+        self.ignored = 0
+        self.used = 0
+        for obs in observations:
+            self._learn(obs)
+
+    def _types(self, args: tuple[str, ...]) -> tuple[str, ...]:
+        return tuple(self.objects.get(a, "?") for a in args)
+
+    def _learn(self, obs: Observation) -> None:
+        action = self.domain.actions.get(obs.action)
+        if action is None or len(obs.args) != len(action.params):
+            self.ignored += 1  # another domain's action: kept in the store, unused here
+            return
+        self.used += 1
+        piset = pre_set(action, obs.args, obs.before)
+        cls = classify(action, obs.args, obs.after)
+        label = outcome_label(cls.groups_ok, cls.modes, tuple(g.name for g in action.groups))
+        for counts in (self._ground[(action.name, obs.args, piset)],
+                       self._typed[(action.name, self._types(obs.args), piset)]):
+            counts.n += 1
+            for gi, ok in enumerate(cls.groups_ok):
+                if ok:
+                    counts.success[gi] += 1
+                else:
+                    counts.modes[gi][cls.modes[gi]] += 1
+            counts.durations[label].append(obs.duration)
+            counts.all_durations.append(obs.duration)
+
+    def counts(self, action: Action, args: tuple[str, ...], piset: frozenset[int]) -> int:
+        """How many observations the ground key has."""
+        key = (action.name, args, piset)
+        return self._ground[key].n if key in self._ground else 0
+
+    def model(self, action: Action, args: tuple[str, ...], state: frozenset[Atom]) -> ActionModel:
+        """The distribution of ``action(args)`` started in ``state`` (whose Π must hold)."""
+        piset = pre_set(action, args, state)
+        key = (action.name, args, piset)
+        cached = self._cache.get(key)
+        if cached is None:
+            cached = self._build(action, args, piset)
+            self._cache[key] = cached
+        return cached
+
+    def _build(self, action: Action, args: tuple[str, ...], piset: frozenset[int]) -> ActionModel:
+        call = f"{action.name}({', '.join(args)})"
+        pre = pre_set_text(action, piset)
+        ground = self._ground.get((action.name, args, piset))
+        typed = self._typed.get((action.name, self._types(args), piset))
+        backoffs: list[Backoff] = []
+        counts: _Counts | None
+        if ground is not None and ground.n:
+            level, counts = "ground", ground
+        elif typed is not None and typed.n:
+            level, counts = "typed", typed
+            backoffs.append(Backoff(call, pre, "outcomes",
+                                    f"typed ({typed.n} observations of {action.name} on "
+                                    f"{', '.join(self._types(args))})"))
+        elif action.prior is not None:
+            level, counts = "prior", None
+            backoffs.append(Backoff(call, pre, "outcomes", "the prior declared in the domain"))
+        else:
+            raise ModelError(
+                f"no experience of {call} with pre-condition {pre} (nor of '{action.name}' "
+                f"on arguments of the same types) and no ':prior' for '{action.name}' in the "
+                "domain's companion file; record executions of it or declare a prior")
+        group_p = self._group_p(action, counts)
+        modes = [self._modes(action, gi, counts, call, pre, backoffs)
+                 for gi in range(len(action.groups))]
+        branches = self._branches(action, args, group_p, modes)
+        durations: dict[str, Durations] = {}
+        for br in branches:
+            if br.label not in durations:
+                durations[br.label] = self._durations(action, br.label, counts, typed, call,
+                                                      pre, backoffs)
+        return ActionModel(call, pre, level, counts.n if counts else 0, tuple(group_p),
+                           tuple(branches), durations, tuple(backoffs))
+
+    def _group_p(self, action: Action, counts: _Counts | None) -> list[float]:
+        # Posterior mean of a Beta prior: the declared prior's pseudo-counts, else Beta(1, 1),
+        # so that 25 successes in 25 tries never become "always succeeds".
+        if action.prior is not None:
+            a0 = action.prior.success * action.prior.weight
+            b0 = (1 - action.prior.success) * action.prior.weight
+        else:
+            a0 = b0 = 1.0
+        out = []
+        for gi in range(len(action.groups)):
+            if counts is None:
+                out.append(action.prior.success if action.prior else 0.0)
+            else:
+                out.append((counts.success[gi] + a0) / (counts.n + a0 + b0))
+        return out
+
+    def _modes(self, action: Action, gi: int, counts: _Counts | None, call: str, pre: str,
+               backoffs: list[Backoff]) -> list[tuple[str | None, float]]:
+        seen = counts.modes.get(gi) if counts is not None else None
+        if seen:
+            total = sum(seen.values())
+            return [(m, c / total) for m, c in sorted(seen.items(), key=lambda kv: str(kv[0]))]
+        declared = action.failures_of(action.groups[gi].name)
+        if not declared:
+            return [(None, 1.0)]
+        backoffs.append(Backoff(call, pre, f"failure modes of group '{action.groups[gi].name}'",
+                                "uniform over the declared modes (no failure observed)"))
+        return [(f.name, 1.0 / len(declared)) for f in declared]
+
+    def _branches(self, action: Action, args: tuple[str, ...], group_p: list[float],
+                  modes: list[list[tuple[str | None, float]]]) -> list[Branch]:
+        b = binding_of(action.params, args)
+        names = tuple(g.name for g in action.groups)
+        per_group: list[list[tuple[bool, str | None, float, Conj]]] = []
+        for gi, g in enumerate(action.groups):
+            opts: list[tuple[bool, str | None, float, Conj]] = []
+            if group_p[gi] > 0:
+                opts.append((True, None, group_p[gi], ground_conj(g.literals, b)))
+            if group_p[gi] < 1:
+                for mode, q in modes[gi]:
+                    lits: Conj = ()
+                    if mode is not None:
+                        fm = next(f for f in action.failures if f.name == mode)
+                        lits = ground_conj(fm.literals, b)
+                    opts.append((False, mode, (1 - group_p[gi]) * q, lits))
+            per_group.append(opts)
+        out = []
+        for combo in itertools.product(*per_group):
+            ok = tuple(c[0] for c in combo)
+            ms = tuple(c[1] for c in combo)
+            prob = float(np.prod([c[2] for c in combo]))
+            out.append(Branch(prob, ok, ms, outcome_label(ok, ms, names),
+                              tuple(c[3] for c in combo)))
+        return out
+
+    def _durations(self, action: Action, label: str, counts: _Counts | None,
+                   typed: _Counts | None, call: str, pre: str,
+                   backoffs: list[Backoff]) -> Durations:
+        if counts is not None and counts.durations.get(label):
+            return _empirical(counts.durations[label])
+        if counts is not None and typed is not None and typed is not counts \
+                and typed.durations.get(label):
+            backoffs.append(Backoff(call, pre, f"duration of outcome '{label}'", "typed"))
+            return _empirical(typed.durations[label])
+        if counts is not None and counts.all_durations and label != "success":
+            backoffs.append(Backoff(call, pre, f"duration of outcome '{label}'",
+                                    "the durations of all its outcomes"))
+            return _empirical(counts.all_durations)
+        if action.prior is not None:
+            if counts is not None:
+                backoffs.append(Backoff(call, pre, f"duration of outcome '{label}'",
+                                        "the prior declared in the domain"))
+            return Durations(None, action.prior.duration_mean, action.prior.duration_std)
+        if counts is not None and counts.all_durations:
+            return _empirical(counts.all_durations)
+        raise ModelError(f"no duration observed for {call} and no ':prior' for "
+                         f"'{action.name}' in the domain's companion file")
+
+
+def _empirical(values: list[float]) -> Durations:
+    arr = np.asarray(values, dtype=float)
+    return Durations(arr, float(arr.mean()), float(arr.std()))

@@ -1,0 +1,188 @@
+"""The assessment report of FetchIt.md's "What an assessment reports", from simulated runs.
+
+Success probability with a 95% interval; durations over all runs and over successful runs;
+the distribution of failure locations (where execution stopped) at each level of the trace
+and its most likely entry; root causes; the distribution of failure states; and which
+estimates were backed off. ``docs/json.md`` documents the JSON.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from selfassess.domains.model import Atom, Script, conj_holds, ground_conj
+
+from selfassess.assess.exact import ExactResult
+from selfassess.assess.interpreter import Run, location
+from selfassess.assess.learning import Backoff
+from selfassess.assess.stats import Summary, summarize, wilson
+
+SCHEMA = "selfassess.assessment/1"
+
+
+@dataclass(frozen=True)
+class Location:
+    """A failure location with its estimated probability over all runs."""
+
+    path: str
+    level: int
+    count: int
+    probability: float
+    interval: tuple[float, float]
+    reason: str | None
+
+    @property
+    def step(self) -> str:
+        """The last element of the path without its step index: ``pickup(robot, largegear)``."""
+        last = self.path.split(" / ")[-1]
+        return last.split(":", 1)[1] if ":" in last else last
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON form."""
+        return {"path": self.path, "step": self.step, "level": self.level, "count": self.count,
+                "probability": self.probability, "interval": list(self.interval),
+                "reason": self.reason}
+
+
+@dataclass(frozen=True)
+class FailureState:
+    """A state a failed run ended in, as its difference from the initial state."""
+
+    added: tuple[str, ...]
+    removed: tuple[str, ...]
+    mode: str | None
+    count: int
+    probability: float
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON form."""
+        return {"added": list(self.added), "removed": list(self.removed), "mode": self.mode,
+                "count": self.count, "probability": self.probability}
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """Everything the robot can say about a task before it acts."""
+
+    task: str
+    mode: str
+    runs: int
+    seed: int
+    experience: str
+    successes: int
+    success_probability: float
+    success_interval: tuple[float, float]
+    duration: Summary | None
+    duration_success: Summary | None
+    failure_locations: tuple[Location, ...]
+    by_level: dict[int, tuple[Location, ...]]
+    root_causes: tuple[Location, ...]
+    failure_states: tuple[FailureState, ...]
+    backed_off: tuple[str, ...]
+    standin: bool
+    exact: ExactResult | None = None
+    durations: tuple[float, ...] = field(default=(), repr=False)
+
+    @property
+    def most_likely_failure(self) -> Location | None:
+        """The failure location with the highest probability (None if no run failed)."""
+        return self.failure_locations[0] if self.failure_locations else None
+
+    def to_json(self) -> dict[str, Any]:
+        """The documented JSON form (docs/json.md)."""
+        mlf = self.most_likely_failure
+        out: dict[str, Any] = {
+            "schema": SCHEMA,
+            "task": self.task,
+            "mode": self.mode,
+            "runs": self.runs,
+            "seed": self.seed,
+            "engine": "reference",
+            "experience": self.experience,
+            "standin_experience": self.standin,
+            "success_probability": self.success_probability,
+            "success_interval": list(self.success_interval),
+            "duration": self.duration.to_json() if self.duration else None,
+            "duration_success": self.duration_success.to_json() if self.duration_success
+            else None,
+            "failure_locations": [loc.to_json() for loc in self.failure_locations],
+            "failure_locations_by_level": {str(k): [loc.to_json() for loc in v]
+                                           for k, v in self.by_level.items()},
+            "most_likely_failure": mlf.to_json() if mlf else None,
+            "root_causes": [loc.to_json() for loc in self.root_causes],
+            "failure_states": [fs.to_json() for fs in self.failure_states],
+            "backed_off": list(self.backed_off),
+        }
+        if self.exact is not None:
+            out["exact"] = {
+                "success_probability": self.exact.success_probability,
+                "expected_duration": self.exact.expected_duration,
+                "failure_locations": dict(sorted(self.exact.failure_locations.items(),
+                                                 key=lambda kv: -kv[1])),
+                "root_causes": dict(sorted(self.exact.root_causes.items(),
+                                           key=lambda kv: -kv[1])),
+            }
+        return out
+
+
+def _locations(paths: Sequence[tuple[str, ...]], reasons: Sequence[str | None], n: int,
+               level: int | None) -> tuple[Location, ...]:
+    counts: Counter[str] = Counter()
+    why: dict[str, Counter[str | None]] = {}
+    depth: dict[str, int] = {}
+    for path, reason in zip(paths, reasons, strict=True):
+        cut = path if level is None else path[: level + 1]
+        key = location(cut)
+        counts[key] += 1
+        why.setdefault(key, Counter())[reason] += 1
+        depth[key] = len(cut) - 1
+    # Most likely first; ties broken by the path text so that the order is reproducible.
+    ordered = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
+    return tuple(Location(k, depth[k], c, c / n, wilson(c, n), why[k].most_common(1)[0][0])
+                 for k, c in ordered)
+
+
+def build(task: str, target_script: Script | None, binding: dict[str, str],
+          init: frozenset[Atom], runs: Sequence[Run], backoffs: Sequence[Backoff], *,
+          mode: str, seed: int, experience: str, standin: bool,
+          exact: ExactResult | None = None) -> Assessment:
+    """Summarise simulated runs of one task into an assessment."""
+    n = len(runs)
+    ok = [r for r in runs if r.success]
+    failed = [r for r in runs if not r.success]
+    stops = [r.stop or () for r in failed]
+    reasons = [r.reason for r in failed]
+    max_depth = max((len(p) - 1 for p in stops), default=0)
+    by_level = {lvl: _locations(stops, reasons, n, lvl) for lvl in range(1, max_depth + 1)}
+    roots = _locations([r.root or () for r in failed], reasons, n, None)
+    states: Counter[tuple[tuple[str, ...], tuple[str, ...], str | None]] = Counter()
+    for r in failed:
+        added = tuple(sorted(str(a) for a in r.state - init))
+        removed = tuple(sorted(str(a) for a in init - r.state))
+        states[(added, removed, _named_failure(target_script, binding, r.state))] += 1
+    fstates = tuple(FailureState(a, rm, m, c, c / n) for (a, rm, m), c in
+                    sorted(states.items(), key=lambda kv: (-kv[1], kv[0][0], kv[0][1])))
+    durations = tuple(r.duration for r in runs)
+    return Assessment(
+        task=task, mode=mode, runs=n, seed=seed, experience=experience,
+        successes=len(ok), success_probability=len(ok) / n,
+        success_interval=wilson(len(ok), n), duration=summarize(durations),
+        duration_success=summarize([r.duration for r in ok]),
+        failure_locations=_locations(stops, reasons, n, None), by_level=by_level,
+        root_causes=roots, failure_states=fstates,
+        backed_off=tuple(sorted({str(b) for b in backoffs})), standin=standin, exact=exact,
+        durations=durations)
+
+
+def _named_failure(script: Script | None, binding: dict[str, str],
+                   state: frozenset[Atom]) -> str | None:
+    """The first of the script's declared Φ modes that holds in the failure state."""
+    if script is None:
+        return None
+    for mode in script.failures:
+        if conj_holds(ground_conj(mode.literals, binding), state):
+            return mode.name
+    return None

@@ -1,0 +1,92 @@
+"""Training protocols: which tasks the robot executes to learn, in which order.
+
+The paper's protocol fetches each part 25 times, then assembles 25 times, each attempt from
+the starting pose (at the caddy station, arm raised); a failed attempt is followed by a
+reset (arm reset, back to the caddy station), which here means the next episode starts from
+the problem's initial state again. Episodes are numbered and seeded one by one, so an
+interrupted training resumes where it stopped and gives the same observations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+
+import numpy as np
+
+from selfassess.domains.model import Problem
+from selfassess.domains.tasks import parse_task
+
+from selfassess.assess.experience import ExperienceStore, Observation
+from selfassess.assess.interpreter import Interpreter, Mode, Run, World
+
+KIT = ("screw1", "screw2", "smallgear", "largegear", "gearboxtop", "gearboxbottom")
+EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One attempt of one task, with the id that makes resuming possible."""
+
+    id: str
+    index: int
+    task: str
+
+
+def paper_protocol(*, fetches: int = 25, assembles: int = 25, agent: str = "robot",
+                   caddy: str = "caddy", name: str = "paper") -> list[Episode]:
+    """Fetch each kit part ``fetches`` times, then assemble ``assembles`` times."""
+    tasks = [f"fetch({agent}, {part}, {caddy})" for part in KIT for _ in range(fetches)]
+    tasks += [f"assemble({agent}, {caddy})"] * assembles
+    return [Episode(f"{name}-{i:05d}", i, t) for i, t in enumerate(tasks)]
+
+
+class SimClock:
+    """Observation times on a simulated clock: reproducible, unlike the wall clock."""
+
+    def __init__(self, start: datetime) -> None:
+        self.now = start
+
+    def advance(self, seconds: float) -> None:
+        """Move the clock on by an action's duration."""
+        self.now += timedelta(seconds=seconds)
+
+    def iso(self) -> str:
+        """The current simulated time, ISO 8601."""
+        return self.now.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
+          make_world: Callable[[np.random.Generator], World], *, seed: int, source: str,
+          mode: Mode = "strict", tag: str = "train",
+          progress: Callable[[Episode, Run | None], None] | None = None) -> int:
+    """Execute the episodes not yet in ``store``, committing each observation as it comes.
+
+    Returns how many episodes ran now. Episode ``i`` uses the generator seeded by
+    ``(seed, i)`` and a simulated clock, so a resumed training gives the same data.
+    """
+    done = store.episodes()
+    ran = 0
+    for ep in episodes:
+        if ep.id in done:
+            if progress is not None:
+                progress(ep, None)
+            continue
+        rng = np.random.default_rng([seed, ep.index])
+        task = parse_task(ep.task, problem)
+        clock = SimClock(EPOCH + timedelta(hours=ep.index))
+
+        def record(obs: Observation, clock: SimClock = clock) -> None:
+            clock.advance(obs.duration)
+            from dataclasses import replace
+
+            store.add(replace(obs, time=clock.iso()))
+
+        interp = Interpreter(problem.domain, make_world(rng), mode=mode, record=record,
+                             source=source, episode=ep.id, tag=tag)
+        run = interp.run(task.target, task.call.args, problem.init)
+        ran += 1
+        if progress is not None:
+            progress(ep, run)
+    return ran

@@ -1,0 +1,1 @@
+"""The ``selfassess`` command line (click)."""

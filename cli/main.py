@@ -1,0 +1,399 @@
+"""``selfassess``: assess, ask, compare, and manage experience from the command line.
+
+Every mistake of the user's ends in one line on standard error, ``file:line:col: message``
+where there is a file, and exit status 2; nothing is half-written.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import click
+
+from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.domains.errors import SelfAssessError
+from selfassess.domains.model import Domain, Problem
+from selfassess.domains.tasks import Task, parse_task
+
+from selfassess.cli.ask import answer, parse_question
+from selfassess.cli.render import assessment_text, comparison_text
+
+PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
+
+
+class Group(click.Group):
+    """A click group that turns our errors, and click's, into one line and exit status 2."""
+
+    def main(self, *args: Any, **kwargs: Any) -> Any:  # noqa: D102
+        kwargs["standalone_mode"] = False
+        try:
+            return super().main(*args, **kwargs)
+        except SelfAssessError as exc:
+            click.echo(f"selfassess: {exc}", err=True)
+            sys.exit(2)
+        except click.exceptions.Exit as exc:
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            click.echo("selfassess: interrupted", err=True)
+            sys.exit(130)
+        except click.ClickException as exc:
+            ctx = getattr(exc, "ctx", None)
+            where = f"selfassess {ctx.command_path.split(' ', 1)[1]}" if ctx and \
+                " " in ctx.command_path else "selfassess"
+            hint = f" (see '{ctx.command_path} --help')" if ctx else ""
+            click.echo(f"{where}: {exc.format_message()}{hint}", err=True)
+            sys.exit(exc.exit_code)
+
+
+@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="selfassess")
+def cli() -> None:
+    """Robot self-assessment of expected task performance.
+
+    Before it acts, the robot answers from its own experience: how likely am I to succeed,
+    where will I most likely fail and why, and how long will it take.
+    """
+
+
+def main() -> None:
+    """Entry point of the ``selfassess`` command."""
+    cli()
+
+
+# --- shared options ---------------------------------------------------------------------------
+
+def domain_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """--domain and --problem."""
+    f = click.option("--problem", "problem_path", type=click.Path(dir_okay=False),
+                     help="PDDL problem whose initial state the task starts from "
+                     "(default: the domain's default problem).")(f)
+    f = click.option("--domain", "domain_path", type=click.Path(),
+                     help="Domain directory (domain.pddl and domain.assess) or domain .pddl "
+                     "file (default: the bundled FetchIt! domain).")(f)
+    return f
+
+
+def db_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    """--db."""
+    return click.option("--db", type=click.Path(dir_okay=False),
+                        help="Experience database (default: $SELFASSESS_DB, else the user data "
+                        "directory's, else the embedded default experience; 'default' forces "
+                        "the embedded one).")(f)
+
+
+def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """--runs, --seed, --mode, --exact."""
+    f = click.option("--exact", is_flag=True,
+                     help="Also run the exact evaluator (forward propagation).")(f)
+    f = click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
+                     show_default=True,
+                     help="strict: Algorithm 1; monitor: section III-D, go on while the next "
+                     "step can start.")(f)
+    f = click.option("--seed", type=int, default=0, show_default=True,
+                     help="Random seed: same seed, same numbers.")(f)
+    f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
+                     help="Monte-Carlo runs.")(f)
+    return f
+
+
+def load(domain_path: str | None, problem_path: str | None) -> tuple[Domain, Problem]:
+    """The domain and the problem the user chose, or the defaults."""
+    domain = load_domain(domain_path or bundled_domain_dir())
+    path = problem_path or domain.default_problem
+    if path is None:
+        raise click.UsageError("the domain names no default problem: give --problem FILE")
+    return domain, load_problem(domain, path)
+
+
+@contextmanager
+def progress(total: int, label: str, enabled: bool = True) -> Iterator[Callable[[int], None]]:
+    """A progress bar on standard error, when it is a terminal."""
+    if not enabled or not sys.stderr.isatty() or total < 200:
+        yield lambda _n: None
+        return
+    with click.progressbar(length=total, label=label, file=sys.stderr) as bar:
+        last = [0]
+
+        def step(n: int) -> None:
+            bar.update(n - last[0])
+            last[0] = n
+
+        yield step
+
+
+def emit_json(data: Any) -> None:
+    """Print JSON to standard output."""
+    click.echo(json.dumps(data, indent=2, sort_keys=False))
+
+
+def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, mode: str,
+            exact: bool, label: str | None = None) -> Any:
+    from selfassess.assess import assess, load_experience
+
+    experience = load_experience(db)
+    with progress(runs, f"simulating {label or task}") as step:
+        return assess(problem, task.target, task.call.args, experience, runs=runs, seed=seed,
+                      mode=mode, exact=exact, label=label, progress=step)  # type: ignore[arg-type]
+
+
+def _save_runs(path: str, task: str, scored: Any) -> None:
+    from selfassess.assess.compare import RunRecord
+
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as f:
+        for run in scored.simulation.runs:
+            f.write(json.dumps(RunRecord.of(task, run).to_json()) + "\n")
+    os.replace(tmp, path)
+
+
+# --- assess, ask, report ----------------------------------------------------------------------
+
+@cli.command()
+@click.argument("task", required=False)
+@click.option("--plan", "plan_path", type=click.Path(dir_okay=False),
+              help="Assess a plan file (one '(action arg ...)' a line) instead of a task.")
+@domain_options
+@db_option
+@sim_options
+@click.option("--save-runs", type=click.Path(dir_okay=False),
+              help="Write every simulated run (JSON Lines) for 'selfassess compare'.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+def assess(task: str | None, plan_path: str | None, domain_path: str | None,
+           problem_path: str | None, db: str | None, runs: int, seed: int, mode: str,
+           exact: bool, save_runs: str | None, as_json: bool) -> None:
+    """Assess TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file."""
+    from selfassess.domains.model import Call
+    from selfassess.planner import plan_script, read_plan
+
+    if (task is None) == (plan_path is None):
+        raise click.UsageError("give either a TASK or --plan FILE")
+    _, problem = load(domain_path, problem_path)
+    label = None
+    if plan_path is not None:
+        plan = read_plan(plan_path, problem)
+        script = plan_script(plan, problem)
+        parsed = Task(Call(script.name, (), script.pos), script)
+        label = f"plan {plan_path} ({len(plan.steps)} steps)"
+    else:
+        parsed = parse_task(task or "", problem)
+    scored = _assess(problem, parsed, db, runs, seed, mode, exact, label)
+    if save_runs:
+        _save_runs(save_runs, scored.assessment.task, scored)
+    if as_json:
+        emit_json(scored.assessment.to_json())
+    else:
+        click.echo(assessment_text(scored.assessment))
+
+
+@cli.command()
+@click.argument("question")
+@domain_options
+@db_option
+@sim_options
+@click.option("--json", "as_json", is_flag=True, help="Print the answer and the assessment.")
+def ask(question: str, domain_path: str | None, problem_path: str | None, db: str | None,
+        runs: int, seed: int, mode: str, exact: bool, as_json: bool) -> None:
+    """Answer a QUESTION in the paper's words, e.g.
+    "What are your expected performance measures for task fetch a large gear?"."""
+    _, problem = load(domain_path, problem_path)
+    q = parse_question(question, problem)
+    scored = _assess(problem, q.task, db, runs, seed, mode, exact)
+    text = answer(q, scored.assessment)
+    if as_json:
+        emit_json({"question": question, "kind": q.kind, "task": str(q.task), "answer": text,
+                   "assessment": scored.assessment.to_json()})
+    else:
+        click.echo(text)
+
+
+@cli.command()
+@domain_options
+@db_option
+@sim_options
+@click.option("--json", "as_json", is_flag=True, help="Print JSON: a list of assessments.")
+def report(domain_path: str | None, problem_path: str | None, db: str | None, runs: int,
+           seed: int, mode: str, exact: bool, as_json: bool) -> None:
+    """The FetchIt! report: assess fetch(robot, largegear, caddy) and assemble(robot, caddy)."""
+    _, problem = load(domain_path, problem_path)
+    results = []
+    for text in PAPER_TASKS:
+        scored = _assess(problem, parse_task(text, problem), db, runs, seed, mode, exact)
+        results.append(scored.assessment)
+    if as_json:
+        emit_json([a.to_json() for a in results])
+        return
+    click.echo(("\n\n" + "=" * 78 + "\n\n").join(assessment_text(a) for a in results))
+
+
+# --- compare ----------------------------------------------------------------------------------
+
+@cli.command()
+@click.argument("expected", type=click.Path(dir_okay=False))
+@click.argument("actual", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+def compare(expected: str, actual: str, as_json: bool) -> None:
+    """Compare EXPECTED (simulated) with ACTUAL (executed) runs of one task, as runs files
+    written by 'assess --save-runs' or by a robot."""
+    from selfassess.assess.compare import compare as do_compare
+    from selfassess.assess.compare import read_runs
+
+    exp, act = read_runs(expected), read_runs(actual)
+    result = do_compare(exp, act)
+    if as_json:
+        emit_json(result)
+    else:
+        click.echo(comparison_text(result, exp[0].task or act[0].task))
+
+
+# --- experience -------------------------------------------------------------------------------
+
+@cli.group()
+def experience() -> None:
+    """Import, export and summarise the robot's experience."""
+
+
+def _store_path(db: str | None) -> str:
+    from selfassess.assess.experience import default_db_path
+
+    if db == "default":
+        raise click.UsageError("the embedded default experience is read-only; give --db FILE")
+    return db or default_db_path()
+
+
+@experience.command("import")
+@click.argument("file", type=click.Path(dir_okay=False))
+@db_option
+@click.option("--domain", "domain_path", type=click.Path(),
+              help="Check records against this domain (default: the bundled FetchIt!).")
+def experience_import(file: str, db: str | None, domain_path: str | None) -> None:
+    """Import FILE (JSON Lines, docs/experience.md): all records or none."""
+    from selfassess.assess.experience import ExperienceStore, read_jsonl
+
+    domain = load_domain(domain_path or bundled_domain_dir())
+    records = read_jsonl(file, domain)
+    path = _store_path(db)
+    with ExperienceStore(path) as store:
+        inserted, dup = store.add_many(records)
+        total = store.count()
+    click.echo(f"imported {inserted} observation(s) into {path}"
+               + (f" ({dup} already there)" if dup else "") + f"; {total} in all")
+
+
+@experience.command("export")
+@db_option
+@click.option("--out", type=click.Path(dir_okay=False),
+              help="Write to this file (.jsonl or .jsonl.gz) instead of standard output.")
+@click.option("--tag", help="Only observations with this tag.")
+def experience_export(db: str | None, out: str | None, tag: str | None) -> None:
+    """Export observations as JSON Lines."""
+    from selfassess.assess.experience import load_experience, write_jsonl
+
+    exp = load_experience(db, tag=tag)
+    n = write_jsonl(exp.observations, out)
+    if out:
+        click.echo(f"exported {n} observation(s) to {out}")
+
+
+@experience.command("summary")
+@db_option
+@domain_options
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def experience_summary(db: str | None, domain_path: str | None, problem_path: str | None,
+                       as_json: bool) -> None:
+    """What the experience holds, and what the model learns from it, per action."""
+    from selfassess.assess.experience import load_experience
+    from selfassess.assess.summary import summarize_experience
+
+    _, problem = load(domain_path, problem_path)
+    exp = load_experience(db, tag=None)
+    summary = summarize_experience(problem, exp)
+    if as_json:
+        emit_json(summary)
+        return
+    click.echo(f"Experience  {summary['experience']}")
+    click.echo(f"Observations {summary['observations']}   by source: "
+               + ", ".join(f"{k} {v}" for k, v in summary["sources"].items()))
+    click.echo("")
+    click.echo(f"  {'action':<40} {'pre':<8} {'n':>5} {'success':>8} {'duration (s)':>16}")
+    for row in summary["actions"]:
+        click.echo(f"  {row['call']:<40} {row['pre']:<8} {row['n']:>5} "
+                   f"{row['success_rate']:>8.3f} {row['duration_mean']:>8.1f} ± "
+                   f"{row['duration_std']:<6.1f}")
+
+
+# --- training ---------------------------------------------------------------------------------
+
+@cli.command()
+@click.option("--backend", type=click.Choice(["standin"]), default="standin",
+              show_default=True,
+              help="The world that executes: 'standin', the documented stochastic model.")
+@click.option("--protocol", type=click.Choice(["paper"]), default="paper", show_default=True,
+              help="paper: fetch each part N times, then assemble M times.")
+@click.option("--fetches", type=click.IntRange(min=0), default=25, show_default=True)
+@click.option("--assembles", type=click.IntRange(min=0), default=25, show_default=True)
+@click.option("--seed", type=int, default=2019, show_default=True)
+@click.option("--db", type=click.Path(dir_okay=False), required=True,
+              help="Experience database to record into (resumes what is there).")
+@domain_options
+def train(backend: str, protocol: str, fetches: int, assembles: int, seed: int, db: str,
+          domain_path: str | None, problem_path: str | None) -> None:
+    """Execute a training protocol and record every observation as it finishes.
+
+    Interrupted, it resumes where it stopped when run again with the same options.
+    """
+    from selfassess.assess.experience import ExperienceStore
+    from selfassess.assess.standin import StandinWorld
+    from selfassess.assess.training import paper_protocol
+    from selfassess.assess.training import train as run_training
+
+    domain, problem = load(domain_path, problem_path)
+    episodes = paper_protocol(fetches=fetches, assembles=assembles,
+                              name=f"{protocol}-{backend}-{seed}")
+    with ExperienceStore(db) as store, \
+            progress(len(episodes), "training", enabled=True) as step:
+        count = [0]
+
+        def tick(_ep: Any, _run: Any) -> None:
+            count[0] += 1
+            step(count[0])
+
+        ran = run_training(problem, episodes, store,
+                           lambda rng: StandinWorld(domain, rng), seed=seed,
+                           source=f"{backend}", progress=tick)
+        total = store.count()
+    click.echo(f"ran {ran} episode(s) ({len(episodes) - ran} already recorded); "
+               f"{total} observation(s) in {db}")
+
+
+# --- domains ----------------------------------------------------------------------------------
+
+@cli.command("check")
+@domain_options
+def check(domain_path: str | None, problem_path: str | None) -> None:
+    """Check a domain (and a problem) and show what was read: DNF pre-conditions, scripts."""
+    from selfassess.domains.model import dnf_str
+
+    domain, problem = load(domain_path, problem_path)
+    click.echo(f"domain {domain.name}: {len(domain.actions)} actions, "
+               f"{len(domain.scripts)} scripts; problem {problem.name}: "
+               f"{len(problem.objects)} objects")
+    for a in domain.actions.values():
+        params = ", ".join(p.name for p in a.params)
+        click.echo(f"  action {a.name}({params})")
+        for i, c in enumerate(a.pre, start=1):
+            click.echo(f"    Π_{i}: {dnf_str((c,))}")
+        if a.operating != ((),):
+            click.echo(f"    Ω: {dnf_str(a.operating)}")
+        for g in a.groups:
+            click.echo(f"    Σ[{g.name}]: {', '.join(map(str, g.literals))}")
+        for fm in a.failures:
+            click.echo(f"    Φ[{fm.name}] ({fm.group}): {', '.join(map(str, fm.literals))}")
+    for s in domain.scripts.values():
+        params = ", ".join(p.name for p in s.params)
+        click.echo(f"  script {s.name}({params}): {len(s.body)} steps, at most "
+                   f"{s.max_steps} per run")
