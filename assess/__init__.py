@@ -10,16 +10,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from selfassess.domains.model import Problem, Script, binding_of
-
 from selfassess.assess.exact import ExactEvaluator
 from selfassess.assess.experience import Experience, load_experience
 from selfassess.assess.interpreter import MODES, Mode, Target
 from selfassess.assess.learning import LearnedModel
 from selfassess.assess.report import Assessment, build
 from selfassess.assess.simulate import Simulation, simulate
+from selfassess.domains.model import Problem, Script, binding_of
 
-__all__ = ["MODES", "Assessment", "Assessment", "Experience", "LearnedModel", "Mode",
+__all__ = ["MODES", "Assessment", "Experience", "LearnedModel", "Mode",
            "Scored", "assess", "load_experience"]
 
 

@@ -10,10 +10,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from selfassess.domains.errors import ExperienceError, Position
-
 from selfassess.assess.interpreter import Run, location
 from selfassess.assess.stats import kl_gaussian, kl_knn, summarize, total_variation, wilson
+from selfassess.domains.errors import ExperienceError, Position
 
 SCHEMA = "selfassess.comparison/1"
 RUNS_SCHEMA = "selfassess.run/1"

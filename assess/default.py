@@ -17,8 +17,6 @@ import json
 import os
 import tempfile
 
-from selfassess.domains import bundled_domain_dir, load_domain, load_problem
-
 from selfassess.assess.experience import (
     DEFAULT_DATA,
     DEFAULT_PROVENANCE,
@@ -27,6 +25,7 @@ from selfassess.assess.experience import (
 )
 from selfassess.assess.standin import LABEL, StandinWorld
 from selfassess.assess.training import paper_protocol, train
+from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 
 SEED = 2019
 FETCHES = 25

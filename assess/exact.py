@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass
 
+from selfassess.assess.interpreter import END, Mode, Path, Target, call_label, location, unmet
+from selfassess.assess.learning import LearnedModel
 from selfassess.domains.model import (
     Action,
     Atom,
@@ -26,9 +28,6 @@ from selfassess.domains.model import (
     ground_conj,
     ground_dnf,
 )
-
-from selfassess.assess.interpreter import END, Mode, Path, Target, call_label, location, unmet
-from selfassess.assess.learning import LearnedModel
 
 Culprits = tuple[tuple[Literal, Path], ...]
 

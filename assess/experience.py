@@ -8,6 +8,7 @@ exchange format (``docs/experience.md``); an import takes the whole file or noth
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import hashlib
 import json
@@ -299,10 +300,9 @@ class ExperienceStore:
             raise ExperienceError("an SQLite database, but not a selfassess experience "
                                   f"database (tables: {', '.join(sorted(tables))})",
                                   Position(self.path, 1, 1))
-        try:
+        # A read-only file cannot switch to WAL: reads still work, and writes report the error.
+        with contextlib.suppress(sqlite3.OperationalError):
             db.execute("PRAGMA journal_mode = WAL")
-        except sqlite3.OperationalError:
-            pass  # a read-only file: reads still work, writes report the error
         db.execute("PRAGMA synchronous = FULL")
         if not tables:
             try:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Literal as Lit
 from typing import Protocol
 
+from selfassess.assess.experience import Observation, now_iso
 from selfassess.domains.model import (
     Action,
     Atom,
@@ -39,8 +40,6 @@ from selfassess.domains.model import (
     ground_conj,
     ground_dnf,
 )
-
-from selfassess.assess.experience import Observation, now_iso
 
 Mode = Lit["strict", "monitor"]
 MODES: tuple[Mode, ...] = ("strict", "monitor")

@@ -16,7 +16,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-
+from selfassess.assess.experience import Observation
 from selfassess.domains.errors import ModelError
 from selfassess.domains.model import (
     Action,
@@ -27,8 +27,6 @@ from selfassess.domains.model import (
     conj_holds,
     ground_conj,
 )
-
-from selfassess.assess.experience import Observation
 
 Key = tuple[str, tuple[str, ...], frozenset[int]]
 

@@ -13,12 +13,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from selfassess.domains.model import Atom, Script, conj_holds, ground_conj
-
 from selfassess.assess.exact import ExactResult
 from selfassess.assess.interpreter import Run, location
 from selfassess.assess.learning import Backoff
 from selfassess.assess.stats import Summary, summarize, wilson
+from selfassess.domains.model import Atom, Script, conj_holds, ground_conj
 
 SCHEMA = "selfassess.assessment/1"
 

@@ -27,10 +27,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from selfassess.domains.model import Action, Atom, Domain, apply, binding_of, ground_conj
-
 from selfassess.assess.interpreter import Outcome
+from selfassess.domains.model import Action, Atom, Domain, apply, binding_of, ground_conj
 
 LABEL = "stand-in stochastic model of the FetchIt! actions (not a physical simulation)"
 

@@ -14,12 +14,10 @@ from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
-
-from selfassess.domains.model import Problem
-from selfassess.domains.tasks import parse_task
-
 from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Run, World
+from selfassess.domains.model import Problem
+from selfassess.domains.tasks import parse_task
 
 KIT = ("screw1", "screw2", "smallgear", "largegear", "gearboxtop", "gearboxbottom")
 EPOCH = datetime(2026, 1, 1, tzinfo=UTC)

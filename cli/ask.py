@@ -12,11 +12,10 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from selfassess.assess.report import Assessment
 from selfassess.domains.errors import Position, TaskError, choices
 from selfassess.domains.model import Problem
 from selfassess.domains.tasks import Task, ground_call, objects_of, parse_task
-
-from selfassess.assess.report import Assessment
 
 _CALL = re.compile(r"[A-Za-z][\w-]*\s*\([^()]*\)")
 _STOP = {"a", "an", "the", "task", "to", "for", "me", "please", "of", "your", "you", "my",

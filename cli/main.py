@@ -11,17 +11,15 @@ import os
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, cast
 
 import click
-
+from selfassess.cli.ask import answer, parse_question
+from selfassess.cli.render import assessment_text, comparison_text
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.errors import SelfAssessError
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import Task, parse_task
-
-from selfassess.cli.ask import answer, parse_question
-from selfassess.cli.render import assessment_text, comparison_text
 
 PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
 
@@ -29,7 +27,7 @@ PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
 class Group(click.Group):
     """A click group that turns our errors, and click's, into one line and exit status 2."""
 
-    def main(self, *args: Any, **kwargs: Any) -> Any:  # noqa: D102
+    def main(self, *args: Any, **kwargs: Any) -> Any:
         kwargs["standalone_mode"] = False
         try:
             return super().main(*args, **kwargs)
@@ -133,12 +131,12 @@ def emit_json(data: Any) -> None:
 
 def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, mode: str,
             exact: bool, label: str | None = None) -> Any:
-    from selfassess.assess import assess, load_experience
+    from selfassess.assess import Mode, assess, load_experience
 
     experience = load_experience(db)
     with progress(runs, f"simulating {label or task}") as step:
         return assess(problem, task.target, task.call.args, experience, runs=runs, seed=seed,
-                      mode=mode, exact=exact, label=label, progress=step)  # type: ignore[arg-type]
+                      mode=cast(Mode, mode), exact=exact, label=label, progress=step)
 
 
 def _save_runs(path: str, task: str, scored: Any) -> None:

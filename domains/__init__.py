@@ -30,10 +30,7 @@ def bundled_domain_dir(name: str = "fetchit") -> str:
 
 
 def _paths(path: str) -> tuple[str, str | None]:
-    if os.path.isdir(path):
-        domain = os.path.join(path, "domain.pddl")
-    else:
-        domain = path
+    domain = os.path.join(path, "domain.pddl") if os.path.isdir(path) else path
     if not os.path.isfile(domain):
         raise DomainError(f"no domain file '{domain}' (give a directory holding domain.pddl "
                           "or the .pddl file itself)")

@@ -270,5 +270,5 @@ def _conj_of_up(exp: Any) -> Conj | None:
 
 def _arg_name(exp: Any) -> str:
     if exp.is_parameter_exp():
-        return "?" + exp.parameter().name.lower()
+        return "?" + str(exp.parameter().name).lower()
     return str(exp.object().name).lower()

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from selfassess.domains.errors import DomainError, Position, choices
+from selfassess.domains.errors import DomainError, Position
 from selfassess.domains.formulas import (
     Signature,
     dnf_of,

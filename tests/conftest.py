@@ -1,0 +1,81 @@
+"""Shared fixtures: the bundled FetchIt! domain, the shuttle test domain, experiences."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+
+import pytest
+
+from selfassess.assess.experience import Experience, Observation, embedded_default
+from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.domains.model import Atom, Domain, Problem, apply, binding_of, ground_conj
+
+HERE = os.path.dirname(__file__)
+SHUTTLE = os.path.join(HERE, "domains", "shuttle")
+
+
+@pytest.fixture(scope="session")
+def fetchit() -> Domain:
+    return load_domain(bundled_domain_dir())
+
+
+@pytest.fixture(scope="session")
+def fetchit_problem(fetchit: Domain) -> Problem:
+    assert fetchit.default_problem is not None
+    return load_problem(fetchit, fetchit.default_problem)
+
+
+@pytest.fixture(scope="session")
+def default_experience() -> Experience:
+    return embedded_default()
+
+
+@pytest.fixture(scope="session")
+def shuttle() -> Domain:
+    return load_domain(SHUTTLE)
+
+
+@pytest.fixture(scope="session")
+def shuttle_problem(shuttle: Domain) -> Problem:
+    return load_problem(shuttle, os.path.join(SHUTTLE, "problem.pddl"))
+
+
+def observe(domain: Domain, action: str, args: tuple[str, ...], before: frozenset[Atom],
+            ok: Mapping[str, bool], modes: Mapping[str, str] | None = None,
+            duration: float = 1.0) -> Observation:
+    """An observation whose after-state is what the groups' results make of ``before``."""
+    act = domain.actions[action]
+    b = binding_of(act.params, args)
+    state = before
+    for g in act.groups:
+        if ok[g.name]:
+            state = apply(state, ground_conj(g.literals, b))
+        elif modes and g.name in modes:
+            fm = next(f for f in act.failures if f.name == modes[g.name])
+            state = apply(state, ground_conj(fm.literals, b))
+    return Observation(action, args, before, state, duration)
+
+
+def shuttle_experience(domain: Domain, problem: Problem) -> Experience:
+    """Known statistics for the shuttle domain.
+
+    pick-up: 10 runs; grip fails 3 times (slipped), the arm fails twice (independently).
+    move-to: 8 runs from away from the desk, 7 arrive. put-down: 6 runs, 5 succeed.
+    """
+    s0 = problem.init
+    obs = []
+    grip = [True] * 7 + [False] * 3
+    arm = [True, False, True, True, True, True, False, True, True, True]
+    for g, a in zip(grip, arm, strict=True):
+        obs.append(observe(domain, "pick-up", ("bot", "caddy"), s0, {"grip": g, "arm": a},
+                           {"grip": "slipped"}, duration=4.0 if g else 6.0))
+    for i in range(8):
+        obs.append(observe(domain, "move-to", ("bot", "assembly"), s0, {"success": i != 3},
+                           duration=10.0 + i))
+    held = frozenset({Atom("holding", ("bot", "caddy")), Atom("near-desk", ("bot",)),
+                      Atom("at", ("bot", "assembly")), Atom("reachable", ("bot", "caddy"))})
+    for i in range(6):
+        obs.append(observe(domain, "put-down", ("bot", "caddy", "assembly"), held,
+                           {"success": i != 0}, duration=3.0 + 0.5 * i))
+    return Experience(tuple(o.with_uid() for o in obs), "shuttle test experience")

@@ -1,0 +1,5 @@
+(define (problem move-caddy)
+  (:domain shuttle)
+  (:objects bot - robot caddy - thing assembly - place)
+  (:init (hand-empty bot) (reachable bot caddy))
+  (:goal (on caddy assembly)))

@@ -1,0 +1,88 @@
+"""Reading domains: PDDL through unified-planning, DNF by its walker, the companion file."""
+
+from __future__ import annotations
+
+from selfassess.domains.model import Atom, Call, Domain, Goto, Literal
+
+TABLE_I = {"find", "grasp", "pickup", "release", "goto", "place", "deliver", "carry",
+           "opengripper", "closegripper"}
+
+
+def test_fetchit_has_every_table_i_action(fetchit: Domain) -> None:
+    assert set(fetchit.actions) == TABLE_I
+
+
+def test_table_i_post_conditions(fetchit: Domain) -> None:
+    def effects(name: str) -> set[str]:
+        return {str(lit) for lit in fetchit.actions[name].effects}
+
+    assert "see(?a, ?p)" in effects("find")
+    assert "grasping(?a, ?p)" in effects("grasp")
+    assert "holding(?a, ?p)" in effects("pickup")
+    assert {"¬grasping(?a, ?p)", "¬holding(?a, ?p)"} <= effects("release")
+    assert {"at(?a, ?to)", "¬at(?a, ?from)"} <= effects("goto")
+    assert "in(?p, ?c)" in effects("place")
+    assert "on(?c, inspection)" in effects("deliver")
+
+
+def test_disjunctive_preconditions_become_alternatives(fetchit: Domain) -> None:
+    pickup = fetchit.actions["pickup"]
+    assert len(pickup.pre) == 2
+    assert pickup.pre[0] == (Literal(Atom("grasping", ("?a", "?p"))),)
+    assert len(fetchit.actions["release"].pre) == 2
+
+
+def test_negative_precondition(fetchit: Domain) -> None:
+    find = fetchit.actions["find"]
+    assert Literal(Atom("holding", ("?a", "?p")), positive=False) in find.pre[0]
+
+
+def test_imply_is_normalised_by_the_dnf_walker(shuttle: Domain) -> None:
+    # (imply (holding ?r ?x) (arm-up ?r)) is ¬holding ∨ arm-up: two disjuncts.
+    look = shuttle.actions["look"]
+    assert set(look.pre) == {(Literal(Atom("holding", ("?r", "?x")), False),),
+                             (Literal(Atom("arm-up", ("?r",))),)}
+
+
+def test_table_ii_scripts(fetchit: Domain) -> None:
+    fetch = fetchit.scripts["fetch"]
+    assert [s.name for s in fetch.body if isinstance(s, Call)] == [
+        "goto", "find", "opengripper", "grasp", "pickup", "carry", "place"]
+    assemble = fetchit.scripts["assemble"]
+    calls = [s for s in assemble.body if isinstance(s, Call)]
+    assert [c.name for c in calls] == ["fetch"] * 6 + ["deliver"]
+    assert [c.args[1] for c in calls[:6]] == ["screw1", "screw2", "smallgear", "largegear",
+                                              "gearboxtop", "gearboxbottom"]
+
+
+def test_groups_partition_the_effects(fetchit: Domain) -> None:
+    carry = fetchit.actions["carry"]
+    assert [g.name for g in carry.groups] == ["arrive", "keep"]
+    assert {f.name: f.group for f in carry.failures} == {"stuck": "arrive", "dropped": "keep"}
+
+
+def test_gotos_and_bounds(shuttle: Domain, fetchit: Domain) -> None:
+    retry = shuttle.scripts["shuttle-retry"]
+    assert isinstance(retry.body[1], Goto) and retry.body[1].target == 1
+    assert retry.max_steps == 8
+    assert shuttle.scripts["retry-pick"].max_depth == 3
+    assert any(isinstance(s, Goto) for s in fetchit.scripts["fetch-retry"].body)
+
+
+def test_problem_objects_and_goal(fetchit_problem) -> None:  # type: ignore[no-untyped-def]
+    assert fetchit_problem.objects["robot"] == "agent"
+    assert fetchit_problem.objects["largegear"] == "gear"
+    assert Atom("at", ("robot", "caddy")) in fetchit_problem.init
+    assert len(fetchit_problem.goal) == 1 and len(fetchit_problem.goal[0]) == 7
+
+
+def test_every_fetchit_problem_loads(fetchit: Domain) -> None:
+    import glob
+    import os
+
+    from selfassess.domains import load_problem
+
+    paths = glob.glob(os.path.join(os.path.dirname(fetchit.domain_path), "problems", "*.pddl"))
+    assert len(paths) == 7
+    for p in paths:
+        assert load_problem(fetchit, p).goal
