@@ -166,7 +166,9 @@ class ExactEvaluator:
                     if fail is None:
                         _merge(nxt, (pc + 1, steps + 1, s2, c2, last), p * q, d + e)
                     elif self.mode == "strict" or fail.fatal or not fail.started:
-                        _add(out, (s2, c2, fail), p * q, d + e)
+                        # This script did start: to its caller it failed while running.
+                        _add(out, (s2, c2, _Fail(fail.stop, fail.root, True, fail.fatal)),
+                             p * q, d + e)
                     else:
                         _merge(nxt, (pc + 1, steps + 1, s2, c2, fail), p * q, d + e)
             frontier = nxt

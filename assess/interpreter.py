@@ -267,7 +267,8 @@ class Interpreter:
                 continue
             last = fail
             if self.mode == "strict" or fail.fatal or not fail.started:
-                return fail
+                # This script did start: to its caller it failed while running.
+                return _Fail(fail.stop, fail.root, fail.reason, True, fail.fatal)
         return self._finish(script, b, path, last)
 
     def _step(self, step: Call, b: dict[str, str], path: Path, pc: int, node: Node,

@@ -1,0 +1,170 @@
+"""The reference interpreter: Algorithm 1 (strict) and section III-D (monitor)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from selfassess.assess.interpreter import Interpreter, Outcome, location
+from selfassess.domains.model import (
+    Action,
+    Atom,
+    Domain,
+    Problem,
+    apply,
+    binding_of,
+    ground_conj,
+)
+
+
+@dataclass
+class Scripted:
+    """A world that fails exactly the groups it is told to, in order of execution."""
+
+    failures: dict[int, dict[str, str | None]]  # execution index -> group -> mode
+    count: int = 0
+
+    def execute(self, action: Action, args: tuple[str, ...], state: frozenset[Atom],
+                path: str) -> Outcome:
+        fail = self.failures.get(self.count, {})
+        self.count += 1
+        b = binding_of(action.params, args)
+        ok, modes = [], []
+        for g in action.groups:
+            if g.name in fail:
+                mode = fail[g.name]
+                if mode is not None:
+                    fm = next(f for f in action.failures if f.name == mode)
+                    state = apply(state, ground_conj(fm.literals, b))
+                ok.append(False)
+                modes.append(mode)
+            else:
+                state = apply(state, ground_conj(g.literals, b))
+                ok.append(True)
+                modes.append(None)
+        return Outcome(state, 1.0, tuple(ok), tuple(modes))
+
+
+def run(domain: Domain, problem: Problem, script: str, args: tuple[str, ...], mode: str,
+        failures: dict[int, dict[str, str | None]]):  # type: ignore[no-untyped-def]
+    interp = Interpreter(domain, Scripted(failures), mode=mode)  # type: ignore[arg-type]
+    return interp.run(domain.scripts[script], args, problem.init)
+
+
+ARGS = ("bot", "caddy", "assembly")
+
+
+def test_all_succeed(shuttle: Domain, shuttle_problem: Problem) -> None:
+    for mode in ("strict", "monitor"):
+        r = run(shuttle, shuttle_problem, "shuttle", ARGS, mode, {})
+        assert r.success and r.duration == 3.0
+        assert Atom("on", ("caddy", "assembly")) in r.state
+
+
+def test_slip_strict_fails_at_once(shuttle: Domain, shuttle_problem: Problem) -> None:
+    r = run(shuttle, shuttle_problem, "shuttle", ARGS, "strict", {0: {"grip": "slipped"}})
+    assert not r.success
+    assert location(r.stop) == "shuttle(bot, caddy, assembly) / 1:pick-up(bot, caddy)"
+    assert r.duration == 1.0  # the failing step counts, nothing after it ran
+
+
+def test_slip_monitor_goes_on_and_finds_the_root_cause(shuttle: Domain,
+                                                       shuttle_problem: Problem) -> None:
+    # Section III-D: the caddy slipped, move-to still runs, put-down cannot start.
+    r = run(shuttle, shuttle_problem, "shuttle", ARGS, "monitor", {0: {"grip": "slipped"}})
+    assert not r.success
+    assert location(r.stop) == "shuttle(bot, caddy, assembly) / 3:put-down(bot, caddy, assembly)"
+    assert location(r.root) == "shuttle(bot, caddy, assembly) / 1:pick-up(bot, caddy)"
+    assert r.reason == "pre-condition not met: holding(bot, caddy)"
+    assert Atom("at", ("bot", "assembly")) in r.state
+    assert Atom("holding", ("bot", "caddy")) not in r.state
+    assert r.duration == 2.0
+
+
+def test_arm_not_up_is_harmless_under_monitor(shuttle: Domain, shuttle_problem: Problem) -> None:
+    # "if up(arm) does not hold, script execution can continue ... and might complete".
+    strict = run(shuttle, shuttle_problem, "shuttle", ARGS, "strict", {0: {"arm": None}})
+    monitor = run(shuttle, shuttle_problem, "shuttle", ARGS, "monitor", {0: {"arm": None}})
+    assert not strict.success
+    assert monitor.success
+
+
+def test_goto_loop_retries_until_held(shuttle: Domain, shuttle_problem: Problem) -> None:
+    fails = {0: {"grip": "slipped"}, 1: {"grip": "slipped"}}
+    r = run(shuttle, shuttle_problem, "shuttle-retry", ARGS, "monitor", fails)
+    assert r.success and r.duration == 5.0
+    labels = [c.label for c in r.trace.children]
+    assert labels == ["1:pick-up(bot, caddy)"] * 3 + ["3:move-to(bot, assembly)",
+                                                      "4:put-down(bot, caddy, assembly)"]
+
+
+def test_step_bound_ends_an_endless_loop(shuttle: Domain, shuttle_problem: Problem) -> None:
+    fails = {i: {"grip": "slipped"} for i in range(100)}
+    r = run(shuttle, shuttle_problem, "shuttle-retry", ARGS, "monitor", fails)
+    assert not r.success and r.reason == "step bound (8) reached"
+
+
+def test_depth_bound_ends_recursion(shuttle: Domain, shuttle_problem: Problem) -> None:
+    fails = {i: {"grip": "slipped"} for i in range(100)}
+    r = run(shuttle, shuttle_problem, "retry-pick", ("bot", "caddy"), "monitor", fails)
+    assert not r.success and r.reason == "depth bound (3) reached"
+    assert len(r.stop or ()) == 4  # three nested calls of retry-pick below the root
+
+
+def test_recursion_that_succeeds(shuttle: Domain, shuttle_problem: Problem) -> None:
+    r = run(shuttle, shuttle_problem, "retry-pick", ("bot", "caddy"), "monitor",
+            {0: {"grip": "slipped"}})
+    assert r.success
+
+
+def test_same_call_twice_is_two_locations(shuttle: Domain, shuttle_problem: Problem) -> None:
+    first = run(shuttle, shuttle_problem, "look-twice", ("bot", "caddy"), "strict",
+                {0: {"success": None}})
+    second = run(shuttle, shuttle_problem, "look-twice", ("bot", "caddy"), "strict",
+                 {1: {"success": None}})
+    assert location(first.stop) == "look-twice(bot, caddy) / 1:look(bot, caddy)"
+    assert location(second.stop) == "look-twice(bot, caddy) / 2:look(bot, caddy)"
+
+
+def test_precondition_not_met_fails_before_running(shuttle: Domain,
+                                                   shuttle_problem: Problem) -> None:
+    state = shuttle_problem.init - {Atom("hand-empty", ("bot",))}
+    interp = Interpreter(shuttle, Scripted({}), mode="strict")
+    r = interp.run(shuttle.scripts["shuttle"], ARGS, state)
+    assert not r.success and r.duration == 0.0
+    assert r.reason == "pre-condition not met: hand-empty(bot)"
+    assert location(r.stop) == "shuttle(bot, caddy, assembly)"
+
+
+def test_strict_applies_the_script_effect(fetchit: Domain, fetchit_problem: Problem) -> None:
+    interp = Interpreter(fetchit, Scripted({}), mode="strict")
+    r = interp.run(fetchit.scripts["assemble"], ("robot", "caddy"), fetchit_problem.init)
+    assert r.success
+    assert Atom("on", ("caddy", "inspection")) in r.state
+    assert len(r.trace.children) == 7
+
+
+def test_monitor_assemble_fails_at_its_end(fetchit: Domain, fetchit_problem: Problem) -> None:
+    # The first screw is dropped on the way (carry is the 6th primitive): place cannot start,
+    # the kit goes on, and assemble fails at its end, blaming the carry.
+    r = Interpreter(fetchit, Scripted({5: {"keep": "dropped"}}), mode="monitor").run(
+        fetchit.scripts["assemble"], ("robot", "caddy"), fetchit_problem.init)
+    assert not r.success
+    assert location(r.stop) == "assemble(robot, caddy) / end"
+    assert location(r.root) == ("assemble(robot, caddy) / 1:fetch(robot, screw1, caddy) / "
+                                "6:carry(robot, screw1, caddy)")
+    assert r.reason == "success condition not met at the end: in(screw1, caddy)"
+
+
+def test_observations_are_recorded(fetchit: Domain, fetchit_problem: Problem) -> None:
+    seen = []
+    interp = Interpreter(fetchit, Scripted({}), mode="strict", record=seen.append,
+                         source="test", episode="e1")
+    interp.run(fetchit.scripts["fetch"], ("robot", "largegear", "caddy"), fetchit_problem.init)
+    assert [o.action for o in seen] == ["goto", "find", "opengripper", "grasp", "pickup",
+                                        "carry", "place"]
+    pickup = seen[4]
+    assert pickup.path == "fetch(robot, largegear, caddy) / 5:pickup(robot, largegear)"
+    assert Atom("holding", ("robot", "largegear")) in pickup.after
+    # Only relevant atoms: pickup's conditions do not mention the caddy station.
+    assert Atom("at", ("robot", "caddy")) not in pickup.before
+    assert all(o.episode == "e1" and o.source == "test" for o in seen)
