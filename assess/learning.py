@@ -16,6 +16,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from selfassess.assess.experience import Observation
 from selfassess.domains.errors import ModelError
 from selfassess.domains.model import (

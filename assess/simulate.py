@@ -6,6 +6,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
 from selfassess.assess.interpreter import Interpreter, Mode, Outcome, Run, Target
 from selfassess.assess.learning import Backoff, LearnedModel
 from selfassess.domains.model import Action, Atom, apply

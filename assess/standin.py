@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from selfassess.assess.interpreter import Outcome
 from selfassess.domains.model import Action, Atom, Domain, apply, binding_of, ground_conj
 

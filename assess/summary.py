@@ -6,6 +6,7 @@ from collections import Counter, defaultdict
 from typing import Any
 
 import numpy as np
+
 from selfassess.assess.experience import Experience
 from selfassess.assess.learning import classify, pre_set, pre_set_text
 from selfassess.domains.model import Problem

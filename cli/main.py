@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from typing import Any, cast
 
 import click
+
 from selfassess.cli.ask import answer, parse_question
 from selfassess.cli.render import assessment_text, comparison_text
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem

@@ -1,0 +1,155 @@
+"""The command line, end to end through click's CliRunner."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from selfassess.cli.main import cli
+
+TASK = "fetch(robot, largegear, caddy)"
+
+
+def invoke(*args: str) -> str:
+    result = CliRunner().invoke(cli, list(args))
+    assert result.exit_code == 0, result.output + result.stderr
+    return result.stdout
+
+
+def test_assess_json_has_the_documented_fields() -> None:
+    data = json.loads(invoke("assess", TASK, "--runs", "300", "--seed", "1", "--json",
+                             "--db", "default"))
+    for key in ("success_probability", "success_interval", "duration", "failure_locations",
+                "most_likely_failure", "failure_states", "backed_off", "root_causes"):
+        assert key in data
+    assert {"mean", "std", "quantiles"} <= set(data["duration"])
+    lo, hi = data["success_interval"]
+    assert lo <= data["success_probability"] <= hi
+    total = data["success_probability"] + sum(f["probability"]
+                                              for f in data["failure_locations"])
+    assert total == pytest.approx(1.0)
+    assert data["most_likely_failure"]["step"] == "pickup(robot, largegear)"
+    assert data["standin_experience"] is True
+
+
+def test_same_seed_same_numbers() -> None:
+    a = invoke("assess", TASK, "--runs", "200", "--seed", "3", "--json", "--db", "default")
+    b = invoke("assess", TASK, "--runs", "200", "--seed", "3", "--json", "--db", "default")
+    c = invoke("assess", TASK, "--runs", "200", "--seed", "4", "--json", "--db", "default")
+    assert a == b
+    assert a != c
+
+
+def test_text_report_names_the_stand_in() -> None:
+    out = invoke("assess", "assemble(robot, caddy)", "--runs", "200", "--exact", "--db",
+                 "default")
+    assert "Success probability" in out and "Exact evaluator" in out
+    assert "stand-in stochastic model" in out
+    assert "Failure locations at level 1" in out
+
+
+def test_monitor_reports_root_causes() -> None:
+    out = invoke("assess", TASK, "--runs", "300", "--mode", "monitor", "--db", "default")
+    assert "Root causes" in out
+
+
+@pytest.mark.parametrize("question,kind,task", [
+    ("What are your expected performance measures for task fetch a large gear?", "all",
+     "fetch(robot, largegear, caddy)"),
+    ("What are your expected performance measures for task assemble a caddy?", "all",
+     "assemble(robot, caddy)"),
+    ("How likely are you to complete fetch(robot, smallgear, caddy)?", "success",
+     "fetch(robot, smallgear, caddy)"),
+    ("Which actions are most likely to fail when you fetch the gearbox top?", "failures",
+     "fetch(robot, gearboxtop, caddy)"),
+    ("How long will it take to fetch a screw?", "duration", "fetch(robot, screw1, caddy)"),
+])
+def test_ask(question: str, kind: str, task: str) -> None:
+    data = json.loads(invoke("ask", question, "--runs", "200", "--json", "--db", "default"))
+    assert data["kind"] == kind and data["task"] == task
+    text = data["answer"]
+    if kind in ("all", "success"):
+        assert "I expect to complete" in text
+    if kind in ("all", "duration"):
+        assert "It should take" in text
+    if kind in ("all", "failures"):
+        assert "most likely to fail" in text
+
+
+def test_ask_without_a_task() -> None:
+    result = CliRunner().invoke(cli, ["ask", "How are you today?", "--db", "default"])
+    assert result.exit_code == 2
+    assert "no task named in the question" in result.stderr
+
+
+def test_experience_import_export_summary(tmp_path: Path) -> None:
+    db = tmp_path / "x.db"
+    out = tmp_path / "all.jsonl"
+    invoke("experience", "export", "--db", "default", "--out", str(out))
+    msg = invoke("experience", "import", str(out), "--db", str(db))
+    assert msg.startswith("imported 1661 observation(s)")
+    again = invoke("experience", "import", str(out), "--db", str(db))
+    assert "imported 0 observation(s)" in again and "1661 already there" in again
+    summary = json.loads(invoke("experience", "summary", "--db", str(db), "--json"))
+    assert summary["observations"] == 1661
+    rows = {(r["call"], r["pre"]): r for r in summary["actions"]}
+    assert rows[("pickup(robot, largegear)", "Π_1")]["n"] > 25
+    text = invoke("experience", "summary", "--db", str(db))
+    assert "pickup(robot, largegear)" in text
+
+
+def test_train_resumes(tmp_path: Path) -> None:
+    db = str(tmp_path / "t.db")
+    first = invoke("train", "--fetches", "1", "--assembles", "1", "--db", db)
+    assert first.startswith("ran 7 episode(s) (0 already recorded)")
+    second = invoke("train", "--fetches", "1", "--assembles", "1", "--db", db)
+    assert second.startswith("ran 0 episode(s) (7 already recorded)")
+    data = json.loads(invoke("assess", TASK, "--db", db, "--runs", "100", "--json"))
+    assert data["experience"].startswith(f"database {db}")
+    assert data["backed_off"]  # one fetch of each part leaves much to back off
+
+
+def test_compare_expected_with_actual(tmp_path: Path) -> None:
+    exp, act = tmp_path / "exp.jsonl", tmp_path / "act.jsonl"
+    invoke("assess", TASK, "--runs", "400", "--seed", "1", "--db", "default", "--save-runs",
+           str(exp))
+    invoke("assess", TASK, "--runs", "400", "--seed", "2", "--db", "default", "--save-runs",
+           str(act))
+    data = json.loads(invoke("compare", str(exp), str(act), "--json"))
+    assert data["expected"]["runs"] == 400 and data["actual"]["runs"] == 400
+    assert data["expected_inside_actual_interval"]
+    # Same model, different seeds: small divergence and distance (bounds far above the
+    # sampling noise of 400 runs a side).
+    assert data["duration_kl"]["value"] < 0.05
+    assert data["failure_location_tv"] < 0.1
+    text = invoke("compare", str(exp), str(act))
+    assert "Expected" in text and "Actual" in text and "D_KL" in text
+
+
+def test_plan_file(tmp_path: Path) -> None:
+    plan = tmp_path / "fetch.plan"
+    plan.write_text("(goto robot largegear caddy)\n(find robot largegear)\n"
+                    "(opengripper robot)\n(pickup robot largegear)\n"
+                    "(carry robot largegear caddy)\n(place robot largegear caddy)\n")
+    data = json.loads(invoke("assess", "--plan", str(plan), "--problem",
+                             _problem("fetch-largegear.pddl"), "--runs", "300", "--json",
+                             "--db", "default"))
+    assert data["task"].startswith("plan ")
+    assert 0 < data["success_probability"] < 1
+
+
+def _problem(name: str) -> str:
+    from selfassess.domains import bundled_domain_dir
+
+    return f"{bundled_domain_dir()}/problems/{name}"
+
+
+def test_check_and_report() -> None:
+    out = invoke("check")
+    assert "action pickup(?a, ?p)" in out and "Π_2" in out
+    rep = json.loads(invoke("report", "--runs", "100", "--json", "--db", "default"))
+    assert [r["task"] for r in rep] == ["fetch(robot, largegear, caddy)",
+                                        "assemble(robot, caddy)"]

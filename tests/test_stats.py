@@ -1,0 +1,47 @@
+"""Intervals, divergences and distances used by reports."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from selfassess.assess.stats import kl_gaussian, kl_knn, total_variation, wilson
+
+
+def test_wilson_contains_the_estimate_and_narrows() -> None:
+    lo, hi = wilson(9, 15)
+    assert lo < 0.6 < hi
+    assert hi - lo > 0.4  # 15 runs: no better than about ±0.25, as FRAMEWORK.md says
+    lo2, hi2 = wilson(600, 1000)
+    assert hi2 - lo2 < 0.07
+    assert wilson(0, 0) == (0.0, 1.0)
+
+
+def test_kl_gaussian_of_the_papers_table_iii() -> None:
+    # Two points at mean ± std/√2 have exactly that mean and sample standard deviation.
+    def sample(mean: float, std: float) -> np.ndarray:
+        return np.array([mean - std / math.sqrt(2), mean + std / math.sqrt(2)])
+
+    p, q = sample(82.676, 4.553), sample(83.176, 5.399)
+    expected = math.log(5.399 / 4.553) + (4.553**2 + 0.5**2) / (2 * 5.399**2) - 0.5
+    assert kl_gaussian(p, q) == pytest.approx(expected)
+    assert expected == pytest.approx(0.0303, abs=1e-4)  # the paper prints 0.303
+
+
+def test_kl_knn_converges_to_the_closed_form() -> None:
+    rng = np.random.default_rng(0)
+    n = 20000
+    p = rng.normal(0.0, 1.0, n)
+    q = rng.normal(1.0, 2.0, n)
+    truth = math.log(2.0) + (1.0 + 1.0) / 8.0 - 0.5
+    # The estimator's standard error at n = 20000 is about 0.01; 0.05 is five of them.
+    assert kl_knn(p, q) == pytest.approx(truth, abs=0.05)
+    assert kl_knn(p, rng.normal(0.0, 1.0, n)) == pytest.approx(0.0, abs=0.05)
+
+
+def test_total_variation() -> None:
+    assert total_variation({"a": 0.5, "b": 0.5}, {"a": 0.5, "b": 0.5}) == 0.0
+    assert total_variation({"a": 1.0}, {"b": 1.0}) == 1.0
+    assert total_variation({"a": 0.6, "b": 0.4}, {"a": 0.4, "c": 0.6}) == pytest.approx(0.6)
