@@ -1,0 +1,34 @@
+"""A normal (non-editable) install carries everything the main job needs."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+NEEDED = [
+    "selfassess/assess/data/default_experience.jsonl.gz",
+    "selfassess/assess/data/default_experience.json",
+    "selfassess/domains/fetchit/domain.pddl",
+    "selfassess/domains/fetchit/domain.assess",
+    "selfassess/domains/fetchit/problems/assemble.pddl",
+    "selfassess/domains/fetchit/problems/fetch-largegear.pddl",
+    "selfassess/cli/main.py",
+    "selfassess/planner/planfile.py",
+]
+
+
+def test_wheel_contents(tmp_path: Path) -> None:
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w",
+                    str(tmp_path), ROOT], check=True, capture_output=True)
+    (wheel,) = tmp_path.glob("selfassess-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    missing = [n for n in NEEDED if n not in names]
+    assert not missing
+    # Nothing generic at the top of site-packages: only the selfassess package and metadata.
+    tops = {n.split("/", 1)[0] for n in names}
+    assert all(t == "selfassess" or t.endswith(".dist-info") for t in tops), tops
