@@ -3,13 +3,13 @@ comparison honest (intervals, a documented duration divergence, a location dista
 
 from __future__ import annotations
 
-import json
 import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from selfassess.assess.experience import json_lines
 from selfassess.assess.interpreter import Run, location
 from selfassess.assess.stats import kl_gaussian, kl_knn, summarize, total_variation, wilson
 from selfassess.domains.errors import ExperienceError, Position
@@ -43,21 +43,7 @@ class RunRecord:
 def read_runs(path: str) -> list[RunRecord]:
     """Read a runs file (JSON Lines, one run a line), checking every field."""
     out: list[RunRecord] = []
-    try:
-        with open(path, encoding="utf-8") as f:
-            lines = f.read().splitlines()
-    except OSError as exc:
-        raise ExperienceError(f"cannot read runs file: {exc.strerror}",
-                              Position(path, 1, 1)) from exc
-    for i, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        pos = Position(path, i, 1)
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise ExperienceError(f"not valid JSON: {exc.msg}", Position(path, i, exc.colno)) \
-                from None
+    for pos, rec in json_lines(path, "runs file"):
         if not isinstance(rec, dict):
             raise ExperienceError("a run is a JSON object", pos)
         for key, typ in (("success", bool), ("duration", (int, float))):

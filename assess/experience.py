@@ -173,23 +173,20 @@ def _open_text(path: str) -> Any:
     return open(path, encoding="utf-8")
 
 
-def read_jsonl(path: str, domain: Domain | None) -> list[Observation]:
-    """Read and check a whole JSON Lines file (``.gz`` too); the first bad line is an error."""
-    out: list[Observation] = []
+def json_lines(path: str, what: str) -> Iterator[tuple[Position, Any]]:
+    """The records of a JSON Lines file (``.gz`` too) with their positions; blank lines are
+    skipped, and a line that is not JSON is an error at its ``file:line:col``."""
     try:
         with _open_text(path) as f:
             text = f.read()
     except (OSError, EOFError) as exc:
-        raise ExperienceError(f"cannot read experience file: {exc}", Position(path, 1, 1)) \
-            from exc
+        raise ExperienceError(f"cannot read {what}: {exc}", Position(path, 1, 1)) from exc
     except UnicodeDecodeError as exc:
-        raise ExperienceError("experience file is not UTF-8 text", Position(path, 1, 1)) \
-            from exc
+        raise ExperienceError(f"{what} is not UTF-8 text", Position(path, 1, 1)) from exc
     lines = text.split("\n")
     for i, line in enumerate(lines, start=1):
         if not line.strip():
             continue
-        pos = Position(path, i, 1)
         try:
             record = json.loads(line)
         except json.JSONDecodeError as exc:
@@ -197,8 +194,13 @@ def read_jsonl(path: str, domain: Domain | None) -> list[Observation]:
             hint = " (the last line is cut short: was the log truncated?)" if last else ""
             raise ExperienceError(f"not valid JSON: {exc.msg}{hint}",
                                   Position(path, i, exc.colno)) from None
-        out.append(observation_from_json(record, domain, pos))
-    return out
+        yield Position(path, i, 1), record
+
+
+def read_jsonl(path: str, domain: Domain | None) -> list[Observation]:
+    """Read and check a whole JSON Lines file (``.gz`` too); the first bad line is an error."""
+    return [observation_from_json(record, domain, pos)
+            for pos, record in json_lines(path, "experience file")]
 
 
 def write_jsonl(observations: Iterable[Observation], path: str | None) -> int:

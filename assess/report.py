@@ -1,4 +1,4 @@
-"""The assessment report of FetchIt.md's "What an assessment reports", from simulated runs.
+"""The assessment report, from simulated runs (docs/semantics.md, docs/json.md).
 
 Success probability with a 95% interval; durations over all runs and over successful runs;
 the distribution of failure locations (where execution stopped) at each level of the trace

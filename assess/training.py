@@ -10,7 +10,7 @@ interrupted training resumes where it stopped and gives the same observations.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
@@ -78,8 +78,6 @@ def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
 
         def record(obs: Observation, clock: SimClock = clock) -> None:
             clock.advance(obs.duration)
-            from dataclasses import replace
-
             store.add(replace(obs, time=clock.iso()))
 
         interp = Interpreter(problem.domain, make_world(rng), mode=mode, record=record,

@@ -5,6 +5,7 @@ the shuttle domain. Bounds are 4.5 standard errors of the estimate at the sample
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -34,21 +35,17 @@ def check(model: LearnedModel, problem: Problem, task: str, mode: str, runs: int
     assert abs(p_hat - p) <= K * math.sqrt(p * (1 - p) / n) + 1 / n, (p_hat, p)
     d = np.array([r.duration for r in sim.runs])
     assert abs(d.mean() - ex.expected_duration) <= K * d.std() / math.sqrt(n) + 1e-9
-    counts: dict[str, int] = {}
-    for r in sim.runs:
-        if not r.success:
-            counts[location(r.stop)] = counts.get(location(r.stop), 0) + 1
-    for loc in set(counts) | set(ex.failure_locations):
-        q = ex.failure_locations.get(loc, 0.0)
+    failed = [r for r in sim.runs if not r.success]
+    close(Counter(location(r.stop) for r in failed), ex.failure_locations, n)
+    close(Counter(location(r.root) for r in failed), ex.root_causes, n)
+
+
+def close(counts: Counter[str], exact: dict[str, float], n: int) -> None:
+    """Every location's estimated probability is within the bound of the exact one."""
+    for loc in set(counts) | set(exact):
+        q = exact.get(loc, 0.0)
         q_hat = counts.get(loc, 0) / n
         assert abs(q_hat - q) <= K * math.sqrt(q * (1 - q) / n) + 1 / n, (loc, q_hat, q)
-    roots: dict[str, int] = {}
-    for r in sim.runs:
-        if not r.success:
-            roots[location(r.root)] = roots.get(location(r.root), 0) + 1
-    for loc in set(roots) | set(ex.root_causes):
-        q = ex.root_causes.get(loc, 0.0)
-        assert abs(roots.get(loc, 0) / n - q) <= K * math.sqrt(q * (1 - q) / n) + 1 / n
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from selfassess.assess.stats import kl_gaussian, kl_knn, total_variation, wilson
 def test_wilson_contains_the_estimate_and_narrows() -> None:
     lo, hi = wilson(9, 15)
     assert lo < 0.6 < hi
-    assert hi - lo > 0.4  # 15 runs: no better than about ±0.25, as FRAMEWORK.md says
+    assert hi - lo > 0.4  # 15 runs, as in the paper: no better than about ±0.25
     lo2, hi2 = wilson(600, 1000)
     assert hi2 - lo2 < 0.07
     assert wilson(0, 0) == (0.0, 1.0)
