@@ -2,11 +2,13 @@
 
     python -m selfassess.assess.default [--out-dir DIR]
 
-executes the paper's training protocol (fetch each part 25 times, then assemble 25 times,
-seed 2019) against the stand-in stochastic world (:mod:`selfassess.assess.standin`) and
-writes ``default_experience.jsonl.gz`` and ``default_experience.json`` (provenance: seed,
-protocol, world, command, observation count, SHA-256 of the data). The same code and seed
-give the same bytes; a test checks the shipped file against a fresh run.
+executes the ``explore`` training protocol against the stand-in stochastic world
+(:mod:`selfassess.assess.standin`), seed 2019: the paper's protocol (fetch each part 25 times,
+then assemble 25 times) with, before the assemblies, 25 fetches of each part by each fetch
+variant (top grasp, long routes, direct pickup). It writes ``default_experience.jsonl.gz``
+and ``default_experience.json`` (provenance: seed, protocol, world, command, observation
+count, SHA-256 of the data). The same code and seed give the same bytes; a test checks the
+shipped file against a fresh run.
 """
 
 from __future__ import annotations
@@ -24,12 +26,13 @@ from selfassess.assess.experience import (
     write_jsonl,
 )
 from selfassess.assess.standin import LABEL, StandinWorld
-from selfassess.assess.training import paper_protocol, train
+from selfassess.assess.training import VARIANTS, protocol, train
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 
 SEED = 2019
 FETCHES = 25
 ASSEMBLES = 25
+PROTOCOL = "explore"
 COMMAND = "python -m selfassess.assess.default --out-dir assess/data"
 
 
@@ -37,7 +40,8 @@ def generate(out_dir: str) -> dict[str, object]:
     """Train on the stand-in world and write the data file and its provenance."""
     domain = load_domain(bundled_domain_dir())
     problem = load_problem(domain, domain.default_problem or "")
-    episodes = paper_protocol(fetches=FETCHES, assembles=ASSEMBLES, name=f"paper-standin-{SEED}")
+    episodes = protocol(PROTOCOL, fetches=FETCHES, assembles=ASSEMBLES,
+                        episode_prefix=f"{PROTOCOL}-standin-{SEED}")
     with tempfile.TemporaryDirectory() as tmp:
         db = os.path.join(tmp, "train.db")
         with ExperienceStore(db) as store:
@@ -52,7 +56,8 @@ def generate(out_dir: str) -> dict[str, object]:
         "label": LABEL,
         "standin": True,
         "world": "selfassess.assess.standin.StandinWorld",
-        "protocol": {"name": "paper", "fetches_per_part": FETCHES, "assembles": ASSEMBLES,
+        "protocol": {"name": PROTOCOL, "fetches_per_part_and_script": FETCHES,
+                     "fetch_scripts": ["fetch", *VARIANTS], "assembles": ASSEMBLES,
                      "semantics": "strict"},
         "seed": SEED,
         "domain": "fetchit",

@@ -9,13 +9,15 @@ says so.
 
 The parameters (docs/standin.md explains each):
 
-- ``goTo``/``carry``: drive time from the distance between stations on the 2 m × 2 m floor
-  at a cruise speed of 0.35 m/s with the robot's 0.35 m/s² acceleration, a turn at
-  1.5 rad/s and a localisation settle of 5 s; carrying drives at 0.2 m/s. Heavier parts are
-  dropped more often on the way.
+- ``goTo``/``carry`` and their ``-perimeter`` routes: drive time from the distance between
+  stations on the 2 m × 2 m floor (×1.3 through the middle, ×1.8 along the tables) at a
+  cruise speed of 0.35 m/s with the robot's 0.35 m/s² acceleration, a turn at 1.5 rad/s and
+  a localisation settle of 5 s; carrying drives at 0.2 m/s. The narrow middle blocks more
+  often and jostles what is carried; heavier parts are dropped more often on the way.
 - ``find``: 6–8 s of perception; small parts are found less reliably.
-- ``grasp``/``pickup``: arm motions planned and executed in 8–30 s; tall and heavy parts
-  (the large gear) are grasped and lifted least reliably.
+- ``grasp`` (from the side), ``grasp-top`` and ``pickup``: arm motions planned and executed in
+  8–30 s; a top grasp takes 8 s longer. The tall, heavy large gear slips out of a side grasp;
+  the flat gearbox parts are hard to take from above.
 - ``openGripper``/``closeGripper``: the 0.05 m stroke at 0.05 m/s.
 - ``place``/``deliver``: placing into a compartment; grasping the caddy and driving it to the
   inspection station.
@@ -46,36 +48,42 @@ STATIONS: dict[str, tuple[float, float]] = {
     "inspection": (0.85, -0.7),
 }
 
-# Per part: grasp success, lift success, probability of keeping hold while carrying,
-# placing success, and how hard it is to find (success of find).
 @dataclass(frozen=True)
 class PartFacts:
-    """How one part behaves under the robot's hand."""
+    """How one part behaves under the robot's hand: success of find, of a side and a top
+    grasp, of the lift after each, of keeping hold while carrying, and of placing."""
 
     mass: float
     find: float
-    grasp: float
-    lift: float
+    grasp_side: float
+    lift_side: float
+    grasp_top: float
+    lift_top: float
     keep: float
     place: float
 
 
+# Screws stand upright in their bin (a top grasp suits them); the tall, heavy large gear slips
+# out of a side grasp; the flat gearbox parts are hard to take from above.
 PARTS: dict[str, PartFacts] = {
-    "screw1": PartFacts(0.059, 0.95, 0.90, 0.95, 0.99, 0.95),
-    "screw2": PartFacts(0.059, 0.95, 0.90, 0.95, 0.99, 0.95),
-    "smallgear": PartFacts(0.057, 0.93, 0.92, 0.95, 0.99, 0.96),
-    "largegear": PartFacts(0.238, 0.97, 0.86, 0.78, 0.96, 0.97),
-    "gearboxtop": PartFacts(0.228, 0.98, 0.93, 0.95, 0.98, 0.96),
-    "gearboxbottom": PartFacts(0.371, 0.98, 0.92, 0.94, 0.97, 0.96),
+    "screw1": PartFacts(0.059, 0.96, 0.91, 0.96, 0.94, 0.96, 0.99, 0.96),
+    "screw2": PartFacts(0.059, 0.96, 0.91, 0.96, 0.94, 0.96, 0.99, 0.96),
+    "smallgear": PartFacts(0.057, 0.93, 0.92, 0.95, 0.90, 0.95, 0.99, 0.96),
+    "largegear": PartFacts(0.238, 0.97, 0.86, 0.78, 0.90, 0.95, 0.96, 0.97),
+    "gearboxtop": PartFacts(0.228, 0.98, 0.93, 0.95, 0.85, 0.93, 0.98, 0.96),
+    "gearboxbottom": PartFacts(0.371, 0.98, 0.92, 0.94, 0.84, 0.92, 0.97, 0.96),
 }
-DRIVE_SUCCESS = 0.985
+# The short route through the narrow middle (the base is 0.559 m across) is blocked more
+# often and jostles what the robot carries; the route along the tables is longer.
+SHORT_ROUTE = (0.985, 1.3)  # success, path length / straight-line distance
+LONG_ROUTE = (0.998, 1.8)
 DELIVER_SUCCESS = 0.9
 
 
-def drive_time(a: str, b: str, speed: float, rng: np.random.Generator) -> float:
+def drive_time(a: str, b: str, speed: float, detour: float, rng: np.random.Generator) -> float:
     """Seconds to drive between two stations with a trapezoidal speed profile."""
     (xa, ya), (xb, yb) = STATIONS.get(a, (0.0, 0.0)), STATIONS.get(b, (0.0, 0.0))
-    dist = math.hypot(xb - xa, yb - ya) * 1.3  # paths bend around the tables
+    dist = math.hypot(xb - xa, yb - ya) * detour
     acc = 0.35
     ramp = speed / acc
     cruise = max(dist - speed * ramp, 0.0) / speed
@@ -118,11 +126,15 @@ class StandinWorld:
                state: frozenset[Atom]) -> tuple[list[float], float]:
         rng = self.rng
         part = PARTS.get(args[1]) if len(args) > 1 else None
-        if name == "goto":
-            return [DRIVE_SUCCESS], drive_time(args[2], args[1], 0.35, rng)
-        if name == "carry":
+        if name in ("goto", "goto-perimeter"):
+            ok, detour = LONG_ROUTE if name == "goto-perimeter" else SHORT_ROUTE
+            return [ok], drive_time(args[2], args[1], 0.35, detour, rng)
+        if name in ("carry", "carry-perimeter"):
             assert part is not None
-            return [DRIVE_SUCCESS, part.keep], drive_time(args[1], args[2], 0.2, rng)
+            long = name == "carry-perimeter"
+            ok, detour = LONG_ROUTE if long else SHORT_ROUTE
+            keep = 1 - (1 - part.keep) / 2 if long else part.keep
+            return [ok, keep], drive_time(args[1], args[2], 0.2, detour, rng)
         if name == "find":
             assert part is not None
             return [part.find], 6.0 + 2.0 * float(rng.random())
@@ -130,13 +142,17 @@ class StandinWorld:
             return [0.995], 1.0 + float(rng.gamma(4.0, 0.05))
         if name == "grasp":
             assert part is not None
-            return [part.grasp], 16.0 + float(rng.gamma(9.0, 0.5))
+            return [part.grasp_side], 16.0 + float(rng.gamma(9.0, 0.5))
+        if name == "grasp-top":
+            assert part is not None
+            return [part.grasp_top], 24.0 + float(rng.gamma(9.0, 0.5))
         if name == "pickup":
             assert part is not None
             # Lifting a part pickup has to grasp itself is less reliable and slower.
-            grasped = Atom("grasping", args) in state
-            p = part.lift if grasped else part.lift * part.grasp
-            return [p], (8.0 if grasped else 26.0) + float(rng.gamma(4.0, 0.5))
+            if Atom("grasping", args) not in state:
+                return [part.grasp_side * part.lift_side], 26.0 + float(rng.gamma(4.0, 0.5))
+            top = Atom("grasp-from-top", args) in state
+            return [part.lift_top if top else part.lift_side], 8.0 + float(rng.gamma(4.0, 0.5))
         if name == "release":
             return [0.99], 2.0 + float(rng.gamma(4.0, 0.1))
         if name == "place":

@@ -33,12 +33,34 @@ class Episode:
     task: str
 
 
+VARIANTS = ("fetch-top", "fetch-long", "fetch-direct")
+PROTOCOLS = ("paper", "explore")
+
+
 def paper_protocol(*, fetches: int = 25, assembles: int = 25, agent: str = "robot",
-                   caddy: str = "caddy", name: str = "paper") -> list[Episode]:
-    """Fetch each kit part ``fetches`` times, then assemble ``assembles`` times."""
-    tasks = [f"fetch({agent}, {part}, {caddy})" for part in KIT for _ in range(fetches)]
+                   caddy: str = "caddy", name: str = "paper",
+                   variants: tuple[str, ...] = ()) -> list[Episode]:
+    """Fetch each kit part ``fetches`` times, then assemble ``assembles`` times.
+
+    ``variants`` names more fetch scripts (``explore``: the top grasp, the long routes, the
+    pickup that grasps itself), each also run ``fetches`` times per part before the
+    assemblies, so that the alternatives a planner chooses between have experience of their
+    own.
+    """
+    tasks = [f"{script}({agent}, {part}, {caddy})" for script in ("fetch", *variants)
+             for part in KIT for _ in range(fetches)]
     tasks += [f"assemble({agent}, {caddy})"] * assembles
     return [Episode(f"{name}-{i:05d}", i, t) for i, t in enumerate(tasks)]
+
+
+def protocol(name: str, *, fetches: int = 25, assembles: int = 25,
+             episode_prefix: str | None = None) -> list[Episode]:
+    """A named protocol: ``paper`` (fetch, then assemble) or ``explore`` (paper plus the
+    fetch variants)."""
+    if name not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {name!r}; valid: {', '.join(PROTOCOLS)}")
+    return paper_protocol(fetches=fetches, assembles=assembles, name=episode_prefix or name,
+                          variants=VARIANTS if name == "explore" else ())
 
 
 class SimClock:

@@ -331,8 +331,11 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
 @click.option("--backend", type=click.Choice(["standin"]), default="standin",
               show_default=True,
               help="The world that executes: 'standin', the documented stochastic model.")
-@click.option("--protocol", type=click.Choice(["paper"]), default="paper", show_default=True,
-              help="paper: fetch each part N times, then assemble M times.")
+@click.option("--protocol", type=click.Choice(["paper", "explore"]), default="paper",
+              show_default=True,
+              help="paper: fetch each part N times, then assemble M times; explore: also N "
+              "fetches of each part with each fetch variant (top grasp, long routes, direct "
+              "pickup).")
 @click.option("--fetches", type=click.IntRange(min=0), default=25, show_default=True)
 @click.option("--assembles", type=click.IntRange(min=0), default=25, show_default=True)
 @click.option("--seed", type=int, default=2019, show_default=True)
@@ -347,12 +350,12 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, seed: int, 
     """
     from selfassess.assess.experience import ExperienceStore
     from selfassess.assess.standin import StandinWorld
-    from selfassess.assess.training import paper_protocol
+    from selfassess.assess.training import protocol as make_protocol
     from selfassess.assess.training import train as run_training
 
     domain, problem = load(domain_path, problem_path)
-    episodes = paper_protocol(fetches=fetches, assembles=assembles,
-                              name=f"{protocol}-{backend}-{seed}")
+    episodes = make_protocol(protocol, fetches=fetches, assembles=assembles,
+                             episode_prefix=f"{protocol}-{backend}-{seed}")
     with ExperienceStore(db) as store, \
             progress(len(episodes), "training", enabled=True) as step:
         count = [0]

@@ -9,7 +9,8 @@ TABLE_I = {"find", "grasp", "pickup", "release", "goto", "place", "deliver", "ca
 
 
 def test_fetchit_has_every_table_i_action(fetchit: Domain) -> None:
-    assert set(fetchit.actions) == TABLE_I
+    # ... and the alternatives planners choose between: a second grasp, the long routes.
+    assert set(fetchit.actions) == TABLE_I | {"grasp-top", "goto-perimeter", "carry-perimeter"}
 
 
 def test_table_i_post_conditions(fetchit: Domain) -> None:
@@ -27,8 +28,9 @@ def test_table_i_post_conditions(fetchit: Domain) -> None:
 
 def test_disjunctive_preconditions_become_alternatives(fetchit: Domain) -> None:
     pickup = fetchit.actions["pickup"]
-    assert len(pickup.pre) == 2
-    assert pickup.pre[0] == (Literal(Atom("grasping", ("?a", "?p"))),)
+    assert len(pickup.pre) == 3  # held in a side grasp, in a top grasp, or not yet grasped
+    assert pickup.pre[0] == (Literal(Atom("grasping", ("?a", "?p"))),
+                             Literal(Atom("grasp-from-top", ("?a", "?p")), False))
     assert len(fetchit.actions["release"].pre) == 2
 
 

@@ -127,7 +127,8 @@ def test_bad_domain_input(case: Case, tmp_path: Path) -> None:
 
 TASKS = [
     ("fetc(robot, largegear, caddy)", "<task>:1:1: unknown action or script 'fetc'; valid: "
-     "assemble, carry, closegripper, deliver, fetch, fetch-retry, find, goto, grasp, "
+     "assemble, carry, carry-perimeter, closegripper, deliver, fetch, fetch-direct, "
+     "fetch-long, fetch-retry, fetch-top, find, goto, goto-perimeter, grasp, grasp-top, "
      "opengripper, pickup, place, release"),
     ("fetch(robot, largegear)", "<task>:1:1: 'fetch' takes 3 argument(s) (?a - agent, "
      "?p - part, ?c - container), given 2"),
@@ -171,7 +172,8 @@ JSONL = [
     ({k: v for k, v in GOOD.items() if k != "duration"},
      "missing field(s) duration; required: action, args, before, after, duration"),
     ({**GOOD, "action": "teleport"}, "unknown action 'teleport'; actions of domain 'fetchit': "
-     "carry, closegripper, deliver, find, goto, grasp, opengripper, pickup, place, release"),
+     "carry, carry-perimeter, closegripper, deliver, find, goto, goto-perimeter, grasp, "
+     "grasp-top, opengripper, pickup, place, release"),
     ({**GOOD, "duration": -1.0}, "field 'duration' must be finite and non-negative, found -1.0"),
     ({**GOOD, "duration": "5 s"}, "field 'duration' must be a number of seconds, found '5 s'"),
     ({**GOOD, "args": ["robot"]}, "arity mismatch: 'find' takes 2 argument(s), the record "

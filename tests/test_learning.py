@@ -36,7 +36,7 @@ def test_no_silent_always_succeeds(shuttle: Domain, shuttle_problem: Problem) ->
 
 def test_statistics_are_conditioned_on_the_disjuncts_that_held(
         fetchit: Domain, fetchit_problem: Problem) -> None:
-    # pickup after grasp (Π_1) and pickup that grasps itself (Π_2) are learned apart.
+    # pickup after a side grasp (Π_1) and pickup that grasps itself (Π_3) are learned apart.
     pickup = fetchit.actions["pickup"]
     grasped = frozenset({Atom("grasping", ("robot", "largegear"))})
     ready = frozenset({Atom("at", ("robot", "largegear")), Atom("see", ("robot", "largegear")),
@@ -48,7 +48,7 @@ def test_statistics_are_conditioned_on_the_disjuncts_that_held(
     model = LearnedModel(fetchit, obs, fetchit_problem.objects)
     a = model.model(pickup, ("robot", "largegear"), grasped)
     b = model.model(pickup, ("robot", "largegear"), ready)
-    assert (a.pre, b.pre) == ("Π_1", "Π_2")
+    assert (a.pre, b.pre) == ("Π_1", "Π_3")
     # Prior Beta(0.8 * 2, 0.2 * 2) from the companion plus the counts.
     assert a.success_probability == pytest.approx((9 + 1.6) / (10 + 2))
     assert b.success_probability == pytest.approx((2 + 1.6) / (10 + 2))

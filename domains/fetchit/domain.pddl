@@ -22,6 +22,7 @@
     (gripper-open ?a - agent)
     (hand-empty ?a - agent)
     (grasping ?a - agent ?p - part)
+    (grasp-from-top ?a - agent ?p - part)
     (holding ?a - agent ?p - part)
     (in ?p - part ?c - container)
     (on ?c - container ?s - station)
@@ -44,17 +45,25 @@
     :precondition (gripper-open ?a)
     :effect (not (gripper-open ?a)))
 
-  ; grasp(agent, object): reach the perceived part and close the fingers on it.
+  ; grasp(agent, object): reach the perceived part from the side and close the fingers on it.
   (:action grasp
     :parameters (?a - agent ?p - part)
     :precondition (and (at ?a ?p) (see ?a ?p) (hand-empty ?a) (gripper-open ?a))
     :effect (and (grasping ?a ?p) (not (hand-empty ?a)) (not (gripper-open ?a))))
 
-  ; pickup(agent, object): lift the part. Two alternative pre-conditions: the part is already
-  ; grasped, or pickup grasps it itself (reach, close, lift in one motion).
+  ; The other grasp strategy: from above, which takes a slower arm configuration.
+  (:action grasp-top
+    :parameters (?a - agent ?p - part)
+    :precondition (and (at ?a ?p) (see ?a ?p) (hand-empty ?a) (gripper-open ?a))
+    :effect (and (grasping ?a ?p) (grasp-from-top ?a ?p) (not (hand-empty ?a))
+                 (not (gripper-open ?a))))
+
+  ; pickup(agent, object): lift the part. Three alternative pre-conditions: the part is held in
+  ; a side grasp, in a top grasp, or pickup grasps it itself (reach, close, lift in one motion).
   (:action pickup
     :parameters (?a - agent ?p - part)
-    :precondition (or (grasping ?a ?p)
+    :precondition (or (and (grasping ?a ?p) (not (grasp-from-top ?a ?p)))
+                      (and (grasping ?a ?p) (grasp-from-top ?a ?p))
                       (and (at ?a ?p) (see ?a ?p) (hand-empty ?a) (gripper-open ?a)))
     :effect (and (holding ?a ?p) (grasping ?a ?p) (not (hand-empty ?a))
                  (not (gripper-open ?a))))
@@ -62,17 +71,30 @@
   (:action release
     :parameters (?a - agent ?p - part)
     :precondition (or (grasping ?a ?p) (holding ?a ?p))
-    :effect (and (not (grasping ?a ?p)) (not (holding ?a ?p)) (hand-empty ?a)
-                 (gripper-open ?a)))
+    :effect (and (not (grasping ?a ?p)) (not (holding ?a ?p)) (not (grasp-from-top ?a ?p))
+                 (hand-empty ?a) (gripper-open ?a)))
 
-  ; goTo(agent, location1, location2): drive from location2 to location1, hand empty.
+  ; goTo(agent, location1, location2): drive from location2 to location1, hand empty, by the
+  ; short route through the narrow middle of the floor.
   (:action goTo
     :parameters (?a - agent ?to - location ?from - location)
     :precondition (and (at ?a ?from) (hand-empty ?a))
     :effect (and (at ?a ?to) (not (at ?a ?from))))
 
-  ; carry(agent, object, location): drive from the part's station to a location holding it.
+  ; The long route, along the tables: farther, with more room.
+  (:action goTo-perimeter
+    :parameters (?a - agent ?to - location ?from - location)
+    :precondition (and (at ?a ?from) (hand-empty ?a))
+    :effect (and (at ?a ?to) (not (at ?a ?from))))
+
+  ; carry(agent, object, location): drive from the part's station to a location holding it,
+  ; by the short route.
   (:action carry
+    :parameters (?a - agent ?p - part ?l - location)
+    :precondition (and (holding ?a ?p) (at ?a ?p))
+    :effect (and (at ?a ?l) (not (at ?a ?p)) (holding ?a ?p)))
+
+  (:action carry-perimeter
     :parameters (?a - agent ?p - part ?l - location)
     :precondition (and (holding ?a ?p) (at ?a ?p))
     :effect (and (at ?a ?l) (not (at ?a ?p)) (holding ?a ?p)))
@@ -81,8 +103,8 @@
   (:action place
     :parameters (?a - agent ?p - part ?c - container)
     :precondition (and (holding ?a ?p) (at ?a ?c))
-    :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p)) (hand-empty ?a)
-                 (gripper-open ?a)))
+    :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p))
+                 (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)))
 
   ; deliver(agent, caddy): grasp the caddy and carry it onto the inspection station.
   (:action deliver
