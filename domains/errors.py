@@ -49,6 +49,10 @@ class ExperienceError(SelfAssessError):
     """An experience record or store is unusable (bad field, bad database, bad version)."""
 
 
+class PlanningError(SelfAssessError):
+    """A planner could not be used or gave no plan (not installed, unsolvable, timed out)."""
+
+
 class ModelError(SelfAssessError):
     """The learned model cannot answer (no data and no prior to back off to)."""
 

@@ -1,0 +1,270 @@
+"""k candidate plans that differ in what the robot does.
+
+How the k plans are chosen (docs/planning.md):
+
+1. A pool of plans comes from one of three methods:
+   - ``eliminate`` (default; any engine, pyperplan included): plan, then for each ground
+     action the plan uses (one disjunct of its pre-condition at a time), plan again with that
+     action forbidden, breadth first, until k distinct plans are found or the budget of
+     searches is spent. Each new plan avoids something an earlier one did.
+   - ``topk``: SymK's top-k enumeration (loopless), k × 4 plans by cost.
+   - ``diverse``: the ``forbiditerative`` package's diverse planner, k × 3 plans.
+2. Each plan is *reduced*: a step whose removal leaves the plan valid in the deterministic
+   model (a second pickup of a held part, a closeGripper at the end) is removed.
+3. Plans are compared in a *canonical order*: the partial order of their steps (a step must
+   follow an earlier one it interferes with: it needs, adds or deletes an atom the other
+   adds, deletes or needs) linearised lexicographically. Plans that differ only in the order
+   of independent steps have the same canonical order and count once.
+4. The first k distinct plans, in the order found, are the candidates.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from selfassess.domains.errors import PlanningError
+from selfassess.domains.model import (
+    Atom,
+    Problem,
+    apply,
+    binding_of,
+    dnf_holds,
+    ground_conj,
+    ground_dnf,
+)
+from selfassess.planner.engines import EngineSpec, Prepared, Solved, Step, solve_here
+from selfassess.planner.isolate import WorkerTimeout, run_isolated
+
+METHODS = ("eliminate", "topk", "diverse")
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A candidate plan and how it was found."""
+
+    steps: tuple[Step, ...]
+    origin: str
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """The candidates, the planner's status and the numbers behind the search."""
+
+    plans: tuple[Candidate, ...]
+    status: str
+    searches: int
+    seconds: float
+    duplicates: int
+
+
+def trace(steps: Sequence[Step], problem: Problem) -> list[frozenset[int]] | None:
+    """The set of Π disjuncts that holds at each step in the deterministic model, or None
+    when the plan does not run or does not reach the goal."""
+    from selfassess.assess.learning import pre_set
+
+    state = problem.init
+    out = []
+    for name, args in steps:
+        action = problem.domain.actions[name]
+        b = binding_of(action.params, args)
+        piset = pre_set(action, args, state)
+        if not piset or not dnf_holds(ground_dnf(action.operating, b), state):
+            return None
+        out.append(piset)
+        state = apply(state, ground_conj(action.effects, b))
+    return out if dnf_holds(problem.goal, state) else None
+
+
+def valid(steps: Sequence[Step], problem: Problem) -> bool:
+    """Whether a plan runs and reaches the goal in the deterministic model."""
+    return trace(steps, problem) is not None
+
+
+def reduce(steps: Sequence[Step], problem: Problem) -> tuple[Step, ...]:
+    """Remove steps, last first, while the plan stays valid and every other step still starts
+    under the same pre-condition disjuncts (a grasp before a pickup is not redundant: without
+    it the pickup must grasp by itself, another way of acting)."""
+    out = list(steps)
+    base = trace(out, problem)
+    if base is None:
+        return tuple(out)
+    i = len(out) - 1
+    while i >= 0:
+        trial = out[:i] + out[i + 1:]
+        t = trace(trial, problem)
+        if t is not None and t == base[:i] + base[i + 1:]:
+            out, base = trial, t
+        i -= 1
+    return tuple(out)
+
+
+def _touch(problem: Problem, step: Step) -> tuple[set[Atom], set[Atom]]:
+    """Atoms a step reads (Π, Ω) and writes (Σ)."""
+    action = problem.domain.actions[step[0]]
+    b = binding_of(action.params, step[1])
+    reads = {lit.atom for dnf in (action.pre, action.operating) for c in ground_dnf(dnf, b)
+             for lit in c}
+    writes = {lit.atom for lit in ground_conj(action.effects, b)}
+    return reads, writes
+
+
+def canonical(steps: Sequence[Step], problem: Problem) -> tuple[Step, ...]:
+    """The lexicographically least linearisation of the plan's partial order."""
+    n = len(steps)
+    touch = [_touch(problem, s) for s in steps]
+    preds: list[set[int]] = [set() for _ in range(n)]
+    for j in range(n):
+        rj, wj = touch[j]
+        for i in range(j):
+            ri, wi = touch[i]
+            if wi & (rj | wj) or ri & wj:
+                preds[j].add(i)
+    indeg = [len(p) for p in preds]
+    succ: list[list[int]] = [[] for _ in range(n)]
+    for j, ps in enumerate(preds):
+        for i in ps:
+            succ[i].append(j)
+    heap = [(_key(steps[i]), i) for i in range(n) if indeg[i] == 0]
+    heapq.heapify(heap)
+    order: list[Step] = []
+    while heap:
+        _, i = heapq.heappop(heap)
+        order.append(steps[i])
+        for j in succ[i]:
+            indeg[j] -= 1
+            if indeg[j] == 0:
+                heapq.heappush(heap, (_key(steps[j]), j))
+    return tuple(order)
+
+
+def _key(step: Step) -> str:
+    return f"{step[0]} {' '.join(step[1])}"
+
+
+class _Pool:
+    def __init__(self, problem: Problem, k: int) -> None:
+        self.problem = problem
+        self.k = k
+        self.seen: set[tuple[Step, ...]] = set()
+        self.plans: list[Candidate] = []
+        self.duplicates = 0
+
+    def offer(self, steps: Sequence[Step], origin: str) -> bool:
+        reduced = reduce(steps, self.problem)
+        key = canonical(reduced, self.problem)
+        if key in self.seen:
+            self.duplicates += 1
+            return False
+        self.seen.add(key)
+        self.plans.append(Candidate(reduced, origin))
+        return True
+
+    @property
+    def full(self) -> bool:
+        return len(self.plans) >= self.k
+
+
+def _eliminate(spec: EngineSpec, prepared: Prepared, problem: Problem, k: int,
+               timeout: float | None, budget: int, costs: Mapping[str, int] | None
+               ) -> tuple[list[Candidate], str, int, int]:
+    pool = _Pool(problem, k)
+    queue: list[frozenset[str]] = [frozenset()]
+    tried: set[frozenset[str]] = set()
+    status = "UNSOLVABLE_INCOMPLETELY"
+    searches = 0
+    while queue and not pool.full and searches < budget:
+        forbidden = queue.pop(0)
+        if forbidden in tried:
+            continue
+        tried.add(forbidden)
+        q = prepared.without_compiled(forbidden) if forbidden else prepared
+        res = solve_here(spec, q, timeout, costs, 1)
+        searches += 1
+        if not forbidden:
+            status = res.status
+        if not res.compiled:
+            continue
+        names = res.compiled[0]
+        what = "first plan" if not forbidden else \
+            "avoiding " + ", ".join(sorted(_show(prepared, n) for n in forbidden))
+        pool.offer(res.plans[0], what)
+        for name in dict.fromkeys(names):
+            queue.append(forbidden | {name})
+    return pool.plans, status, searches, pool.duplicates
+
+
+def _show(prepared: Prepared, name: str) -> str:
+    step = prepared.original[name]
+    text = f"{step[0]}({', '.join(step[1])})"
+    i = prepared.disjunct.get(name)
+    several = len(prepared.problem_pre(step[0])) > 1
+    return f"{text} under Π_{i + 1}" if i is not None and several else text
+
+
+def _topk(spec: EngineSpec, prepared: Prepared, problem: Problem, k: int,
+          timeout: float | None, costs: Mapping[str, int] | None
+          ) -> tuple[list[Candidate], str, int, int]:
+    res: Solved = solve_here(spec, prepared, timeout, costs, 4 * k)
+    pool = _Pool(problem, k)
+    for i, steps in enumerate(res.plans, start=1):
+        if pool.full:
+            break
+        pool.offer(steps, f"top-k plan {i}")
+    return pool.plans, res.status, 1, pool.duplicates
+
+
+def _diverse(problem: Problem, k: int, timeout: float | None
+             ) -> tuple[list[Candidate], str, int, int]:
+    from pathlib import Path
+
+    try:
+        from forbiditerative import planners  # type: ignore[import-untyped]
+    except ImportError:
+        raise PlanningError("the 'diverse' method needs the forbiditerative package "
+                            "(pip install forbiditerative)") from None
+    out = planners.plan_diverse_agl(Path(problem.domain.domain_path), Path(problem.path),
+                                    3 * k, timeout=int(timeout) if timeout else None)
+    pool = _Pool(problem, k)
+    for i, plan in enumerate((out or {}).get("plans", []), start=1):
+        steps = []
+        for text in plan["actions"]:
+            name, *args = text.lower().split()
+            steps.append((name, tuple(args)))
+        if valid(steps, problem) and not pool.full:
+            pool.offer(steps, f"diverse plan {i}")
+    status = "SOLVED_SATISFICING" if pool.plans else "UNSOLVABLE_INCOMPLETELY"
+    return pool.plans, status, 1, pool.duplicates
+
+
+def _run(method: str, spec: EngineSpec, prepared: Prepared, problem: Problem, k: int,
+         timeout: float | None, budget: int, costs: Mapping[str, int] | None
+         ) -> tuple[list[Candidate], str, int, int]:
+    if method == "eliminate":
+        return _eliminate(spec, prepared, problem, k, timeout, budget, costs)
+    if method == "topk":
+        return _topk(spec, prepared, problem, k, timeout, costs)
+    return _diverse(problem, k, timeout)
+
+
+def candidates(problem: Problem, spec: EngineSpec, prepared: Prepared, *, k: int,
+               method: str = "eliminate", timeout: float | None = 60.0,
+               budget: int | None = None, costs: Mapping[str, int] | None = None
+               ) -> Candidates:
+    """Up to ``k`` distinct candidate plans (see the module docstring for how)."""
+    import time
+
+    if method not in METHODS:
+        raise PlanningError(f"unknown method '{method}'; valid: {', '.join(METHODS)}")
+    if k < 1:
+        raise PlanningError("k must be at least 1")
+    t0 = time.perf_counter()
+    limit = None if timeout is None else timeout * (budget or 4 * k + 8)
+    try:
+        plans, status, searches, dups = run_isolated(
+            _run, method, spec, prepared, problem, k, timeout, budget or 4 * k + 8, costs,
+            timeout=limit)
+    except WorkerTimeout:
+        plans, status, searches, dups = [], "TIMEOUT", 0, 0
+    return Candidates(tuple(plans), status, searches, time.perf_counter() - t0, dups)

@@ -1,0 +1,73 @@
+"""Run planner calls in a worker process whose whole process group dies with the command.
+
+Planner engines start their own processes (Fast Downward's and SymK's search binaries,
+forbiditerative's driver); a search kept running after its Python parent was killed is a
+leak a robot cannot afford. The worker is forked (so unified-planning is not imported twice),
+leads its own process group, and watches its parent: when the parent is gone (killed, even
+with SIGKILL) or the call times out or is interrupted, the group is killed, searches and all.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+GRACE = 5.0  # seconds past the engine's own timeout before the worker is killed
+
+
+class WorkerTimeout(Exception):
+    """The worker did not answer within its time limit."""
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        if os.getppid() != parent:
+            os.killpg(0, signal.SIGKILL)
+        time.sleep(0.2)
+
+
+def _worker(conn: Any, parent: int, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+    os.setpgid(0, 0)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    try:
+        conn.send(("ok", fn(*args)))
+    except BaseException as exc:
+        conn.send(("error", exc))
+    finally:
+        conn.close()
+
+
+def run_isolated(fn: Callable[..., T], *args: Any, timeout: float | None) -> T:
+    """``fn(*args)`` in a forked worker; its process group is killed when this returns."""
+    ctx = mp.get_context("fork")
+    ours, theirs = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_worker, args=(theirs, os.getpid(), fn, args), daemon=True)
+    proc.start()
+    theirs.close()
+    try:
+        limit = None if timeout is None else timeout + GRACE
+        if not ours.poll(limit):
+            raise WorkerTimeout(f"no answer within {limit:.0f} s")
+        kind, value = ours.recv()
+    except EOFError:
+        raise WorkerTimeout("the planner process ended without an answer") from None
+    finally:
+        _kill_group(proc.pid)
+        proc.join(1.0)
+    if kind == "error":
+        raise value
+    return value  # type: ignore[no-any-return]
+
+
+def _kill_group(pid: int | None) -> None:
+    if pid is None:
+        return
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(pid, signal.SIGKILL)
