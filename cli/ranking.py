@@ -108,8 +108,9 @@ def page(r: Ranking) -> str:
         "code{font-size:12px}</style></head><body>",
         f"<h1>Ranking for {html.escape(r.task)}</h1>",
         f"<p>By {html.escape(LABELS[r.options.by])}; planner "
-        f"<code>{html.escape(r.planner['engine'])}</code>, method <code>{html.escape(r.planner['method'])}</code>; {r.runs} runs per "
-        f"plan, seed {r.seed}, {r.mode} semantics.</p>",
+        f"<code>{html.escape(r.planner['engine'])}</code>, method "
+        f"<code>{html.escape(r.planner['method'])}</code>; {r.runs} runs per plan, seed "
+        f"{r.seed}, {r.mode} semantics.</p>",
         "<table><tr>" + "".join(f"<th>{h}</th>" for h in
                                 ("rank", "plan", "score", "95% interval", "success (95%)",
                                  "duration (s)", "most likely failure")) + f"</tr>{rows}</table>",
