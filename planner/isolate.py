@@ -44,15 +44,20 @@ def _worker(conn: Any, parent: int, fn: Callable[..., Any], args: tuple[Any, ...
         conn.close()
 
 
-def run_isolated(fn: Callable[..., T], *args: Any, timeout: float | None) -> T:
-    """``fn(*args)`` in a forked worker; its process group is killed when this returns."""
+def run_isolated(fn: Callable[..., T], *args: Any, timeout: float | None,
+                 grace: float = GRACE) -> T:
+    """``fn(*args)`` in a forked worker; its process group is killed when this returns.
+
+    The worker gets ``timeout`` plus ``grace`` seconds (engines take the timeout themselves
+    and should answer before); past that it is killed and :class:`WorkerTimeout` raised.
+    """
     ctx = mp.get_context("fork")
     ours, theirs = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_worker, args=(theirs, os.getpid(), fn, args), daemon=True)
     proc.start()
     theirs.close()
     try:
-        limit = None if timeout is None else timeout + GRACE
+        limit = None if timeout is None else timeout + grace
         if not ours.poll(limit):
             raise WorkerTimeout(f"no answer within {limit:.0f} s")
         kind, value = ours.recv()

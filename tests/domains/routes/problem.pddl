@@ -1,0 +1,5 @@
+(define (problem a-to-b)
+  (:domain routes)
+  (:objects bot - robot a b - place)
+  (:init (at bot a))
+  (:goal (at bot b)))

@@ -1,0 +1,266 @@
+"""Candidate plans through unified-planning engines, risk-aware costs, and the ranking."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from selfassess.assess.experience import Experience
+from selfassess.cli.main import cli
+from selfassess.domains import load_domain, load_problem
+from selfassess.domains.errors import PlanningError
+from selfassess.domains.model import Atom, Domain, Problem
+from selfassess.planner.candidates import candidates, canonical, reduce
+from selfassess.planner.engines import ENGINES, EngineSpec, engine_spec, prepare
+from selfassess.planner.isolate import WorkerTimeout, run_isolated
+from selfassess.planner.rank import Options, rank
+
+from conftest import HERE, observe
+
+ROUTES = os.path.join(HERE, "domains", "routes")
+FETCH_LARGEGEAR = "fetch-largegear.pddl"
+
+
+@pytest.fixture(scope="module")
+def routes() -> tuple[Domain, Problem]:
+    d = load_domain(ROUTES)
+    return d, load_problem(d, os.path.join(ROUTES, "problem.pddl"))
+
+
+@pytest.fixture(scope="module")
+def largegear(fetchit: Domain) -> Problem:
+    return load_problem(fetchit, os.path.join(os.path.dirname(fetchit.domain_path),
+                                              "problems", FETCH_LARGEGEAR))
+
+
+def up_valid(problem: Problem, steps) -> bool:  # type: ignore[no-untyped-def]
+    """unified-planning's own validator on the original problem."""
+    from unified_planning.plans import ActionInstance, SequentialPlan
+    from unified_planning.shortcuts import PlanValidator
+
+    up = problem.up_problem
+    acts = {a.name.lower(): a for a in up.actions}
+    plan = SequentialPlan([ActionInstance(acts[n], [up.object(x) for x in args])
+                           for n, args in steps])
+    with PlanValidator(problem_kind=up.kind, plan_kind=plan.kind) as v:
+        return bool(v.validate(up, plan))
+
+
+ENGINE_PACKAGES = {"pyperplan": "up_pyperplan", "fast-downward": "up_fast_downward",
+                   "fast-downward-opt": "up_fast_downward", "symk": "up_symk",
+                   "symk-opt": "up_symk"}
+
+
+@pytest.mark.parametrize("engine", sorted(ENGINE_PACKAGES))
+def test_each_engine_plans_validly(engine: str, largegear: Problem) -> None:
+    pytest.importorskip(ENGINE_PACKAGES[engine])
+    spec = engine_spec(engine)
+    found = candidates(largegear, spec, prepare(largegear, spec), k=2, timeout=60)
+    assert found.plans and found.status in ("SOLVED_SATISFICING", "SOLVED_OPTIMALLY")
+    for c in found.plans:
+        assert up_valid(largegear, c.steps)
+        # Compiled names never reach the user: every step is a domain action.
+        assert all(n in largegear.domain.actions for n, _ in c.steps)
+
+
+@pytest.mark.parametrize("method,engine", [("eliminate", "pyperplan"), ("topk", "symk"),
+                                           ("diverse", "pyperplan")])
+def test_k_candidates_are_distinct(method: str, engine: str, largegear: Problem) -> None:
+    if method == "topk":
+        pytest.importorskip("up_symk")
+    if method == "diverse":
+        pytest.importorskip("forbiditerative")
+    spec = engine_spec(engine, topk=method == "topk")
+    found = candidates(largegear, spec, prepare(largegear, spec), k=4, method=method,
+                       timeout=60)
+    assert len(found.plans) >= 2
+    keys = {canonical(c.steps, largegear) for c in found.plans}
+    assert len(keys) == len(found.plans)
+    for c in found.plans:
+        assert up_valid(largegear, c.steps)
+
+
+def test_reorderings_are_one_plan(largegear: Problem) -> None:
+    a = [("opengripper", ("robot",)), ("goto", ("robot", "largegear", "caddy")),
+         ("find", ("robot", "largegear")), ("pickup", ("robot", "largegear")),
+         ("carry", ("robot", "largegear", "caddy")), ("place", ("robot", "largegear", "caddy"))]
+    b = [a[1], a[2], a[0], *a[3:]]  # opening the gripper is independent of driving and looking
+    assert canonical(a, largegear) == canonical(b, largegear)
+    c = [a[1], a[0], a[2], ("grasp", ("robot", "largegear")), *a[3:]]
+    assert canonical(a, largegear) != canonical(c, largegear)
+
+
+def test_reduce_drops_no_op_steps_but_keeps_a_grasp(largegear: Problem) -> None:
+    base = [("opengripper", ("robot",)), ("goto", ("robot", "largegear", "caddy")),
+            ("find", ("robot", "largegear")), ("grasp", ("robot", "largegear")),
+            ("pickup", ("robot", "largegear")), ("pickup", ("robot", "largegear")),
+            ("carry", ("robot", "largegear", "caddy")), ("place", ("robot", "largegear", "caddy")),
+            ("closegripper", ("robot",))]
+    reduced = reduce(base, largegear)
+    assert [n for n, _ in reduced] == ["opengripper", "goto", "find", "grasp", "pickup",
+                                       "carry", "place"]
+
+
+def routes_experience(domain: Domain) -> Experience:
+    at_a = frozenset({Atom("at", ("bot", "a"))})
+    obs = []
+    for i in range(100):
+        obs.append(observe(domain, "go-safe", ("bot", "a", "b"), at_a, {"success": i < 90},
+                           {"success": "stuck"}, duration=20.0))
+        obs.append(observe(domain, "go-risky", ("bot", "a", "b"), at_a, {"success": i < 50},
+                           {"success": "stuck"}, duration=10.0))
+    return Experience(tuple(o.with_uid() for o in obs), "routes test experience")
+
+
+@pytest.mark.parametrize("by,deadline,winner", [("success", None, "go-safe"),
+                                                ("time", None, "go-risky"),
+                                                ("deadline", 15.0, "go-risky"),
+                                                ("reward", None, "go-safe")])
+def test_ranking_winner_is_known_exactly(routes: tuple[Domain, Problem], by: str,
+                                         deadline: float | None, winner: str) -> None:
+    domain, problem = routes
+    spec = engine_spec("pyperplan")
+    found = candidates(problem, spec, prepare(problem, spec), k=3, timeout=30)
+    assert sorted(c.steps[0][0] for c in found.plans) == ["go-risky", "go-safe"]
+    r = rank(problem, list(found.plans), routes_experience(domain),
+             opts=Options(by, deadline), runs=2000, seed=1, mode="strict", task="a to b",
+             planner={"engine": "pyperplan", "method": "eliminate"})
+    assert r.entries[0].candidate.steps[0][0] == winner
+    safe = next(e for e in r.entries if e.candidate.steps[0][0] == "go-safe")
+    risky = next(e for e in r.entries if e.candidate.steps[0][0] == "go-risky")
+    # Beta(1, 1) posteriors 91/102 and 51/102; 2000 runs give a standard error near 0.011.
+    assert abs(safe.scored.assessment.success_probability - 91 / 102) < 0.05
+    assert abs(risky.scored.assessment.success_probability - 51 / 102) < 0.05
+    if by == "success":
+        assert "succeeds" in r.reason and f"plan {r.entries[0].number}" in r.reason
+
+
+def test_risk_aware_costs_prefer_the_reliable_route(routes: tuple[Domain, Problem]) -> None:
+    pytest.importorskip("up_symk")
+    from selfassess.assess.learning import LearnedModel
+    from selfassess.planner.costs import action_costs
+
+    domain, problem = routes
+    model = LearnedModel(domain, routes_experience(domain).observations, problem.objects)
+    for objective, first in (("reliability", "go-safe"), ("time", "go-risky")):
+        spec = engine_spec("symk-opt", costs=True)
+        prepared = prepare(problem, spec, split_disjuncts=True)
+        costs = action_costs(prepared, model, objective)
+        found = candidates(problem, spec, prepared, k=1, costs=costs.costs, timeout=30)
+        assert found.plans[0].steps[0][0] == first
+
+
+def test_engines_that_ignore_costs_are_refused() -> None:
+    with pytest.raises(PlanningError, match="planner 'pyperplan' ignores action costs"):
+        engine_spec("pyperplan", costs=True)
+    with pytest.raises(PlanningError, match="cannot enumerate the k best plans"):
+        engine_spec("pyperplan", topk=True)
+
+
+def test_unknown_and_missing_engines(monkeypatch: pytest.MonkeyPatch) -> None:
+    with pytest.raises(PlanningError, match=r"unknown planner 'lama'; valid: fast-downward, "):
+        engine_spec("lama")
+    monkeypatch.setitem(ENGINES, "ghost", EngineSpec("ghost", "no-such-engine", "up-ghost"))
+    with pytest.raises(PlanningError, match=r"planner 'ghost' is not installed \(pip install "
+                       r"up-ghost\); installed: "):
+        engine_spec("ghost")
+
+
+def test_unsolvable_goal_is_one_line() -> None:
+    result = CliRunner().invoke(cli, ["plan", "--domain", ROUTES, "--problem",
+                                      os.path.join(ROUTES, "unsolvable.pddl"), "--db",
+                                      "default"])
+    assert result.exit_code == 2
+    line = result.stderr.strip()
+    assert "\n" not in line
+    assert "found no plan" in line and "unified-planning status UNSOLVABLE" in line
+
+
+def test_worker_timeout_kills_the_worker() -> None:
+    t0 = time.monotonic()
+    with pytest.raises(WorkerTimeout):
+        run_isolated(time.sleep, 30, timeout=0.2, grace=0.3)
+    assert time.monotonic() - t0 < 5
+
+
+SPAWNER = textwrap.dedent("""
+    import subprocess, sys, time
+    from selfassess.planner.isolate import run_isolated
+
+    def search():
+        p = subprocess.Popen(["sleep", "300"])
+        print(p.pid, flush=True)
+        time.sleep(300)
+
+    run_isolated(search, timeout=600)
+""")
+
+
+def test_searches_die_with_a_killed_parent() -> None:
+    parent = subprocess.Popen([sys.executable, "-c", SPAWNER], stdout=subprocess.PIPE,
+                              text=True)
+    assert parent.stdout is not None
+    search_pid = int(parent.stdout.readline())
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            os.kill(search_pid, 0)
+        except ProcessLookupError:
+            return
+        # A killed process stays a zombie until reaped; its state tells.
+        with open(f"/proc/{search_pid}/stat") as f:
+            if f.read().split()[2] == "Z":
+                return
+        time.sleep(0.1)
+    pytest.fail("the search outlived the killed command")
+
+
+@pytest.mark.parametrize("fmt,marker", [("text", "Choice: plan"), ("markdown", "| rank |"),
+                                        ("html", "<svg")])
+def test_rank_formats(fmt: str, marker: str, tmp_path: Path) -> None:
+    out = tmp_path / f"r.{fmt}"
+    result = CliRunner().invoke(cli, ["rank", "--problem", _fetchit(FETCH_LARGEGEAR), "-k",
+                                      "2", "--runs", "100", "--format", fmt, "--out", str(out),
+                                      "--db", "default"])
+    assert result.exit_code == 0, result.output + result.stderr
+    assert marker in out.read_text()
+
+
+def test_rank_json_and_plan_files(tmp_path: Path) -> None:
+    result = CliRunner().invoke(cli, ["rank", "--problem", _fetchit(FETCH_LARGEGEAR), "-k",
+                                      "3", "--runs", "100", "--json", "--by", "time",
+                                      "--db", "default"])
+    assert result.exit_code == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert data["criterion"] == "time" and data["schema"] == "selfassess.ranking/1"
+    scores = [p["score"] for p in data["plans"]]
+    assert scores == sorted(scores)  # expected time: lower first
+    for p in data["plans"]:
+        assert p["actions"] and "success_probability" in p["assessment"]
+    plans_dir = tmp_path / "plans"
+    res = CliRunner().invoke(cli, ["plan", "--problem", _fetchit(FETCH_LARGEGEAR), "-k", "2",
+                                   "--out-dir", str(plans_dir), "--db", "default"])
+    assert res.exit_code == 0, res.stderr
+    files = sorted(plans_dir.glob("plan-*.plan"))
+    assert len(files) == 2
+    again = CliRunner().invoke(cli, ["assess", "--plan", str(files[0]), "--problem",
+                                     _fetchit(FETCH_LARGEGEAR), "--runs", "50", "--db",
+                                     "default"])
+    assert again.exit_code == 0, again.stderr
+
+
+def _fetchit(name: str) -> str:
+    from selfassess.domains import bundled_domain_dir
+
+    return os.path.join(bundled_domain_dir(), "problems", name)
