@@ -5,7 +5,8 @@
 executes the ``explore`` training protocol against the stand-in stochastic world
 (:mod:`selfassess.assess.standin`), seed 2019: the paper's protocol (fetch each part 25 times,
 then assemble 25 times) with, before the assemblies, 25 fetches of each part by each fetch
-variant (top grasp, long routes, direct pickup). It writes ``default_experience.jsonl.gz``
+variant (top grasp, long routes, direct pickup) and, after the assemblies, 25 assemblies with
+the caddy on board. It writes ``default_experience.jsonl.gz``
 and ``default_experience.json`` (provenance: seed, protocol, world, command, observation
 count, SHA-256 of the data). The same code and seed give the same bytes; a test checks the
 shipped file against a fresh run.
@@ -58,6 +59,7 @@ def generate(out_dir: str) -> dict[str, object]:
         "world": "selfassess.assess.standin.StandinWorld",
         "protocol": {"name": PROTOCOL, "fetches_per_part_and_script": FETCHES,
                      "fetch_scripts": ["fetch", *VARIANTS], "assembles": ASSEMBLES,
+                     "assemble_scripts": ["assemble", "assemble-onboard"],
                      "semantics": "strict"},
         "seed": SEED,
         "domain": "fetchit",

@@ -20,7 +20,9 @@ The parameters (docs/standin.md explains each):
   the flat gearbox parts are hard to take from above.
 - ``openGripper``/``closeGripper``: the 0.05 m stroke at 0.05 m/s.
 - ``place``/``deliver``: placing into a compartment; grasping the caddy and driving it to the
-  inspection station.
+  inspection station. ``load-caddy``, ``place-onboard``, ``deliver-onboard``: the caddy taken
+  along on the robot's base, parts placed into it at their stations (a less reliable reach),
+  the loaded caddy driven to inspection.
 """
 
 from __future__ import annotations
@@ -78,6 +80,8 @@ PARTS: dict[str, PartFacts] = {
 SHORT_ROUTE = (0.985, 1.3)  # success, path length / straight-line distance
 LONG_ROUTE = (0.998, 1.8)
 DELIVER_SUCCESS = 0.9
+LOAD_SUCCESS = 0.95  # grasping the caddy and setting it on the base
+ONBOARD_PLACE = 0.97  # placing into the caddy on the base: an awkward reach
 
 
 def drive_time(a: str, b: str, speed: float, detour: float, rng: np.random.Generator) -> float:
@@ -160,4 +164,13 @@ class StandinWorld:
             return [part.place], 10.0 + float(rng.gamma(6.0, 0.4))
         if name == "deliver":
             return [DELIVER_SUCCESS], 40.0 + float(rng.gamma(9.0, 0.6))
+        if name == "load-caddy":
+            return [LOAD_SUCCESS], 20.0 + float(rng.gamma(9.0, 0.5))
+        if name == "place-onboard":
+            assert part is not None
+            return [part.place * ONBOARD_PLACE], 13.0 + float(rng.gamma(6.0, 0.4))
+        if name == "deliver-onboard":
+            # Driving the loaded caddy over and setting it down: no grasp at the kit station.
+            drive = drive_time(args[2], "inspection", 0.2, SHORT_ROUTE[1], rng)
+            return [DELIVER_SUCCESS], 15.0 + drive
         raise KeyError(f"the stand-in world has no parameters for action '{name}'")

@@ -44,12 +44,14 @@ def paper_protocol(*, fetches: int = 25, assembles: int = 25, agent: str = "robo
 
     ``variants`` names more fetch scripts (``explore``: the top grasp, the long routes, the
     pickup that grasps itself), each also run ``fetches`` times per part before the
-    assemblies, so that the alternatives a planner chooses between have experience of their
-    own.
+    assemblies, and then adds ``assembles`` assemblies with the caddy on board, so that the
+    alternatives a planner chooses between have experience of their own.
     """
     tasks = [f"{script}({agent}, {part}, {caddy})" for script in ("fetch", *variants)
              for part in KIT for _ in range(fetches)]
     tasks += [f"assemble({agent}, {caddy})"] * assembles
+    if variants:
+        tasks += [f"assemble-onboard({agent}, {caddy})"] * assembles
     return [Episode(f"{name}-{i:05d}", i, t) for i, t in enumerate(tasks)]
 
 

@@ -167,7 +167,7 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
            exact: bool, save_runs: str | None, as_json: bool) -> None:
     """Assess TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file."""
     from selfassess.domains.model import Call
-    from selfassess.planner import plan_script, read_plan
+    from selfassess.planner import check_plan, plan_script, read_plan
 
     if (task is None) == (plan_path is None):
         raise click.UsageError("give either a TASK or --plan FILE")
@@ -175,6 +175,7 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
     label = None
     if plan_path is not None:
         plan = read_plan(plan_path, problem)
+        check_plan(plan, problem)
         script = plan_script(plan, problem)
         parsed = Task(Call(script.name, (), script.pos), script)
         label = f"plan {plan_path} ({len(plan.steps)} steps)"

@@ -140,12 +140,22 @@ def explain(entries: tuple[Entry, ...], opts: Options) -> str:
         line += f", because it avoids {mlf.step}, plan {other.number}'s most likely failure " \
                 f"(p = {mlf.probability:.2f})"
     elif avoided or gained:
-        uses = ", ".join(sorted(gained)) or "fewer steps"
-        instead = ", ".join(sorted(avoided)) or "nothing"
-        line += f", because it uses {uses} instead of {instead}"
+        line += ", because it " + _difference(gained, avoided)
     if opts.by != "success":
         line += f"; ranked by {opts.by}: {win.score:.3g} against {other.score:.3g}"
     return line
+
+
+def _difference(gained: Counter[str], avoided: Counter[str]) -> str:
+    def some(c: Counter[str]) -> str:
+        items = sorted(c)
+        return ", ".join(items[:3]) + (f" and {len(items) - 3} more" if len(items) > 3 else "")
+
+    if gained and avoided:
+        return f"uses {some(gained)} instead of {some(avoided)}"
+    if gained:
+        return f"adds {some(gained)}"
+    return f"leaves out {some(avoided)}"
 
 
 def to_json(r: Ranking) -> dict[str, Any]:

@@ -10,7 +10,9 @@ TABLE_I = {"find", "grasp", "pickup", "release", "goto", "place", "deliver", "ca
 
 def test_fetchit_has_every_table_i_action(fetchit: Domain) -> None:
     # ... and the alternatives planners choose between: a second grasp, the long routes.
-    assert set(fetchit.actions) == TABLE_I | {"grasp-top", "goto-perimeter", "carry-perimeter"}
+    # ... and taking the caddy along on the base instead of a trip per part.
+    assert set(fetchit.actions) == TABLE_I | {"grasp-top", "goto-perimeter", "carry-perimeter",
+                                              "load-caddy", "place-onboard", "deliver-onboard"}
 
 
 def test_table_i_post_conditions(fetchit: Domain) -> None:

@@ -127,9 +127,10 @@ def test_bad_domain_input(case: Case, tmp_path: Path) -> None:
 
 TASKS = [
     ("fetc(robot, largegear, caddy)", "<task>:1:1: unknown action or script 'fetc'; valid: "
-     "assemble, carry, carry-perimeter, closegripper, deliver, fetch, fetch-direct, "
-     "fetch-long, fetch-retry, fetch-top, find, goto, goto-perimeter, grasp, grasp-top, "
-     "opengripper, pickup, place, release"),
+     "assemble, assemble-onboard, carry, carry-perimeter, closegripper, deliver, "
+     "deliver-onboard, fetch, fetch-direct, fetch-long, fetch-onboard, fetch-retry, fetch-top, "
+     "find, goto, goto-perimeter, grasp, grasp-top, load-caddy, opengripper, pickup, place, "
+     "place-onboard, release"),
     ("fetch(robot, largegear)", "<task>:1:1: 'fetch' takes 3 argument(s) (?a - agent, "
      "?p - part, ?c - container), given 2"),
     ("fetch(robot, hugegear, caddy)", "<task>:1:1: unknown object 'hugegear'; objects of type "
@@ -155,7 +156,8 @@ def test_bad_plan_step(tmp_path: Path) -> None:
     result = CliRunner().invoke(cli, ["assess", "--plan", str(plan), "--db", "default"])
     assert result.exit_code == 2
     assert result.stderr.strip().startswith(
-        f"selfassess: {plan}:3:4: unknown action or script 'fly'; valid: assemble, carry")
+        f"selfassess: {plan}:3:4: unknown action or script 'fly'; valid: assemble, "
+        "assemble-onboard, carry")
 
 
 def test_plan_listing_a_script(tmp_path: Path) -> None:
@@ -172,8 +174,9 @@ JSONL = [
     ({k: v for k, v in GOOD.items() if k != "duration"},
      "missing field(s) duration; required: action, args, before, after, duration"),
     ({**GOOD, "action": "teleport"}, "unknown action 'teleport'; actions of domain 'fetchit': "
-     "carry, carry-perimeter, closegripper, deliver, find, goto, goto-perimeter, grasp, "
-     "grasp-top, opengripper, pickup, place, release"),
+     "carry, carry-perimeter, closegripper, deliver, deliver-onboard, find, goto, "
+     "goto-perimeter, grasp, grasp-top, load-caddy, opengripper, pickup, place, place-onboard, "
+     "release"),
     ({**GOOD, "duration": -1.0}, "field 'duration' must be finite and non-negative, found -1.0"),
     ({**GOOD, "duration": "5 s"}, "field 'duration' must be a number of seconds, found '5 s'"),
     ({**GOOD, "args": ["robot"]}, "arity mismatch: 'find' takes 2 argument(s), the record "
@@ -260,3 +263,12 @@ def test_click_usage_errors_are_one_line() -> None:
     assert result.exit_code == 2
     assert len(result.stderr.strip().splitlines()) == 1
     assert "'lazy' is not one of 'strict', 'monitor'" in result.stderr
+
+
+def test_inapplicable_plan_step(tmp_path: Path) -> None:
+    plan = tmp_path / "p.plan"
+    plan.write_text("(goto robot largegear caddy)\n(pickup robot smallgear)\n")
+    result = CliRunner().invoke(cli, ["assess", "--plan", str(plan), "--db", "default"])
+    assert result.exit_code == 2
+    assert result.stderr.startswith(f"selfassess: {plan}:2:1: step 2 pickup(robot, smallgear) "
+                                    "is not applicable: its pre-condition")

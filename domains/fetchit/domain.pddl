@@ -26,6 +26,7 @@
     (holding ?a - agent ?p - part)
     (in ?p - part ?c - container)
     (on ?c - container ?s - station)
+    (caddy-loaded ?a - agent ?c - container)
     (dropped ?p - part)
     (knocked-over ?p - part))
 
@@ -102,12 +103,31 @@
   ; place(agent, object, caddy): put the held part into its caddy compartment.
   (:action place
     :parameters (?a - agent ?p - part ?c - container)
-    :precondition (and (holding ?a ?p) (at ?a ?c))
+    :precondition (and (holding ?a ?p) (at ?a ?c) (not (caddy-loaded ?a ?c)))
     :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p))
                  (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)))
+
+  ; The other way to assemble: take the caddy along on the robot's base, place each part into
+  ; it at the part's own station, and drive the loaded caddy to inspection at the end.
+  (:action load-caddy
+    :parameters (?a - agent ?c - container)
+    :precondition (and (at ?a ?c) (hand-empty ?a) (not (caddy-loaded ?a ?c)))
+    :effect (caddy-loaded ?a ?c))
+
+  (:action place-onboard
+    :parameters (?a - agent ?p - part ?c - container)
+    :precondition (and (holding ?a ?p) (at ?a ?p) (caddy-loaded ?a ?c))
+    :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p))
+                 (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)))
+
+  (:action deliver-onboard
+    :parameters (?a - agent ?c - container ?from - location)
+    :precondition (and (caddy-loaded ?a ?c) (at ?a ?from) (hand-empty ?a))
+    :effect (and (on ?c inspection) (at ?a inspection) (not (at ?a ?from))
+                 (not (caddy-loaded ?a ?c))))
 
   ; deliver(agent, caddy): grasp the caddy and carry it onto the inspection station.
   (:action deliver
     :parameters (?a - agent ?c - container)
-    :precondition (and (at ?a ?c) (hand-empty ?a))
+    :precondition (and (at ?a ?c) (hand-empty ?a) (not (caddy-loaded ?a ?c)))
     :effect (and (on ?c inspection) (at ?a inspection) (not (at ?a ?c)))))
