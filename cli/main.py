@@ -9,17 +9,24 @@ from __future__ import annotations
 import json
 import os
 import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from typing import Any, cast
 
 import click
 
 from selfassess.cli.ask import answer, parse_question
+from selfassess.cli.common import (
+    db_option,
+    domain_options,
+    emit_json,
+    load,
+    progress,
+    sim_options,
+)
+from selfassess.cli.planning import plan, rank
 from selfassess.cli.render import assessment_text, comparison_text
-from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
-from selfassess.domains.model import Domain, Problem
+from selfassess.domains.model import Problem
 from selfassess.domains.tasks import Task, parse_task
 
 PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
@@ -59,75 +66,13 @@ def cli() -> None:
     """
 
 
+cli.add_command(plan)
+cli.add_command(rank)
+
+
 def main() -> None:
     """Entry point of the ``selfassess`` command."""
     cli()
-
-
-# --- shared options ---------------------------------------------------------------------------
-
-def domain_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--domain and --problem."""
-    f = click.option("--problem", "problem_path", type=click.Path(dir_okay=False),
-                     help="PDDL problem whose initial state the task starts from "
-                     "(default: the domain's default problem).")(f)
-    f = click.option("--domain", "domain_path", type=click.Path(),
-                     help="Domain directory (domain.pddl and domain.assess) or domain .pddl "
-                     "file (default: the bundled FetchIt! domain).")(f)
-    return f
-
-
-def db_option(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--db."""
-    return click.option("--db", type=click.Path(dir_okay=False),
-                        help="Experience database (default: $SELFASSESS_DB, else the user data "
-                        "directory's, else the embedded default experience; 'default' forces "
-                        "the embedded one).")(f)
-
-
-def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--runs, --seed, --mode, --exact."""
-    f = click.option("--exact", is_flag=True,
-                     help="Also run the exact evaluator (forward propagation).")(f)
-    f = click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
-                     show_default=True,
-                     help="strict: Algorithm 1; monitor: section III-D, go on while the next "
-                     "step can start.")(f)
-    f = click.option("--seed", type=int, default=0, show_default=True,
-                     help="Random seed: same seed, same numbers.")(f)
-    f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
-                     help="Monte-Carlo runs.")(f)
-    return f
-
-
-def load(domain_path: str | None, problem_path: str | None) -> tuple[Domain, Problem]:
-    """The domain and the problem the user chose, or the defaults."""
-    domain = load_domain(domain_path or bundled_domain_dir())
-    path = problem_path or domain.default_problem
-    if path is None:
-        raise click.UsageError("the domain names no default problem: give --problem FILE")
-    return domain, load_problem(domain, path)
-
-
-@contextmanager
-def progress(total: int, label: str, enabled: bool = True) -> Iterator[Callable[[int], None]]:
-    """A progress bar on standard error, when it is a terminal."""
-    if not enabled or not sys.stderr.isatty() or total < 200:
-        yield lambda _n: None
-        return
-    with click.progressbar(length=total, label=label, file=sys.stderr) as bar:
-        last = [0]
-
-        def step(n: int) -> None:
-            bar.update(n - last[0])
-            last[0] = n
-
-        yield step
-
-
-def emit_json(data: Any) -> None:
-    """Print JSON to standard output."""
-    click.echo(json.dumps(data, indent=2, sort_keys=False))
 
 
 def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, mode: str,
@@ -228,148 +173,6 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
         emit_json([a.to_json() for a in results])
         return
     click.echo(("\n\n" + "=" * 78 + "\n\n").join(assessment_text(a) for a in results))
-
-
-# --- planning ---------------------------------------------------------------------------------
-
-def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """-k, --planner, --method, --optimize, --timeout."""
-    f = click.option("--timeout", type=click.FloatRange(min=0.1), default=60.0,
-                     show_default=True, help="Seconds for each planner search.")(f)
-    f = click.option("--optimize", type=click.Choice(["none", "reliability", "time"]),
-                     default="none", show_default=True,
-                     help="Plan with costs learned from experience: -log P(success) for the "
-                     "most reliable plans, expected duration for the fastest (needs an engine "
-                     "that honours costs).")(f)
-    f = click.option("--method", type=click.Choice(["eliminate", "topk", "diverse"]),
-                     default="eliminate", show_default=True,
-                     help="How the k plans are found (docs/planning.md).")(f)
-    f = click.option("--planner", default="pyperplan", show_default=True,
-                     help="unified-planning engine: pyperplan, fast-downward, "
-                     "fast-downward-opt, symk, symk-opt.")(f)
-    f = click.option("-k", "k", type=click.IntRange(min=1), default=5, show_default=True,
-                     help="How many candidate plans.")(f)
-    return f
-
-
-def _candidates(problem: Problem, db: str | None, k: int, planner: str, method: str,
-                optimize: str, timeout: float) -> tuple[Any, dict[str, Any], Any]:
-    from selfassess.assess import load_experience
-    from selfassess.assess.learning import LearnedModel
-    from selfassess.domains.errors import PlanningError
-    from selfassess.planner.candidates import candidates
-    from selfassess.planner.costs import action_costs
-    from selfassess.planner.engines import engine_spec, prepare
-
-    spec = engine_spec(planner, costs=optimize != "none", topk=method == "topk")
-    experience = load_experience(db)
-    prepared = prepare(problem, spec, split_disjuncts=optimize != "none")
-    costs = None
-    unestimated: tuple[str, ...] = ()
-    if optimize != "none":
-        model = LearnedModel(problem.domain, experience.observations, problem.objects)
-        c = action_costs(prepared, model, optimize)
-        costs, unestimated = c.costs, c.unestimated
-    found = candidates(problem, spec, prepared, k=k, method=method, timeout=timeout,
-                       costs=costs)
-    info = {"engine": planner, "method": method, "optimize": optimize, "status": found.status,
-            "searches": found.searches, "seconds": round(found.seconds, 3),
-            "duplicates_dropped": found.duplicates, "unestimated_costs": list(unestimated)}
-    if not found.plans:
-        raise PlanningError(f"planner '{planner}' found no plan for {problem.path}: "
-                            f"unified-planning status {found.status}")
-    return found, info, experience
-
-
-@cli.command()
-@domain_options
-@db_option
-@planner_options
-@click.option("--out-dir", type=click.Path(file_okay=False),
-              help="Write each plan to DIR/plan-N.plan (the common plan format).")
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
-def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: int,
-         planner: str, method: str, optimize: str, timeout: float, out_dir: str | None,
-         as_json: bool) -> None:
-    """Find k candidate plans for the problem's goal that differ in what the robot does."""
-    from selfassess.cli.ranking import plans_json
-    from selfassess.planner import write_plan
-    from selfassess.planner.engines import to_plan
-
-    _, problem = load(domain_path, problem_path)
-    found, info, _ = _candidates(problem, db, k, planner, method, optimize, timeout)
-    if out_dir:
-        os.makedirs(out_dir, exist_ok=True)
-        for i, c in enumerate(found.plans, start=1):
-            write_plan(to_plan(c.steps, planner), os.path.join(out_dir, f"plan-{i}.plan"))
-    if as_json:
-        emit_json(plans_json(info, list(found.plans)))
-        return
-    click.echo(f"{len(found.plans)} plan(s) for {problem.path} by {planner} ({method}; "
-               f"{found.searches} search(es), {found.seconds:.2f} s, {found.duplicates} "
-               "duplicate(s) dropped)")
-    for i, c in enumerate(found.plans, start=1):
-        click.echo(f"\nplan {i} ({c.origin}): {len(c.steps)} steps")
-        for name, args in c.steps:
-            click.echo(f"  ({' '.join((name, *args))})")
-
-
-@cli.command()
-@domain_options
-@db_option
-@planner_options
-@click.option("--by", type=click.Choice(["success", "time", "deadline", "reward"]),
-              default="success", show_default=True, help="What the ranking maximises.")
-@click.option("--deadline", type=click.FloatRange(min=0), help="Seconds, for --by deadline.")
-@click.option("--reward", type=float, default=100.0, show_default=True,
-              help="Reward of a success, for --by reward.")
-@click.option("--time-cost", type=float, default=0.1, show_default=True,
-              help="Reward lost per second, for --by reward.")
-@click.option("--runs", type=click.IntRange(min=2), default=1000, show_default=True,
-              help="Monte-Carlo runs per plan.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
-              show_default=True)
-@click.option("--format", "fmt", type=click.Choice(["text", "json", "markdown", "html"]),
-              default="text", show_default=True)
-@click.option("--json", "as_json", is_flag=True, help="Same as --format json.")
-@click.option("--out", type=click.Path(dir_okay=False), help="Write the report to a file.")
-def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: int,
-         planner: str, method: str, optimize: str, timeout: float, by: str,
-         deadline: float | None, reward: float, time_cost: float, runs: int, seed: int,
-         mode: str, fmt: str, as_json: bool, out: str | None) -> None:
-    """Find k candidate plans, assess each, and rank them: which would the robot choose, and
-    why."""
-    from selfassess.assess import Mode
-    from selfassess.cli import ranking as render
-    from selfassess.planner.rank import Options, to_json
-    from selfassess.planner.rank import rank as do_rank
-
-    if by == "deadline" and deadline is None:
-        raise click.UsageError("--by deadline needs --deadline SECONDS")
-    _, problem = load(domain_path, problem_path)
-    found, info, experience = _candidates(problem, db, k, planner, method, optimize, timeout)
-    goal = f"the goal of {os.path.basename(problem.path)}"
-    result = do_rank(problem, list(found.plans), experience,
-                     opts=Options(by, deadline, reward, time_cost), runs=runs, seed=seed,
-                     mode=cast(Mode, mode), task=goal, planner=info)
-    fmt = "json" if as_json else fmt
-    if fmt == "json":
-        text = json.dumps(to_json(result), indent=2)
-    elif fmt == "markdown":
-        text = render.markdown(result)
-    elif fmt == "html":
-        text = render.page(result)
-    else:
-        text = render.text(result)
-    if out:
-        tmp = f"{out}.tmp-{os.getpid()}"
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text if text.endswith("\n") else text + "\n")
-        os.replace(tmp, out)
-        click.echo(f"wrote the ranking of {len(result.entries)} plan(s) to {out}")
-    else:
-        click.echo(text)
 
 
 # --- compare ----------------------------------------------------------------------------------

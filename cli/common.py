@@ -1,0 +1,80 @@
+"""Options and helpers shared by the ``selfassess`` commands."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import click
+
+from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.domains.model import Domain, Problem
+
+
+def domain_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """--domain and --problem."""
+    f = click.option("--problem", "problem_path", type=click.Path(dir_okay=False),
+                     help="PDDL problem whose initial state the task starts from "
+                     "(default: the domain's default problem).")(f)
+    f = click.option("--domain", "domain_path", type=click.Path(),
+                     help="Domain directory (domain.pddl and domain.assess) or domain .pddl "
+                     "file (default: the bundled FetchIt! domain).")(f)
+    return f
+
+
+def db_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    """--db."""
+    return click.option("--db", type=click.Path(dir_okay=False),
+                        help="Experience database (default: $SELFASSESS_DB, else the user data "
+                        "directory's, else the embedded default experience; 'default' forces "
+                        "the embedded one).")(f)
+
+
+def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """--runs, --seed, --mode, --exact."""
+    f = click.option("--exact", is_flag=True,
+                     help="Also run the exact evaluator (forward propagation).")(f)
+    f = click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
+                     show_default=True,
+                     help="strict: Algorithm 1; monitor: section III-D, go on while the next "
+                     "step can start.")(f)
+    f = click.option("--seed", type=int, default=0, show_default=True,
+                     help="Random seed: same seed, same numbers.")(f)
+    f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
+                     help="Monte-Carlo runs.")(f)
+    return f
+
+
+def load(domain_path: str | None, problem_path: str | None) -> tuple[Domain, Problem]:
+    """The domain and the problem the user chose, or the defaults."""
+    domain = load_domain(domain_path or bundled_domain_dir())
+    path = problem_path or domain.default_problem
+    if path is None:
+        raise click.UsageError("the domain names no default problem: give --problem FILE")
+    return domain, load_problem(domain, path)
+
+
+@contextmanager
+def progress(total: int, label: str, enabled: bool = True) -> Iterator[Callable[[int], None]]:
+    """A progress bar on standard error, when it is a terminal."""
+    if not enabled or not sys.stderr.isatty() or total < 200:
+        yield lambda _n: None
+        return
+    with click.progressbar(length=total, label=label, file=sys.stderr) as bar:
+        last = [0]
+
+        def step(n: int) -> None:
+            bar.update(n - last[0])
+            last[0] = n
+
+        yield step
+
+
+def emit_json(data: Any) -> None:
+    """Print JSON to standard output."""
+    click.echo(json.dumps(data, indent=2, sort_keys=False))
+
+
