@@ -220,7 +220,7 @@ def _diverse(problem: Problem, k: int, timeout: float | None
     from pathlib import Path
 
     try:
-        from forbiditerative import planners  # type: ignore[import-untyped]
+        from forbiditerative import planners
     except ImportError:
         raise PlanningError("the 'diverse' method needs the forbiditerative package "
                             "(pip install forbiditerative)") from None

@@ -1,0 +1,62 @@
+# The FetchIt! arena (ICRA 2019) as a scenario: the layout is data, read into the typed
+# dataclasses of drake_arena/scenario.py (a typo is an error at load). Metres, kilograms,
+# seconds, radians; the arena's centre is the origin, z up.
+arena:
+  size: 3.05
+  wall_height: 0.6
+  wall_thickness: 0.05
+time_step: 0.005
+robot:
+  base_radius: 0.2795
+  base_height: 0.36
+  base_mass: 70.0
+  nav_speed: 0.35
+  nav_accel: 0.35
+  turn_speed: 1.5
+  turn_accel: 0.8
+  torso_travel: 0.386
+  torso_speed: 0.1
+  shoulder_height: 0.726
+  upper_arm: 0.352
+  forearm: 0.321
+  wrist: 0.137
+  arm_joint_speed: 1.25
+  finger_travel: 0.05
+  finger_speed: 0.05
+  finger_force: 60.0
+  start: {x: -0.4, y: -0.55, yaw: -1.5708}
+tables:
+  # Six tables around the perimeter leave about 2 m x 2 m to drive in.
+  - {name: caddy_table, x: -0.4, y: -1.245, yaw: 0.0, length: 0.92, width: 0.46, height: 0.785}
+  - {name: inspection_table, x: 0.6, y: -1.245, yaw: 0.0, length: 0.92, width: 0.46, height: 0.785}
+  - {name: screw_table, x: -1.245, y: 0.0, yaw: 1.5708, length: 0.92, width: 0.46, height: 0.785}
+  - {name: smallgear_table, x: -0.5, y: 1.245, yaw: 0.0, length: 0.92, width: 0.46, height: 0.785}
+  - {name: largegear_table, x: 0.5, y: 1.245, yaw: 0.0, length: 0.92, width: 0.46, height: 0.785}
+  - {name: gearbox_table, x: 1.245, y: 0.2, yaw: 1.5708, length: 0.92, width: 0.46, height: 0.785}
+stations:
+  # Where the robot stands for each location of the domain (facing its table).
+  - {name: caddy, table: caddy_table, x: -0.4, y: -0.55, yaw: -1.5708}
+  - {name: inspection, table: inspection_table, x: 0.6, y: -0.55, yaw: -1.5708}
+  - {name: screw1, table: screw_table, x: -0.55, y: 0.0, yaw: 3.1416}
+  - {name: screw2, table: screw_table, x: -0.55, y: 0.0, yaw: 3.1416}
+  - {name: smallgear, table: smallgear_table, x: -0.5, y: 0.55, yaw: 1.5708}
+  - {name: largegear, table: largegear_table, x: 0.5, y: 0.55, yaw: 1.5708}
+  - {name: gearboxtop, table: gearbox_table, x: 0.55, y: 0.2, yaw: 0.0}
+  - {name: gearboxbottom, table: gearbox_table, x: 0.55, y: 0.2, yaw: 0.0}
+parts:
+  # Extents and masses of the official simulation's models; where each lies on its table
+  # (offsets in the table's frame, along its length and across it) and how far a run
+  # randomises that.
+  - {name: screw1, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: -0.08, across: 0.0, jitter: 0.02}
+  - {name: screw2, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: 0.08, across: 0.0, jitter: 0.02}
+  - {name: smallgear, shape: cylinder, size: [0.034, 0.034, 0.044], mass: 0.057, table: smallgear_table, along: 0.0, across: 0.0, jitter: 0.02}
+  - {name: largegear, shape: cylinder, size: [0.064, 0.064, 0.115], mass: 0.238, table: largegear_table, along: 0.0, across: 0.0, jitter: 0.02}
+  - {name: gearboxtop, shape: box, size: [0.170, 0.056, 0.032], mass: 0.228, table: gearbox_table, along: -0.15, across: 0.0, jitter: 0.015}
+  - {name: gearboxbottom, shape: box, size: [0.170, 0.039, 0.052], mass: 0.371, table: gearbox_table, along: 0.15, across: 0.0, jitter: 0.015}
+caddy:
+  name: caddy
+  table: caddy_table
+  size: [0.235, 0.235, 0.128]
+  wall: 0.006
+  mass: 0.6
+  handle_height: 0.08

@@ -1,0 +1,175 @@
+"""The arena layout, read from YAML into typed dataclasses (a typo fails at load).
+
+Drake's ``yaml_load_typed`` reads the file into these classes and refuses keys they do not
+declare, the way Drake's own scenario files are read.
+"""
+
+# No `from __future__ import annotations` here: Drake's YAML reader needs the field types
+# themselves, not their names.
+import dataclasses as dc
+import os
+from importlib import resources
+
+from selfassess.domains.errors import DomainError, Position
+
+
+@dc.dataclass
+class Arena:
+    """The walled square floor."""
+
+    size: float = 3.05
+    wall_height: float = 0.6
+    wall_thickness: float = 0.05
+
+
+@dc.dataclass
+class Pose2:
+    """A pose on the floor: position (m) and heading (rad)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+
+
+@dc.dataclass
+class Robot:
+    """A Fetch-like mobile manipulator: dimensions, limits, starting pose."""
+
+    base_radius: float = 0.2795
+    base_height: float = 0.36
+    base_mass: float = 70.0
+    nav_speed: float = 0.35
+    nav_accel: float = 0.35
+    turn_speed: float = 1.5
+    turn_accel: float = 0.8
+    torso_travel: float = 0.386
+    torso_speed: float = 0.1
+    shoulder_height: float = 0.726
+    upper_arm: float = 0.352
+    forearm: float = 0.321
+    wrist: float = 0.137
+    arm_joint_speed: float = 1.25
+    finger_travel: float = 0.05
+    finger_speed: float = 0.05
+    finger_force: float = 60.0
+    start: Pose2 = dc.field(default_factory=Pose2)
+
+
+@dc.dataclass
+class Table:
+    """A table: centre on the floor, heading, extents and the height of its top."""
+
+    name: str = ""
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    length: float = 0.92
+    width: float = 0.46
+    height: float = 0.785
+
+
+@dc.dataclass
+class Station:
+    """Where the robot stands for one location of the domain."""
+
+    name: str = ""
+    table: str = ""
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+
+
+@dc.dataclass
+class Part:
+    """A part: shape, extents (m), mass (kg), and where on which table it lies."""
+
+    name: str = ""
+    shape: str = "box"
+    size: list[float] = dc.field(default_factory=lambda: [0.05, 0.05, 0.05])
+    mass: float = 0.1
+    table: str = ""
+    along: float = 0.0
+    across: float = 0.0
+    jitter: float = 0.0
+
+
+@dc.dataclass
+class Caddy:
+    """The caddy: an open box with compartments and a handle to grasp it by."""
+
+    name: str = "caddy"
+    table: str = ""
+    size: list[float] = dc.field(default_factory=lambda: [0.235, 0.235, 0.128])
+    wall: float = 0.006
+    mass: float = 0.6
+    handle_height: float = 0.08
+
+
+@dc.dataclass
+class Scenario:
+    """Everything the station is built from."""
+
+    arena: Arena = dc.field(default_factory=Arena)
+    time_step: float = 0.005
+    robot: Robot = dc.field(default_factory=Robot)
+    tables: list[Table] = dc.field(default_factory=list)
+    stations: list[Station] = dc.field(default_factory=list)
+    parts: list[Part] = dc.field(default_factory=list)
+    caddy: Caddy = dc.field(default_factory=Caddy)
+
+    def table(self, name: str) -> "Table":
+        """The table called ``name``."""
+        for t in self.tables:
+            if t.name == name:
+                return t
+        raise DomainError(f"unknown table '{name}'; tables: "
+                          f"{', '.join(sorted(t.name for t in self.tables))}")
+
+    def station(self, name: str) -> "Station":
+        """Where the robot stands for location ``name``."""
+        for s in self.stations:
+            if s.name == name:
+                return s
+        raise DomainError(f"no station for location '{name}'; stations: "
+                          f"{', '.join(sorted(s.name for s in self.stations))}")
+
+
+SHAPES = ("box", "cylinder")
+
+
+def default_scenario_path() -> str:
+    """The bundled FetchIt! scenario."""
+    return str(resources.files("selfassess.drake_arena") / "fetchit.yaml")
+
+
+def load_scenario(path: str | None = None) -> Scenario:
+    """Read and check a scenario file (the bundled FetchIt! one by default)."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    path = path or default_scenario_path()
+    if not os.path.isfile(path):
+        raise DomainError(f"no scenario file '{path}'", Position(path, 1, 1))
+    try:
+        scenario: Scenario = yaml_load_typed(schema=Scenario, filename=path)
+    except (RuntimeError, ValueError, TypeError, KeyError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DomainError(f"cannot read the scenario: {msg}", Position(path, 1, 1)) from exc
+    _check(scenario, path)
+    return scenario
+
+
+def _check(s: Scenario, path: str) -> None:
+    where = Position(path, 1, 1)
+    names = {t.name for t in s.tables}
+    items: list[Station | Part | Caddy] = [*s.stations, *s.parts, s.caddy]
+    for item in items:
+        if item.table not in names:
+            raise DomainError(f"'{item.name}' stands at unknown table '{item.table}'; tables: "
+                              f"{', '.join(sorted(names))}", where)
+    for p in s.parts:
+        if p.shape not in SHAPES:
+            raise DomainError(f"part '{p.name}' has shape '{p.shape}'; valid: "
+                              f"{', '.join(SHAPES)}", where)
+        if len(p.size) != 3 or min(p.size) <= 0 or p.mass <= 0:
+            raise DomainError(f"part '{p.name}' needs three positive extents and a positive "
+                              "mass", where)

@@ -1,0 +1,300 @@
+"""The FetchIt! manipulation station: a MultibodyPlant with hydroelastic contact, driven by
+joint PD control in the plant that follows trajectories.
+
+``Station`` builds the diagram from a scenario, places the parts (randomised within their
+jitter by a seeded generator) and the robot, follows joint trajectories phase by phase, and
+answers what the world looks like: body poses (``X_WB``, monogram notation), contacts, and
+whether a pair of bodies really touches through hydroelastic contact.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.all import (
+    AddMultibodyPlant,
+    BasicVector,
+    CollisionFilterDeclaration,
+    DiagramBuilder,
+    JointActuatorIndex,
+    LeafSystem,
+    MultibodyPlantConfig,
+    Parser,
+    PdControllerGains,
+    PiecewisePolynomial,
+    RigidTransform,
+    RotationMatrix,
+    Simulator,
+)
+
+from selfassess.drake_arena import models
+from selfassess.drake_arena.scenario import Part, Scenario
+
+# PD gains per joint group: stiff enough to track at the Fetch's speeds, soft enough for the
+# force-limited fingers to hold a part without crushing it.
+GAINS = {"base": (4000.0, 800.0), "torso": (4000.0, 400.0), "arm": (600.0, 40.0),
+         "finger": (300.0, 20.0)}
+SETTLE = 0.005  # m above the table a part is dropped from, so it starts just out of contact
+
+
+def _group(joint: str) -> str:
+    if joint.startswith("base"):
+        return "base"
+    if joint == "torso_lift":
+        return "torso"
+    return "finger" if joint.endswith("finger") else "arm"
+
+
+ROBOT_JOINTS = (*models.BASE_JOINTS, "torso_lift", *models.ARM_JOINTS, *models.FINGER_JOINTS)
+
+
+class Commander(LeafSystem):  # type: ignore[misc]
+    """Desired robot state from the trajectory of the current phase (held, not state:
+    phases are set between simulation steps, which keeps a seeded episode reproducible)."""
+
+    def __init__(self, order: Sequence[int], nq: int) -> None:
+        super().__init__()
+        self._order = np.asarray(order)
+        self._nq = nq
+        self.trajectory: PiecewisePolynomial | None = None
+        self.hold = np.zeros(nq)
+        self.DeclareVectorOutputPort("desired_state", 2 * len(order), self._calc)
+
+    def _calc(self, context, output: BasicVector) -> None:  # type: ignore[no-untyped-def]
+        t = context.get_time()
+        if self.trajectory is None:
+            q, v = self.hold, np.zeros(self._nq)
+        else:
+            q = self.trajectory.value(t).ravel()
+            v = self.trajectory.EvalDerivative(t, 1).ravel()
+            end = self.trajectory.end_time()
+            if t >= end:
+                v = np.zeros(self._nq)
+        output.SetFromVector(np.concatenate([q[self._order], v[self._order]]))
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One contact the plant reports: the two geometries and how they touch."""
+
+    a: str
+    b: str
+    kind: str  # "hydroelastic" or "point"
+
+
+class Station:
+    """The arena as a simulation. ``parts`` restricts which parts are added (all by
+    default): an episode that fetches one part need not simulate the others."""
+
+    def __init__(self, scenario: Scenario, *, parts: Sequence[str] | None = None,
+                 time_step: float | None = None) -> None:
+        self.scenario = scenario
+        wanted = set(parts) if parts is not None else None
+        self.parts: list[Part] = [p for p in scenario.parts if wanted is None or p.name in wanted]
+        builder = DiagramBuilder()
+        config = MultibodyPlantConfig(time_step=time_step or scenario.time_step,
+                                      discrete_contact_approximation="lagged",
+                                      contact_model="hydroelastic_with_fallback")
+        plant, scene_graph = AddMultibodyPlant(config, builder)
+        parser = Parser(plant)
+        (self.robot,) = parser.AddModelsFromString(models.robot_sdf(scenario.robot), "sdf")
+        parser.AddModelsFromString(models.arena_sdf(scenario.arena), "sdf")
+        for t in scenario.tables:
+            parser.AddModelsFromString(models.table_sdf(t), "sdf")
+        for p in self.parts:
+            parser.AddModelsFromString(models.part_sdf(p), "sdf")
+        parser.AddModelsFromString(models.caddy_sdf(scenario.caddy), "sdf")
+        for i in range(plant.num_actuators()):
+            act = plant.get_joint_actuator(JointActuatorIndex(i))
+            kp, kd = GAINS[_group(act.joint().name())]
+            act.set_controller_gains(PdControllerGains(p=kp, d=kd))
+        plant.Finalize()
+        self._filter_self_collisions(plant, scene_graph)
+        joints = [plant.GetJointByName(n, self.robot) for n in ROBOT_JOINTS]
+        self._q_index = [j.position_start() for j in joints]
+        first = min(plant.GetJointByName(n, self.robot).position_start() for n in ROBOT_JOINTS)
+        # Actuator order of the desired-state port, as indices into ROBOT_JOINTS.
+        order = []
+        for i in range(plant.num_actuators()):
+            name = plant.get_joint_actuator(JointActuatorIndex(i)).joint().name()
+            order.append(ROBOT_JOINTS.index(name))
+        self._first = first
+        self.commander = builder.AddSystem(Commander(order, len(ROBOT_JOINTS)))
+        builder.Connect(self.commander.get_output_port(),
+                        plant.get_desired_state_input_port(self.robot))
+        self.plant = plant
+        self.scene_graph = scene_graph
+        self.diagram = builder.Build()
+        self.simulator = Simulator(self.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
+
+    @staticmethod
+    def _filter_self_collisions(plant, scene_graph) -> None:  # type: ignore[no-untyped-def]
+        # The robot's own links never collide with one another (the real arm plans around
+        # itself); its base, palm and fingers still collide with the world.
+        robot = plant.GetModelInstanceByName("robot")
+        geoms = plant.CollectRegisteredGeometries(plant.GetBodiesWeldedTo(plant.world_body())
+                                                  [:0] + [plant.get_body(b) for b in
+                                                          plant.GetBodyIndices(robot)])
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeWithin(geoms))
+
+    # --- state -----------------------------------------------------------------------------
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start an episode: time zero, the robot at its start pose with the arm tucked,
+        every part on its table within its jitter, the caddy on its table."""
+        self.context.SetTime(0.0)
+        plant, pc = self.plant, self.plant_context
+        start = self.scenario.robot.start
+        q = np.zeros(len(ROBOT_JOINTS))
+        q[:3] = (start.x, start.y, start.yaw)
+        q[ROBOT_JOINTS.index("shoulder_lift")] = -1.2  # arm raised, as in the paper's start
+        q[ROBOT_JOINTS.index("elbow_flex")] = 2.0
+        q[ROBOT_JOINTS.index("wrist_flex")] = 0.8
+        self.set_robot_positions(q)
+        plant.SetVelocities(pc, np.zeros(plant.num_velocities()))
+        for p in self.parts:
+            plant.SetFreeBodyPose(pc, plant.GetBodyByName(p.name), self.part_start(p, rng))
+        t = self.scenario.table(self.scenario.caddy.table)
+        plant.SetFreeBodyPose(pc, plant.GetBodyByName(self.scenario.caddy.name),
+                              RigidTransform(RotationMatrix.MakeZRotation(t.yaw),
+                                             [t.x, t.y, t.height + SETTLE]))
+        self.commander.trajectory = None
+        self.commander.hold = q
+        self.simulator.Initialize()
+
+    def part_start(self, p: Part, rng: np.random.Generator) -> RigidTransform:
+        """X_WP at the start: on its table, offset within its jitter, turned at random."""
+        t = self.scenario.table(p.table)
+        dx, dy = rng.uniform(-p.jitter, p.jitter, size=2)
+        along, across = p.along + dx, p.across + dy
+        c, s = math.cos(t.yaw), math.sin(t.yaw)
+        x = t.x + c * along - s * across
+        y = t.y + s * along + c * across
+        yaw = t.yaw + (rng.uniform(-math.pi, math.pi) if p.shape == "cylinder"
+                       else rng.uniform(-0.2, 0.2))
+        return RigidTransform(RotationMatrix.MakeZRotation(yaw),
+                              [x, y, t.height + p.size[2] / 2 + SETTLE])
+
+    def robot_positions(self) -> np.ndarray:
+        """Positions of ROBOT_JOINTS, in that order."""
+        q = self.plant.GetPositions(self.plant_context)
+        return np.array([q[i] for i in self._q_index])
+
+    def set_robot_positions(self, q: np.ndarray) -> None:
+        """Set the robot's joints (ROBOT_JOINTS order) directly, e.g. at a reset."""
+        full = self.plant.GetPositions(self.plant_context).copy()
+        for i, v in zip(self._q_index, q, strict=True):
+            full[i] = v
+        self.plant.SetPositions(self.plant_context, full)
+
+    @property
+    def time(self) -> float:
+        """Simulated seconds since the episode started."""
+        return float(self.context.get_time())
+
+    def pose(self, body: str) -> RigidTransform:
+        """X_WB of a body by name."""
+        return self.plant.EvalBodyPoseInWorld(self.plant_context, self.plant.GetBodyByName(body))
+
+    # --- motion ----------------------------------------------------------------------------
+    def follow(self, trajectory: PiecewisePolynomial) -> None:
+        """Track a robot joint trajectory (ROBOT_JOINTS order) to its end; the trajectory is
+        shifted in time to start now."""
+        shifted = trajectory
+        shifted.shiftRight(self.time - trajectory.start_time())
+        self.commander.trajectory = shifted
+        self.simulator.AdvanceTo(shifted.end_time())
+        self.commander.hold = shifted.value(shifted.end_time()).ravel()
+
+    def wait(self, seconds: float) -> None:
+        """Let the world go on for ``seconds`` holding the last command."""
+        self.simulator.AdvanceTo(self.time + seconds)
+
+    # --- contact ---------------------------------------------------------------------------
+    def contacts(self) -> list[Contact]:
+        """Every contact the plant reports now, by geometry name."""
+        results = self.plant.get_contact_results_output_port().Eval(self.plant_context)
+        inspector = self.scene_graph.get_query_output_port().Eval(
+            self.scene_graph.GetMyContextFromRoot(self.context)).inspector()
+        out = []
+        for i in range(results.num_hydroelastic_contacts()):
+            surface = results.hydroelastic_contact_info(i).contact_surface()
+            out.append(Contact(inspector.GetName(surface.id_M()),
+                               inspector.GetName(surface.id_N()), "hydroelastic"))
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            out.append(Contact(self.plant.get_body(info.bodyA_index()).name(),
+                               self.plant.get_body(info.bodyB_index()).name(), "point"))
+        return out
+
+    def touching(self, a: str, b: str) -> str | None:
+        """How two bodies (or geometries, by name part) touch now: 'hydroelastic', 'point' or
+        None."""
+        for c in self.contacts():
+            if (a in c.a and b in c.b) or (a in c.b and b in c.a):
+                return c.kind
+        return None
+
+
+def base_path(start: tuple[float, float, float], goal: tuple[float, float, float], *,
+              speed: float, accel: float, turn_speed: float, turn_accel: float,
+              other: np.ndarray, dt: float = 0.05) -> PiecewisePolynomial:
+    """The base's motion from ``start`` to ``goal`` (x, y, yaw): turn to face the goal, drive
+    straight, turn to the goal's heading, each with a trapezoidal speed profile at the
+    robot's limits. ``other`` holds the remaining joints still. Returns a cubic trajectory of
+    every robot joint (ROBOT_JOINTS order)."""
+    x0, y0, a0 = start
+    x1, y1, a1 = goal
+    dist = math.hypot(x1 - x0, y1 - y0)
+    heading = math.atan2(y1 - y0, x1 - x0) if dist > 1e-3 else a0
+    phases = []
+    yaw = a0
+    for target in ((heading,) if dist > 1e-3 else ()) + (a1,):
+        delta = _wrap(target - yaw)
+        phases.append(("turn", yaw, yaw + delta, _trapezoid(abs(delta), turn_speed, turn_accel)))
+        yaw += delta
+        if target is heading and dist > 1e-3:
+            phases.append(("drive", 0.0, dist, _trapezoid(dist, speed, accel)))
+    times, knots = [0.0], [np.array([x0, y0, a0])]
+    t = 0.0
+    cur = np.array([x0, y0, a0])
+    for kind, s0, s1, duration in phases:
+        steps = max(2, math.ceil(duration / dt))
+        for k in range(1, steps + 1):
+            frac = _profile(k / steps)
+            if kind == "turn":
+                point = np.array([cur[0], cur[1], s0 + (s1 - s0) * frac])
+            else:
+                d = s1 * frac
+                point = np.array([x0 + d * math.cos(heading), y0 + d * math.sin(heading),
+                                  cur[2]])
+            times.append(t + duration * k / steps)
+            knots.append(point)
+        t += duration
+        cur = knots[-1]
+    rows = [np.concatenate([k, other]) for k in knots]
+    return PiecewisePolynomial.CubicShapePreserving(times, np.array(rows).T, True)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _trapezoid(distance: float, vmax: float, amax: float) -> float:
+    """Time to cover ``distance`` from rest to rest at speed ``vmax``, acceleration ``amax``."""
+    if distance <= 0:
+        return 0.0
+    ramp = vmax / amax
+    if distance <= vmax * ramp:
+        return 2 * math.sqrt(distance / amax)
+    return 2 * ramp + (distance - vmax * ramp) / vmax
+
+
+def _profile(u: float) -> float:
+    """A smooth 0→1 progress (smoothstep): zero speed at both ends."""
+    return u * u * (3 - 2 * u)

@@ -1,0 +1,130 @@
+"""The Drake arena's foundation: the scenario as data, the authored models, the station."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pydrake")
+
+from selfassess.domains.errors import DomainError
+from selfassess.drake_arena.scenario import default_scenario_path, load_scenario
+from selfassess.drake_arena.station import (
+    ROBOT_JOINTS,
+    Station,
+    _trapezoid,
+    base_path,
+)
+
+pytestmark = pytest.mark.drake
+
+# The FetchIt! facts: extents (m) and masses (kg) of the official simulation's parts.
+PARTS = {"screw1": ((0.030, 0.030, 0.061), 0.059), "smallgear": ((0.034, 0.034, 0.044), 0.057),
+         "largegear": ((0.064, 0.064, 0.115), 0.238),
+         "gearboxtop": ((0.170, 0.056, 0.032), 0.228),
+         "gearboxbottom": ((0.170, 0.039, 0.052), 0.371)}
+
+
+@pytest.fixture(scope="module")
+def scenario():  # type: ignore[no-untyped-def]
+    return load_scenario()
+
+
+def test_scenario_follows_the_fetchit_facts(scenario) -> None:  # type: ignore[no-untyped-def]
+    assert scenario.arena.size == pytest.approx(3.05)
+    assert len(scenario.tables) == 6
+    assert all(t.height == pytest.approx(0.785) and (t.length, t.width) == (0.92, 0.46)
+               for t in scenario.tables)
+    for name, (size, mass) in PARTS.items():
+        part = next(p for p in scenario.parts if p.name == name)
+        assert tuple(part.size) == size and part.mass == mass
+    assert tuple(scenario.caddy.size) == (0.235, 0.235, 0.128)
+    assert 2 * scenario.robot.base_radius == pytest.approx(0.559)
+    # The tables leave about 2 m x 2 m to drive in.
+    half = scenario.arena.size / 2 - scenario.arena.wall_thickness
+    free = 2 * (half - max(t.width for t in scenario.tables))
+    assert free == pytest.approx(2.0, abs=0.1)
+
+
+def test_every_domain_location_has_a_station(scenario, fetchit) -> None:  # type: ignore[no-untyped-def]
+    locations = {o for o, t in fetchit.constants.items()
+                 if fetchit.is_subtype(t, "location")} | {"caddy"}
+    assert locations <= {s.name for s in scenario.stations}
+
+
+def test_a_typo_fails_at_load(tmp_path: Path) -> None:
+    bad = tmp_path / "arena.yaml"
+    bad.write_text(Path(default_scenario_path()).read_text().replace("height: 0.785",
+                                                                     "heigth: 0.785", 1))
+    with pytest.raises(DomainError, match=r"arena.yaml:1:1: cannot read the scenario: The "
+                       r"fields \['heigth'\] were unknown"):
+        load_scenario(str(bad))
+
+
+@pytest.fixture(scope="module")
+def station(scenario):  # type: ignore[no-untyped-def]
+    return Station(scenario)
+
+
+def test_diagram_structure(station) -> None:  # type: ignore[no-untyped-def]
+    plant = station.plant
+    assert plant.num_actuated_dofs(station.robot) == len(ROBOT_JOINTS) == 12
+    names = {plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices()}
+    assert names == set(ROBOT_JOINTS)
+    assert plant.get_desired_state_input_port(station.robot).size() == 24
+    assert plant.time_step() == pytest.approx(0.005)
+    for p in station.parts:
+        assert plant.HasBodyNamed(p.name)
+    assert plant.HasBodyNamed("caddy")
+
+
+def test_parts_rest_on_their_tables_by_hydroelastic_contact(station) -> None:  # type: ignore[no-untyped-def]
+    station.reset(np.random.default_rng(3))
+    start = {p.name: station.pose(p.name).translation() for p in station.parts}
+    station.wait(1.0)
+    for p in station.parts:
+        # A real hydroelastic contact surface, not a silent fallback to point contact.
+        assert station.touching(p.name, f"{p.table}::top") == "hydroelastic", p.name
+        moved = np.linalg.norm(station.pose(p.name).translation() - start[p.name])
+        assert moved < 0.01, (p.name, moved)  # settles the 5 mm drop, then stays
+    # Two rigid bodies (caddy and table) touch through point contact, as documented.
+    assert station.touching("caddy", "caddy_table") == "point"
+
+
+def test_same_seed_same_placement(scenario) -> None:  # type: ignore[no-untyped-def]
+    a = Station(scenario, parts=["largegear"])
+    b = Station(scenario, parts=["largegear"])
+    a.reset(np.random.default_rng(11))
+    b.reset(np.random.default_rng(11))
+    assert np.array_equal(a.pose("largegear").GetAsMatrix4(), b.pose("largegear").GetAsMatrix4())
+    b.reset(np.random.default_rng(12))
+    assert not np.array_equal(a.pose("largegear").GetAsMatrix4(),
+                              b.pose("largegear").GetAsMatrix4())
+
+
+def test_trapezoid_timing() -> None:
+    # 1 m at 0.35 m/s with 0.35 m/s²: 1 s up, 1 s down, 0.65 m at cruise.
+    assert _trapezoid(1.0, 0.35, 0.35) == pytest.approx(2 + 0.65 / 0.35)
+    # Too short to reach cruise speed: a triangle profile.
+    assert _trapezoid(0.1, 0.35, 0.35) == pytest.approx(2 * math.sqrt(0.1 / 0.35))
+
+
+def test_base_drives_to_a_station(scenario) -> None:  # type: ignore[no-untyped-def]
+    st = Station(scenario, parts=["largegear"])
+    st.reset(np.random.default_rng(1))
+    q = st.robot_positions()
+    goal = scenario.station("largegear")
+    r = scenario.robot
+    path = base_path(tuple(q[:3]), (goal.x, goal.y, goal.yaw), speed=r.nav_speed,
+                     accel=r.nav_accel, turn_speed=r.turn_speed, turn_accel=r.turn_accel,
+                     other=q[3:])
+    st.follow(path)
+    st.wait(0.5)
+    end = st.robot_positions()
+    assert math.hypot(end[0] - goal.x, end[1] - goal.y) < 0.01
+    assert abs((end[2] - goal.yaw + math.pi) % (2 * math.pi) - math.pi) < 0.02
+    # Simulated time is the robot's real motion: at least the straight-line drive at cruise.
+    assert st.time > math.hypot(goal.x - q[0], goal.y - q[1]) / r.nav_speed
