@@ -76,6 +76,32 @@ class Commander(LeafSystem):  # type: ignore[misc]
         output.SetFromVector(np.concatenate([q[self._order], v[self._order]]))
 
 
+class GravityCompensation(LeafSystem):  # type: ignore[misc]
+    """Feed-forward joint torques that cancel gravity on the robot's own links (the real
+    Fetch's controllers do the same), so that the PD gains only track the trajectory."""
+
+    def __init__(self, robot_sdf: str, order: Sequence[int]) -> None:
+        super().__init__()
+        from pydrake.all import MultibodyPlant
+
+        self._plant = MultibodyPlant(0.0)
+        Parser(self._plant).AddModelsFromString(robot_sdf, "sdf")
+        self._plant.Finalize()
+        self._ctx = self._plant.CreateDefaultContext()
+        self._index = [self._plant.GetJointByName(n).position_start() for n in ROBOT_JOINTS]
+        self._order = list(order)
+        n = self._plant.num_positions()
+        self._state = self.DeclareVectorInputPort("robot_state", 2 * n)
+        self.DeclareVectorOutputPort("feedforward", len(order), self._calc)
+
+    def _calc(self, context, output: BasicVector) -> None:  # type: ignore[no-untyped-def]
+        x = self._state.Eval(context)
+        n = self._plant.num_positions()
+        self._plant.SetPositions(self._ctx, x[:n])
+        tau = -self._plant.CalcGravityGeneralizedForces(self._ctx)
+        output.SetFromVector(np.array([tau[self._index[j]] for j in self._order]))
+
+
 @dataclass(frozen=True)
 class Contact:
     """One contact the plant reports: the two geometries and how they touch."""
@@ -125,6 +151,9 @@ class Station:
         self.commander = builder.AddSystem(Commander(order, len(ROBOT_JOINTS)))
         builder.Connect(self.commander.get_output_port(),
                         plant.get_desired_state_input_port(self.robot))
+        gravity = builder.AddSystem(GravityCompensation(models.robot_sdf(scenario.robot), order))
+        builder.Connect(plant.get_state_output_port(self.robot), gravity.get_input_port())
+        builder.Connect(gravity.get_output_port(), plant.get_actuation_input_port(self.robot))
         self.plant = plant
         self.scene_graph = scene_graph
         self.diagram = builder.Build()

@@ -128,3 +128,44 @@ def test_base_drives_to_a_station(scenario) -> None:  # type: ignore[no-untyped-
     assert abs((end[2] - goal.yaw + math.pi) % (2 * math.pi) - math.pi) < 0.02
     # Simulated time is the robot's real motion: at least the straight-line drive at cruise.
     assert st.time > math.hypot(goal.x - q[0], goal.y - q[1]) / r.nav_speed
+
+
+def test_gravity_compensation_holds_the_arm_out(scenario) -> None:  # type: ignore[no-untyped-def]
+    st = Station(scenario, parts=["largegear"])
+    st.reset(np.random.default_rng(0))
+    q = st.robot_positions()
+    for name in ("shoulder_lift", "elbow_flex", "wrist_flex"):
+        q[ROBOT_JOINTS.index(name)] = 0.0  # straight out: the most torque gravity can ask
+    st.set_robot_positions(q)
+    st.commander.hold = q.copy()
+    st.wait(1.0)
+    assert np.max(np.abs(st.robot_positions() - q)) < 1e-3
+
+
+@pytest.mark.parametrize("grasp", ["side", "top"])
+def test_ik_reaches_the_large_gear(scenario, grasp: str) -> None:  # type: ignore[no-untyped-def]
+    from selfassess.drake_arena.motion import (
+        P_GQ,
+        ArmIK,
+        side_grasp_rotation,
+        top_grasp_rotation,
+    )
+
+    ik = ArmIK(scenario.robot)
+    here = scenario.station("largegear")
+    q = np.zeros(len(ROBOT_JOINTS))
+    q[:3] = (here.x, here.y, here.yaw)
+    table = scenario.table("largegear_table")
+    target = np.array([table.x, table.y, table.height + 0.0575 + (0.03 if grasp == "top"
+                                                                   else 0.0)])
+    R = side_grasp_rotation(here.yaw) if grasp == "side" else top_grasp_rotation(here.yaw)
+    sol = ik.solve(q, target, R)
+    assert sol is not None
+    assert np.array_equal(sol[:3], q[:3])  # the base stays where it stands
+    ctx = ik.plant.CreateDefaultContext()
+    ik.plant.SetPositions(ctx, sol)
+    X_WG = ik.plant.GetFrameByName("gripper").CalcPoseInWorld(ctx)
+    # The position constraint is a box of ±3 mm on each axis.
+    assert np.max(np.abs(X_WG.multiply(P_GQ) - target)) <= 0.003 + 1e-9
+    again = ik.solve(q, target, R)
+    assert again is not None and np.array_equal(again, sol)  # same request, same answer
