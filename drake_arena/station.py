@@ -51,6 +51,16 @@ def _group(joint: str) -> str:
 ROBOT_JOINTS = (*models.BASE_JOINTS, "torso_lift", *models.ARM_JOINTS, *models.FINGER_JOINTS)
 
 
+def raised_arm(q: np.ndarray) -> np.ndarray:
+    """``q`` with the arm raised, as the paper's robot starts: the upper arm at its highest
+    (70° up), the forearm and gripper straight up, clear of every table."""
+    out = np.array(q, dtype=float)
+    out[ROBOT_JOINTS.index("shoulder_lift")] = -1.22
+    out[ROBOT_JOINTS.index("elbow_flex")] = -0.35
+    out[ROBOT_JOINTS.index("wrist_flex")] = 0.0
+    return out
+
+
 class Commander(LeafSystem):  # type: ignore[misc]
     """Desired robot state from the trajectory of the current phase (held, not state:
     phases are set between simulation steps, which keeps a seeded episode reproducible)."""
@@ -181,9 +191,7 @@ class Station:
         start = self.scenario.robot.start
         q = np.zeros(len(ROBOT_JOINTS))
         q[:3] = (start.x, start.y, start.yaw)
-        q[ROBOT_JOINTS.index("shoulder_lift")] = -1.2  # arm raised, as in the paper's start
-        q[ROBOT_JOINTS.index("elbow_flex")] = 2.0
-        q[ROBOT_JOINTS.index("wrist_flex")] = 0.8
+        q[:] = raised_arm(q)
         self.set_robot_positions(q)
         plant.SetVelocities(pc, np.zeros(plant.num_velocities()))
         for p in self.parts:

@@ -169,3 +169,37 @@ def test_ik_reaches_the_large_gear(scenario, grasp: str) -> None:  # type: ignor
     assert np.max(np.abs(X_WG.multiply(P_GQ) - target)) <= 0.003 + 1e-9
     again = ik.solve(q, target, R)
     assert again is not None and np.array_equal(again, sol)  # same request, same answer
+
+
+def _pick(scenario, seed: int, part: str, *, top: bool):  # type: ignore[no-untyped-def]
+    from selfassess.drake_arena.skills import Skills
+
+    st = Station(scenario, parts=[part])
+    st.reset(np.random.default_rng(seed))
+    skills = Skills(st)
+    info = next(p for p in scenario.parts if p.name == part)
+    skills.drive_to(part)
+    start = st.pose(part).translation().copy()
+    aim = start + np.array([0.0, 0.0, 0.03 if top else 0.0])
+    skills.grasp(info, aim, top=top)
+    skills.lift(0.10)
+    return st, start
+
+
+@pytest.mark.parametrize("part,top", [("largegear", False), ("largegear", True),
+                                      ("screw1", False)])
+def test_a_grasp_lifts_the_part(scenario, part: str, top: bool) -> None:  # type: ignore[no-untyped-def]
+    st, start = _pick(scenario, 7, part, top=top)
+    # Held by friction between both force-limited pads, through hydroelastic contact.
+    assert st.touching("left_finger", part) == "hydroelastic"
+    assert st.touching("right_finger", part) == "hydroelastic"
+    assert st.pose(part).translation()[2] - start[2] > 0.05
+    assert st.touching(part, "_table") is None  # off the table
+
+
+def test_an_episode_is_reproducible_bit_for_bit(scenario) -> None:  # type: ignore[no-untyped-def]
+    a, _ = _pick(scenario, 8, "largegear", top=False)
+    b, _ = _pick(scenario, 8, "largegear", top=False)
+    assert a.time == b.time
+    assert np.array_equal(a.pose("largegear").GetAsMatrix4(), b.pose("largegear").GetAsMatrix4())
+    assert np.array_equal(a.robot_positions(), b.robot_positions())
