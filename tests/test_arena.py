@@ -203,3 +203,33 @@ def test_an_episode_is_reproducible_bit_for_bit(scenario) -> None:  # type: igno
     assert a.time == b.time
     assert np.array_equal(a.pose("largegear").GetAsMatrix4(), b.pose("largegear").GetAsMatrix4())
     assert np.array_equal(a.robot_positions(), b.robot_positions())
+
+
+def test_atoms_are_read_off_the_plant(scenario) -> None:  # type: ignore[no-untyped-def]
+    from selfassess.domains.model import Atom
+    from selfassess.drake_arena.observe import Observer
+    from selfassess.drake_arena.skills import Skills
+
+    st = Station(scenario, parts=["largegear"])
+    st.reset(np.random.default_rng(7))
+    seen = Observer(st, "robot", "caddy")
+    seen.beliefs.location = "caddy"
+    assert seen.atoms() == {Atom("at", ("robot", "caddy")), Atom("hand-empty", ("robot",))}
+    skills = Skills(st)
+    skills.drive_to("largegear")
+    assert Atom("at", ("robot", "caddy")) not in seen.atoms()  # the base left the station
+    seen.beliefs.location = "largegear"
+    gear = next(p for p in scenario.parts if p.name == "largegear")
+    where = st.pose("largegear").translation().copy()
+    seen.beliefs.seen["largegear"] = where
+    skills.set_fingers(0.045)
+    assert {Atom("see", ("robot", "largegear")), Atom("gripper-open", ("robot",)),
+            Atom("at", ("robot", "largegear"))} <= seen.atoms()
+    skills.grasp(gear, where, top=False)
+    grasped = seen.atoms()
+    assert Atom("grasping", ("robot", "largegear")) in grasped
+    assert Atom("holding", ("robot", "largegear")) not in grasped  # still on the table
+    assert Atom("gripper-open", ("robot",)) not in grasped
+    assert Atom("hand-empty", ("robot",)) not in grasped
+    skills.lift(0.10)
+    assert Atom("holding", ("robot", "largegear")) in seen.atoms()

@@ -1,0 +1,122 @@
+"""Reading the domain's atoms off the simulated world.
+
+Every atom of an experience record comes from the plant: where the base stands, what the
+fingers touch, where each part and the caddy lie. Two atoms are the robot's own beliefs,
+kept as a real robot keeps them: ``see`` (what its last ``find`` perceived, while the part has
+not moved away from that estimate) and which grasp it used; ``at`` is the location it last
+drove to, while the base stands at that location's station.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from selfassess.domains.model import Atom
+from selfassess.drake_arena.station import ROBOT_JOINTS, Station
+
+AT_TOLERANCE = (0.05, 0.1)  # m, rad: the base is "at" a station within these
+LIFTED = 0.02  # m above its resting height: a grasped part off the table is held
+OPEN = 0.02  # m: each finger this far from the centre or more is open
+SEE_TOLERANCE = 0.02  # m: a perceived part that moved farther is no longer where it was seen
+TIPPED = math.radians(45)  # a part tilted more than this is knocked over
+FLOOR = 0.3  # m: a part below this height has fallen to the floor
+
+
+@dataclass
+class Beliefs:
+    """What the robot believes beyond what it can measure at once."""
+
+    location: str | None = None
+    seen: dict[str, np.ndarray] = field(default_factory=dict)  # part -> perceived position
+    top_grasp: set[str] = field(default_factory=set)
+
+
+class Observer:
+    """Computes the true atoms of the domain's predicates from the station and beliefs."""
+
+    def __init__(self, station: Station, agent: str, caddy: str) -> None:
+        self.station = station
+        self.agent = agent
+        self.caddy = caddy
+        self.beliefs = Beliefs()
+
+    def _touching(self, a: str, b: str) -> bool:
+        return self.station.touching(a, b) is not None
+
+    def grasped(self) -> list[str]:
+        """Parts both finger pads touch."""
+        return [p.name for p in self.station.parts
+                if self._touching("left_finger", p.name) and self._touching("right_finger",
+                                                                            p.name)]
+
+    def at(self) -> str | None:
+        """The location the robot drove to, if the base stands at its station."""
+        loc = self.beliefs.location
+        if loc is None:
+            return None
+        s = self.station.scenario.station(loc)
+        q = self.station.robot_positions()
+        d = math.hypot(q[0] - s.x, q[1] - s.y)
+        dyaw = abs((q[2] - s.yaw + math.pi) % (2 * math.pi) - math.pi)
+        return loc if d <= AT_TOLERANCE[0] and dyaw <= AT_TOLERANCE[1] else None
+
+    def atoms(self) -> frozenset[Atom]:
+        """Every true atom the station can tell."""
+        st, a = self.station, self.agent
+        out: set[Atom] = set()
+        loc = self.at()
+        if loc is not None:
+            out.add(Atom("at", (a, loc)))
+        q = st.robot_positions()
+        fingers = q[ROBOT_JOINTS.index("left_finger"):]
+        grasped = self.grasped()
+        # Fingers stopped apart by a part are closed on it, not open.
+        if min(fingers) >= OPEN and not grasped:
+            out.add(Atom("gripper-open", (a,)))
+        if not grasped:
+            out.add(Atom("hand-empty", (a,)))
+        for part in st.parts:
+            X = st.pose(part.name)
+            p = X.translation()
+            table = st.scenario.table(part.table)
+            rest = table.height + part.size[2] / 2
+            if part.name in grasped:
+                out.add(Atom("grasping", (a, part.name)))
+                if part.name in self.beliefs.top_grasp:
+                    out.add(Atom("grasp-from-top", (a, part.name)))
+                if p[2] > rest + LIFTED:
+                    out.add(Atom("holding", (a, part.name)))
+            seen = self.beliefs.seen.get(part.name)
+            if seen is not None and (part.name in grasped
+                                     or np.linalg.norm(p - seen) <= SEE_TOLERANCE):
+                out.add(Atom("see", (a, part.name)))
+            tilt = math.acos(max(-1.0, min(1.0, X.rotation().matrix()[2, 2])))
+            if p[2] < FLOOR:
+                out.add(Atom("dropped", (part.name,)))
+            elif tilt > TIPPED and part.name not in grasped and part.shape == "cylinder":
+                out.add(Atom("knocked-over", (part.name,)))
+            if part.name not in grasped and self._in_caddy(p):
+                out.add(Atom("in", (part.name, self.caddy)))
+        if self._caddy_on("inspection_table"):
+            out.add(Atom("on", (self.caddy, "inspection")))
+        return frozenset(out)
+
+    def _in_caddy(self, p_W: np.ndarray) -> bool:
+        c = self.station.scenario.caddy
+        X_WC = self.station.pose(c.name)
+        p_C = X_WC.inverse().multiply(p_W)
+        return bool(abs(p_C[0]) < c.size[0] / 2 and abs(p_C[1]) < c.size[1] / 2
+                    and 0.0 < p_C[2] < c.size[2])
+
+    def _caddy_on(self, table_name: str) -> bool:
+        t = self.station.scenario.table(table_name)
+        X_WC = self.station.pose(self.station.scenario.caddy.name)
+        p = X_WC.translation()
+        c, s = math.cos(t.yaw), math.sin(t.yaw)
+        dx, dy = p[0] - t.x, p[1] - t.y
+        along, across = c * dx + s * dy, -s * dx + c * dy
+        return bool(abs(along) < t.length / 2 and abs(across) < t.width / 2
+                    and abs(p[2] - t.height) < 0.02)
