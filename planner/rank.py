@@ -20,10 +20,11 @@ from selfassess.assess.experience import Experience
 from selfassess.assess.interpreter import Mode
 from selfassess.assess.learning import LearnedModel
 from selfassess.assess.stats import Z95, wilson
-from selfassess.domains.errors import PlanningError, Position
-from selfassess.domains.model import Call, Problem
+from selfassess.domains.errors import PlanningError
+from selfassess.domains.model import Problem
 from selfassess.planner.candidates import Candidate
-from selfassess.planner.planfile import Plan, plan_script
+from selfassess.planner.engines import to_plan
+from selfassess.planner.planfile import plan_script
 
 CRITERIA = ("success", "time", "deadline", "reward")
 SCHEMA = "selfassess.ranking/1"
@@ -102,10 +103,7 @@ def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, op
     model = LearnedModel(problem.domain, experience.observations, problem.objects)
     scored = []
     for i, cand in enumerate(plans, start=1):
-        source = f"candidate {i}"
-        plan = Plan(tuple(Call(n, a, Position(source, j, 1))
-                          for j, (n, a) in enumerate(cand.steps, start=1)), source)
-        script = plan_script(plan, problem)
+        script = plan_script(to_plan(cand.steps, f"candidate {i}"), problem)
         s = assess(problem, script, (), experience, runs=runs, seed=seed, mode=mode,
                    label=f"plan {i}", model=model)
         score, interval = _score(s, opts)
