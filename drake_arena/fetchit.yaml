@@ -45,14 +45,16 @@ stations:
   - {name: gearboxbottom, table: gearbox_table, x: 0.55, y: 0.2, yaw: 0.0}
 parts:
   # Extents and masses of the official simulation's models; where each lies on its table
-  # (offsets in the table's frame, along its length and across it) and how far a run
-  # randomises that.
-  - {name: screw1, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: -0.08, across: 0.0, jitter: 0.02}
-  - {name: screw2, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: 0.08, across: 0.0, jitter: 0.02}
-  - {name: smallgear, shape: cylinder, size: [0.034, 0.034, 0.044], mass: 0.057, table: smallgear_table, along: 0.0, across: 0.0, jitter: 0.02}
-  - {name: largegear, shape: cylinder, size: [0.064, 0.064, 0.115], mass: 0.238, table: largegear_table, along: 0.0, across: 0.0, jitter: 0.02}
-  - {name: gearboxtop, shape: box, size: [0.170, 0.056, 0.032], mass: 0.228, table: gearbox_table, along: -0.15, across: 0.0, jitter: 0.015}
-  - {name: gearboxbottom, shape: box, size: [0.170, 0.039, 0.052], mass: 0.371, table: gearbox_table, along: 0.15, across: 0.0, jitter: 0.015}
+  # (offsets in the table's frame, along its length and across it; yaw, the heading in the
+  # table's frame: the gearbox parts point at the robot so the fingers close across them) and
+  # how far a run randomises that; slot: where it goes in the caddy (x, y in the caddy's
+  # frame, whose +y faces the robot at the caddy station, and height above the caddy floor).
+  - {name: screw1, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: -0.08, across: 0.0, jitter: 0.02, slot: [0.035, 0.058, 0.0]}
+  - {name: screw2, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: 0.08, across: 0.0, jitter: 0.02, slot: [0.080, 0.058, 0.0]}
+  - {name: smallgear, shape: cylinder, size: [0.034, 0.034, 0.044], mass: 0.057, table: smallgear_table, along: 0.0, across: 0.0, jitter: 0.02, slot: [0.092, -0.058, 0.0]}
+  - {name: largegear, shape: cylinder, size: [0.064, 0.064, 0.115], mass: 0.238, table: largegear_table, along: 0.0, across: 0.0, jitter: 0.02, slot: [0.042, -0.058, 0.0]}
+  - {name: gearboxtop, shape: box, size: [0.170, 0.056, 0.032], mass: 0.228, table: gearbox_table, along: -0.15, across: 0.0, yaw: 1.5708, jitter: 0.015, slot: [-0.082, 0.0, 0.0]}
+  - {name: gearboxbottom, shape: box, size: [0.170, 0.039, 0.052], mass: 0.371, table: gearbox_table, along: 0.15, across: 0.0, yaw: 1.5708, jitter: 0.015, slot: [-0.028, 0.0, 0.0]}
 caddy:
   name: caddy
   table: caddy_table
@@ -60,3 +62,14 @@ caddy:
   wall: 0.006
   mass: 0.6
   handle_height: 0.08
+sensing:
+  # Errors of the robot's perception and localisation, and the fixed costs of perceiving
+  # and of planning each arm motion (docs/arena.md).
+  perception_xy: 0.006
+  perception_z: 0.003
+  fov: 1.2
+  range: 1.3
+  localization_xy: 0.015
+  localization_yaw: 0.02
+  perception_time: 2.0
+  planning_time: 0.5

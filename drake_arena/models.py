@@ -125,41 +125,44 @@ def part_sdf(p: Part) -> str:
 
 @dataclass(frozen=True)
 class CaddyLayout:
-    """Where the caddy's compartments and handle are, in its own frame (origin at the
-    centre of its floor)."""
+    """Where the caddy's handle is, in its own frame (origin at the centre of its floor's
+    underside): the bar's centre, the grasp point."""
 
-    compartments: tuple[tuple[float, float], ...]
-    handle_top: float
+    handle: tuple[float, float, float]
+
+
+HANDLE_BAR = (0.025, 0.16, 0.025)  # m: the bar runs along the caddy's y axis, between posts
 
 
 def caddy_layout(c: Caddy) -> CaddyLayout:
-    """Four compartments in a 2 × 2 grid around the central handle post."""
-    lx, ly, _ = c.size
-    q = (lx / 4, ly / 4)
-    cells = ((-q[0], -q[1]), (-q[0], q[1]), (q[0], -q[1]), (q[0], q[1]))
-    return CaddyLayout(cells, c.size[2] + c.handle_height)
+    """The handle's bar rides on two posts on the long divider, above the walls."""
+    return CaddyLayout((0.0, 0.0, c.size[2] + c.handle_height))
 
 
 def caddy_sdf(c: Caddy) -> str:
-    """The caddy: a floor, four walls, two dividers and a handle post with a bar on top."""
+    """The caddy: a floor, four walls, a divider along y (the gearbox parts' long
+    compartment on one side), a half divider making two cells on the other (screws,
+    gears), and a handle: a bar along y on two posts, to grasp from above."""
     lx, ly, lz = c.size
     w = c.wall
     blue = "0.2 0.3 0.7 1"
     mu = FRICTION_TABLE
     body = _box("floor", (lx, ly, w), f"0 0 {w / 2:.6g} 0 0 0", blue, _rigid(mu))
-    for name, x, y, sx, sy in (("wall_px", lx / 2 - w / 2, 0, w, ly),
-                               ("wall_nx", -lx / 2 + w / 2, 0, w, ly),
-                               ("wall_py", 0, ly / 2 - w / 2, lx, w),
-                               ("wall_ny", 0, -ly / 2 + w / 2, lx, w),
-                               ("divider_x", 0, 0, lx - 2 * w, w),
-                               ("divider_y", 0, 0, w, ly - 2 * w)):
-        height = lz if name.startswith("wall") else lz * 0.6
-        body += _box(name, (sx, sy, height), f"{_fmt(x, y, height / 2)} 0 0 0", blue,
-                     _rigid(mu))
-    top = lz + c.handle_height
-    body += _box("handle_post", (0.02, 0.02, top), f"0 0 {top / 2:.6g} 0 0 0", blue,
-                 _rigid(mu))
-    body += _box("handle_bar", (0.12, 0.025, 0.025), f"0 0 {top:.6g} 0 0 0", blue, _rigid(mu))
+    low = lz * 0.6
+    for name, x, y, sx, sy, h in (("wall_px", lx / 2 - w / 2, 0, w, ly, lz),
+                                  ("wall_nx", -lx / 2 + w / 2, 0, w, ly, lz),
+                                  ("wall_py", 0, ly / 2 - w / 2, lx, w, lz),
+                                  ("wall_ny", 0, -ly / 2 + w / 2, lx, w, lz),
+                                  ("divider_y", 0, 0, w, ly - 2 * w, low),
+                                  ("divider_x", lx / 4, 0, lx / 2 - w, w, low)):
+        body += _box(name, (sx, sy, h), f"{_fmt(x, y, h / 2)} 0 0 0", blue, _rigid(mu))
+    (_, _, top) = caddy_layout(c).handle
+    post_y = HANDLE_BAR[1] / 2 - 0.01
+    for side in (1, -1):
+        height = top - low
+        body += _box(f"handle_post{'_p' if side > 0 else '_n'}", (0.02, 0.02, height),
+                     f"{_fmt(0, side * post_y, low + height / 2)} 0 0 0", blue, _rigid(mu))
+    body += _box("handle_bar", HANDLE_BAR, f"0 0 {top:.6g} 0 0 0", blue, _rigid(mu))
     inertia = _inertia_box(c.mass, lx, ly, lz)
     link = (f"<link name='{c.name}'>{_inertial(c.mass, *inertia, pose=f'0 0 {lz / 3:.6g} 0 0 0')}"
             f"{body}</link>")

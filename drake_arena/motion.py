@@ -51,6 +51,9 @@ class ArmIK:
         no seed converges."""
         q0 = np.zeros(self.plant.num_positions())
         q0[self._index] = q_now
+        # Commands interpolated to a limit can overshoot it by rounding (-1e-17 for a
+        # closed finger); held joints must lie inside their limits or nothing is feasible.
+        q0 = np.clip(q0, self.plant.GetPositionLowerLimits(), self.plant.GetPositionUpperLimits())
         ik = InverseKinematics(self.plant)
         q = ik.q()
         prog = ik.get_mutable_prog()
@@ -61,13 +64,18 @@ class ArmIK:
         for name in HELD:
             i = self.plant.GetJointByName(name).position_start()
             prog.AddBoundingBoxConstraint(q0[i], q0[i], q[i])
+        # One elbow branch, the one the raised arm starts in: switching branches between
+        # two waypoints would swing the gripper through whatever lies between them.
+        elbow = self.plant.GetJointByName("elbow_flex").position_start()
+        prog.AddBoundingBoxConstraint(self.plant.GetJointByName("elbow_flex")
+                                      .position_lower_limits()[0], 0.0, q[elbow])
         prog.AddQuadraticErrorCost(np.eye(len(q0)), q0, q)
         rng = np.random.default_rng(0)  # fixed seeds: the same request, the same answer
         for attempt in range(SEEDS):
             guess = q0.copy()
             if attempt:
                 for name, (lo, hi) in (("torso_lift", (0.0, 0.3)), ("shoulder_lift", (-1.0, 0.5)),
-                                       ("elbow_flex", (0.3, 2.0)), ("wrist_flex", (-1.5, 1.0))):
+                                       ("elbow_flex", (-2.0, -0.3)), ("wrist_flex", (-1.5, 1.0))):
                     guess[self.plant.GetJointByName(name).position_start()] = rng.uniform(lo, hi)
             prog.SetInitialGuess(q, guess)
             result = Solve(prog)
@@ -77,19 +85,25 @@ class ArmIK:
         return None
 
 
+ARM_ACCEL = 1.5  # rad/s²: what the arm's joints may accelerate, gently for a held part
+
+
 def joint_trajectory(waypoints: Sequence[np.ndarray], *, joint_speed: float,
                      torso_speed: float, base_speed: float = 0.35) -> PiecewisePolynomial:
     """A smooth joint-space path through ``waypoints`` (ROBOT_JOINTS order), each segment
-    as long as its slowest joint needs at the robot's speed limits (with 50% margin for the
-    ramps at both ends)."""
+    as long as its slowest joint needs at the robot's speed and acceleration limits.
+
+    A segment is a cubic at rest at both ends: over a time T it moves d with a peak speed
+    of 1.5 d / T and a peak acceleration of 6 d / T², which sets T."""
     times = [0.0]
     for a, b in itertools.pairwise(waypoints):
         d = np.abs(np.asarray(b) - np.asarray(a))
-        need = max(float(np.max(d[:2], initial=0.0)) / base_speed,
-                   float(d[3]) / torso_speed,
-                   float(np.max(d[4:10], initial=0.0)) / joint_speed,
-                   float(np.max(d[10:], initial=0.0)) / 0.05, 0.2)
-        times.append(times[-1] + 1.5 * need)
+        arm = float(np.max(d[4:10], initial=0.0))
+        need = max(1.5 * float(np.max(d[:2], initial=0.0)) / base_speed,
+                   1.5 * float(d[3]) / torso_speed,
+                   1.5 * arm / joint_speed, math.sqrt(6 * arm / ARM_ACCEL),
+                   1.5 * float(np.max(d[10:], initial=0.0)) / 0.05, 0.3)
+        times.append(times[-1] + need)
     return PiecewisePolynomial.CubicShapePreserving(times, np.array(waypoints).T, True)
 
 

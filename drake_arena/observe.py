@@ -10,6 +10,7 @@ drove to, while the base stands at that location's station.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,16 +33,36 @@ class Beliefs:
     location: str | None = None
     seen: dict[str, np.ndarray] = field(default_factory=dict)  # part -> perceived position
     top_grasp: set[str] = field(default_factory=set)
+    # part -> its perceived centre relative to the grasp point, as the grasp was planned
+    grasp_offset: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class Observer:
     """Computes the true atoms of the domain's predicates from the station and beliefs."""
 
-    def __init__(self, station: Station, agent: str, caddy: str) -> None:
+    def __init__(self, station: Station, agent: str, caddy: str,
+                 base_belief: Callable[[], np.ndarray | None] | None = None) -> None:
         self.station = station
         self.agent = agent
         self.caddy = caddy
         self.beliefs = Beliefs()
+        # Where the robot believes its base is (x, y, yaw), None where it really is.
+        self.base_belief = base_belief or (lambda: None)
+
+    def as_believed(self, p_W: np.ndarray) -> np.ndarray:
+        """A true world position as the robot would place it: relative to its real base,
+        put where it believes its base is. What it perceives is in its own frame, so this
+        is where it should see a part that has not moved."""
+        belief = self.base_belief()
+        if belief is None:
+            return p_W
+        q = self.station.robot_positions()
+        c, s = math.cos(q[2]), math.sin(q[2])
+        d = p_W[:2] - q[:2]
+        rel = (c * d[0] + s * d[1], -s * d[0] + c * d[1])
+        cb, sb = math.cos(belief[2]), math.sin(belief[2])
+        return np.array([belief[0] + cb * rel[0] - sb * rel[1],
+                         belief[1] + sb * rel[0] + cb * rel[1], p_W[2]])
 
     def _touching(self, a: str, b: str) -> bool:
         return self.station.touching(a, b) is not None
@@ -90,8 +111,8 @@ class Observer:
                 if p[2] > rest + LIFTED:
                     out.add(Atom("holding", (a, part.name)))
             seen = self.beliefs.seen.get(part.name)
-            if seen is not None and (part.name in grasped
-                                     or np.linalg.norm(p - seen) <= SEE_TOLERANCE):
+            if seen is not None and (part.name in grasped or np.linalg.norm(
+                    self.as_believed(p) - seen) <= SEE_TOLERANCE):
                 out.add(Atom("see", (a, part.name)))
             tilt = math.acos(max(-1.0, min(1.0, X.rotation().matrix()[2, 2])))
             if p[2] < FLOOR:

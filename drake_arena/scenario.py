@@ -81,7 +81,9 @@ class Station:
 
 @dc.dataclass
 class Part:
-    """A part: shape, extents (m), mass (kg), and where on which table it lies."""
+    """A part: shape, extents (m), mass (kg), where on which table it lies (``yaw`` is its
+    heading in the table's frame), and ``slot``: where it goes in the caddy (x, y in the
+    caddy's frame, and the height of its bottom above the caddy's floor)."""
 
     name: str = ""
     shape: str = "box"
@@ -90,7 +92,9 @@ class Part:
     table: str = ""
     along: float = 0.0
     across: float = 0.0
+    yaw: float = 0.0
     jitter: float = 0.0
+    slot: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 @dc.dataclass
@@ -106,6 +110,26 @@ class Caddy:
 
 
 @dc.dataclass
+class Sensing:
+    """The robot's errors and fixed costs where a real robot spends time thinking.
+
+    ``perception_xy``/``perception_z``: standard deviation (m) of a part's position as
+    ``find`` perceives it, in the robot's frame; ``fov``/``range``: what the head camera
+    sees (rad across, m); ``localization_xy``/``localization_yaw``: standard deviation of
+    where the base really stops against where it believes it is; ``perception_time`` and
+    ``planning_time``: seconds of perception and of motion planning per arm motion."""
+
+    perception_xy: float = 0.006
+    perception_z: float = 0.003
+    fov: float = 1.2
+    range: float = 1.3
+    localization_xy: float = 0.015
+    localization_yaw: float = 0.02
+    perception_time: float = 2.0
+    planning_time: float = 0.5
+
+
+@dc.dataclass
 class Scenario:
     """Everything the station is built from."""
 
@@ -116,6 +140,15 @@ class Scenario:
     stations: list[Station] = dc.field(default_factory=list)
     parts: list[Part] = dc.field(default_factory=list)
     caddy: Caddy = dc.field(default_factory=Caddy)
+    sensing: Sensing = dc.field(default_factory=Sensing)
+
+    def part(self, name: str) -> "Part":
+        """The part called ``name``."""
+        for p in self.parts:
+            if p.name == name:
+                return p
+        raise DomainError(f"unknown part '{name}'; parts: "
+                          f"{', '.join(sorted(p.name for p in self.parts))}")
 
     def table(self, name: str) -> "Table":
         """The table called ``name``."""
@@ -170,6 +203,9 @@ def _check(s: Scenario, path: str) -> None:
         if p.shape not in SHAPES:
             raise DomainError(f"part '{p.name}' has shape '{p.shape}'; valid: "
                               f"{', '.join(SHAPES)}", where)
+        if len(p.slot) != 3:
+            raise DomainError(f"part '{p.name}' needs a slot of three numbers (x, y, z in "
+                              "the caddy)", where)
         if len(p.size) != 3 or min(p.size) <= 0 or p.mass <= 0:
             raise DomainError(f"part '{p.name}' needs three positive extents and a positive "
                               "mass", where)

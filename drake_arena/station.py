@@ -38,6 +38,7 @@ from selfassess.drake_arena.scenario import Part, Scenario
 GAINS = {"base": (4000.0, 800.0), "torso": (4000.0, 400.0), "arm": (600.0, 40.0),
          "finger": (300.0, 20.0)}
 SETTLE = 0.005  # m above the table a part is dropped from, so it starts just out of contact
+SETTLE_TIME = 0.25  # s the world runs at a reset before the episode starts
 
 
 def _group(joint: str) -> str:
@@ -126,7 +127,7 @@ class Station:
     default): an episode that fetches one part need not simulate the others."""
 
     def __init__(self, scenario: Scenario, *, parts: Sequence[str] | None = None,
-                 time_step: float | None = None) -> None:
+                 time_step: float | None = None, meshcat: object = None) -> None:
         self.scenario = scenario
         wanted = set(parts) if parts is not None else None
         self.parts: list[Part] = [p for p in scenario.parts if wanted is None or p.name in wanted]
@@ -166,6 +167,13 @@ class Station:
         builder.Connect(gravity.get_output_port(), plant.get_actuation_input_port(self.robot))
         self.plant = plant
         self.scene_graph = scene_graph
+        self.visualizer = None
+        if meshcat is not None:
+            from pydrake.all import MeshcatVisualizer, MeshcatVisualizerParams
+
+            # Illustration geometry at 30 frames per second: enough for a smooth replay.
+            self.visualizer = MeshcatVisualizer.AddToBuilder(
+                builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 30))
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
@@ -184,8 +192,8 @@ class Station:
 
     # --- state -----------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator) -> None:
-        """Start an episode: time zero, the robot at its start pose with the arm tucked,
-        every part on its table within its jitter, the caddy on its table."""
+        """Start an episode: the robot at its start pose with the arm raised, every part on
+        its table within its jitter, the caddy on its table, settled for SETTLE_TIME."""
         self.context.SetTime(0.0)
         plant, pc = self.plant, self.plant_context
         start = self.scenario.robot.start
@@ -203,6 +211,9 @@ class Station:
         self.commander.trajectory = None
         self.commander.hold = q
         self.simulator.Initialize()
+        # Let the parts settle onto their tables; this also makes the plant's contact
+        # results those of this episode (a discrete plant reports the last step's).
+        self.simulator.AdvanceTo(SETTLE_TIME)
 
     def part_start(self, p: Part, rng: np.random.Generator) -> RigidTransform:
         """X_WP at the start: on its table, offset within its jitter, turned at random."""
@@ -212,8 +223,8 @@ class Station:
         c, s = math.cos(t.yaw), math.sin(t.yaw)
         x = t.x + c * along - s * across
         y = t.y + s * along + c * across
-        yaw = t.yaw + (rng.uniform(-math.pi, math.pi) if p.shape == "cylinder"
-                       else rng.uniform(-0.2, 0.2))
+        yaw = t.yaw + p.yaw + (rng.uniform(-math.pi, math.pi) if p.shape == "cylinder"
+                               else rng.uniform(-0.2, 0.2))
         return RigidTransform(RotationMatrix.MakeZRotation(yaw),
                               [x, y, t.height + p.size[2] / 2 + SETTLE])
 
@@ -221,6 +232,11 @@ class Station:
         """Positions of ROBOT_JOINTS, in that order."""
         q = self.plant.GetPositions(self.plant_context)
         return np.array([q[i] for i in self._q_index])
+
+    def commanded(self) -> np.ndarray:
+        """Where the joints are commanded to be now (ROBOT_JOINTS order): what motions start
+        from, so that fingers squeezing a part keep squeezing and the base keeps its pose."""
+        return np.array(self.commander.hold, dtype=float)
 
     def set_robot_positions(self, q: np.ndarray) -> None:
         """Set the robot's joints (ROBOT_JOINTS order) directly, e.g. at a reset."""

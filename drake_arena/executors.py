@@ -1,0 +1,336 @@
+"""The executors of the domain's primitive actions on the station, and their registry.
+
+Each executor moves the simulated robot with its skills and lets the physics decide what
+happened: the interpreter reads the result off the plant (``observe.Observer``). Nothing here
+decides success. The sources of failure are physical: where each part lies (randomised at
+the reset), the noise of the perceived pose ``find`` returns, the base's localisation error
+after every drive, grasps that miss, slip or knock a part over, parts that shake loose while
+carried or miss their slot in the caddy.
+
+``REGISTRY`` maps every action name the arena executes to its executor; ``check_registry``
+compares it with a domain both ways when the arena loads.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from selfassess.domains.errors import DomainError, choices
+from selfassess.domains.model import Domain
+from selfassess.drake_arena.models import caddy_layout
+from selfassess.drake_arena.motion import P_GQ, top_grasp_rotation
+from selfassess.drake_arena.observe import Observer
+from selfassess.drake_arena.scenario import Part
+from selfassess.drake_arena.skills import FINGERS, SkillError, Skills
+from selfassess.drake_arena.station import Station
+
+# The actions of the paper's Table I: the arena must execute every one of them.
+TABLE_I = ("find", "opengripper", "closegripper", "grasp", "pickup", "release", "goto",
+           "carry", "place", "deliver")
+CARRY_BOTTOM = 0.98  # m: a carried part's underside, above every table and the caddy's rim
+PAD_REACH = 0.025  # m: a finger pad reaches this far either side of the grasp point
+PAD_BELOW = 0.03  # m: the lowest a grasp point may be above the table, clearing the pads
+END_GRASP = 0.035  # m: a long part is taken this far in from its near end
+DROP = 0.015  # m: a part is let go this far above where it is to rest
+ABOVE = 0.06  # m: the approach to a slot or a table passes this far above where it ends
+
+
+class Arena:
+    """The robot on the station: its skills, its beliefs, the generator of its errors."""
+
+    def __init__(self, station: Station, rng: np.random.Generator, *, agent: str = "robot",
+                 caddy: str = "caddy", skills: Skills | None = None) -> None:
+        self.station = station
+        self.scenario = station.scenario
+        self.rng = rng
+        self.skills = skills or Skills(station)
+        self.observer = Observer(station, agent, caddy,
+                                 base_belief=lambda: self.skills.base_belief)
+        self.agent = agent
+        self.caddy = caddy
+
+    @property
+    def beliefs(self):  # type: ignore[no-untyped-def]
+        """The robot's beliefs (where it is, what it saw, how it grasped)."""
+        return self.observer.beliefs
+
+    def part(self, name: str) -> Part:
+        """The scenario's part ``name``, which must be on the station."""
+        for p in self.station.parts:
+            if p.name == name:
+                return p
+        raise SkillError(f"part '{name}' is not on this station")
+
+    def think(self, seconds: float) -> float:
+        """Time the robot spends perceiving or planning; the world goes on meanwhile."""
+        self.station.wait(seconds)
+        return seconds
+
+    def localisation_error(self) -> tuple[float, float, float]:
+        """Where the base will really stop, against the station it aims for."""
+        s = self.scenario.sensing
+        dx, dy = self.rng.normal(0.0, s.localization_xy, size=2)
+        return float(dx), float(dy), float(self.rng.normal(0.0, s.localization_yaw))
+
+
+Executor = Callable[[Arena, tuple[str, ...]], None]
+REGISTRY: dict[str, Executor] = {}
+
+
+def executor(name: str) -> Callable[[Executor], Executor]:
+    """Register the executor of the domain action ``name``."""
+    def deco(fn: Executor) -> Executor:
+        REGISTRY[name] = fn
+        return fn
+    return deco
+
+
+def check_registry(domain: Domain, required: tuple[str, ...] = TABLE_I) -> None:
+    """Both ways: every action in ``required`` has an executor and every executor names an
+    action of ``domain``; a DomainError otherwise."""
+    missing = [a for a in required if a not in REGISTRY]
+    if missing:
+        raise DomainError(f"the arena has no executor for {', '.join(missing)}; "
+                          f"executors: {choices(REGISTRY)}")
+    unknown = [a for a in REGISTRY if a not in domain.actions]
+    if unknown:
+        raise DomainError(f"the arena's executors {', '.join(unknown)} name no action of "
+                          f"domain '{domain.name}'; its actions: {choices(domain.actions)}")
+
+
+# --- perception ------------------------------------------------------------------------------
+
+@executor("find")
+def find(arena: Arena, args: tuple[str, ...]) -> None:
+    """Look at the table in front: a part inside the head camera's view is perceived at its
+    true position plus noise, in the robot's own frame (so where the robot believes its base
+    is carries over into the estimate); a part out of view, or on the floor, is not seen."""
+    _, name = args
+    st, s = arena.station, arena.scenario.sensing
+    arena.think(s.perception_time)
+    arena.beliefs.seen.pop(name, None)
+    part = arena.part(name)
+    p_W = st.pose(part.name).translation()
+    q = st.robot_positions()
+    c, sn = math.cos(q[2]), math.sin(q[2])
+    d = p_W[:2] - q[:2]
+    p_B = np.array([c * d[0] + sn * d[1], -sn * d[0] + c * d[1], p_W[2]])
+    bearing = math.atan2(p_B[1], p_B[0])
+    if abs(bearing) > s.fov / 2 or math.hypot(p_B[0], p_B[1]) > s.range or p_W[2] < 0.3:
+        return
+    noisy = p_B + arena.rng.normal(0.0, [s.perception_xy, s.perception_xy, s.perception_z])
+    bx, by, byaw = arena.skills.believed(q)[:3]
+    cb, sb = math.cos(byaw), math.sin(byaw)
+    arena.beliefs.seen[name] = np.array([bx + cb * noisy[0] - sb * noisy[1],
+                                         by + sb * noisy[0] + cb * noisy[1], noisy[2]])
+
+
+# --- the gripper -----------------------------------------------------------------------------
+
+@executor("opengripper")
+def open_gripper(arena: Arena, args: tuple[str, ...]) -> None:
+    """Open both fingers to their full travel."""
+    arena.skills.set_fingers(arena.scenario.robot.finger_travel)
+
+
+@executor("closegripper")
+def close_gripper(arena: Arena, args: tuple[str, ...]) -> None:
+    """Close the fingers."""
+    arena.skills.set_fingers(0.0)
+
+
+def _grasp_point(arena: Arena, part: Part, p_seen: np.ndarray, *, top: bool) -> np.ndarray:
+    """Where to put the grasp point for a part perceived at ``p_seen``: low enough on it to
+    hold it, high enough that the pads clear the table; a long part by its near end."""
+    table = arena.scenario.table(part.table).height
+    p = np.array(p_seen, dtype=float)
+    if top:
+        p[2] = max(p[2] + part.size[2] / 2 - PAD_REACH, table + PAD_BELOW)
+    else:
+        p[2] = max(p[2], table + PAD_BELOW - 0.01)
+        length = max(part.size[:2])
+        if part.shape == "box" and length / 2 > END_GRASP:
+            yaw = float(arena.skills.believed(arena.station.commanded())[2])
+            p[:2] -= (length / 2 - END_GRASP) * np.array([math.cos(yaw), math.sin(yaw)])
+    return p
+
+
+def _grasp(arena: Arena, name: str, *, top: bool) -> None:
+    part = arena.part(name)
+    seen = arena.beliefs.seen.get(name)
+    if seen is None:
+        raise SkillError(f"the robot has no estimate of where {name} is")
+    arena.think(arena.scenario.sensing.planning_time)
+    target = _grasp_point(arena, part, seen, top=top)
+    arena.skills.grasp(part, target, top=top)
+    # What the robot knows of its grasp: the part's centre below the grasp point.
+    arena.beliefs.grasp_offset[name] = seen - target
+    if top:
+        arena.beliefs.top_grasp.add(name)
+    else:
+        arena.beliefs.top_grasp.discard(name)
+
+
+@executor("grasp")
+def grasp(arena: Arena, args: tuple[str, ...]) -> None:
+    """Reach the perceived part from the side and close the fingers on it."""
+    _grasp(arena, args[1], top=False)
+
+
+@executor("grasp-top")
+def grasp_top(arena: Arena, args: tuple[str, ...]) -> None:
+    """Reach the perceived part from above and close the fingers on it."""
+    _grasp(arena, args[1], top=True)
+
+
+@executor("pickup")
+def pickup(arena: Arena, args: tuple[str, ...]) -> None:
+    """Lift the part and bring it in for driving; with nothing grasped yet, grasp it from
+    the side first (pickup's third pre-condition)."""
+    name = args[1]
+    if name not in arena.observer.grasped():
+        _grasp(arena, name, top=False)
+    arena.think(arena.scenario.sensing.planning_time)
+    part = arena.part(name)
+    grip = arena.skills.gripper_pose().multiply(P_GQ)
+    bottom = grip[2] + arena.beliefs.grasp_offset.get(name, np.zeros(3))[2] - part.size[2] / 2
+    # High enough that turning and driving carry the part clear of tables and the caddy.
+    arena.skills.lift(max(CARRY_BOTTOM - bottom, 0.05))
+
+
+@executor("release")
+def release(arena: Arena, args: tuple[str, ...]) -> None:
+    """Open the fingers where the hand is, back off upwards and raise the arm."""
+    _let_go(arena, args[1])
+
+
+def _let_go(arena: Arena, name: str) -> None:
+    skills = arena.skills
+    skills.set_fingers(arena.scenario.robot.finger_travel)
+    X_WG = skills.gripper_pose()
+    back = X_WG.rotation().col(0)  # the approach direction: withdraw along it
+    try:
+        skills.move_to(X_WG.multiply(P_GQ) - 0.08 * back + np.array([0.0, 0.0, 0.05]),
+                       X_WG.rotation(), squeeze=False, angle=0.2)
+    except SkillError:
+        pass  # no room to back off: raising the arm still clears the part
+    skills.raise_arm()
+    arena.beliefs.grasp_offset.pop(name, None)
+    arena.beliefs.top_grasp.discard(name)
+
+
+# --- driving ---------------------------------------------------------------------------------
+
+DETOUR = {"short": 1.0, "perimeter": 1.5}
+
+
+def _drive(arena: Arena, to: str, route: str) -> None:
+    arena.think(arena.scenario.sensing.planning_time)
+    arena.skills.drive_to(to, detour=DETOUR[route], error=arena.localisation_error())
+    arena.beliefs.location = to
+
+
+@executor("goto")
+def goto(arena: Arena, args: tuple[str, ...]) -> None:
+    """Drive to the station of the first location by the short route."""
+    _drive(arena, args[1], "short")
+
+
+@executor("goto-perimeter")
+def goto_perimeter(arena: Arena, args: tuple[str, ...]) -> None:
+    """Drive to the station of the first location by the route along the tables."""
+    _drive(arena, args[1], "perimeter")
+
+
+@executor("carry")
+def carry(arena: Arena, args: tuple[str, ...]) -> None:
+    """Drive to the location holding the part, by the short route."""
+    _drive(arena, args[2], "short")
+
+
+@executor("carry-perimeter")
+def carry_perimeter(arena: Arena, args: tuple[str, ...]) -> None:
+    """Drive to the location holding the part, by the route along the tables."""
+    _drive(arena, args[2], "perimeter")
+
+
+# --- the caddy -------------------------------------------------------------------------------
+
+def _caddy_frame(arena: Arena) -> tuple[np.ndarray, float]:
+    """Where the robot believes the caddy is: on its table, as the map has it."""
+    c = arena.scenario.caddy
+    t = arena.scenario.table(c.table)
+    return np.array([t.x, t.y, t.height]), t.yaw
+
+
+@executor("place")
+def place(arena: Arena, args: tuple[str, ...]) -> None:
+    """Put the held part into its slot in the caddy: over the slot, down until the part
+    is just above where it is to rest, open, withdraw."""
+    _, name, _ = args
+    part = arena.part(name)
+    skills = arena.skills
+    origin, yaw = _caddy_frame(arena)
+    c, s = math.cos(yaw), math.sin(yaw)
+    sx, sy, sz = part.slot
+    slot = origin + np.array([c * sx - s * sy, s * sx + c * sy,
+                              arena.scenario.caddy.wall + sz + part.size[2] / 2])
+    offset = arena.beliefs.grasp_offset.get(name, np.zeros(3))
+    X_WG = skills.gripper_pose()
+    arena.think(arena.scenario.sensing.planning_time)
+    rim = origin[2] + arena.scenario.caddy.size[2]
+    above = slot - offset
+    above[2] = max(above[2], rim - offset[2] + part.size[2] / 2 + ABOVE)
+    skills.move_to(above, X_WG.rotation(), squeeze=True, angle=0.15)
+    skills.move_to(slot - offset + np.array([0.0, 0.0, DROP]), X_WG.rotation(), squeeze=True,
+                   angle=0.15)
+    _let_go(arena, name)
+
+
+def _handle(arena: Arena) -> tuple[np.ndarray, float]:
+    """The caddy handle's grasp point as the robot believes it, and the caddy's heading."""
+    origin, yaw = _caddy_frame(arena)
+    return origin + np.array(caddy_layout(arena.scenario.caddy).handle), yaw
+
+
+@executor("deliver")
+def deliver(arena: Arena, args: tuple[str, ...]) -> None:
+    """Grasp the caddy by its handle from above, lift it, drive it to the inspection
+    station and set it down on the inspection table."""
+    skills, st = arena.skills, arena.station
+    handle, _ = _handle(arena)
+    arena.think(arena.scenario.sensing.planning_time)
+    yaw = float(skills.believed(st.commanded())[2])
+    R = top_grasp_rotation(yaw)
+    q = st.commanded()
+    opened = q.copy()
+    opened[FINGERS] = arena.scenario.robot.finger_travel
+    skills.move_joints(opened)
+    skills.move_to(handle + np.array([0.0, 0.0, ABOVE]), R, squeeze=False)
+    skills.move_to(handle, R, squeeze=False)
+    skills.set_fingers(0.0)
+    skills.lift(0.10)
+    height = skills.gripper_pose().translation()[2]
+    _drive(arena, "inspection", "short")
+    # Set it down on the inspection table in front, as high as it was carried.
+    t = arena.scenario.table("inspection_table")
+    here = skills.believed(st.commanded())
+    reach = math.hypot(handle[0] - arena.scenario.station(arena.caddy).x,
+                       handle[1] - arena.scenario.station(arena.caddy).y)
+    ahead = np.array([math.cos(here[2]), math.sin(here[2]), 0.0])
+    down = np.array([here[0], here[1], 0.0]) + reach * ahead
+    down[2] = t.height + caddy_layout(arena.scenario.caddy).handle[2] + DROP
+    R = top_grasp_rotation(float(here[2]))
+    skills.move_to(np.array([down[0], down[1], max(height, down[2] + ABOVE)]), R,
+                   squeeze=True, angle=0.15)
+    skills.move_to(down, R, squeeze=True, angle=0.15)
+    skills.set_fingers(arena.scenario.robot.finger_travel)
+    X_WG = skills.gripper_pose()
+    skills.move_to(X_WG.multiply(P_GQ) + np.array([0.0, 0.0, ABOVE]), R, squeeze=False,
+                   angle=0.2)
+    skills.raise_arm()
+    arena.beliefs.location = "inspection"
+

@@ -1,0 +1,166 @@
+"""The arena as the interpreter's world: actions executed physically, outcomes observed.
+
+``ArenaWorld.execute`` runs an action's executor on the station and reads the state after it
+off the plant; which success groups held, and which declared failure mode was seen, follow
+from that state alone. ``Arenas`` builds one station per set of parts a task handles (an
+episode simulates only what it touches) and starts each episode from a seeded reset: the
+robot at the caddy station with its arm raised, every part within its jitter on its table.
+That reset is also the paper's reset after a failed attempt (arm reset, back to the caddy
+station): each attempt starts from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from selfassess.assess.interpreter import Outcome
+from selfassess.domains.errors import DomainError, choices
+from selfassess.domains.model import (
+    Action,
+    Atom,
+    Call,
+    Domain,
+    Goto,
+    Script,
+    binding_of,
+    ground_conj,
+)
+from selfassess.drake_arena.executors import REGISTRY, Arena, check_registry
+from selfassess.drake_arena.motion import ArmIK
+from selfassess.drake_arena.scenario import Scenario, load_scenario
+from selfassess.drake_arena.skills import SkillError, Skills
+from selfassess.drake_arena.station import Station
+
+
+class ArenaWorld:
+    """A World whose primitives run on the Drake station."""
+
+    def __init__(self, domain: Domain, arena: Arena) -> None:
+        self.domain = domain
+        self.arena = arena
+        self.simulated = {p.name for p in arena.station.parts}
+        self.errors: list[tuple[str, str]] = []  # (location, why a skill could not start)
+
+    def observe(self, state: frozenset[Atom]) -> frozenset[Atom]:
+        """The state the station shows, keeping from ``state`` what concerns parts this
+        station does not simulate (they stay as they were)."""
+        parts = {p.name for p in self.arena.scenario.parts}
+        kept = {a for a in state if any(x in parts and x not in self.simulated for x in a.args)}
+        return self.arena.observer.atoms() | frozenset(kept)
+
+    def execute(self, action: Action, args: tuple[str, ...], state: frozenset[Atom],
+                path: str) -> Outcome:
+        """Execute ``action(args)`` physically; the outcome is what the plant shows."""
+        run = REGISTRY.get(action.name)
+        if run is None:
+            raise DomainError(f"the arena has no executor for '{action.name}'; executors: "
+                              f"{choices(REGISTRY)}")
+        st = self.arena.station
+        t0 = st.time
+        try:
+            run(self.arena, args)
+        except SkillError as exc:
+            # No motion reaches (IK found no pose): the robot stops where it is, and what
+            # the plant shows decides the outcome like any other failure.
+            self.errors.append((path, str(exc)))
+        after = self.observe(state)
+        b = binding_of(action.params, args)
+        ok: list[bool] = []
+        modes: list[str | None] = []
+        for g in action.groups:
+            good = all(lit.holds(after) for lit in ground_conj(g.literals, b))
+            ok.append(good)
+            mode = None
+            if not good:
+                for fm in action.failures_of(g.name):
+                    if all(lit.holds(after) for lit in ground_conj(fm.literals, b)):
+                        mode = fm.name
+                        break
+            modes.append(mode)
+        return Outcome(after, st.time - t0, tuple(ok), tuple(modes))
+
+
+def primitives_of(domain: Domain, target: Action | Script, args: tuple[str, ...]
+                  ) -> tuple[set[str], set[str]]:
+    """The primitive actions and the objects a ground task can reach, through every script
+    it calls."""
+    actions: set[str] = set()
+    objects: set[str] = set(args)
+    seen: set[tuple[str, tuple[str, ...]]] = set()
+    todo: list[tuple[Action | Script, tuple[str, ...]]] = [(target, args)]
+    while todo:
+        t, a = todo.pop()
+        if (t.name, a) in seen:
+            continue
+        seen.add((t.name, a))
+        objects.update(a)
+        if isinstance(t, Action):
+            actions.add(t.name)
+            continue
+        b = binding_of(t.params, a)
+        for step in t.body:
+            if isinstance(step, Goto):
+                continue
+            assert isinstance(step, Call)
+            inner = tuple(b.get(x, x) for x in step.args)
+            todo.append((domain.actions.get(step.name) or domain.scripts[step.name], inner))
+    return actions, objects
+
+
+@dataclass
+class Episode:
+    """One episode's world, ready to run: the station reset, the robot's beliefs fresh."""
+
+    world: ArenaWorld
+    state: frozenset[Atom]
+
+
+class Arenas:
+    """Stations by the parts they hold, reused from episode to episode (building one is
+    the slow part); one IK plant for all."""
+
+    def __init__(self, domain: Domain, scenario: Scenario | None = None, *,
+                 agent: str = "robot", caddy: str = "caddy", meshcat: object = None) -> None:
+        check_registry(domain)
+        self.domain = domain
+        self.scenario = scenario or load_scenario()
+        self.agent = agent
+        self.caddy = caddy
+        self.meshcat = meshcat
+        self._stations: dict[frozenset[str], Station] = {}
+        self._ik = ArmIK(self.scenario.robot)
+
+    def check_task(self, target: Action | Script, args: tuple[str, ...]) -> frozenset[str]:
+        """The parts a task handles; a DomainError when it uses an action the arena cannot
+        execute."""
+        actions, objects = primitives_of(self.domain, target, args)
+        missing = sorted(a for a in actions if a not in REGISTRY)
+        if missing:
+            raise DomainError(f"the arena cannot execute {', '.join(missing)} (in "
+                              f"{target.name}); executors: {choices(REGISTRY)}")
+        return frozenset(p.name for p in self.scenario.parts if p.name in objects)
+
+    def station(self, parts: Iterable[str]) -> Station:
+        """The station with exactly ``parts`` (built on first use)."""
+        key = frozenset(parts)
+        if key not in self._stations:
+            self._stations[key] = Station(self.scenario, parts=sorted(key),
+                                          meshcat=self.meshcat)
+        return self._stations[key]
+
+    def episode(self, target: Action | Script, args: tuple[str, ...],
+                init: frozenset[Atom], rng: np.random.Generator) -> Episode:
+        """Reset the station for a task and return its world and observed start state."""
+        parts = self.check_task(target, args)
+        st = self.station(parts)
+        st.reset(rng)
+        arena = Arena(st, rng, agent=self.agent, caddy=self.caddy,
+                      skills=Skills(st, self._ik))
+        for atom in init:
+            if atom.pred == "at" and atom.args[0] == self.agent:
+                arena.beliefs.location = atom.args[1]
+        world = ArenaWorld(self.domain, arena)
+        return Episode(world, world.observe(init))
