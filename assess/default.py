@@ -46,8 +46,8 @@ def generate(out_dir: str) -> dict[str, object]:
     with tempfile.TemporaryDirectory() as tmp:
         db = os.path.join(tmp, "train.db")
         with ExperienceStore(db) as store:
-            train(problem, episodes, store, lambda rng: StandinWorld(domain, rng), seed=SEED,
-                  source="standin")
+            train(problem, episodes, store, lambda rng, _task: StandinWorld(domain, rng),
+                  seed=SEED, source="standin")
             observations = store.observations()
     data_path = os.path.join(out_dir, DEFAULT_DATA)
     write_jsonl(observations, data_path)

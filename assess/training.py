@@ -17,8 +17,8 @@ import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Run, World
-from selfassess.domains.model import Problem
-from selfassess.domains.tasks import parse_task
+from selfassess.domains.model import Atom, Problem
+from selfassess.domains.tasks import Task, parse_task
 
 KIT = ("screw1", "screw2", "smallgear", "largegear", "gearboxtop", "gearboxbottom")
 EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
@@ -80,14 +80,23 @@ class SimClock:
         return self.now.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
+def start_state(world: World, init: frozenset[Atom]) -> frozenset[Atom]:
+    """The state an episode starts from: what a world that observes (the arena) shows,
+    else the problem's initial state."""
+    start = getattr(world, "start", None)
+    return start(init) if callable(start) else init
+
+
 def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
-          make_world: Callable[[np.random.Generator], World], *, seed: int, source: str,
-          mode: Mode = "strict", tag: str = "train",
+          make_world: Callable[[np.random.Generator, Task], World], *, seed: int,
+          source: str, mode: Mode = "strict", tag: str = "train",
           progress: Callable[[Episode, Run | None], None] | None = None) -> int:
     """Execute the episodes not yet in ``store``, committing each observation as it comes.
 
     Returns how many episodes ran now. Episode ``i`` uses the generator seeded by
     ``(seed, i)`` and a simulated clock, so a resumed training gives the same data.
+    ``make_world(rng, task)`` gives the world of one episode (an arena resets its
+    station for the task there).
     """
     done = store.episodes()
     ran = 0
@@ -104,9 +113,10 @@ def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
             clock.advance(obs.duration)
             store.add(replace(obs, time=clock.iso()))
 
-        interp = Interpreter(problem.domain, make_world(rng), mode=mode, record=record,
+        world = make_world(rng, task)
+        interp = Interpreter(problem.domain, world, mode=mode, record=record,
                              source=source, episode=ep.id, tag=tag)
-        run = interp.run(task.target, task.call.args, problem.init)
+        run = interp.run(task.target, task.call.args, start_state(world, problem.init))
         ran += 1
         if progress is not None:
             progress(ep, run)

@@ -58,9 +58,11 @@ def load(domain_path: str | None, problem_path: str | None) -> tuple[Domain, Pro
 
 
 @contextmanager
-def progress(total: int, label: str, enabled: bool = True) -> Iterator[Callable[[int], None]]:
-    """A progress bar on standard error, when it is a terminal."""
-    if not enabled or not sys.stderr.isatty() or total < 200:
+def progress(total: int, label: str, enabled: bool = True,
+             minimum: int = 200) -> Iterator[Callable[[int], None]]:
+    """A progress bar on standard error, when it is a terminal and there are at least
+    ``minimum`` steps."""
+    if not enabled or not sys.stderr.isatty() or total < minimum:
         yield lambda _n: None
         return
     with click.progressbar(length=total, label=label, file=sys.stderr) as bar:

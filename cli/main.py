@@ -22,6 +22,7 @@ from selfassess.cli.common import (
     progress,
     sim_options,
 )
+from selfassess.cli.execute import execute
 from selfassess.cli.planning import plan, rank
 from selfassess.cli.render import assessment_text, comparison_text
 from selfassess.domains import bundled_domain_dir, load_domain
@@ -68,6 +69,7 @@ def cli() -> None:
 
 cli.add_command(plan)
 cli.add_command(rank)
+cli.add_command(execute)
 
 
 def main() -> None:
@@ -274,9 +276,10 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
 # --- training ---------------------------------------------------------------------------------
 
 @cli.command()
-@click.option("--backend", type=click.Choice(["standin"]), default="standin",
+@click.option("--backend", type=click.Choice(["drake", "standin"]), default="drake",
               show_default=True,
-              help="The world that executes: 'standin', the documented stochastic model.")
+              help="The world that executes: 'drake', the physical FetchIt! arena; "
+              "'standin', the documented stochastic model.")
 @click.option("--protocol", type=click.Choice(["paper", "explore"]), default="paper",
               show_default=True,
               help="paper: fetch each part N times, then assemble M times; explore: also N "
@@ -298,20 +301,36 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, seed: int, 
     from selfassess.assess.standin import StandinWorld
     from selfassess.assess.training import protocol as make_protocol
     from selfassess.assess.training import train as run_training
+    from selfassess.domains.tasks import parse_task
 
     domain, problem = load(domain_path, problem_path)
     episodes = make_protocol(protocol, fetches=fetches, assembles=assembles,
                              episode_prefix=f"{protocol}-{backend}-{seed}")
+    make_world: Any
+    if backend == "drake":
+        from selfassess.drake_arena.world import Arenas
+
+        for task in sorted({ep.task for ep in episodes}):
+            t = parse_task(task, problem)
+            Arenas.check(domain, t.target, t.call.args)  # before anything runs
+        arenas = Arenas(domain)
+
+        def make_world(rng: Any, task: Any) -> Any:
+            return arenas.episode(task.target, task.call.args, problem.init, rng).world
+    else:
+        def make_world(rng: Any, _task: Any) -> Any:
+            return StandinWorld(domain, rng)
+    # Drake episodes take seconds each: show progress from the first.
     with ExperienceStore(db) as store, \
-            progress(len(episodes), "training", enabled=True) as step:
+            progress(len(episodes), "training", enabled=True,
+                     minimum=1 if backend == "drake" else 200) as step:
         count = [0]
 
         def tick(_ep: Any, _run: Any) -> None:
             count[0] += 1
             step(count[0])
 
-        ran = run_training(problem, episodes, store,
-                           lambda rng: StandinWorld(domain, rng), seed=seed,
+        ran = run_training(problem, episodes, store, make_world, seed=seed,
                            source=f"{backend}", progress=tick)
         total = store.count()
     click.echo(f"ran {ran} episode(s) ({len(episodes) - ran} already recorded); "

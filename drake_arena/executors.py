@@ -30,11 +30,15 @@ from selfassess.drake_arena.station import Station
 # The actions of the paper's Table I: the arena must execute every one of them.
 TABLE_I = ("find", "opengripper", "closegripper", "grasp", "pickup", "release", "goto",
            "carry", "place", "deliver")
-CARRY_BOTTOM = 0.98  # m: a carried part's underside, above every table and the caddy's rim
+CARRY_BOTTOM = 1.10  # m: a carried part's underside, above the caddy's handle (1.01 m) with room
+# for a long part drooping in its grasp
 PAD_REACH = 0.025  # m: a finger pad reaches this far either side of the grasp point
 PAD_BELOW = 0.03  # m: the lowest a grasp point may be above the table, clearing the pads
 END_GRASP = 0.035  # m: a long part is taken this far in from its near end
-DROP = 0.015  # m: a part is let go this far above where it is to rest
+DROP = 0.015  # m: the caddy is let go this far above the inspection table
+STEP_IN = 0.12  # m: the base steps this far in towards a table to reach over it from above
+RELEASE = 0.04  # m: the grasp point above the caddy's rim where a part is let go: the pads
+# and the palm (2.5 cm below it) clear the walls
 ABOVE = 0.06  # m: the approach to a slot or a table passes this far above where it ends
 
 
@@ -164,6 +168,8 @@ def _grasp(arena: Arena, name: str, *, top: bool) -> None:
     if seen is None:
         raise SkillError(f"the robot has no estimate of where {name} is")
     arena.think(arena.scenario.sensing.planning_time)
+    if top:
+        arena.skills.step(STEP_IN)  # from above, the arm reaches less far
     target = _grasp_point(arena, part, seen, top=top)
     arena.skills.grasp(part, target, top=top)
     # What the robot knows of its grasp: the part's centre below the grasp point.
@@ -268,25 +274,25 @@ def _caddy_frame(arena: Arena) -> tuple[np.ndarray, float]:
 
 @executor("place")
 def place(arena: Arena, args: tuple[str, ...]) -> None:
-    """Put the held part into its slot in the caddy: over the slot, down until the part
-    is just above where it is to rest, open, withdraw."""
+    """Put the held part into its slot in the caddy: over the slot at the height it was
+    carried (clear of the handle), down until the fingers and the palm are just above the
+    caddy's walls, open, withdraw. The part drops the last few centimetres into its slot,
+    as parts are dropped into bins."""
     _, name, _ = args
     part = arena.part(name)
     skills = arena.skills
     origin, yaw = _caddy_frame(arena)
     c, s = math.cos(yaw), math.sin(yaw)
-    sx, sy, sz = part.slot
-    slot = origin + np.array([c * sx - s * sy, s * sx + c * sy,
-                              arena.scenario.caddy.wall + sz + part.size[2] / 2])
+    sx, sy, _ = part.slot
+    slot = origin + np.array([c * sx - s * sy, s * sx + c * sy, 0.0])
     offset = arena.beliefs.grasp_offset.get(name, np.zeros(3))
     X_WG = skills.gripper_pose()
     arena.think(arena.scenario.sensing.planning_time)
-    rim = origin[2] + arena.scenario.caddy.size[2]
     above = slot - offset
-    above[2] = max(above[2], rim - offset[2] + part.size[2] / 2 + ABOVE)
+    above[2] = X_WG.multiply(P_GQ)[2]
     skills.move_to(above, X_WG.rotation(), squeeze=True, angle=0.15)
-    skills.move_to(slot - offset + np.array([0.0, 0.0, DROP]), X_WG.rotation(), squeeze=True,
-                   angle=0.15)
+    above[2] = origin[2] + arena.scenario.caddy.size[2] + RELEASE
+    skills.move_to(above, X_WG.rotation(), squeeze=True, angle=0.15)
     _let_go(arena, name)
 
 
@@ -298,28 +304,26 @@ def _handle(arena: Arena) -> tuple[np.ndarray, float]:
 
 @executor("deliver")
 def deliver(arena: Arena, args: tuple[str, ...]) -> None:
-    """Grasp the caddy by its handle from above, lift it, drive it to the inspection
-    station and set it down on the inspection table."""
+    """Step in, grasp the caddy by its handle from above, lift it, drive it to the
+    inspection station, step in and set it down on the inspection table, let go."""
     skills, st = arena.skills, arena.station
     handle, _ = _handle(arena)
     arena.think(arena.scenario.sensing.planning_time)
-    yaw = float(skills.believed(st.commanded())[2])
-    R = top_grasp_rotation(yaw)
-    q = st.commanded()
-    opened = q.copy()
-    opened[FINGERS] = arena.scenario.robot.finger_travel
-    skills.move_joints(opened)
+    skills.step(STEP_IN)
+    here = skills.believed(st.commanded())
+    R = top_grasp_rotation(float(here[2]))
+    skills.set_fingers(arena.scenario.robot.finger_travel)
     skills.move_to(handle + np.array([0.0, 0.0, ABOVE]), R, squeeze=False)
     skills.move_to(handle, R, squeeze=False)
     skills.set_fingers(0.0)
     skills.lift(0.10)
-    height = skills.gripper_pose().translation()[2]
+    reach = math.hypot(handle[0] - here[0], handle[1] - here[1])
+    height = skills.gripper_pose().multiply(P_GQ)[2]
     _drive(arena, "inspection", "short")
-    # Set it down on the inspection table in front, as high as it was carried.
+    skills.step(STEP_IN)
+    # Down onto the inspection table in front, at the reach it was grasped from.
     t = arena.scenario.table("inspection_table")
     here = skills.believed(st.commanded())
-    reach = math.hypot(handle[0] - arena.scenario.station(arena.caddy).x,
-                       handle[1] - arena.scenario.station(arena.caddy).y)
     ahead = np.array([math.cos(here[2]), math.sin(here[2]), 0.0])
     down = np.array([here[0], here[1], 0.0]) + reach * ahead
     down[2] = t.height + caddy_layout(arena.scenario.caddy).handle[2] + DROP
@@ -332,5 +336,3 @@ def deliver(arena: Arena, args: tuple[str, ...]) -> None:
     skills.move_to(X_WG.multiply(P_GQ) + np.array([0.0, 0.0, ABOVE]), R, squeeze=False,
                    angle=0.2)
     skills.raise_arm()
-    arena.beliefs.location = "inspection"
-

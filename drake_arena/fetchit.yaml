@@ -5,7 +5,7 @@ arena:
   size: 3.05
   wall_height: 0.6
   wall_thickness: 0.05
-time_step: 0.005
+time_step: 0.01
 robot:
   base_radius: 0.2795
   base_height: 0.36
@@ -24,7 +24,7 @@ robot:
   finger_travel: 0.05
   finger_speed: 0.05
   finger_force: 60.0
-  start: {x: -0.4, y: -0.55, yaw: -1.5708}
+  start: {x: -0.4, y: -0.45, yaw: -1.5708}
 tables:
   # Six tables around the perimeter leave about 2 m x 2 m to drive in.
   - {name: caddy_table, x: -0.4, y: -1.245, yaw: 0.0, length: 0.92, width: 0.46, height: 0.785}
@@ -34,15 +34,18 @@ tables:
   - {name: largegear_table, x: 0.5, y: 1.245, yaw: 0.0, length: 0.92, width: 0.46, height: 0.785}
   - {name: gearbox_table, x: 1.245, y: 0.2, yaw: 1.5708, length: 0.92, width: 0.46, height: 0.785}
 stations:
-  # Where the robot stands for each location of the domain (facing its table).
-  - {name: caddy, table: caddy_table, x: -0.4, y: -0.55, yaw: -1.5708}
-  - {name: inspection, table: inspection_table, x: 0.6, y: -0.55, yaw: -1.5708}
-  - {name: screw1, table: screw_table, x: -0.55, y: 0.0, yaw: 3.1416}
-  - {name: screw2, table: screw_table, x: -0.55, y: 0.0, yaw: 3.1416}
-  - {name: smallgear, table: smallgear_table, x: -0.5, y: 0.55, yaw: 1.5708}
-  - {name: largegear, table: largegear_table, x: 0.5, y: 0.55, yaw: 1.5708}
-  - {name: gearboxtop, table: gearbox_table, x: 0.55, y: 0.2, yaw: 0.0}
-  - {name: gearboxbottom, table: gearbox_table, x: 0.55, y: 0.2, yaw: 0.0}
+  # Where the robot stands for each location of the domain: facing its table, 0.8 m from
+  # the table's centre line, where the arm reaches the whole width of a part (the near end
+  # of a gearbox part too: closer in, the Fetch-like arm would have to fold past its elbow's
+  # limit).
+  - {name: caddy, table: caddy_table, x: -0.4, y: -0.45, yaw: -1.5708}
+  - {name: inspection, table: inspection_table, x: 0.6, y: -0.45, yaw: -1.5708}
+  - {name: screw1, table: screw_table, x: -0.45, y: 0.0, yaw: 3.1416}
+  - {name: screw2, table: screw_table, x: -0.45, y: 0.0, yaw: 3.1416}
+  - {name: smallgear, table: smallgear_table, x: -0.5, y: 0.45, yaw: 1.5708}
+  - {name: largegear, table: largegear_table, x: 0.5, y: 0.45, yaw: 1.5708}
+  - {name: gearboxtop, table: gearbox_table, x: 0.45, y: 0.2, yaw: 0.0}
+  - {name: gearboxbottom, table: gearbox_table, x: 0.45, y: 0.2, yaw: 0.0}
 parts:
   # Extents and masses of the official simulation's models; where each lies on its table
   # (offsets in the table's frame, along its length and across it; yaw, the heading in the

@@ -106,7 +106,10 @@ def table_sdf(t: Table) -> str:
 def part_sdf(p: Part) -> str:
     """A part as a free body; its frame is at the centre of its bounding box."""
     sx, sy, sz = p.size
-    hint = max(min(sx, sy, sz) / 2, 0.004)
+    # The coarsest mesh Drake makes of the shape: every face of a contact surface is a
+    # contact constraint for the solver, and parts resting on tables were most of the cost
+    # of a step (6 resting parts: 3.8x real time at the finest hint, 7.9x at this one).
+    hint = 2 * sx if p.shape == "cylinder" else max(min(sx, sy, sz) / 2, 0.004)
     contact = _compliant(PART_MODULUS, FRICTION_PART, hint)
     color = "0.85 0.75 0.2 1" if p.shape == "cylinder" else "0.25 0.45 0.8 1"
     if p.shape == "cylinder":

@@ -19,6 +19,7 @@ from selfassess.domains.model import Atom
 from selfassess.drake_arena.station import ROBOT_JOINTS, Station
 
 AT_TOLERANCE = (0.05, 0.1)  # m, rad: the base is "at" a station within these
+AT_REACH = 0.15  # m: and up to this far ahead of it, stepped in towards the table
 LIFTED = 0.02  # m above its resting height: a grasped part off the table is held
 OPEN = 0.02  # m: each finger this far from the centre or more is open
 SEE_TOLERANCE = 0.02  # m: a perceived part that moved farther is no longer where it was seen
@@ -74,15 +75,20 @@ class Observer:
                                                                             p.name)]
 
     def at(self) -> str | None:
-        """The location the robot drove to, if the base stands at its station."""
+        """The location the robot drove to, if the base stands at its station: within 5 cm
+        and 0.1 rad of it, or stepped up to AT_REACH closer to its table."""
         loc = self.beliefs.location
         if loc is None:
             return None
         s = self.station.scenario.station(loc)
         q = self.station.robot_positions()
-        d = math.hypot(q[0] - s.x, q[1] - s.y)
+        dx, dy = q[0] - s.x, q[1] - s.y
+        along = dx * math.cos(s.yaw) + dy * math.sin(s.yaw)
+        across = -dx * math.sin(s.yaw) + dy * math.cos(s.yaw)
         dyaw = abs((q[2] - s.yaw + math.pi) % (2 * math.pi) - math.pi)
-        return loc if d <= AT_TOLERANCE[0] and dyaw <= AT_TOLERANCE[1] else None
+        tol, turn = AT_TOLERANCE
+        inside = -tol <= along <= AT_REACH + tol and abs(across) <= tol
+        return loc if inside and dyaw <= turn else None
 
     def atoms(self) -> frozenset[Atom]:
         """Every true atom the station can tell."""

@@ -134,7 +134,7 @@ class Scenario:
     """Everything the station is built from."""
 
     arena: Arena = dc.field(default_factory=Arena)
-    time_step: float = 0.005
+    time_step: float = 0.01
     robot: Robot = dc.field(default_factory=Robot)
     tables: list[Table] = dc.field(default_factory=list)
     stations: list[Station] = dc.field(default_factory=list)

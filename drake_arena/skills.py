@@ -110,6 +110,25 @@ class Skills:
         self.base_belief = np.array([goal.x, goal.y, goal.yaw])
         return self.station.time - t0
 
+    def step(self, forward: float) -> float:
+        """Move the base ``forward`` metres along its heading (negative: back), for a reach
+        the arm cannot make from the station; odometry over so short a move is exact."""
+        here = self.station.commanded()
+        yaw = float(here[2])
+        goal = (float(here[0]) + forward * math.cos(yaw), float(here[1]) + forward * math.sin(yaw),
+                yaw)
+        t0 = self.station.time
+        path = base_path((float(here[0]), float(here[1]), yaw), goal, speed=self.robot.nav_speed,
+                         accel=self.robot.nav_accel, turn_speed=self.robot.turn_speed,
+                         turn_accel=self.robot.turn_accel, other=here[3:], reverse=forward < 0)
+        self.station.follow(path)
+        self.station.wait(SETTLE)
+        if self.base_belief is not None:
+            b = self.base_belief
+            self.base_belief = np.array([b[0] + forward * math.cos(b[2]),
+                                         b[1] + forward * math.sin(b[2]), b[2]])
+        return self.station.time - t0
+
     def set_fingers(self, opening: float) -> float:
         """Command each finger to ``opening`` metres from the centre (0 closes)."""
         q = self.station.commanded()

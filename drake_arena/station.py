@@ -33,10 +33,11 @@ from pydrake.all import (
 from selfassess.drake_arena import models
 from selfassess.drake_arena.scenario import Part, Scenario
 
-# PD gains per joint group: stiff enough to track at the Fetch's speeds, soft enough for the
-# force-limited fingers to hold a part without crushing it.
+# PD gains per joint group: stiff enough to track at the Fetch's speeds. A finger commanded
+# shut squeezes with kp times how far the part holds it open (1500 N/m: 30 N on a 4 cm
+# part), up to its 60 N force limit.
 GAINS = {"base": (4000.0, 800.0), "torso": (4000.0, 400.0), "arm": (600.0, 40.0),
-         "finger": (300.0, 20.0)}
+         "finger": (1500.0, 40.0)}
 SETTLE = 0.005  # m above the table a part is dropped from, so it starts just out of contact
 SETTLE_TIME = 0.25  # s the world runs at a reset before the episode starts
 
@@ -296,15 +297,16 @@ class Station:
 
 def base_path(start: tuple[float, float, float], goal: tuple[float, float, float], *,
               speed: float, accel: float, turn_speed: float, turn_accel: float,
-              other: np.ndarray, dt: float = 0.05) -> PiecewisePolynomial:
-    """The base's motion from ``start`` to ``goal`` (x, y, yaw): turn to face the goal, drive
-    straight, turn to the goal's heading, each with a trapezoidal speed profile at the
-    robot's limits. ``other`` holds the remaining joints still. Returns a cubic trajectory of
-    every robot joint (ROBOT_JOINTS order)."""
+              other: np.ndarray, dt: float = 0.05, reverse: bool = False) -> PiecewisePolynomial:
+    """The base's motion from ``start`` to ``goal`` (x, y, yaw): turn to face the goal (away
+    from it with ``reverse``: backing up), drive straight, turn to the goal's heading, each
+    with a trapezoidal speed profile at the robot's limits. ``other`` holds the remaining
+    joints still. Returns a cubic trajectory of every robot joint (ROBOT_JOINTS order)."""
     x0, y0, a0 = start
     x1, y1, a1 = goal
     dist = math.hypot(x1 - x0, y1 - y0)
-    heading = math.atan2(y1 - y0, x1 - x0) if dist > 1e-3 else a0
+    travel = math.atan2(y1 - y0, x1 - x0) if dist > 1e-3 else a0
+    heading = _wrap(travel + math.pi) if reverse else travel
     phases = []
     yaw = a0
     for target in ((heading,) if dist > 1e-3 else ()) + (a1,):
@@ -317,6 +319,8 @@ def base_path(start: tuple[float, float, float], goal: tuple[float, float, float
     t = 0.0
     cur = np.array([x0, y0, a0])
     for kind, s0, s1, duration in phases:
+        if duration < 1e-6:
+            continue  # nothing to turn: no knots at the same instant
         steps = max(2, math.ceil(duration / dt))
         for k in range(1, steps + 1):
             frac = _profile(k / steps)
@@ -324,12 +328,15 @@ def base_path(start: tuple[float, float, float], goal: tuple[float, float, float
                 point = np.array([cur[0], cur[1], s0 + (s1 - s0) * frac])
             else:
                 d = s1 * frac
-                point = np.array([x0 + d * math.cos(heading), y0 + d * math.sin(heading),
+                point = np.array([x0 + d * math.cos(travel), y0 + d * math.sin(travel),
                                   cur[2]])
             times.append(t + duration * k / steps)
             knots.append(point)
         t += duration
         cur = knots[-1]
+    if len(times) < 2:  # already there: hold still for a moment
+        times.append(dt)
+        knots.append(knots[-1])
     rows = [np.concatenate([k, other]) for k in knots]
     return PiecewisePolynomial.CubicShapePreserving(times, np.array(rows).T, True)
 

@@ -51,6 +51,11 @@ class ArenaWorld:
         kept = {a for a in state if any(x in parts and x not in self.simulated for x in a.args)}
         return self.arena.observer.atoms() | frozenset(kept)
 
+    def start(self, init: frozenset[Atom]) -> frozenset[Atom]:
+        """The state an episode starts from: as observed, with ``init``'s atoms about
+        what the station does not simulate."""
+        return self.observe(init)
+
     def execute(self, action: Action, args: tuple[str, ...], state: frozenset[Atom],
                 path: str) -> Outcome:
         """Execute ``action(args)`` physically; the outcome is what the plant shows."""
@@ -133,14 +138,21 @@ class Arenas:
         self._stations: dict[frozenset[str], Station] = {}
         self._ik = ArmIK(self.scenario.robot)
 
-    def check_task(self, target: Action | Script, args: tuple[str, ...]) -> frozenset[str]:
-        """The parts a task handles; a DomainError when it uses an action the arena cannot
-        execute."""
-        actions, objects = primitives_of(self.domain, target, args)
+    @staticmethod
+    def check(domain: Domain, target: Action | Script, args: tuple[str, ...]) -> set[str]:
+        """The objects a task handles; a DomainError when the registry does not match the
+        domain or the task uses an action the arena cannot execute."""
+        check_registry(domain)
+        actions, objects = primitives_of(domain, target, args)
         missing = sorted(a for a in actions if a not in REGISTRY)
         if missing:
             raise DomainError(f"the arena cannot execute {', '.join(missing)} (in "
                               f"{target.name}); executors: {choices(REGISTRY)}")
+        return objects
+
+    def check_task(self, target: Action | Script, args: tuple[str, ...]) -> frozenset[str]:
+        """The parts a task handles (see :meth:`check`)."""
+        objects = self.check(self.domain, target, args)
         return frozenset(p.name for p in self.scenario.parts if p.name in objects)
 
     def station(self, parts: Iterable[str]) -> Station:
@@ -163,4 +175,4 @@ class Arenas:
             if atom.pred == "at" and atom.args[0] == self.agent:
                 arena.beliefs.location = atom.args[1]
         world = ArenaWorld(self.domain, arena)
-        return Episode(world, world.observe(init))
+        return Episode(world, world.start(init))

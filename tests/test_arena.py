@@ -75,7 +75,7 @@ def test_diagram_structure(station) -> None:  # type: ignore[no-untyped-def]
     names = {plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices()}
     assert names == set(ROBOT_JOINTS)
     assert plant.get_desired_state_input_port(station.robot).size() == 24
-    assert plant.time_step() == pytest.approx(0.005)
+    assert plant.time_step() == pytest.approx(0.01)
     for p in station.parts:
         assert plant.HasBodyNamed(p.name)
     assert plant.HasBodyNamed("caddy")
