@@ -13,6 +13,7 @@ compares it with a domain both ways when the arena loads.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 
@@ -24,7 +25,7 @@ from selfassess.drake_arena.models import caddy_layout
 from selfassess.drake_arena.motion import P_GQ, top_grasp_rotation
 from selfassess.drake_arena.observe import Observer
 from selfassess.drake_arena.scenario import Part
-from selfassess.drake_arena.skills import FINGERS, SkillError, Skills
+from selfassess.drake_arena.skills import SkillError, Skills
 from selfassess.drake_arena.station import Station
 
 # The actions of the paper's Table I: the arena must execute every one of them.
@@ -218,11 +219,10 @@ def _let_go(arena: Arena, name: str) -> None:
     skills.set_fingers(arena.scenario.robot.finger_travel)
     X_WG = skills.gripper_pose()
     back = X_WG.rotation().col(0)  # the approach direction: withdraw along it
-    try:
+    # With no room to back off, raising the arm still clears the part.
+    with contextlib.suppress(SkillError):
         skills.move_to(X_WG.multiply(P_GQ) - 0.08 * back + np.array([0.0, 0.0, 0.05]),
                        X_WG.rotation(), squeeze=False, angle=0.2)
-    except SkillError:
-        pass  # no room to back off: raising the arm still clears the part
     skills.raise_arm()
     arena.beliefs.grasp_offset.pop(name, None)
     arena.beliefs.top_grasp.discard(name)
@@ -286,8 +286,10 @@ def place(arena: Arena, args: tuple[str, ...]) -> None:
     sx, sy, _ = part.slot
     slot = origin + np.array([c * sx - s * sy, s * sx + c * sy, 0.0])
     offset = arena.beliefs.grasp_offset.get(name, np.zeros(3))
-    X_WG = skills.gripper_pose()
     arena.think(arena.scenario.sensing.planning_time)
+    if name in arena.beliefs.top_grasp:
+        skills.step(STEP_IN)  # held from above, the arm reaches less far
+    X_WG = skills.gripper_pose()
     above = slot - offset
     above[2] = X_WG.multiply(P_GQ)[2]
     skills.move_to(above, X_WG.rotation(), squeeze=True, angle=0.15)

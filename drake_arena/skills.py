@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from pydrake.all import RigidTransform, RotationMatrix
 
 from selfassess.drake_arena.motion import (

@@ -106,9 +106,10 @@ def test_experience_import_export_summary(tmp_path: Path) -> None:
 
 def test_train_resumes(tmp_path: Path) -> None:
     db = str(tmp_path / "t.db")
-    first = invoke("train", "--backend", "standin", "--fetches", "1", "--assembles", "1", "--db", db)
+    args = ("train", "--backend", "standin", "--fetches", "1", "--assembles", "1", "--db", db)
+    first = invoke(*args)
     assert first.startswith("ran 7 episode(s) (0 already recorded)")
-    second = invoke("train", "--backend", "standin", "--fetches", "1", "--assembles", "1", "--db", db)
+    second = invoke(*args)
     assert second.startswith("ran 0 episode(s) (7 already recorded)")
     data = json.loads(invoke("assess", TASK, "--db", db, "--runs", "100", "--json"))
     assert data["experience"].startswith(f"database {db}")

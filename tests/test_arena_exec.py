@@ -1,0 +1,215 @@
+"""Executing the domain's actions in the Drake arena: every executor's effect checked against
+the plant's poses, a seeded end-to-end fetch recorded into a real database, a forced failure
+observed as one, the registry checked both ways, the command line."""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pydrake")
+
+from click.testing import CliRunner
+
+from selfassess.assess.experience import ExperienceStore
+from selfassess.assess.interpreter import Interpreter
+from selfassess.cli.main import cli
+from selfassess.domains.errors import DomainError
+from selfassess.domains.model import Atom, Domain, Problem
+from selfassess.domains.tasks import parse_task
+from selfassess.drake_arena.executors import REGISTRY, TABLE_I, check_registry
+from selfassess.drake_arena.motion import P_GQ
+from selfassess.drake_arena.world import Arenas
+
+pytestmark = pytest.mark.drake
+
+FETCH = "fetch(robot, largegear, caddy)"
+
+
+@pytest.fixture(scope="module")
+def arenas(fetchit: Domain) -> Arenas:
+    return Arenas(fetchit)
+
+
+def _episode(arenas: Arenas, problem: Problem, task: str, seed: int):  # type: ignore[no-untyped-def]
+    t = parse_task(task, problem)
+    return arenas.episode(t.target, t.call.args, problem.init, np.random.default_rng([seed, 0]))
+
+
+def test_registry_matches_the_domain_both_ways(fetchit: Domain, shuttle: Domain,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    check_registry(fetchit)
+    assert set(TABLE_I) <= set(REGISTRY) <= set(fetchit.actions)
+    # A domain without the executors' actions: every executor must name one of its actions.
+    with pytest.raises(DomainError, match=r"the arena's executors .* name no action of domain "
+                       r"'shuttle'"):
+        check_registry(shuttle, required=())
+    monkeypatch.delitem(REGISTRY, "place")
+    with pytest.raises(DomainError, match=r"the arena has no executor for place; executors: "
+                       r"carry, carry-perimeter, closegripper, deliver"):
+        check_registry(fetchit)
+
+
+def test_a_task_the_arena_cannot_execute_is_refused(fetchit: Domain,
+                                                    fetchit_problem: Problem) -> None:
+    t = parse_task("assemble-onboard(robot, caddy)", fetchit_problem)
+    with pytest.raises(DomainError, match=r"the arena cannot execute deliver-onboard, "
+                       r"load-caddy, place-onboard \(in assemble-onboard\)"):
+        Arenas.check(fetchit, t.target, t.call.args)
+
+
+def test_each_executor_does_what_the_plant_shows(arenas: Arenas,
+                                                 fetchit_problem: Problem) -> None:
+    ep = _episode(arenas, fetchit_problem, FETCH, 5)
+    arena = ep.world.arena
+    st, sc = arena.station, arena.scenario
+
+    def run(name: str, *args: str) -> frozenset[Atom]:
+        REGISTRY[name](arena, ("robot", *args))
+        return arena.observer.atoms()
+
+    atoms = run("goto", "largegear", "caddy")
+    goal = sc.station("largegear")
+    q = st.robot_positions()
+    # The base stops near the station, off by the localisation error (σ 1.5 cm), not at it.
+    assert 0 < math.hypot(q[0] - goal.x, q[1] - goal.y) < 0.05
+    assert Atom("at", ("robot", "largegear")) in atoms
+    atoms = run("find", "largegear")
+    seen = arena.beliefs.seen["largegear"]
+    true = arena.observer.as_believed(st.pose("largegear").translation())
+    assert 0 < np.linalg.norm(seen - true) < 0.02  # perceived with noise
+    assert Atom("see", ("robot", "largegear")) in atoms
+    atoms = run("opengripper")
+    assert min(st.robot_positions()[-2:]) > 0.045 and Atom("gripper-open", ("robot",)) in atoms
+    atoms = run("grasp", "largegear")
+    assert st.touching("left_finger", "largegear") and st.touching("right_finger", "largegear")
+    assert st.touching("largegear", "largegear_table") == "hydroelastic"  # still on its table
+    assert Atom("grasping", ("robot", "largegear")) in atoms
+    assert Atom("holding", ("robot", "largegear")) not in atoms
+    atoms = run("pickup", "largegear")
+    gear = st.pose("largegear").translation()
+    assert gear[2] - (sc.table("largegear_table").height + 0.0575) > 0.2  # carried high
+    assert st.touching("largegear", "largegear_table") is None
+    assert Atom("holding", ("robot", "largegear")) in atoms
+    t0 = st.time
+    atoms = run("carry", "largegear", "caddy")
+    assert st.time - t0 > math.hypot(goal.x - sc.station("caddy").x,
+                                     goal.y - sc.station("caddy").y) / sc.robot.nav_speed
+    assert {Atom("at", ("robot", "caddy")), Atom("holding", ("robot", "largegear"))} <= atoms
+    atoms = run("place", "largegear", "caddy")
+    X_WC = st.pose("caddy")
+    p_C = X_WC.inverse().multiply(st.pose("largegear").translation())
+    inner = sc.caddy.size[0] / 2 - sc.caddy.wall
+    assert abs(p_C[0]) < inner and abs(p_C[1]) < inner and 0 < p_C[2] < sc.caddy.size[2]
+    assert st.touching("left_finger", "largegear") is None
+    assert {Atom("in", ("largegear", "caddy")), Atom("hand-empty", ("robot",))} <= atoms
+    atoms = run("closegripper")
+    assert max(st.robot_positions()[-2:]) < 0.005 and Atom("gripper-open", ("robot",)) \
+        not in atoms
+    atoms = run("deliver", "caddy")
+    table = sc.table("inspection_table")
+    p = st.pose("caddy").translation()
+    assert abs(p[0] - table.x) < table.length / 2 and abs(p[1] - table.y) < table.width / 2
+    assert abs(p[2] - table.height) < 0.01  # resting on the inspection table
+    assert {Atom("on", ("caddy", "inspection")), Atom("at", ("robot", "inspection")),
+            Atom("in", ("largegear", "caddy"))} <= atoms  # the gear rode along in it
+
+
+def test_top_grasp_release_and_the_long_route(arenas: Arenas, fetchit_problem: Problem) -> None:
+    ep = _episode(arenas, fetchit_problem, "fetch(robot, screw1, caddy)", 5)
+    arena = ep.world.arena
+    st = arena.station
+    for name, args in (("goto-perimeter", ("screw1", "caddy")), ("find", ("screw1",)),
+                       ("opengripper", ()), ("grasp-top", ("screw1",))):
+        REGISTRY[name](arena, ("robot", *args))
+    atoms = arena.observer.atoms()
+    assert {Atom("grasping", ("robot", "screw1")), Atom("grasp-from-top", ("robot", "screw1")),
+            Atom("at", ("robot", "screw1"))} <= atoms
+    # The gripper points down: its approach axis is the world's -z.
+    assert arena.skills.gripper_pose().rotation().col(0)[2] < -0.99
+    REGISTRY["release"](arena, ("robot", "screw1"))
+    atoms = arena.observer.atoms()
+    assert st.touching("screw1", "screw_table") == "hydroelastic"  # let go on the table
+    assert {Atom("hand-empty", ("robot",)), Atom("gripper-open", ("robot",))} <= atoms
+    assert Atom("grasping", ("robot", "screw1")) not in atoms
+
+
+def test_a_part_moved_after_find_is_a_missed_grasp(arenas: Arenas, fetchit: Domain,
+                                                   fetchit_problem: Problem) -> None:
+    from pydrake.all import RigidTransform
+
+    ep = _episode(arenas, fetchit_problem, FETCH, 4)
+    world, arena = ep.world, ep.world.arena
+    st = arena.station
+    state = ep.state
+    for name, args in (("goto", ("robot", "largegear", "caddy")), ("find", ("robot", "largegear")),
+                       ("opengripper", ("robot",))):
+        state = world.execute(fetchit.actions[name], args, state, name).state
+    assert Atom("see", ("robot", "largegear")) in state
+    # Someone slides the gear 12 cm along its table after the robot looked.
+    body = st.plant.GetBodyByName("largegear")
+    X = st.pose("largegear")
+    st.plant.SetFreeBodyPose(st.plant_context, body,
+                             RigidTransform(X.rotation(), X.translation() + np.array([0.12, 0, 0])))
+    out = world.execute(fetchit.actions["grasp"], ("robot", "largegear"), state, "grasp")
+    assert not out.success and out.modes == ("missed",)
+    assert Atom("grasping", ("robot", "largegear")) not in out.state
+    assert Atom("see", ("robot", "largegear")) not in out.state  # it is not where it was seen
+    assert Atom("hand-empty", ("robot",)) in out.state
+    assert Atom("gripper-open", ("robot",)) not in out.state
+    tip = arena.skills.gripper_pose().multiply(P_GQ)
+    assert np.linalg.norm(tip[:2] - st.pose("largegear").translation()[:2]) > 0.08
+
+
+def test_a_seeded_fetch_is_recorded_and_reproducible(arenas: Arenas, fetchit: Domain,
+                                                     fetchit_problem: Problem,
+                                                     tmp_path: Path) -> None:
+    db = str(tmp_path / "arena.db")
+    runs = []
+    for _ in range(2):
+        ep = _episode(arenas, fetchit_problem, FETCH, 7)
+        with ExperienceStore(db) as store:
+            interp = Interpreter(fetchit, ep.world, record=store.add, source="drake",
+                                 episode="e7")
+            t = parse_task(FETCH, fetchit_problem)
+            runs.append(interp.run(t.target, t.call.args, ep.state))
+    a, b = runs
+    assert a.success and a.duration == b.duration and a.state == b.state
+    with sqlite3.connect(db) as con:
+        rows = con.execute("SELECT action, duration, source FROM observations "
+                           "ORDER BY rowid").fetchall()
+    # Seven primitives, each committed as it finished; the second run gave the same ones.
+    assert [r[0] for r in rows[:7]] == ["goto", "find", "opengripper", "grasp", "pickup",
+                                        "carry", "place"]
+    assert rows[:7] == rows[7:]
+    assert all(r[2] == "drake" and r[1] > 0 for r in rows)
+    assert sum(r[1] for r in rows[:7]) == pytest.approx(a.duration)
+
+
+def test_execute_command_records_and_writes_a_replay(tmp_path: Path) -> None:
+    db, html = str(tmp_path / "x.db"), str(tmp_path / "replay.html")
+    result = CliRunner().invoke(cli, ["execute", "fetch(robot, screw1, caddy)", "--seed", "2",
+                                      "--db", db, "--record", html, "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["schema"] == "selfassess.execution/1" and data["backend"] == "drake"
+    assert len(data["observations"]) >= 1 and data["recorded_into"] == db
+    with ExperienceStore(db, create=False) as store:
+        assert store.count() == len(data["observations"])
+    text = Path(html).read_text(encoding="utf-8")
+    assert text.startswith("<!DOCTYPE html>") or "<html" in text[:200]
+    assert "src=\"http" not in text  # self-contained: opens without network
+    assert "animation" in text  # the recorded episode, not a still scene
+
+
+def test_execute_refuses_what_the_arena_cannot_do(tmp_path: Path) -> None:
+    result = CliRunner().invoke(cli, ["execute", "assemble-onboard(robot, caddy)",
+                                      "--db", str(tmp_path / "x.db")])
+    assert result.exit_code == 2
+    assert result.stderr.startswith("selfassess: the arena cannot execute deliver-onboard")
+    assert not (tmp_path / "x.db").exists()  # nothing written
