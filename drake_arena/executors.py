@@ -37,6 +37,8 @@ PAD_REACH = 0.025  # m: a finger pad reaches this far either side of the grasp p
 PAD_BELOW = 0.03  # m: the lowest a grasp point may be above the table, clearing the pads
 END_GRASP = 0.035  # m: a long part is taken this far in from its near end
 DROP = 0.015  # m: the caddy is let go this far above the inspection table
+LET_GO = 0.01  # m: each finger opens this far beyond the part to let go of it
+WITHDRAW = 0.12  # m: the hand rises this far after letting go
 STEP_IN = 0.12  # m: the base steps this far in towards a table to reach over it from above
 RELEASE = 0.04  # m: the grasp point above the caddy's rim where a part is let go: the pads
 # and the palm (2.5 cm below it) clear the walls
@@ -174,11 +176,19 @@ def _grasp(arena: Arena, name: str, *, top: bool) -> None:
     target = _grasp_point(arena, part, seen, top=top)
     arena.skills.grasp(part, target, top=top)
     # What the robot knows of its grasp: the part's centre below the grasp point.
-    arena.beliefs.grasp_offset[name] = seen - target
+    # in the gripper's frame, so that it turns with the hand
+    R_WG = arena.skills.gripper_pose().rotation()
+    arena.beliefs.grasp_offset[name] = np.asarray(R_WG.inverse().multiply(seen - target))
     if top:
         arena.beliefs.top_grasp.add(name)
     else:
         arena.beliefs.top_grasp.discard(name)
+
+
+def _offset(arena: Arena, name: str) -> np.ndarray:
+    """Where the robot believes the held part's centre is from the grasp point, now."""
+    R_WG = arena.skills.gripper_pose().rotation()
+    return np.asarray(R_WG.multiply(arena.beliefs.grasp_offset.get(name, np.zeros(3))))
 
 
 @executor("grasp")
@@ -203,7 +213,7 @@ def pickup(arena: Arena, args: tuple[str, ...]) -> None:
     arena.think(arena.scenario.sensing.planning_time)
     part = arena.part(name)
     grip = arena.skills.gripper_pose().multiply(P_GQ)
-    bottom = grip[2] + arena.beliefs.grasp_offset.get(name, np.zeros(3))[2] - part.size[2] / 2
+    bottom = grip[2] + _offset(arena, name)[2] - part.size[2] / 2
     # High enough that turning and driving carry the part clear of tables and the caddy.
     arena.skills.lift(max(CARRY_BOTTOM - bottom, 0.05))
 
@@ -216,12 +226,16 @@ def release(arena: Arena, args: tuple[str, ...]) -> None:
 
 def _let_go(arena: Arena, name: str) -> None:
     skills = arena.skills
-    skills.set_fingers(arena.scenario.robot.finger_travel)
+    # Just wide enough to let go: opened all the way, a finger pressing on a caddy wall
+    # would lift the caddy by friction as the hand rises.
+    part = arena.part(name)
+    skills.set_fingers(min(arena.scenario.robot.finger_travel,
+                           min(part.size[:2]) / 2 + LET_GO))
     X_WG = skills.gripper_pose()
-    back = X_WG.rotation().col(0)  # the approach direction: withdraw along it
-    # With no room to back off, raising the arm still clears the part.
-    with contextlib.suppress(SkillError):
-        skills.move_to(X_WG.multiply(P_GQ) - 0.08 * back + np.array([0.0, 0.0, 0.05]),
+    # Straight up out of the way before the arm swings up: withdrawing along the approach
+    # or swinging at once would sweep the open fingers through the part just let go.
+    with contextlib.suppress(SkillError):  # no room above: raising the arm still clears it
+        skills.move_to(X_WG.multiply(P_GQ) + np.array([0.0, 0.0, WITHDRAW]),
                        X_WG.rotation(), squeeze=False, angle=0.2)
     skills.raise_arm()
     arena.beliefs.grasp_offset.pop(name, None)
@@ -285,7 +299,7 @@ def place(arena: Arena, args: tuple[str, ...]) -> None:
     c, s = math.cos(yaw), math.sin(yaw)
     sx, sy, _ = part.slot
     slot = origin + np.array([c * sx - s * sy, s * sx + c * sy, 0.0])
-    offset = arena.beliefs.grasp_offset.get(name, np.zeros(3))
+    offset = _offset(arena, name)
     arena.think(arena.scenario.sensing.planning_time)
     if name in arena.beliefs.top_grasp:
         skills.step(STEP_IN)  # held from above, the arm reaches less far

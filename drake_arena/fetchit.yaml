@@ -51,13 +51,15 @@ parts:
   # (offsets in the table's frame, along its length and across it; yaw, the heading in the
   # table's frame: the gearbox parts point at the robot so the fingers close across them) and
   # how far a run randomises that; slot: where it goes in the caddy (x, y in the caddy's
-  # frame, whose +y faces the robot at the caddy station, and height above the caddy floor).
-  - {name: screw1, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: -0.08, across: 0.0, jitter: 0.02, slot: [0.035, 0.058, 0.0]}
-  - {name: screw2, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: 0.08, across: 0.0, jitter: 0.02, slot: [0.080, 0.058, 0.0]}
-  - {name: smallgear, shape: cylinder, size: [0.034, 0.034, 0.044], mass: 0.057, table: smallgear_table, along: 0.0, across: 0.0, jitter: 0.02, slot: [0.092, -0.058, 0.0]}
-  - {name: largegear, shape: cylinder, size: [0.064, 0.064, 0.115], mass: 0.238, table: largegear_table, along: 0.0, across: 0.0, jitter: 0.02, slot: [0.042, -0.058, 0.0]}
-  - {name: gearboxtop, shape: box, size: [0.170, 0.056, 0.032], mass: 0.228, table: gearbox_table, along: -0.15, across: 0.0, yaw: 1.5708, jitter: 0.015, slot: [-0.082, 0.0, 0.0]}
-  - {name: gearboxbottom, shape: box, size: [0.170, 0.039, 0.052], mass: 0.371, table: gearbox_table, along: 0.15, across: 0.0, yaw: 1.5708, jitter: 0.015, slot: [-0.028, 0.0, 0.0]}
+  # frame, whose +y faces the robot at the caddy station, and height above the caddy floor):
+  # the gears and screws in the row nearest the robot, the gearbox parts lengthwise in the
+  # side compartments, every slot clear of the handle post for the hand that lowers it.
+  - {name: screw1, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: -0.08, across: 0.0, jitter: 0.02, slot: [0.030, 0.075, 0.0]}
+  - {name: screw2, shape: cylinder, size: [0.030, 0.030, 0.061], mass: 0.059, table: screw_table, along: 0.08, across: 0.0, jitter: 0.02, slot: [0.075, 0.075, 0.0]}
+  - {name: smallgear, shape: cylinder, size: [0.034, 0.034, 0.044], mass: 0.057, table: smallgear_table, along: 0.0, across: 0.0, jitter: 0.02, slot: [-0.078, 0.075, 0.0]}
+  - {name: largegear, shape: cylinder, size: [0.064, 0.064, 0.115], mass: 0.238, table: largegear_table, along: 0.0, across: 0.0, jitter: 0.02, slot: [-0.025, 0.075, 0.0]}
+  - {name: gearboxtop, shape: box, size: [0.170, 0.056, 0.032], mass: 0.228, table: gearbox_table, along: -0.15, across: 0.0, yaw: 1.5708, jitter: 0.015, slot: [0.080, -0.027, 0.0]}
+  - {name: gearboxbottom, shape: box, size: [0.170, 0.039, 0.052], mass: 0.371, table: gearbox_table, along: 0.15, across: 0.0, yaw: 1.5708, jitter: 0.015, slot: [-0.080, -0.027, 0.0]}
 caddy:
   name: caddy
   table: caddy_table

@@ -129,43 +129,42 @@ def part_sdf(p: Part) -> str:
 @dataclass(frozen=True)
 class CaddyLayout:
     """Where the caddy's handle is, in its own frame (origin at the centre of its floor's
-    underside): the bar's centre, the grasp point."""
+    underside): the grasp point near the top of the handle post."""
 
     handle: tuple[float, float, float]
 
 
-HANDLE_BAR = (0.025, 0.16, 0.025)  # m: the bar runs along the caddy's y axis, between posts
+HANDLE = 0.025  # m: the handle post's square cross-section
+DIVIDER = 0.045  # m: height of the low dividers
 
 
 def caddy_layout(c: Caddy) -> CaddyLayout:
-    """The handle's bar rides on two posts on the long divider, above the walls."""
-    return CaddyLayout((0.0, 0.0, c.size[2] + c.handle_height))
+    """The handle post stands in the middle and rises ``handle_height`` above the walls."""
+    return CaddyLayout((0.0, 0.0, c.size[2] + c.handle_height - 0.02))
 
 
 def caddy_sdf(c: Caddy) -> str:
-    """The caddy: a floor, four walls, a divider along y (the gearbox parts' long
-    compartment on one side), a half divider making two cells on the other (screws,
-    gears), and a handle: a bar along y on two posts, to grasp from above."""
+    """The caddy: a floor, four walls, two low dividers along y that make a compartment on
+    each side for the long gearbox parts (from the far wall to the row near the robot,
+    where the gears and screws go), and a handle post in the middle, to grasp from above.
+    The post is thin so that a hand placing parts around it does not meet it."""
     lx, ly, lz = c.size
     w = c.wall
     blue = "0.2 0.3 0.7 1"
     mu = FRICTION_TABLE
     body = _box("floor", (lx, ly, w), f"0 0 {w / 2:.6g} 0 0 0", blue, _rigid(mu))
-    low = lz * 0.6
+    inner = ly / 2 - w
+    near = 0.035  # where the dividers stop, short of the row nearest the robot (+y)
+    length = inner + near
     for name, x, y, sx, sy, h in (("wall_px", lx / 2 - w / 2, 0, w, ly, lz),
                                   ("wall_nx", -lx / 2 + w / 2, 0, w, ly, lz),
                                   ("wall_py", 0, ly / 2 - w / 2, lx, w, lz),
                                   ("wall_ny", 0, -ly / 2 + w / 2, lx, w, lz),
-                                  ("divider_y", 0, 0, w, ly - 2 * w, low),
-                                  ("divider_x", lx / 4, 0, lx / 2 - w, w, low)):
+                                  ("divider_p", 0.045, near - length / 2, w, length, DIVIDER),
+                                  ("divider_n", -0.045, near - length / 2, w, length, DIVIDER)):
         body += _box(name, (sx, sy, h), f"{_fmt(x, y, h / 2)} 0 0 0", blue, _rigid(mu))
-    (_, _, top) = caddy_layout(c).handle
-    post_y = HANDLE_BAR[1] / 2 - 0.01
-    for side in (1, -1):
-        height = top - low
-        body += _box(f"handle_post{'_p' if side > 0 else '_n'}", (0.02, 0.02, height),
-                     f"{_fmt(0, side * post_y, low + height / 2)} 0 0 0", blue, _rigid(mu))
-    body += _box("handle_bar", HANDLE_BAR, f"0 0 {top:.6g} 0 0 0", blue, _rigid(mu))
+    top = lz + c.handle_height
+    body += _box("handle", (HANDLE, HANDLE, top), f"0 0 {top / 2:.6g} 0 0 0", blue, _rigid(mu))
     inertia = _inertia_box(c.mass, lx, ly, lz)
     link = (f"<link name='{c.name}'>{_inertial(c.mass, *inertia, pose=f'0 0 {lz / 3:.6g} 0 0 0')}"
             f"{body}</link>")

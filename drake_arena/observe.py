@@ -34,7 +34,8 @@ class Beliefs:
     location: str | None = None
     seen: dict[str, np.ndarray] = field(default_factory=dict)  # part -> perceived position
     top_grasp: set[str] = field(default_factory=set)
-    # part -> its perceived centre relative to the grasp point, as the grasp was planned
+    # part -> its perceived centre relative to the grasp point, in the gripper's frame, as
+    # the grasp was planned
     grasp_offset: dict[str, np.ndarray] = field(default_factory=dict)
 
 

@@ -34,10 +34,10 @@ from selfassess.drake_arena import models
 from selfassess.drake_arena.scenario import Part, Scenario
 
 # PD gains per joint group: stiff enough to track at the Fetch's speeds. A finger commanded
-# shut squeezes with kp times how far the part holds it open (1500 N/m: 30 N on a 4 cm
-# part), up to its 60 N force limit.
+# shut squeezes with kp times how far the part holds it open, up to its 60 N force limit
+# (4000 N/m: the limit on anything wider than 3 cm, 50 N on the caddy's handle).
 GAINS = {"base": (4000.0, 800.0), "torso": (4000.0, 400.0), "arm": (600.0, 40.0),
-         "finger": (1500.0, 40.0)}
+         "finger": (4000.0, 60.0)}
 SETTLE = 0.005  # m above the table a part is dropped from, so it starts just out of contact
 SETTLE_TIME = 0.25  # s the world runs at a reset before the episode starts
 

@@ -144,6 +144,7 @@ def test_gravity_compensation_holds_the_arm_out(scenario) -> None:  # type: igno
 
 @pytest.mark.parametrize("grasp", ["side", "top"])
 def test_ik_reaches_the_large_gear(scenario, grasp: str) -> None:  # type: ignore[no-untyped-def]
+    from selfassess.drake_arena.executors import STEP_IN
     from selfassess.drake_arena.motion import (
         P_GQ,
         ArmIK,
@@ -154,7 +155,9 @@ def test_ik_reaches_the_large_gear(scenario, grasp: str) -> None:  # type: ignor
     ik = ArmIK(scenario.robot)
     here = scenario.station("largegear")
     q = np.zeros(len(ROBOT_JOINTS))
-    q[:3] = (here.x, here.y, here.yaw)
+    # From above, the robot steps in towards the table first.
+    ahead = STEP_IN if grasp == "top" else 0.0
+    q[:3] = (here.x + ahead * math.cos(here.yaw), here.y + ahead * math.sin(here.yaw), here.yaw)
     table = scenario.table("largegear_table")
     target = np.array([table.x, table.y, table.height + 0.0575 + (0.03 if grasp == "top"
                                                                    else 0.0)])
@@ -179,6 +182,10 @@ def _pick(scenario, seed: int, part: str, *, top: bool):  # type: ignore[no-unty
     skills = Skills(st)
     info = next(p for p in scenario.parts if p.name == part)
     skills.drive_to(part)
+    if top:
+        from selfassess.drake_arena.executors import STEP_IN
+
+        skills.step(STEP_IN)
     start = st.pose(part).translation().copy()
     aim = start + np.array([0.0, 0.0, 0.03 if top else 0.0])
     skills.grasp(info, aim, top=top)
