@@ -39,7 +39,8 @@ PROTOCOLS = ("paper", "explore")
 
 def paper_protocol(*, fetches: int = 25, assembles: int = 25, agent: str = "robot",
                    caddy: str = "caddy", name: str = "paper",
-                   variants: tuple[str, ...] = ()) -> list[Episode]:
+                   variants: tuple[str, ...] = (),
+                   parts: tuple[str, ...] = KIT) -> list[Episode]:
     """Fetch each kit part ``fetches`` times, then assemble ``assembles`` times.
 
     ``variants`` names more fetch scripts (``explore``: the top grasp, the long routes, the
@@ -48,7 +49,7 @@ def paper_protocol(*, fetches: int = 25, assembles: int = 25, agent: str = "robo
     alternatives a planner chooses between have experience of their own.
     """
     tasks = [f"{script}({agent}, {part}, {caddy})" for script in ("fetch", *variants)
-             for part in KIT for _ in range(fetches)]
+             for part in parts for _ in range(fetches)]
     tasks += [f"assemble({agent}, {caddy})"] * assembles
     if variants:
         tasks += [f"assemble-onboard({agent}, {caddy})"] * assembles
@@ -56,13 +57,13 @@ def paper_protocol(*, fetches: int = 25, assembles: int = 25, agent: str = "robo
 
 
 def protocol(name: str, *, fetches: int = 25, assembles: int = 25,
-             episode_prefix: str | None = None) -> list[Episode]:
+             episode_prefix: str | None = None, parts: tuple[str, ...] = KIT) -> list[Episode]:
     """A named protocol: ``paper`` (fetch, then assemble) or ``explore`` (paper plus the
-    fetch variants)."""
+    fetch variants); ``parts`` are the parts fetched (the kit by default)."""
     if name not in PROTOCOLS:
         raise ValueError(f"unknown protocol {name!r}; valid: {', '.join(PROTOCOLS)}")
     return paper_protocol(fetches=fetches, assembles=assembles, name=episode_prefix or name,
-                          variants=VARIANTS if name == "explore" else ())
+                          variants=VARIANTS if name == "explore" else (), parts=parts)
 
 
 class SimClock:

@@ -13,6 +13,7 @@ from typing import Any, cast
 
 import click
 
+from selfassess.assess.training import KIT
 from selfassess.cli.ask import answer, parse_question
 from selfassess.cli.common import (
     db_option,
@@ -287,12 +288,14 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
               "pickup).")
 @click.option("--fetches", type=click.IntRange(min=0), default=25, show_default=True)
 @click.option("--assembles", type=click.IntRange(min=0), default=25, show_default=True)
+@click.option("--parts", default=",".join(KIT), show_default=True,
+              help="The parts fetched, comma-separated.")
 @click.option("--seed", type=int, default=2019, show_default=True)
 @click.option("--db", type=click.Path(dir_okay=False), required=True,
               help="Experience database to record into (resumes what is there).")
 @domain_options
-def train(backend: str, protocol: str, fetches: int, assembles: int, seed: int, db: str,
-          domain_path: str | None, problem_path: str | None) -> None:
+def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str, seed: int,
+          db: str, domain_path: str | None, problem_path: str | None) -> None:
     """Execute a training protocol and record every observation as it finishes.
 
     Interrupted, it resumes where it stopped when run again with the same options.
@@ -304,8 +307,13 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, seed: int, 
     from selfassess.domains.tasks import parse_task
 
     domain, problem = load(domain_path, problem_path)
+    chosen = tuple(p.strip() for p in parts.split(",") if p.strip())
+    for p in chosen:
+        if not domain.is_subtype(problem.objects.get(p, ""), "part"):
+            raise click.BadParameter(f"unknown part '{p}'; parts: {', '.join(KIT)}",
+                                     param_hint="'--parts'")
     episodes = make_protocol(protocol, fetches=fetches, assembles=assembles,
-                             episode_prefix=f"{protocol}-{backend}-{seed}")
+                             episode_prefix=f"{protocol}-{backend}-{seed}", parts=chosen)
     make_world: Any
     if backend == "drake":
         from selfassess.drake_arena.world import Arenas

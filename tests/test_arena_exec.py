@@ -213,3 +213,20 @@ def test_execute_refuses_what_the_arena_cannot_do(tmp_path: Path) -> None:
     assert result.exit_code == 2
     assert result.stderr.startswith("selfassess: the arena cannot execute deliver-onboard")
     assert not (tmp_path / "x.db").exists()  # nothing written
+
+
+def test_training_on_the_arena_resumes(tmp_path: Path) -> None:
+    db = str(tmp_path / "train.db")
+    args = ["train", "--backend", "drake", "--fetches", "1", "--assembles", "0",
+            "--parts", "screw1,largegear", "--seed", "3", "--db", db]
+    first = CliRunner().invoke(cli, args)
+    assert first.exit_code == 0, first.output
+    assert first.stdout.startswith("ran 2 episode(s) (0 already recorded)")
+    with ExperienceStore(db, create=False) as store:
+        n = store.count()
+        episodes = store.episodes()
+    assert episodes == {"paper-drake-3-00000", "paper-drake-3-00001"}
+    again = CliRunner().invoke(cli, args)
+    assert again.stdout.startswith("ran 0 episode(s) (2 already recorded)")
+    with ExperienceStore(db, create=False) as store:
+        assert store.count() == n  # nothing run twice, nothing lost

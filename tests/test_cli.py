@@ -162,3 +162,11 @@ def test_check_and_report() -> None:
     rep = json.loads(invoke("report", "--runs", "100", "--json", "--db", "default"))
     assert [r["task"] for r in rep] == ["fetch(robot, largegear, caddy)",
                                         "assemble(robot, caddy)"]
+
+
+def test_train_refuses_an_unknown_part(tmp_path: Path) -> None:
+    result = CliRunner().invoke(cli, ["train", "--backend", "standin", "--parts", "bolt",
+                                      "--db", str(tmp_path / "t.db")])
+    assert result.exit_code == 2
+    assert "unknown part 'bolt'; parts: screw1, screw2, smallgear" in result.stderr
+    assert not (tmp_path / "t.db").exists()
