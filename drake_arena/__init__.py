@@ -6,3 +6,8 @@ robot, tables, parts and caddy are authored here from primitive shapes
 fetched; :mod:`selfassess.drake_arena.station` builds the MultibodyPlant with hydroelastic
 contact and the joint PD control that trajectories drive.
 """
+
+# The arena's behaviour version: experience recorded in the arena names it in its
+# provenance, and a change to the physics, the models or the executors that changes what an
+# episode does increments it.
+ARENA_VERSION = 1

@@ -37,6 +37,7 @@ PAD_REACH = 0.025  # m: a finger pad reaches this far either side of the grasp p
 PAD_BELOW = 0.03  # m: the lowest a grasp point may be above the table, clearing the pads
 END_GRASP = 0.035  # m: a long part is taken this far in from its near end
 DROP = 0.015  # m: the caddy is let go this far above the inspection table
+EMPTY = 0.004  # m: fingers closer than this to the centre hold nothing
 LET_GO = 0.01  # m: each finger opens this far beyond the part to let go of it
 WITHDRAW = 0.12  # m: the hand rises this far after letting go
 STEP_IN = 0.12  # m: the base steps this far in towards a table to reach over it from above
@@ -333,6 +334,12 @@ def deliver(arena: Arena, args: tuple[str, ...]) -> None:
     skills.move_to(handle, R, squeeze=False)
     skills.set_fingers(0.0)
     skills.lift(0.10)
+    if max(st.robot_positions()[FINGERS]) < EMPTY:
+        # The fingers closed on nothing (the robot feels it in their joints): it does not
+        # drive off without the caddy.
+        skills.set_fingers(arena.scenario.robot.finger_travel)
+        skills.raise_arm()
+        return
     reach = math.hypot(handle[0] - here[0], handle[1] - here[1])
     height = skills.gripper_pose().multiply(P_GQ)[2]
     _drive(arena, "inspection", "short")
