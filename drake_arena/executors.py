@@ -25,7 +25,7 @@ from selfassess.drake_arena.models import caddy_layout
 from selfassess.drake_arena.motion import P_GQ, top_grasp_rotation
 from selfassess.drake_arena.observe import Observer
 from selfassess.drake_arena.scenario import Part
-from selfassess.drake_arena.skills import SkillError, Skills
+from selfassess.drake_arena.skills import FINGERS, SkillError, Skills
 from selfassess.drake_arena.station import Station
 
 # The actions of the paper's Table I: the arena must execute every one of them.
