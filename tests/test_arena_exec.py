@@ -230,3 +230,27 @@ def test_training_on_the_arena_resumes(tmp_path: Path) -> None:
     assert again.stdout.startswith("ran 0 episode(s) (2 already recorded)")
     with ExperienceStore(db, create=False) as store:
         assert store.count() == n  # nothing run twice, nothing lost
+
+
+def test_execute_a_plan_in_monitor_mode(tmp_path: Path) -> None:
+    plan = tmp_path / "fetch.plan"
+    plan.write_text("(goTo robot smallgear caddy)\n(find robot smallgear)\n"
+                    "(openGripper robot)\n(pickup robot smallgear)\n"
+                    "(carry robot smallgear caddy)\n(place robot smallgear caddy)\n")
+    problem = tmp_path / "fetch.pddl"
+    problem.write_text("(define (problem fetch-small) (:domain fetchit)\n"
+                       "  (:objects robot - agent caddy - container)\n"
+                       "  (:init (at robot caddy) (hand-empty robot))\n"
+                       "  (:goal (in smallgear caddy)))\n")
+    result = CliRunner().invoke(cli, ["execute", "--plan", str(plan), "--problem", str(problem),
+                                      "--seed", "1", "--mode", "monitor", "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["mode"] == "monitor" and data["recorded_into"] is None
+    steps = [o["action"] for o in data["observations"]]
+    # pickup grasps by itself here (its third pre-condition): no grasp step was planned.
+    assert steps[:4] == ["goto", "find", "opengripper", "pickup"]
+    assert data["trace"]["label"].startswith("plan")
+    assert data["duration"] == pytest.approx(sum(o["duration"] for o in data["observations"]))
+    if data["success"]:
+        assert "in(smallgear, caddy)" in data["state"]
