@@ -4,6 +4,7 @@ optionally write a replay of the episode."""
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from typing import Any
@@ -19,6 +20,7 @@ from selfassess.domains.tasks import Task, parse_task
 
 BACKENDS = ("drake", "standin")
 SCHEMA = "selfassess.execution/1"
+SET_SCHEMA = "selfassess.executions/1"
 
 
 def task_or_plan(task: str | None, plan_path: str | None, problem: Problem) -> Task:
@@ -39,8 +41,12 @@ class Replay:
     """A Meshcat recording of the arena, written as one self-contained HTML file."""
 
     def __init__(self) -> None:
+        import logging
+
         from pydrake.all import Meshcat
 
+        # Meshcat announces its local server; the replay is a file, the server is not used.
+        logging.getLogger("drake").setLevel(logging.WARNING)
         self.meshcat = Meshcat()
 
     def start(self, station: Any) -> None:
@@ -91,41 +97,57 @@ def execution_json(task: str, backend: str, seed: int, mode: str, run: Run, wall
     }
 
 
-def execute_once(domain: Domain, problem: Problem, parsed: Task, *, backend: str, seed: int,
-                 mode: Mode, record: Any, episode: str, tag: str,
-                 replay_path: str | None) -> tuple[Run, float, list[tuple[str, str]]]:
-    """Run one episode; ``record`` receives each observation as it finishes."""
-    rng = np.random.default_rng([seed, 0])
-    replay = None
-    notes: list[tuple[str, str]] = []
-    t0 = time.perf_counter()
-    if backend == "drake":
-        from selfassess.drake_arena.world import Arenas
+class Episodes:
+    """Executes episodes of one task in one world, reusing the arena's stations."""
 
-        replay = Replay() if replay_path else None
-        arenas = Arenas(domain, meshcat=replay.meshcat if replay else None)
-        ep = arenas.episode(parsed.target, parsed.call.args, problem.init, rng)
-        world: Any = ep.world
-        state = ep.state
-        if replay is not None:
-            replay.start(ep.world.arena.station)
-        source = "drake"
-    else:
-        if replay_path:
+    def __init__(self, domain: Domain, problem: Problem, parsed: Task, *, backend: str,
+                 mode: Mode, tag: str, replay: Replay | None = None) -> None:
+        self.domain, self.problem, self.parsed = domain, problem, parsed
+        self.backend, self.mode, self.tag = backend, mode, tag
+        self.replay = replay
+        self.arenas: Any = None
+        if backend == "drake":
+            from selfassess.drake_arena.world import Arenas
+
+            self.arenas = Arenas(domain, meshcat=replay.meshcat if replay else None)
+        elif replay is not None:
             raise click.UsageError("--record needs --backend drake (the stand-in model has "
                                    "nothing to show)")
-        from selfassess.assess.standin import StandinWorld
 
-        world, state, source = StandinWorld(domain, rng), problem.init, "standin"
-    interp = Interpreter(domain, world, mode=mode, record=record, source=source,
-                         episode=episode, tag=tag)
-    run = interp.run(parsed.target, parsed.call.args, state)
-    wall = time.perf_counter() - t0
-    if replay is not None and replay_path:
-        replay.write(ep.world.arena.station, replay_path)
-    if backend == "drake":
-        notes = list(ep.world.errors)
-    return run, wall, notes
+    def run(self, rng: np.random.Generator, *, record: Any, episode: str,
+            replay_path: str | None = None) -> tuple[Run, float, list[tuple[str, str]]]:
+        """Run one episode; ``record`` receives each observation as it finishes."""
+        t0 = time.perf_counter()
+        notes: list[tuple[str, str]] = []
+        world: Any
+        if self.arenas is not None:
+            ep = self.arenas.episode(self.parsed.target, self.parsed.call.args,
+                                     self.problem.init, rng)
+            world, state, source = ep.world, ep.state, "drake"
+            if self.replay is not None:
+                self.replay.start(ep.world.arena.station)
+        else:
+            from selfassess.assess.standin import StandinWorld
+
+            world = StandinWorld(self.domain, rng)
+            state, source = self.problem.init, "standin"
+        interp = Interpreter(self.domain, world, mode=self.mode, record=record, source=source,
+                             episode=episode, tag=self.tag)
+        run = interp.run(self.parsed.target, self.parsed.call.args, state)
+        wall = time.perf_counter() - t0
+        if self.arenas is not None:
+            if self.replay is not None and replay_path:
+                self.replay.write(ep.world.arena.station, replay_path)
+            notes = list(ep.world.errors)
+        return run, wall, notes
+
+
+def _append_run(path: str, record: dict[str, Any]) -> None:
+    # One line a run, on disk before the next episode starts.
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(json.dumps(record) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
 
 
 @click.command()
@@ -136,52 +158,96 @@ def execute_once(domain: Domain, problem: Problem, parsed: Task, *, backend: str
               help="drake: the physical FetchIt! arena; standin: the documented stochastic "
               "model.")
 @click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the episode: where the parts lie, the robot's errors.")
+              help="Seed of the episodes: where the parts lie, the robot's errors.")
+@click.option("--episodes", type=click.IntRange(min=1), default=1, show_default=True,
+              help="How many episodes to execute, one after the other.")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True, help="Semantics of the interpreter (docs/semantics.md).")
 @click.option("--db", type=click.Path(dir_okay=False),
               help="Experience database to record every observation into as it finishes "
               "(without it, nothing is recorded).")
 @click.option("--tag", default="train", show_default=True,
-              help="Tag of the recorded observations ('train' observations feed assessments).")
+              help="Tag of the recorded observations ('train' observations feed assessments; "
+              "tag evaluation runs e.g. 'eval' to keep them out).")
+@click.option("--save-runs", type=click.Path(dir_okay=False),
+              help="Append each episode's run (JSON Lines) as it finishes, for "
+              "'selfassess compare'.")
 @click.option("--record", "replay_path", type=click.Path(dir_okay=False),
-              help="Write a self-contained Meshcat replay of the episode (HTML).")
+              help="Write a self-contained Meshcat replay of the episode (HTML; one episode).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 @domain_options
-def execute(task: str | None, plan_path: str | None, backend: str, seed: int, mode: str,
-            db: str | None, tag: str, replay_path: str | None, as_json: bool,
-            domain_path: str | None, problem_path: str | None) -> None:
+def execute(task: str | None, plan_path: str | None, backend: str, seed: int, episodes: int,
+            mode: str, db: str | None, tag: str, save_runs: str | None,
+            replay_path: str | None, as_json: bool, domain_path: str | None,
+            problem_path: str | None) -> None:
     """Execute TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file, and record
-    what happened."""
+    what happened.
+
+    Episode i of a run with --seed S is seeded by (S, i): the same options give the same
+    episodes.
+    """
+    from selfassess.assess.compare import RunRecord
+
     domain, problem = load(domain_path, problem_path)
     parsed = task_or_plan(task, plan_path, problem)
+    if replay_path and episodes > 1:
+        raise click.UsageError("--record writes the replay of one episode: drop --episodes")
     if backend == "drake":
         from selfassess.drake_arena.world import Arenas
 
         Arenas.check(domain, parsed.target, parsed.call.args)
     label = f"plan {plan_path}" if plan_path else str(parsed)
-    episode = f"execute-{backend}-{seed}-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
-    seen: list[Observation] = []
+    stamp = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
+    runner = Episodes(domain, problem, parsed, backend=backend, mode=mode,  # type: ignore[arg-type]
+                      tag=tag, replay=Replay() if replay_path else None)
     store = ExperienceStore(db) if db else None
+    docs: list[dict[str, Any]] = []
     try:
-        def record(obs: Observation) -> None:
-            if store is not None:
-                store.add(obs)  # committed before the next action starts
-            seen.append(obs)
+        for i in range(episodes):
+            episode = f"execute-{backend}-{seed}-{i}-{stamp}"
+            seen: list[Observation] = []
 
-        run, wall, notes = execute_once(domain, problem, parsed, backend=backend, seed=seed,
-                                        mode=mode, record=record,  # type: ignore[arg-type]
-                                        episode=episode, tag=tag, replay_path=replay_path)
+            def record(obs: Observation, seen: list[Observation] = seen) -> None:
+                if store is not None:
+                    store.add(obs)  # committed before the next action starts
+                seen.append(obs)
+
+            run, wall, notes = runner.run(np.random.default_rng([seed, i]), record=record,
+                                          episode=episode, replay_path=replay_path)
+            if save_runs:
+                _append_run(save_runs, RunRecord.of(label, run).to_json())
+            doc = execution_json(label, backend, seed, mode, run, wall, seen, db, replay_path,
+                                 notes)
+            doc["episode"] = episode
+            docs.append(doc)
+            if not as_json:
+                _print_episode(doc, run, label, backend, i, episodes, tag)
     finally:
         if store is not None:
             store.close()
     if as_json:
-        emit_json(execution_json(label, backend, seed, mode, run, wall, seen, db, replay_path,
-                                 notes))
-        return
+        emit_json(docs[0] if episodes == 1 else {"schema": SET_SCHEMA, "episodes": docs})
+    elif episodes > 1:
+        from selfassess.assess.stats import wilson
+
+        wins = sum(d["success"] for d in docs)
+        lo, hi = wilson(wins, episodes)
+        durations = np.array([d["duration"] for d in docs])
+        click.echo(f"{wins} of {episodes} succeeded: {wins / episodes:.2f} (95% between "
+                   f"{lo:.2f} and {hi:.2f}); {durations.mean():.1f} ± {durations.std():.1f} s")
+
+
+def _print_episode(doc: dict[str, Any], run: Run, label: str, backend: str, i: int, n: int,
+                   tag: str) -> None:
     where = "the Drake arena" if backend == "drake" else "the stand-in model"
-    click.echo(f"executed {label} in {where} (seed {seed}, {mode})")
+    if n > 1:
+        verdict = "success" if run.success else f"failure at {doc['stop']}"
+        click.echo(f"episode {i + 1}/{n}: {verdict}, {run.duration:.1f} s "
+                   f"({doc['wall_seconds']:.1f} s wall)")
+        return
+    click.echo(f"executed {label} in {where} (seed {doc['seed']}, {doc['mode']})")
     verdict = "success" if run.success else f"failure at {location(run.stop)}: {run.reason}"
+    wall = doc["wall_seconds"]
     speed = f", {run.duration / wall:.1f}x real time" if wall > 0 else ""
     click.echo(f"  {verdict}")
     click.echo(f"  {run.duration:.1f} s simulated in {wall:.1f} s{speed}")
@@ -189,12 +255,12 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, mo
         click.echo(f"  root cause: {location(run.root)}")
     for line in trace_lines(run.trace):
         click.echo(f"  {line}")
-    for loc, msg in notes:
-        click.echo(f"  note: at {loc}: {msg}")
-    if db:
-        click.echo(f"  recorded {len(seen)} observation(s) into {db} (episode {episode}, "
-                   f"tag {tag})")
+    for note in doc["skill_errors"]:
+        click.echo(f"  note: at {note['location']}: {note['message']}")
+    if doc["recorded_into"]:
+        click.echo(f"  recorded {len(doc['observations'])} observation(s) into "
+                   f"{doc['recorded_into']} (episode {doc['episode']}, tag {tag})")
     else:
         click.echo("  not recorded: give --db FILE to keep these observations")
-    if replay_path:
-        click.echo(f"  replay: {replay_path}")
+    if doc["replay"]:
+        click.echo(f"  replay: {doc['replay']}")

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.experience import embedded_default
+from selfassess.assess.experience import ExperienceStore, embedded_default
 from selfassess.cli.main import cli
 
 TASK = "fetch(robot, largegear, caddy)"
@@ -170,3 +170,25 @@ def test_train_refuses_an_unknown_part(tmp_path: Path) -> None:
     assert result.exit_code == 2
     assert "unknown part 'bolt'; parts: screw1, screw2, smallgear" in result.stderr
     assert not (tmp_path / "t.db").exists()
+
+
+def test_execute_episodes_save_runs_for_compare(tmp_path: Path) -> None:
+    exp, act, db = (str(tmp_path / n) for n in ("exp.jsonl", "act.jsonl", "eval.db"))
+    invoke("assess", TASK, "--runs", "200", "--db", "default", "--save-runs", exp)
+    out = invoke("execute", TASK, "--backend", "standin", "--episodes", "20", "--seed", "4",
+                 "--db", db, "--tag", "eval", "--save-runs", act)
+    assert out.splitlines()[0].startswith("episode 1/20: ")
+    assert " of 20 succeeded: " in out.splitlines()[-1]
+    lines = Path(act).read_text().splitlines()
+    assert len(lines) == 20 and json.loads(lines[0])["schema"] == "selfassess.run/1"
+    data = json.loads(invoke("compare", exp, act, "--json"))
+    assert data["actual"]["runs"] == 20 and data["expected"]["runs"] == 200
+    # Evaluation runs are tagged: they stay out of the experience assessments learn from.
+    with ExperienceStore(db, create=False) as store:
+        assert store.count() > 20
+        assert not list(store.observations(tag="train"))
+    again = invoke("execute", TASK, "--backend", "standin", "--episodes", "20", "--seed", "4",
+                   "--json")
+    episodes = json.loads(again)["episodes"]
+    same = [json.loads(line)["duration"] for line in lines]
+    assert [e["duration"] for e in episodes] == same  # same seed, same episodes
