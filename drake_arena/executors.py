@@ -77,6 +77,20 @@ class Arena:
         self.station.wait(seconds)
         return seconds
 
+    def _cost(self, mean: float) -> float:
+        # A gamma-distributed time with the scenario's shape: never negative, a long tail
+        # (a perception or a motion plan now and then takes much longer than usual).
+        shape = self.scenario.sensing.time_shape
+        return float(self.rng.gamma(shape, mean / shape))
+
+    def think_perceiving(self) -> float:
+        """The time one perception takes."""
+        return self.think(self._cost(self.scenario.sensing.perception_time))
+
+    def think_planning(self) -> float:
+        """The time planning one motion takes."""
+        return self.think(self._cost(self.scenario.sensing.planning_time))
+
     def localisation_error(self) -> tuple[float, float, float]:
         """Where the base will really stop, against the station it aims for."""
         s = self.scenario.sensing
@@ -118,7 +132,7 @@ def find(arena: Arena, args: tuple[str, ...]) -> None:
     is carries over into the estimate); a part out of view, or on the floor, is not seen."""
     _, name = args
     st, s = arena.station, arena.scenario.sensing
-    arena.think(s.perception_time)
+    arena.think_perceiving()
     arena.beliefs.seen.pop(name, None)
     part = arena.part(name)
     p_W = st.pose(part.name).translation()
@@ -171,7 +185,7 @@ def _grasp(arena: Arena, name: str, *, top: bool) -> None:
     seen = arena.beliefs.seen.get(name)
     if seen is None:
         raise SkillError(f"the robot has no estimate of where {name} is")
-    arena.think(arena.scenario.sensing.planning_time)
+    arena.think_planning()
     if top:
         arena.skills.step(STEP_IN)  # from above, the arm reaches less far
     target = _grasp_point(arena, part, seen, top=top)
@@ -211,7 +225,7 @@ def pickup(arena: Arena, args: tuple[str, ...]) -> None:
     name = args[1]
     if name not in arena.observer.grasped():
         _grasp(arena, name, top=False)
-    arena.think(arena.scenario.sensing.planning_time)
+    arena.think_planning()
     part = arena.part(name)
     grip = arena.skills.gripper_pose().multiply(P_GQ)
     bottom = grip[2] + _offset(arena, name)[2] - part.size[2] / 2
@@ -249,7 +263,7 @@ DETOUR = {"short": 1.0, "perimeter": 1.5}
 
 
 def _drive(arena: Arena, to: str, route: str) -> None:
-    arena.think(arena.scenario.sensing.planning_time)
+    arena.think_planning()
     arena.skills.drive_to(to, detour=DETOUR[route], error=arena.localisation_error())
     arena.beliefs.location = to
 
@@ -301,7 +315,7 @@ def place(arena: Arena, args: tuple[str, ...]) -> None:
     sx, sy, _ = part.slot
     slot = origin + np.array([c * sx - s * sy, s * sx + c * sy, 0.0])
     offset = _offset(arena, name)
-    arena.think(arena.scenario.sensing.planning_time)
+    arena.think_planning()
     if name in arena.beliefs.top_grasp:
         skills.step(STEP_IN)  # held from above, the arm reaches less far
     X_WG = skills.gripper_pose()
@@ -325,7 +339,7 @@ def deliver(arena: Arena, args: tuple[str, ...]) -> None:
     inspection station, step in and set it down on the inspection table, let go."""
     skills, st = arena.skills, arena.station
     handle, _ = _handle(arena)
-    arena.think(arena.scenario.sensing.planning_time)
+    arena.think_planning()
     skills.step(STEP_IN)
     here = skills.believed(st.commanded())
     R = top_grasp_rotation(float(here[2]))

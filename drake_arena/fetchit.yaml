@@ -68,13 +68,16 @@ caddy:
   mass: 0.6
   handle_height: 0.08
 sensing:
-  # Errors of the robot's perception and localisation, and the fixed costs of perceiving
-  # and of planning each arm motion (docs/arena.md).
-  perception_xy: 0.006
-  perception_z: 0.003
+  # Errors of the robot's perception (a head RGB-D camera at about 1 m) and localisation
+  # (a laser localiser on a mapped floor), as standard deviations; and the mean times of a
+  # perception and of planning one motion, gamma-distributed with shape time_shape
+  # (docs/arena.md).
+  perception_xy: 0.01
+  perception_z: 0.005
   fov: 1.2
   range: 1.3
-  localization_xy: 0.015
-  localization_yaw: 0.02
+  localization_xy: 0.02
+  localization_yaw: 0.025
   perception_time: 2.0
-  planning_time: 0.5
+  planning_time: 0.8
+  time_shape: 3.0

@@ -22,7 +22,8 @@ AT_TOLERANCE = (0.05, 0.1)  # m, rad: the base is "at" a station within these
 AT_REACH = 0.15  # m: and up to this far ahead of it, stepped in towards the table
 LIFTED = 0.02  # m above its resting height: a grasped part off the table is held
 OPEN = 0.02  # m: each finger this far from the centre or more is open
-SEE_TOLERANCE = 0.02  # m: a perceived part that moved farther is no longer where it was seen
+SEE_TOLERANCE = 0.04  # m: a perceived part that moved farther is no longer where it was
+# seen (four standard deviations of the perception noise: a part that has not moved is)
 TIPPED = math.radians(45)  # a part tilted more than this is knocked over
 FLOOR = 0.3  # m: a part below this height has fallen to the floor
 

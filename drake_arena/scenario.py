@@ -117,16 +117,19 @@ class Sensing:
     ``find`` perceives it, in the robot's frame; ``fov``/``range``: what the head camera
     sees (rad across, m); ``localization_xy``/``localization_yaw``: standard deviation of
     where the base really stops against where it believes it is; ``perception_time`` and
-    ``planning_time``: seconds of perception and of motion planning per arm motion."""
+    ``planning_time``: mean seconds of a perception and of planning one motion, each drawn
+    from a gamma distribution of shape ``time_shape`` (standard deviation: mean divided by
+    its square root)."""
 
-    perception_xy: float = 0.006
-    perception_z: float = 0.003
+    perception_xy: float = 0.01
+    perception_z: float = 0.005
     fov: float = 1.2
     range: float = 1.3
-    localization_xy: float = 0.015
-    localization_yaw: float = 0.02
+    localization_xy: float = 0.02
+    localization_yaw: float = 0.025
     perception_time: float = 2.0
-    planning_time: float = 0.5
+    planning_time: float = 0.8
+    time_shape: float = 3.0
 
 
 @dc.dataclass

@@ -82,7 +82,7 @@ def test_each_executor_does_what_the_plant_shows(arenas: Arenas,
     atoms = run("find", "largegear")
     seen = arena.beliefs.seen["largegear"]
     true = arena.observer.as_believed(st.pose("largegear").translation())
-    assert 0 < np.linalg.norm(seen - true) < 0.02  # perceived with noise
+    assert 0 < np.linalg.norm(seen - true) < 0.04  # perceived with noise (σ 1 cm)
     assert Atom("see", ("robot", "largegear")) in atoms
     atoms = run("opengripper")
     assert min(st.robot_positions()[-2:]) > 0.045 and Atom("gripper-open", ("robot",)) in atoms
