@@ -94,12 +94,18 @@ def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
           progress: Callable[[Episode, Run | None], None] | None = None) -> int:
     """Execute the episodes not yet in ``store``, committing each observation as it comes.
 
-    Returns how many episodes ran now. Episode ``i`` uses the generator seeded by
-    ``(seed, i)`` and a simulated clock, so a resumed training gives the same data.
-    ``make_world(rng, task)`` gives the world of one episode (an arena resets its
+    Returns how many episodes added observations now. Episode ``i`` uses the generator
+    seeded by ``(seed, i)`` and a simulated clock, so a resumed training gives the same
+    data. ``make_world(rng, task)`` gives the world of one episode (an arena resets its
     station for the task there).
+
+    Episodes run in order, so only the last one in the store can have been cut short (by
+    Ctrl-C or a crash): it runs again. Being seeded it repeats its observations exactly, and
+    those already stored are recognised by their content and not stored twice.
     """
-    done = store.episodes()
+    present = store.episodes()
+    started = [ep.id for ep in episodes if ep.id in present]
+    done = set(started[:-1])
     ran = 0
     for ep in episodes:
         if ep.id in done:
@@ -110,15 +116,17 @@ def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
         task = parse_task(ep.task, problem)
         clock = SimClock(EPOCH + timedelta(hours=ep.index))
 
-        def record(obs: Observation, clock: SimClock = clock) -> None:
+        added = [0]
+
+        def record(obs: Observation, clock: SimClock = clock, added: list[int] = added) -> None:
             clock.advance(obs.duration)
-            store.add(replace(obs, time=clock.iso()))
+            added[0] += store.add(replace(obs, time=clock.iso()))
 
         world = make_world(rng, task)
         interp = Interpreter(problem.domain, world, mode=mode, record=record,
                              source=source, episode=ep.id, tag=tag)
         run = interp.run(task.target, task.call.args, start_state(world, problem.init))
-        ran += 1
+        ran += added[0] > 0
         if progress is not None:
             progress(ep, run)
     return ran

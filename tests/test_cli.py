@@ -192,3 +192,24 @@ def test_execute_episodes_save_runs_for_compare(tmp_path: Path) -> None:
     episodes = json.loads(again)["episodes"]
     same = [json.loads(line)["duration"] for line in lines]
     assert [e["duration"] for e in episodes] == same  # same seed, same episodes
+
+
+def test_train_completes_an_episode_cut_short(tmp_path: Path) -> None:
+    import sqlite3
+
+    db = str(tmp_path / "t.db")
+    args = ("train", "--backend", "standin", "--fetches", "1", "--assembles", "1", "--db", db)
+    invoke(*args)
+    with ExperienceStore(db, create=False) as store:
+        full = store.count()
+    # A crash in the middle of the last episode (assemble): its later observations missing.
+    with sqlite3.connect(db) as con:
+        last = con.execute("SELECT episode FROM observations ORDER BY rowid DESC LIMIT 1"
+                           ).fetchone()[0]
+        ids = [r[0] for r in con.execute("SELECT rowid FROM observations WHERE episode = ? "
+                                         "ORDER BY rowid", (last,))]
+        con.execute("DELETE FROM observations WHERE rowid >= ?", (ids[len(ids) // 2],))
+    out = invoke(*args)
+    assert out.startswith("ran 1 episode(s) (6 already recorded)")
+    with ExperienceStore(db, create=False) as store:
+        assert store.count() == full  # completed, nothing stored twice
