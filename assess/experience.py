@@ -418,20 +418,32 @@ class Experience:
     provenance: dict[str, Any] | None = None
 
 
-def embedded_default() -> Experience:
-    """The experience shipped with selfassess, with its provenance."""
+# Experience shipped with selfassess, by the name ``--db`` takes: the embedded default, and
+# the paper's protocol trained in the Drake arena (python -m selfassess.drake_arena.trained).
+EMBEDDED = {"default": ("default_experience", "embedded default"),
+            "arena": ("arena_experience", "embedded arena training")}
+
+
+def embedded(name: str = "default") -> Experience:
+    """An experience shipped with selfassess (see ``EMBEDDED``), with its provenance."""
+    stem, what = EMBEDDED[name]
     data = resources.files("selfassess.assess") / "data"
-    with resources.as_file(data / DEFAULT_DATA) as path:
+    with resources.as_file(data / f"{stem}.jsonl.gz") as path:
         obs = read_jsonl(str(path), None)
-    prov = json.loads((data / DEFAULT_PROVENANCE).read_text(encoding="utf-8"))
-    return Experience(tuple(obs), f"embedded default: {prov['label']}", prov)
+    prov = json.loads((data / f"{stem}.json").read_text(encoding="utf-8"))
+    return Experience(tuple(obs), f"{what}: {prov['label']}", prov)
+
+
+def embedded_default() -> Experience:
+    """The experience shipped with selfassess as its default, with its provenance."""
+    return embedded("default")
 
 
 def load_experience(db: str | None, *, tag: str | None = "train") -> Experience:
     """The experience of ``db``; with no ``db``, the default database if it exists (see
     :func:`default_db_path`), else the embedded default experience."""
-    if db == "default":
-        return embedded_default()
+    if db in EMBEDDED:
+        return embedded(db)
     path = db or default_db_path()
     if db is None and not os.path.exists(path):
         return embedded_default()

@@ -30,7 +30,7 @@ def db_option(f: Callable[..., Any]) -> Callable[..., Any]:
     return click.option("--db", type=click.Path(dir_okay=False),
                         help="Experience database (default: $SELFASSESS_DB, else the user data "
                         "directory's, else the embedded default experience; 'default' forces "
-                        "the embedded one).")(f)
+                        "the embedded one, 'arena' the embedded Drake-arena training).")(f)
 
 
 def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:

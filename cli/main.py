@@ -206,10 +206,10 @@ def experience() -> None:
 
 
 def _store_path(db: str | None) -> str:
-    from selfassess.assess.experience import default_db_path
+    from selfassess.assess.experience import EMBEDDED, default_db_path
 
-    if db == "default":
-        raise click.UsageError("the embedded default experience is read-only; give --db FILE")
+    if db in EMBEDDED:
+        raise click.UsageError(f"the embedded experience '{db}' is read-only; give --db FILE")
     return db or default_db_path()
 
 

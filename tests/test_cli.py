@@ -213,3 +213,13 @@ def test_train_completes_an_episode_cut_short(tmp_path: Path) -> None:
     assert out.startswith("ran 1 episode(s) (6 already recorded)")
     with ExperienceStore(db, create=False) as store:
         assert store.count() == full  # completed, nothing stored twice
+
+
+def test_assess_with_the_arena_training() -> None:
+    data = json.loads(invoke("assess", TASK, "--runs", "300", "--db", "arena", "--json"))
+    assert data["experience"].startswith("embedded arena training: the Drake FetchIt! arena")
+    assert data["standin_experience"] is False
+    # Every step of fetch was trained: its outcomes come from its own observations; only the
+    # durations and modes of outcomes never seen back off.
+    assert not [b for b in data["backed_off"] if "] outcomes: backed off" in b]
+    assert data["backed_off"]

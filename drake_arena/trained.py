@@ -1,0 +1,89 @@
+"""Train in the Drake arena and write the experience as a data file with its provenance.
+
+    python -m selfassess.drake_arena.trained --db paper.db [--out-dir assess/data]
+
+runs (or resumes: the database keeps every episode done) the paper's training protocol in
+the arena, seed 2019: fetch each part 25 times, then assemble 25 times, and writes
+``arena_experience.jsonl.gz`` with ``arena_experience.json`` beside it (seed, protocol,
+arena version, command, observation count, the simulated and wall time the episodes took,
+SHA-256 of the data). Episodes are seeded one by one, so the same code gives the same data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import time
+
+from selfassess.assess.experience import ExperienceStore, write_jsonl
+from selfassess.assess.training import protocol, train
+from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.drake_arena import ARENA_VERSION
+
+SEED = 2019
+FETCHES = 25
+ASSEMBLES = 25
+PROTOCOL = "paper"
+DATA = "arena_experience.jsonl.gz"
+PROVENANCE = "arena_experience.json"
+COMMAND = "python -m selfassess.drake_arena.trained --db DB --out-dir assess/data"
+
+
+def generate(db: str, out_dir: str) -> dict[str, object]:
+    """Train (resuming what ``db`` holds), then write the data file and its provenance."""
+    from selfassess.drake_arena.world import Arenas
+
+    domain = load_domain(bundled_domain_dir())
+    problem = load_problem(domain, domain.default_problem or "")
+    episodes = protocol(PROTOCOL, fetches=FETCHES, assembles=ASSEMBLES,
+                        episode_prefix=f"{PROTOCOL}-drake-{SEED}")
+    arenas = Arenas(domain)
+    t0 = time.perf_counter()
+    with ExperienceStore(db) as store:
+        ran = train(problem, episodes, store,
+                    lambda rng, task: arenas.episode(task.target, task.call.args,
+                                                     problem.init, rng).world,
+                    seed=SEED, source="drake")
+        observations = store.observations()
+    wall = time.perf_counter() - t0
+    data_path = os.path.join(out_dir, DATA)
+    write_jsonl(observations, data_path)
+    with open(data_path, "rb") as f:
+        digest = hashlib.sha256(f.read()).hexdigest()
+    provenance: dict[str, object] = {
+        "label": f"the Drake FetchIt! arena (version {ARENA_VERSION}), paper protocol",
+        "standin": False,
+        "world": "selfassess.drake_arena.world.ArenaWorld",
+        "arena_version": ARENA_VERSION,
+        "protocol": {"name": PROTOCOL, "fetches_per_part": FETCHES, "assemblies": ASSEMBLES},
+        "seed": SEED,
+        "episodes": len(episodes),
+        "observations": len(observations),
+        "simulated_seconds": round(sum(o.duration for o in observations), 1),
+        "episodes_run_by_this_command": ran,
+        "wall_seconds_of_this_command": round(wall, 1),
+        "command": COMMAND,
+        "sha256": digest,
+    }
+    with open(os.path.join(out_dir, PROVENANCE), "w", encoding="utf-8") as f:
+        json.dump(provenance, f, indent=2)
+        f.write("\n")
+    return provenance
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry: train and write the data file and its provenance."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--db", required=True, help="training database (resumes what it holds)")
+    ap.add_argument("--out-dir", default=os.path.join("assess", "data"))
+    args = ap.parse_args(argv)
+    prov = generate(args.db, args.out_dir)
+    print(json.dumps(prov, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
