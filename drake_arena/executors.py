@@ -59,6 +59,8 @@ class Arena:
                                  base_belief=lambda: self.skills.base_belief)
         self.agent = agent
         self.caddy = caddy
+        # Told when a drive reaches a station (the world wakes what lies there).
+        self.arrived: Callable[[str], None] | None = None
 
     @property
     def beliefs(self):  # type: ignore[no-untyped-def]
@@ -266,6 +268,8 @@ def _drive(arena: Arena, to: str, route: str) -> None:
     arena.think_planning()
     arena.skills.drive_to(to, detour=DETOUR[route], error=arena.localisation_error())
     arena.beliefs.location = to
+    if arena.arrived is not None:
+        arena.arrived(to)
 
 
 @executor("goto")

@@ -17,7 +17,8 @@ PART_MODULUS = 5e6  # Pa: a stiff plastic part, soft enough for a smooth contact
 PAD_MODULUS = 2e6  # Pa: rubber finger pads
 FRICTION_PART = 0.8
 FRICTION_TABLE = 0.5
-DISSIPATION = 3.0  # s/m, Hunt-Crossley
+# s/m, Hunt-Crossley: at 3 s/m a flat part chattered on its table at the 10 ms step
+DISSIPATION = 10.0
 
 
 def _fmt(*xs: float) -> str:

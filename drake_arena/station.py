@@ -39,7 +39,7 @@ from selfassess.drake_arena.scenario import Part, Scenario
 GAINS = {"base": (4000.0, 800.0), "torso": (4000.0, 400.0), "arm": (600.0, 40.0),
          "finger": (4000.0, 60.0)}
 SETTLE = 0.005  # m above the table a part is dropped from, so it starts just out of contact
-SETTLE_TIME = 0.25  # s the world runs at a reset before the episode starts
+SETTLE_TIME = 1.0  # s the world runs at a reset before the episode starts
 
 
 def _group(joint: str) -> str:
@@ -176,6 +176,8 @@ class Station:
             self.visualizer = MeshcatVisualizer.AddToBuilder(
                 builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 30))
         self.diagram = builder.Build()
+        self._frozen: dict[str, object] = {}  # body -> its transient collision filter
+        self._last_pose: dict[str, RigidTransform] = {}
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
         self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
@@ -190,6 +192,59 @@ class Station:
                                                           plant.GetBodyIndices(robot)])
         scene_graph.collision_filter_manager().Apply(
             CollisionFilterDeclaration().ExcludeWithin(geoms))
+
+    # --- frozen bodies ---------------------------------------------------------------------
+    def _geometries(self, body: str):  # type: ignore[no-untyped-def]
+        from pydrake.all import GeometrySet
+
+        return GeometrySet(self.plant.GetCollisionGeometriesForBody(
+            self.plant.GetBodyByName(body)))
+
+    def resting(self, body: str) -> bool:
+        """Whether a free body has stayed put since the last time this was asked of it (or
+        since the reset): within 2 mm and 0.05 rad. Displacement, not velocity: a body at
+        rest on a compliant contact can chatter in place at a fair angular speed."""
+        X = self.pose(body)
+        last = self._last_pose.get(body)
+        self._last_pose[body] = X
+        if last is None:
+            return False
+        moved = np.linalg.norm(X.translation() - last.translation())
+        turned = abs(last.rotation().InvertAndCompose(X.rotation()).ToAngleAxis().angle())
+        return bool(moved < 2e-3 and turned < 0.05)
+
+    def freeze(self, body: str) -> None:
+        """Hold a resting body where it is and stop computing its contacts.
+
+        Only for a body that nothing can touch (the robot is at another table): it would
+        stay where it rests, and resting contacts are most of what a step costs."""
+        if body in self._frozen:
+            return
+        from pydrake.all import CollisionFilterDeclaration
+
+        self.plant.GetBodyByName(body).Lock(self.plant_context)
+        from pydrake.all import GeometrySet
+
+        sg_context = self.scene_graph.GetMyMutableContextFromRoot(self.context)
+        inspector = self.scene_graph.get_query_output_port().Eval(sg_context).inspector()
+        everything = GeometrySet(inspector.GetAllGeometryIds())
+        self._frozen[body] = self.scene_graph.collision_filter_manager(sg_context) \
+            .ApplyTransient(CollisionFilterDeclaration().ExcludeBetween(
+                self._geometries(body), everything))
+
+    def thaw(self, body: str) -> None:
+        """Let a frozen body move and touch again."""
+        fid = self._frozen.pop(body, None)
+        if fid is None:
+            return
+        self.plant.GetBodyByName(body).Unlock(self.plant_context)
+        self.scene_graph.collision_filter_manager(
+            self.scene_graph.GetMyMutableContextFromRoot(self.context)).RemoveDeclaration(fid)
+
+    @property
+    def frozen(self) -> frozenset[str]:
+        """The bodies frozen now."""
+        return frozenset(self._frozen)
 
     # --- state -----------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator) -> None:
@@ -211,10 +266,14 @@ class Station:
                                              [t.x, t.y, t.height + SETTLE]))
         self.commander.trajectory = None
         self.commander.hold = q
+        for body in list(self._frozen):
+            self.thaw(body)
         self.simulator.Initialize()
         # Let the parts settle onto their tables; this also makes the plant's contact
         # results those of this episode (a discrete plant reports the last step's).
         self.simulator.AdvanceTo(SETTLE_TIME)
+        self._last_pose = {b.name: self.pose(b.name) for b in self.parts}
+        self._last_pose[self.scenario.caddy.name] = self.pose(self.scenario.caddy.name)
 
     def part_start(self, p: Part, rng: np.random.Generator) -> RigidTransform:
         """X_WP at the start: on its table, offset within its jitter, turned at random."""

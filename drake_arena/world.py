@@ -11,6 +11,7 @@ station): each attempt starts from it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -34,6 +35,9 @@ from selfassess.drake_arena.scenario import Scenario, load_scenario
 from selfassess.drake_arena.skills import SkillError, Skills
 from selfassess.drake_arena.station import Station
 
+NEAR = 0.3  # m beyond a table's half length: what lies this close is within reach there
+DRIVES = ("goto", "goto-perimeter", "carry", "carry-perimeter")
+
 
 class ArenaWorld:
     """A World whose primitives run on the Drake station."""
@@ -51,6 +55,42 @@ class ArenaWorld:
         kept = {a for a in state if any(x in parts and x not in self.simulated for x in a.args)}
         return self.arena.observer.atoms() | frozenset(kept)
 
+    def freeze_out_of_reach(self, action: str, args: tuple[str, ...]) -> None:
+        """Freeze the resting bodies nothing can touch during this action, thaw the rest.
+
+        The robot touches things only at the table of the station it stands at: its base
+        meets tables and walls only, and what it carries rides above every table. So while
+        it drives, nothing but what it holds can be touched until it arrives (the drive
+        thaws what lies at its destination then, see :meth:`arrived`); at a station, only
+        what lies at that station's table. A resting part or caddy out of reach would stay
+        where it is; frozen, it costs the contact solver nothing. Deliver carries the caddy
+        with what is in it: those stay live from the caddy station to the inspection table.
+        """
+        here = self.arena.beliefs.location
+        if action in DRIVES:
+            places: set[str] = set()
+        elif action == "deliver":
+            places = {p for p in (here, "inspection") if p}
+        else:
+            places = {here} if here else set()
+        self._settle_reach(places, freeze=True)
+
+    def arrived(self, location: str) -> None:
+        """The robot reached ``location``'s station: what lies at its table comes to life."""
+        self._settle_reach({location}, freeze=False)
+
+    def _settle_reach(self, places: set[str], *, freeze: bool) -> None:
+        st, sc = self.arena.station, self.arena.scenario
+        tables = [sc.table(sc.station(p).table) for p in places]
+        held = set(self.arena.observer.grasped())
+        for body in [p.name for p in st.parts] + [sc.caddy.name]:
+            x, y, _ = st.pose(body).translation()
+            near = any(math.hypot(x - t.x, y - t.y) < t.length / 2 + NEAR for t in tables)
+            if near or body in held:
+                st.thaw(body)
+            elif freeze and (body in st.frozen or st.resting(body)):
+                st.freeze(body)
+
     def start(self, init: frozenset[Atom]) -> frozenset[Atom]:
         """The state an episode starts from: as observed, with ``init``'s atoms about
         what the station does not simulate."""
@@ -64,6 +104,7 @@ class ArenaWorld:
             raise DomainError(f"the arena has no executor for '{action.name}'; executors: "
                               f"{choices(REGISTRY)}")
         st = self.arena.station
+        self.freeze_out_of_reach(action.name, args)
         t0 = st.time
         try:
             run(self.arena, args)
@@ -175,4 +216,5 @@ class Arenas:
             if atom.pred == "at" and atom.args[0] == self.agent:
                 arena.beliefs.location = atom.args[1]
         world = ArenaWorld(self.domain, arena)
+        arena.arrived = world.arrived
         return Episode(world, world.start(init))
