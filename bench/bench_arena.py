@@ -5,8 +5,9 @@
 For a fetch of every part and for assemble it runs seeded episodes one after the other (two
 Drake processes at once on two cores run slower than one after the other) and prints the
 simulated seconds per wall second, and beside it, measured in the same run, the *floor*:
-the same station standing idle for as long (the robot holding still, the parts resting),
-what the physics alone costs at that step. Building a station is timed apart; it happens
+the same station standing idle for as long (the robot holding still at the caddy station,
+the parts resting, what it cannot reach frozen as in an episode), what the physics alone
+costs at that step. Building a station is timed apart; it happens
 once per set of parts. The last line extrapolates the wall time of the paper's training
 protocol (25 fetches of each part, 25 assemblies) from the episodes measured here.
 """
@@ -57,8 +58,11 @@ def main() -> None:
             wall += time.perf_counter() - t0
             sim += run.duration
             wins += run.success
-        # The floor: the same station idle for the same simulated time.
-        station.reset(np.random.default_rng(0))
+        # The floor: the same station idle for the same simulated time, the robot at the
+        # caddy station and what it cannot reach frozen, as in an episode.
+        ep = arenas.episode(task.target, task.call.args, problem.init,
+                            np.random.default_rng(0))
+        ep.world.freeze_out_of_reach("opengripper", ("robot",))
         t0 = time.perf_counter()
         station.wait(sim / n)
         idle = (sim / n) / (time.perf_counter() - t0)
