@@ -23,6 +23,7 @@ from selfassess.cli.common import (
     progress,
     sim_options,
 )
+from selfassess.cli.evaluate import evaluate
 from selfassess.cli.execute import execute
 from selfassess.cli.planning import plan, rank
 from selfassess.cli.render import assessment_text, comparison_text
@@ -71,6 +72,7 @@ def cli() -> None:
 cli.add_command(plan)
 cli.add_command(rank)
 cli.add_command(execute)
+cli.add_command(evaluate)
 
 
 def main() -> None:

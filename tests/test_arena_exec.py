@@ -254,3 +254,24 @@ def test_execute_a_plan_in_monitor_mode(tmp_path: Path) -> None:
     assert data["duration"] == pytest.approx(sum(o["duration"] for o in data["observations"]))
     if data["success"]:
         assert "in(smallgear, caddy)" in data["state"]
+
+
+def test_evaluate_compares_and_resumes(tmp_path: Path) -> None:
+    out = tmp_path / "ev"
+    args = ["evaluate", "fetch(robot, screw1, caddy)", "--runs", "2", "--simulations", "200",
+            "--out", str(out), "--json"]
+    first = CliRunner().invoke(cli, args)
+    assert first.exit_code == 0, first.output
+    data = json.loads(first.stdout)
+    assert data["actual"]["runs"] == 2 and data["expected"]["runs"] == 200
+    assert data["experience"].startswith("embedded arena training")
+    lines = (out / "actual.jsonl").read_text().splitlines()
+    assert len(lines) == 2
+    with ExperienceStore(str(out / "eval.db"), create=False) as store:
+        n = store.count()
+        assert n >= 2 and not list(store.observations(tag="train"))  # kept out of learning
+    again = CliRunner().invoke(cli, args)
+    assert json.loads(again.stdout) == data  # resumed: nothing ran twice
+    assert (out / "actual.jsonl").read_text().splitlines() == lines
+    with ExperienceStore(str(out / "eval.db"), create=False) as store:
+        assert store.count() == n
