@@ -82,8 +82,8 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     expected = [RunRecord.of(label, r) for r in scored.simulation.runs]
     tmp = os.path.join(out_dir, f"expected.jsonl.tmp-{os.getpid()}")
     with open(tmp, "w", encoding="utf-8") as f:
-        for rec in expected:
-            f.write(json.dumps(rec.to_json()) + "\n")
+        for one in expected:
+            f.write(json.dumps(one.to_json()) + "\n")
     os.replace(tmp, os.path.join(out_dir, "expected.jsonl"))
 
     runs_path = os.path.join(out_dir, "actual.jsonl")
