@@ -89,3 +89,41 @@ def test_observations_of_other_domains_are_ignored(shuttle: Domain, fetchit: Dom
     exp = shuttle_experience(shuttle, shuttle_problem)
     model = LearnedModel(fetchit, exp.observations, fetchit_problem.objects)
     assert model.used == 0 and model.ignored == len(exp.observations)
+
+
+def test_the_estimate_moves_toward_the_truth_as_experience_accumulates(
+        fetchit, fetchit_problem, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Online update: each executed episode lands in the store, the next assessment learns
+    from it. On the stand-in world, whose success probability for fetch(large gear) is
+    known exactly, the estimate's error shrinks like the sampling error of the episodes."""
+    import math
+
+    from selfassess.assess import assess
+    from selfassess.assess.experience import ExperienceStore, load_experience
+    from selfassess.assess.standin import PARTS, SHORT_ROUTE, StandinWorld
+    from selfassess.assess.training import paper_protocol, train
+    from selfassess.domains.tasks import parse_task
+
+    g = PARTS["largegear"]
+    # goTo, find, openGripper, grasp (side), pickup after a side grasp, carry (arrive and
+    # keep), place: every group must succeed.
+    truth = (SHORT_ROUTE[0] * g.find * 0.995 * g.grasp_side * g.lift_side
+             * SHORT_ROUTE[0] * g.keep * g.place)
+    task = parse_task("fetch(robot, largegear, caddy)", fetchit_problem)
+    db = str(tmp_path / "online.db")
+    runs = 4000
+    bounds = []
+    for n in (20, 80, 320, 1280):
+        episodes = paper_protocol(fetches=n, assembles=0, parts=("largegear",), name="online")
+        with ExperienceStore(db) as store:
+            train(fetchit_problem, episodes, store,
+                  lambda rng, _t: StandinWorld(fetchit, rng), seed=5, source="standin")
+        est = assess(fetchit_problem, task.target, task.call.args, load_experience(db),
+                     runs=runs, seed=1).assessment.success_probability
+        # Three standard errors of the episodes' own sampling and of the Monte Carlo, plus
+        # the pull of the declared priors (weight 2 per action, 7 actions) at n episodes.
+        bound = 3 * math.sqrt(truth * (1 - truth)) * (1 / math.sqrt(n) + 1 / math.sqrt(runs)) \
+            + 7 * 2 / (n + 2)
+        assert abs(est - truth) <= bound, (n, est, truth, bound)
+        bounds.append(bound)
+    assert bounds[-1] < 0.05 < bounds[0]  # the bound itself is what shrinks: 1/sqrt(n)
