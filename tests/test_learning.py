@@ -126,4 +126,6 @@ def test_the_estimate_moves_toward_the_truth_as_experience_accumulates(
             + 7 * 2 / (n + 2)
         assert abs(est - truth) <= bound, (n, est, truth, bound)
         bounds.append(bound)
-    assert bounds[-1] < 0.05 < bounds[0]  # the bound itself is what shrinks: 1/sqrt(n)
+    # The bound itself is what shrinks, as 1/sqrt(n): the estimate is held ever closer.
+    assert all(b > a for a, b in zip(bounds[1:], bounds, strict=False))
+    assert bounds[-1] < bounds[0] / 3
