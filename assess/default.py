@@ -15,16 +15,13 @@ shipped file against a fresh run.
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import os
 import tempfile
+from typing import Any
 
 from selfassess.assess.experience import (
-    DEFAULT_DATA,
-    DEFAULT_PROVENANCE,
     ExperienceStore,
-    write_jsonl,
+    write_experience,
 )
 from selfassess.assess.standin import LABEL, StandinWorld
 from selfassess.assess.training import VARIANTS, protocol, train
@@ -37,7 +34,7 @@ PROTOCOL = "explore"
 COMMAND = "python -m selfassess.assess.default --out-dir assess/data"
 
 
-def generate(out_dir: str) -> dict[str, object]:
+def generate(out_dir: str) -> dict[str, Any]:
     """Train on the stand-in world and write the data file and its provenance."""
     domain = load_domain(bundled_domain_dir())
     problem = load_problem(domain, domain.default_problem or "")
@@ -49,11 +46,7 @@ def generate(out_dir: str) -> dict[str, object]:
             train(problem, episodes, store, lambda rng, _task: StandinWorld(domain, rng),
                   seed=SEED, source="standin")
             observations = store.observations()
-    data_path = os.path.join(out_dir, DEFAULT_DATA)
-    write_jsonl(observations, data_path)
-    with open(data_path, "rb") as f:
-        digest = hashlib.sha256(f.read()).hexdigest()
-    provenance: dict[str, object] = {
+    provenance: dict[str, Any] = {
         "label": LABEL,
         "standin": True,
         "world": "selfassess.assess.standin.StandinWorld",
@@ -66,13 +59,9 @@ def generate(out_dir: str) -> dict[str, object]:
         "problem": "problems/assemble.pddl",
         "observations": len(observations),
         "episodes": len(episodes),
-        "sha256": digest,
         "command": COMMAND,
     }
-    with open(os.path.join(out_dir, DEFAULT_PROVENANCE), "w", encoding="utf-8") as f:
-        json.dump(provenance, f, indent=2)
-        f.write("\n")
-    return provenance
+    return write_experience(observations, out_dir, "default_experience", provenance)
 
 
 def main() -> None:

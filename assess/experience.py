@@ -16,7 +16,7 @@ import math
 import os
 import re
 import sqlite3
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from importlib import resources
@@ -422,6 +422,20 @@ class Experience:
 # the paper's protocol trained in the Drake arena (python -m selfassess.drake_arena.trained).
 EMBEDDED = {"default": ("default_experience", "embedded default"),
             "arena": ("arena_experience", "embedded arena training")}
+
+
+def write_experience(observations: Sequence[Observation], out_dir: str, stem: str,
+                     provenance: dict[str, Any]) -> dict[str, Any]:
+    """Write shipped experience: ``stem.jsonl.gz`` and its provenance ``stem.json``, which
+    gains the data's SHA-256. Returns the provenance."""
+    data_path = os.path.join(out_dir, f"{stem}.jsonl.gz")
+    write_jsonl(observations, data_path)
+    with open(data_path, "rb") as f:
+        provenance["sha256"] = hashlib.sha256(f.read()).hexdigest()
+    with open(os.path.join(out_dir, f"{stem}.json"), "w", encoding="utf-8") as f:
+        json.dump(provenance, f, indent=2)
+        f.write("\n")
+    return provenance
 
 
 def embedded(name: str = "default") -> Experience:

@@ -12,13 +12,13 @@ SHA-256 of the data). Episodes are seeded one by one, so the same code gives the
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import sys
 import time
+from typing import Any
 
-from selfassess.assess.experience import ExperienceStore, write_jsonl
+from selfassess.assess.experience import ExperienceStore, write_experience
 from selfassess.assess.training import protocol, train
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.drake_arena import ARENA_VERSION
@@ -32,7 +32,7 @@ PROVENANCE = "arena_experience.json"
 COMMAND = "python -m selfassess.drake_arena.trained --db DB --out-dir assess/data"
 
 
-def generate(db: str, out_dir: str) -> dict[str, object]:
+def generate(db: str, out_dir: str) -> dict[str, Any]:
     """Train (resuming what ``db`` holds), then write the data file and its provenance."""
     from selfassess.drake_arena.world import Arenas
 
@@ -49,11 +49,7 @@ def generate(db: str, out_dir: str) -> dict[str, object]:
                     seed=SEED, source="drake")
         observations = store.observations()
     wall = time.perf_counter() - t0
-    data_path = os.path.join(out_dir, DATA)
-    write_jsonl(observations, data_path)
-    with open(data_path, "rb") as f:
-        digest = hashlib.sha256(f.read()).hexdigest()
-    provenance: dict[str, object] = {
+    provenance: dict[str, Any] = {
         "label": f"the Drake FetchIt! arena (version {ARENA_VERSION}), paper protocol",
         "standin": False,
         "world": "selfassess.drake_arena.world.ArenaWorld",
@@ -66,12 +62,8 @@ def generate(db: str, out_dir: str) -> dict[str, object]:
         "episodes_run_by_this_command": ran,
         "wall_seconds_of_this_command": round(wall, 1),
         "command": COMMAND,
-        "sha256": digest,
     }
-    with open(os.path.join(out_dir, PROVENANCE), "w", encoding="utf-8") as f:
-        json.dump(provenance, f, indent=2)
-        f.write("\n")
-    return provenance
+    return write_experience(observations, out_dir, "arena_experience", provenance)
 
 
 def main(argv: list[str] | None = None) -> int:
