@@ -102,3 +102,36 @@ def compare(expected: Sequence[RunRecord], actual: Sequence[RunRecord]) -> dict[
         "note": f"with {n} actual runs the 95% interval of the actual success rate is "
                 f"{hi - lo:.2f} wide",
     }
+
+
+def one_run(expected: Sequence[RunRecord], actual: RunRecord) -> dict[str, Any]:
+    """How one actual run sits in the expected distribution.
+
+    One run cannot confirm or refute a probability, so this says how surprising it was:
+    the probability the expected runs gave to its outcome (success, or failure at that
+    location) and that outcome's rank among all the expected outcomes, and where its
+    duration falls among the expected runs with the same outcome (all runs when fewer than
+    20 share it).
+    """
+    side = _side(expected)
+    outcomes = {"success": side["success_probability"], **side["failure_locations"]}
+    ranked = sorted(outcomes.items(), key=lambda kv: (-kv[1], kv[0]))
+    where = actual.failure_location if not actual.success else "success"
+    p = outcomes.get(where, 0.0)
+    rank = next((i for i, (loc, _) in enumerate(ranked, start=1) if loc == where), None)
+    same = [r.duration for r in expected
+            if (r.success and actual.success) or
+            (not r.success and not actual.success and r.failure_location == where)]
+    pool = same if len(same) >= 20 else [r.duration for r in expected]
+    below = sum(d <= actual.duration for d in pool) / len(pool)
+    return {
+        "expected": side,
+        "actual": actual.to_json(),
+        "outcome": where,
+        "outcome_probability": p,
+        "outcome_rank": rank,
+        "outcomes": len(ranked),
+        "duration_percentile": below,
+        "duration_compared_with": "runs with the same outcome" if pool is same
+        else "all runs",
+    }

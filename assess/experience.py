@@ -405,8 +405,8 @@ def _obs(row: tuple[Any, ...]) -> Observation:
 
 # --- where assessments take their experience from ---------------------------------------------
 
-DEFAULT_DATA = "default_experience.jsonl.gz"
-DEFAULT_PROVENANCE = "default_experience.json"
+DEFAULT_DATA = "arena_experience.jsonl.gz"
+DEFAULT_PROVENANCE = "arena_experience.json"
 
 
 @dataclass(frozen=True)
@@ -418,10 +418,13 @@ class Experience:
     provenance: dict[str, Any] | None = None
 
 
-# Experience shipped with selfassess, by the name ``--db`` takes: the embedded default, and
-# the paper's protocol trained in the Drake arena (python -m selfassess.drake_arena.trained).
-EMBEDDED = {"default": ("default_experience", "embedded default"),
-            "arena": ("arena_experience", "embedded arena training")}
+# Experience shipped with selfassess, by the name ``--db`` takes. The default is the training
+# in the Drake arena (python -m selfassess.drake_arena.trained); ``arena`` names it too. The
+# stand-in model's training (python -m selfassess.assess.standin_data) is there for tests and
+# for what the arena cannot execute, and is used only when asked for by name.
+EMBEDDED = {"default": ("arena_experience", "embedded default"),
+            "arena": ("arena_experience", "embedded arena training"),
+            "standin": ("standin_experience", "embedded stand-in experience")}
 
 
 def write_experience(observations: Sequence[Observation], out_dir: str, stem: str,

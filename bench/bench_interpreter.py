@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import embedded_default
+from selfassess.assess.experience import embedded
 from selfassess.assess.learning import LearnedModel
 from selfassess.assess.simulate import simulate
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
@@ -47,7 +47,7 @@ def main() -> None:
     args = ap.parse_args()
     domain = load_domain(bundled_domain_dir())
     problem = load_problem(domain, domain.default_problem or "")
-    model = LearnedModel(domain, embedded_default().observations, problem.objects)
+    model = LearnedModel(domain, embedded("standin").observations, problem.objects)
     print(f"{'task':<34} {'mode':<8} {'rollouts/s':>11} {'floor/s':>11} {'ratio':>7} "
           f"{'exact (ms)':>10}")
     for text in TASKS:

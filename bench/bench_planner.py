@@ -48,7 +48,7 @@ def main() -> None:
     subprocess.run([sys.executable, "-c", "import unified_planning.shortcuts"], check=True)
     startup = time.perf_counter() - t0
     t0 = time.perf_counter()
-    from selfassess.assess.experience import embedded_default
+    from selfassess.assess.experience import embedded
     from selfassess.domains import bundled_domain_dir, load_domain, load_problem
     from selfassess.planner.candidates import candidates
     from selfassess.planner.engines import engine_spec, installed_engines, prepare
@@ -58,7 +58,7 @@ def main() -> None:
     load_time = time.perf_counter() - t0
     print(f"unified-planning import in a fresh process: {startup:.2f} s; "
           f"selfassess import + domain read: {load_time:.2f} s")
-    experience = embedded_default()
+    experience = embedded("standin")
     problem = load_problem(domain, os.path.join(bundled_domain_dir(), "problems",
                                                 "assemble.pddl"))
     print(f"\n{args.k} candidates for assemble, then ranked ({args.runs} runs per plan)")

@@ -27,6 +27,7 @@ from selfassess.cli.evaluate import evaluate
 from selfassess.cli.execute import execute
 from selfassess.cli.planning import plan, rank
 from selfassess.cli.render import assessment_text, comparison_text
+from selfassess.cli.run import run as run_command
 from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
 from selfassess.domains.model import Problem
@@ -73,6 +74,7 @@ cli.add_command(plan)
 cli.add_command(rank)
 cli.add_command(execute)
 cli.add_command(evaluate)
+cli.add_command(run_command)
 
 
 def main() -> None:

@@ -14,7 +14,10 @@ from selfassess.domains.model import Problem
 
 
 def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """-k, --planner, --method, --optimize, --timeout."""
+    """-k, --planner, --method, --optimize, --timeout, --without."""
+    f = click.option("--without", "without", multiple=True, metavar="ACTION",
+                     help="Plan without this domain action (repeatable), e.g. for a robot "
+                     "that cannot do it.")(f)
     f = click.option("--timeout", type=click.FloatRange(min=0.1), default=60.0,
                      show_default=True, help="Seconds for each planner search.")(f)
     f = click.option("--optimize", type=click.Choice(["none", "reliability", "time"]),
@@ -33,8 +36,24 @@ def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
     return f
 
 
-def _candidates(problem: Problem, db: str | None, k: int, planner: str, method: str,
-                optimize: str, timeout: float) -> tuple[Any, dict[str, Any], Any]:
+def excluded(problem: Problem, without: tuple[str, ...]) -> frozenset[str]:
+    """The domain actions named by ``--without``, checked against the domain."""
+    from selfassess.domains.errors import choices
+
+    names = frozenset(w.lower() for w in without)
+    for name in sorted(names):
+        if name not in problem.domain.actions:
+            raise click.BadParameter(f"unknown action '{name}'; actions: "
+                                     f"{choices(problem.domain.actions)}",
+                                     param_hint="'--without'")
+    return names
+
+
+def candidates_for(problem: Problem, db: str | None, k: int, planner: str, method: str,
+                   optimize: str, timeout: float, without: frozenset[str] = frozenset()
+                   ) -> tuple[Any, dict[str, Any], Any]:
+    """k candidate plans for the problem's goal, the planner's account, and the experience
+    (for costs) they were planned with."""
     from selfassess.assess import load_experience
     from selfassess.assess.learning import LearnedModel
     from selfassess.domains.errors import PlanningError
@@ -45,6 +64,8 @@ def _candidates(problem: Problem, db: str | None, k: int, planner: str, method: 
     spec = engine_spec(planner, costs=optimize != "none", topk=method == "topk")
     experience = load_experience(db)
     prepared = prepare(problem, spec, split_disjuncts=optimize != "none")
+    if without:
+        prepared = prepared.without_actions(without)
     costs = None
     unestimated: tuple[str, ...] = ()
     if optimize != "none":
@@ -55,7 +76,8 @@ def _candidates(problem: Problem, db: str | None, k: int, planner: str, method: 
                        costs=costs)
     info = {"engine": planner, "method": method, "optimize": optimize, "status": found.status,
             "searches": found.searches, "seconds": round(found.seconds, 3),
-            "duplicates_dropped": found.duplicates, "unestimated_costs": list(unestimated)}
+            "duplicates_dropped": found.duplicates, "unestimated_costs": list(unestimated),
+            "without": sorted(without)}
     if not found.plans:
         raise PlanningError(f"planner '{planner}' found no plan for {problem.path}: "
                             f"unified-planning status {found.status}")
@@ -70,15 +92,16 @@ def _candidates(problem: Problem, db: str | None, k: int, planner: str, method: 
               help="Write each plan to DIR/plan-N.plan (the common plan format).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: int,
-         planner: str, method: str, optimize: str, timeout: float, out_dir: str | None,
-         as_json: bool) -> None:
+         planner: str, method: str, optimize: str, timeout: float, without: tuple[str, ...],
+         out_dir: str | None, as_json: bool) -> None:
     """Find k candidate plans for the problem's goal that differ in what the robot does."""
     from selfassess.cli.ranking import plans_json
     from selfassess.planner import write_plan
     from selfassess.planner.engines import to_plan
 
     _, problem = load(domain_path, problem_path)
-    found, info, _ = _candidates(problem, db, k, planner, method, optimize, timeout)
+    found, info, _ = candidates_for(problem, db, k, planner, method, optimize, timeout,
+                                    excluded(problem, without))
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
         for i, c in enumerate(found.plans, start=1):
@@ -116,7 +139,8 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 @click.option("--json", "as_json", is_flag=True, help="Same as --format json.")
 @click.option("--out", type=click.Path(dir_okay=False), help="Write the report to a file.")
 def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: int,
-         planner: str, method: str, optimize: str, timeout: float, by: str,
+         planner: str, method: str, optimize: str, timeout: float,
+         without: tuple[str, ...], by: str,
          deadline: float | None, reward: float, time_cost: float, runs: int, seed: int,
          mode: str, fmt: str, as_json: bool, out: str | None) -> None:
     """Find k candidate plans, assess each, and rank them: which would the robot choose, and
@@ -129,7 +153,8 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     if by == "deadline" and deadline is None:
         raise click.UsageError("--by deadline needs --deadline SECONDS")
     _, problem = load(domain_path, problem_path)
-    found, info, experience = _candidates(problem, db, k, planner, method, optimize, timeout)
+    found, info, experience = candidates_for(problem, db, k, planner, method, optimize,
+                                             timeout, excluded(problem, without))
     goal = f"the goal of {os.path.basename(problem.path)}"
     result = do_rank(problem, list(found.plans), experience,
                      opts=Options(by, deadline, reward, time_cost), runs=runs, seed=seed,

@@ -3,7 +3,10 @@
     python -m selfassess.drake_arena.trained --db paper.db [--out-dir assess/data]
 
 runs (or resumes: the database keeps every episode done) the paper's training protocol in
-the arena, seed 2019: fetch each part 25 times, then assemble 25 times, and writes
+the arena, seed 2019: fetch each part 25 times, then assemble 25 times; then, so that the
+alternatives a planner chooses between have experience of their own, 25 fetches of each
+part by each fetch variant the arena can execute (top grasp, long routes, the pickup that
+grasps by itself). It writes
 ``arena_experience.jsonl.gz`` with ``arena_experience.json`` beside it (seed, protocol,
 arena version, command, observation count, the simulated and wall time the episodes took,
 SHA-256 of the data). Episodes are seeded one by one, so the same code gives the same data.
@@ -19,7 +22,7 @@ import time
 from typing import Any
 
 from selfassess.assess.experience import ExperienceStore, write_experience
-from selfassess.assess.training import protocol, train
+from selfassess.assess.training import KIT, Episode, protocol, train
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.drake_arena import ARENA_VERSION
 
@@ -27,9 +30,37 @@ SEED = 2019
 FETCHES = 25
 ASSEMBLES = 25
 PROTOCOL = "paper"
+VARIANTS = ("fetch-top", "fetch-long", "fetch-direct")
 DATA = "arena_experience.jsonl.gz"
 PROVENANCE = "arena_experience.json"
 COMMAND = "python -m selfassess.drake_arena.trained --db DB --out-dir assess/data"
+
+
+def episodes() -> list[Episode]:
+    """The paper's protocol, then the fetch variants.
+
+    The variant episodes come after the paper's and are numbered on from them, so the
+    paper's episodes keep their numbers and seeds (a database trained on the paper's
+    protocol alone resumes into this one), and no two episodes share a seed.
+    """
+    paper = protocol(PROTOCOL, fetches=FETCHES, assembles=ASSEMBLES,
+                     episode_prefix=f"{PROTOCOL}-drake-{SEED}")
+    tasks = [f"{script}(robot, {part}, caddy)" for script in VARIANTS for part in KIT
+             for _ in range(FETCHES)]
+    return paper + [Episode(f"variants-drake-{SEED}-{i:05d}", len(paper) + i, t)
+                    for i, t in enumerate(tasks)]
+
+
+def _progress(total: int) -> Any:
+    count = [0]
+
+    def tick(ep: Episode, run: Any) -> None:
+        count[0] += 1
+        if run is not None:  # a long training says where it is, one line an episode
+            verdict = "success" if run.success else "failure"
+            print(f"episode {count[0]}/{total} {ep.task}: {verdict}, {run.duration:.1f} s",
+                  file=sys.stderr, flush=True)
+    return tick
 
 
 def generate(db: str, out_dir: str) -> dict[str, Any]:
@@ -38,25 +69,26 @@ def generate(db: str, out_dir: str) -> dict[str, Any]:
 
     domain = load_domain(bundled_domain_dir())
     problem = load_problem(domain, domain.default_problem or "")
-    episodes = protocol(PROTOCOL, fetches=FETCHES, assembles=ASSEMBLES,
-                        episode_prefix=f"{PROTOCOL}-drake-{SEED}")
+    todo = episodes()
     arenas = Arenas(domain)
     t0 = time.perf_counter()
     with ExperienceStore(db) as store:
-        ran = train(problem, episodes, store,
+        ran = train(problem, todo, store,
                     lambda rng, task: arenas.episode(task.target, task.call.args,
                                                      problem.init, rng).world,
-                    seed=SEED, source="drake")
+                    seed=SEED, source="drake", progress=_progress(len(todo)))
         observations = store.observations()
     wall = time.perf_counter() - t0
     provenance: dict[str, Any] = {
-        "label": f"the Drake FetchIt! arena (version {ARENA_VERSION}), paper protocol",
+        "label": f"the Drake FetchIt! arena (version {ARENA_VERSION}), paper protocol "
+                 "and fetch variants",
         "standin": False,
         "world": "selfassess.drake_arena.world.ArenaWorld",
         "arena_version": ARENA_VERSION,
-        "protocol": {"name": PROTOCOL, "fetches_per_part": FETCHES, "assemblies": ASSEMBLES},
+        "protocol": {"name": PROTOCOL, "fetches_per_part": FETCHES, "assemblies": ASSEMBLES,
+                     "variants": list(VARIANTS), "variant_fetches_per_part": FETCHES},
         "seed": SEED,
-        "episodes": len(episodes),
+        "episodes": len(todo),
         "observations": len(observations),
         "simulated_seconds": round(sum(o.duration for o in observations), 1),
         "episodes_run_by_this_command": ran,

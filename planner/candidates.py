@@ -224,8 +224,21 @@ def _diverse(problem: Problem, k: int, timeout: float | None
     except ImportError:
         raise PlanningError("the 'diverse' method needs the forbiditerative package "
                             "(pip install forbiditerative)") from None
-    out = planners.plan_diverse_agl(Path(problem.domain.domain_path), Path(problem.path),
-                                    3 * k, timeout=int(timeout) if timeout else None)
+    import os
+    import tempfile
+
+    domain_file, problem_file = Path(problem.domain.domain_path).resolve(), \
+        Path(problem.path).resolve()
+    # forbiditerative leaves its work (found_plans/, sas_plan.*) in the working directory:
+    # give it one of its own (this runs in an isolated worker process).
+    here = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="selfassess-diverse-") as work:
+        os.chdir(work)
+        try:
+            out = planners.plan_diverse_agl(domain_file, problem_file, 3 * k,
+                                            timeout=int(timeout) if timeout else None)
+        finally:
+            os.chdir(here)
     pool = _Pool(problem, k)
     for i, plan in enumerate((out or {}).get("plans", []), start=1):
         steps = []

@@ -111,6 +111,13 @@ class Prepared:
         q.add_actions(keep)
         return Prepared(q, self.original, self.disjunct, self.source, self.disjuncts)
 
+    def without_actions(self, actions: frozenset[str]) -> Prepared:
+        """The same problem without any ground instance of some domain actions (by name):
+        plans for a robot that cannot do them."""
+        return self.without_compiled(frozenset(
+            a.name for a in self.up_problem.actions
+            if a.name in self.original and self.original[a.name][0] in actions))
+
 
 def prepare(problem: Problem, spec: EngineSpec, *, split_disjuncts: bool = False) -> Prepared:
     """Ground the problem and compile away what the engine cannot take."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -92,8 +93,10 @@ def _score(scored: Scored, opts: Options) -> tuple[float, tuple[float, float]]:
 
 
 def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, opts: Options,
-         runs: int, seed: int, mode: Mode, task: str, planner: dict[str, Any]) -> Ranking:
-    """Assess every candidate and rank them on ``opts.by``."""
+         runs: int, seed: int, mode: Mode, task: str, planner: dict[str, Any],
+         progress: Callable[[int], None] | None = None) -> Ranking:
+    """Assess every candidate and rank them on ``opts.by``; ``progress(i)`` is called as the
+    i-th plan's assessment is done."""
     if opts.by not in CRITERIA:
         raise PlanningError(f"unknown criterion '{opts.by}'; valid: {', '.join(CRITERIA)}")
     if opts.by == "deadline" and opts.deadline is None:
@@ -108,6 +111,8 @@ def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, op
                    label=f"plan {i}", model=model)
         score, interval = _score(s, opts)
         scored.append((i, cand, s, score, interval))
+        if progress is not None:
+            progress(i)
     lower_better = opts.by == "time"
     scored.sort(key=lambda t: (t[3] if lower_better else -t[3], t[0]))
     entries = tuple(Entry(r, i, c, s, score, iv)

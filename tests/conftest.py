@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import pytest
 
-from selfassess.assess.experience import Experience, Observation, embedded_default
+from selfassess.assess.experience import Experience, Observation, embedded
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.model import Atom, Domain, Problem, apply, binding_of, ground_conj
 
@@ -27,8 +27,8 @@ def fetchit_problem(fetchit: Domain) -> Problem:
 
 
 @pytest.fixture(scope="session")
-def default_experience() -> Experience:
-    return embedded_default()
+def standin_experience() -> Experience:
+    return embedded("standin")
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.experience import ExperienceStore, embedded_default
+from selfassess.assess.experience import ExperienceStore, embedded
 from selfassess.cli.main import cli
 
 TASK = "fetch(robot, largegear, caddy)"
@@ -23,7 +23,7 @@ def invoke(*args: str) -> str:
 
 def test_assess_json_has_the_documented_fields() -> None:
     data = json.loads(invoke("assess", TASK, "--runs", "300", "--seed", "1", "--json",
-                             "--db", "default"))
+                             "--db", "standin"))
     for key in ("success_probability", "success_interval", "duration", "failure_locations",
                 "most_likely_failure", "failure_states", "backed_off", "root_causes"):
         assert key in data
@@ -38,23 +38,23 @@ def test_assess_json_has_the_documented_fields() -> None:
 
 
 def test_same_seed_same_numbers() -> None:
-    a = invoke("assess", TASK, "--runs", "200", "--seed", "3", "--json", "--db", "default")
-    b = invoke("assess", TASK, "--runs", "200", "--seed", "3", "--json", "--db", "default")
-    c = invoke("assess", TASK, "--runs", "200", "--seed", "4", "--json", "--db", "default")
+    a = invoke("assess", TASK, "--runs", "200", "--seed", "3", "--json", "--db", "standin")
+    b = invoke("assess", TASK, "--runs", "200", "--seed", "3", "--json", "--db", "standin")
+    c = invoke("assess", TASK, "--runs", "200", "--seed", "4", "--json", "--db", "standin")
     assert a == b
     assert a != c
 
 
 def test_text_report_names_the_stand_in() -> None:
     out = invoke("assess", "assemble(robot, caddy)", "--runs", "200", "--exact", "--db",
-                 "default")
+                 "standin")
     assert "Success probability" in out and "Exact evaluator" in out
     assert "stand-in stochastic model" in out
     assert "Failure locations at level 1" in out
 
 
 def test_monitor_reports_root_causes() -> None:
-    out = invoke("assess", TASK, "--runs", "300", "--mode", "monitor", "--db", "default")
+    out = invoke("assess", TASK, "--runs", "300", "--mode", "monitor", "--db", "standin")
     assert "Root causes" in out
 
 
@@ -70,7 +70,7 @@ def test_monitor_reports_root_causes() -> None:
     ("How long will it take to fetch a screw?", "duration", "fetch(robot, screw1, caddy)"),
 ])
 def test_ask(question: str, kind: str, task: str) -> None:
-    data = json.loads(invoke("ask", question, "--runs", "200", "--json", "--db", "default"))
+    data = json.loads(invoke("ask", question, "--runs", "200", "--json", "--db", "standin"))
     assert data["kind"] == kind and data["task"] == task
     text = data["answer"]
     if kind in ("all", "success"):
@@ -82,7 +82,7 @@ def test_ask(question: str, kind: str, task: str) -> None:
 
 
 def test_ask_without_a_task() -> None:
-    result = CliRunner().invoke(cli, ["ask", "How are you today?", "--db", "default"])
+    result = CliRunner().invoke(cli, ["ask", "How are you today?", "--db", "standin"])
     assert result.exit_code == 2
     assert "no task named in the question" in result.stderr
 
@@ -90,8 +90,8 @@ def test_ask_without_a_task() -> None:
 def test_experience_import_export_summary(tmp_path: Path) -> None:
     db = tmp_path / "x.db"
     out = tmp_path / "all.jsonl"
-    n = len(embedded_default().observations)
-    invoke("experience", "export", "--db", "default", "--out", str(out))
+    n = len(embedded("standin").observations)
+    invoke("experience", "export", "--db", "standin", "--out", str(out))
     msg = invoke("experience", "import", str(out), "--db", str(db))
     assert msg.startswith(f"imported {n} observation(s)")
     again = invoke("experience", "import", str(out), "--db", str(db))
@@ -118,9 +118,9 @@ def test_train_resumes(tmp_path: Path) -> None:
 
 def test_compare_expected_with_actual(tmp_path: Path) -> None:
     exp, act = tmp_path / "exp.jsonl", tmp_path / "act.jsonl"
-    invoke("assess", TASK, "--runs", "400", "--seed", "1", "--db", "default", "--save-runs",
+    invoke("assess", TASK, "--runs", "400", "--seed", "1", "--db", "standin", "--save-runs",
            str(exp))
-    invoke("assess", TASK, "--runs", "400", "--seed", "2", "--db", "default", "--save-runs",
+    invoke("assess", TASK, "--runs", "400", "--seed", "2", "--db", "standin", "--save-runs",
            str(act))
     data = json.loads(invoke("compare", str(exp), str(act), "--json"))
     assert data["expected"]["runs"] == 400 and data["actual"]["runs"] == 400
@@ -145,7 +145,7 @@ def test_plan_file(tmp_path: Path) -> None:
                     "(carry robot largegear caddy)\n(place robot largegear caddy)\n")
     data = json.loads(invoke("assess", "--plan", str(plan), "--problem",
                              _problem("fetch-largegear.pddl"), "--runs", "300", "--json",
-                             "--db", "default"))
+                             "--db", "standin"))
     assert data["task"].startswith("plan ")
     assert 0 < data["success_probability"] < 1
 
@@ -159,7 +159,7 @@ def _problem(name: str) -> str:
 def test_check_and_report() -> None:
     out = invoke("check")
     assert "action pickup(?a, ?p)" in out and "Π_2" in out
-    rep = json.loads(invoke("report", "--runs", "100", "--json", "--db", "default"))
+    rep = json.loads(invoke("report", "--runs", "100", "--json", "--db", "standin"))
     assert [r["task"] for r in rep] == ["fetch(robot, largegear, caddy)",
                                         "assemble(robot, caddy)"]
 
@@ -174,7 +174,7 @@ def test_train_refuses_an_unknown_part(tmp_path: Path) -> None:
 
 def test_execute_episodes_save_runs_for_compare(tmp_path: Path) -> None:
     exp, act, db = (str(tmp_path / n) for n in ("exp.jsonl", "act.jsonl", "eval.db"))
-    invoke("assess", TASK, "--runs", "200", "--db", "default", "--save-runs", exp)
+    invoke("assess", TASK, "--runs", "200", "--db", "standin", "--save-runs", exp)
     out = invoke("execute", TASK, "--backend", "standin", "--episodes", "20", "--seed", "4",
                  "--db", db, "--tag", "eval", "--save-runs", act)
     assert out.splitlines()[0].startswith("episode 1/20: ")

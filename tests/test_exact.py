@@ -50,8 +50,8 @@ def close(counts: Counter[str], exact: dict[str, float], n: int) -> None:
 
 @pytest.fixture(scope="module")
 def fetchit_model(fetchit: Domain, fetchit_problem: Problem,
-                  default_experience: Experience) -> LearnedModel:
-    return LearnedModel(fetchit, default_experience.observations, fetchit_problem.objects)
+                  standin_experience: Experience) -> LearnedModel:
+    return LearnedModel(fetchit, standin_experience.observations, fetchit_problem.objects)
 
 
 @pytest.mark.parametrize("mode", ["strict", "monitor"])

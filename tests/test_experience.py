@@ -13,7 +13,7 @@ from pathlib import Path
 
 from selfassess.assess.experience import (
     ExperienceStore,
-    embedded_default,
+    embedded,
     read_jsonl,
     write_jsonl,
 )
@@ -21,7 +21,7 @@ from selfassess.domains.model import Domain
 
 
 def test_roundtrip(tmp_path: Path, fetchit: Domain) -> None:
-    obs = embedded_default().observations[:200]
+    obs = embedded("standin").observations[:200]
     src = tmp_path / "a.jsonl"
     write_jsonl(obs, str(src))
     with ExperienceStore(str(tmp_path / "x.db")) as store:
@@ -45,8 +45,8 @@ def test_wal_and_schema_version(tmp_path: Path) -> None:
 
 WRITER = textwrap.dedent("""
     import sys
-    from selfassess.assess.experience import ExperienceStore, embedded_default
-    obs = embedded_default().observations
+    from selfassess.assess.experience import ExperienceStore, embedded
+    obs = embedded("standin").observations
     with ExperienceStore(sys.argv[1]) as store:
         for o in obs:
             store.add(o)
@@ -75,7 +75,7 @@ def test_acknowledged_records_survive_sigkill(tmp_path: Path) -> None:
 
 
 def test_export_to_stdout(capsys, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    obs = embedded_default().observations[:3]
+    obs = embedded("standin").observations[:3]
     assert write_jsonl(obs, None) == 3
     lines = capsys.readouterr().out.splitlines()
     assert [json.loads(x)["uid"] for x in lines] == [o.uid for o in obs]

@@ -11,8 +11,10 @@ from pathlib import Path
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 NEEDED = [
-    "selfassess/assess/data/default_experience.jsonl.gz",
-    "selfassess/assess/data/default_experience.json",
+    "selfassess/assess/data/arena_experience.jsonl.gz",
+    "selfassess/assess/data/arena_experience.json",
+    "selfassess/assess/data/standin_experience.jsonl.gz",
+    "selfassess/assess/data/standin_experience.json",
     "selfassess/domains/fetchit/domain.pddl",
     "selfassess/domains/fetchit/domain.assess",
     "selfassess/domains/fetchit/problems/assemble.pddl",

@@ -1,15 +1,19 @@
-"""Regenerate the embedded default experience and its provenance.
+"""Regenerate the embedded stand-in experience (``--db standin``) and its provenance.
 
-    python -m selfassess.assess.default [--out-dir DIR]
+    python -m selfassess.assess.standin_data [--out-dir DIR]
 
 executes the ``explore`` training protocol against the stand-in stochastic world
 (:mod:`selfassess.assess.standin`), seed 2019: the paper's protocol (fetch each part 25 times,
 then assemble 25 times) with, before the assemblies, 25 fetches of each part by each fetch
 variant (top grasp, long routes, direct pickup) and, after the assemblies, 25 assemblies with
-the caddy on board. It writes ``default_experience.jsonl.gz``
-and ``default_experience.json`` (provenance: seed, protocol, world, command, observation
+the caddy on board. It writes ``standin_experience.jsonl.gz``
+and ``standin_experience.json`` (provenance: seed, protocol, world, command, observation
 count, SHA-256 of the data). The same code and seed give the same bytes; a test checks the
 shipped file against a fresh run.
+
+The stand-in is not the default (that is the training in the Drake arena): it is the fast,
+documented world the tests and examples use where a physical episode would be too slow, and
+it covers what the arena cannot execute (the caddy on board).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ SEED = 2019
 FETCHES = 25
 ASSEMBLES = 25
 PROTOCOL = "explore"
-COMMAND = "python -m selfassess.assess.default --out-dir assess/data"
+COMMAND = "python -m selfassess.assess.standin_data --out-dir assess/data"
 
 
 def generate(out_dir: str) -> dict[str, Any]:
@@ -61,7 +65,7 @@ def generate(out_dir: str) -> dict[str, Any]:
         "episodes": len(episodes),
         "command": COMMAND,
     }
-    return write_experience(observations, out_dir, "default_experience", provenance)
+    return write_experience(observations, out_dir, "standin_experience", provenance)
 
 
 def main() -> None:

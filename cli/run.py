@@ -1,0 +1,233 @@
+"""``selfassess run``: the main job, end to end.
+
+1. plan: k candidate plans for the problem's goal (the FetchIt! assemble goal by default),
+   with only the actions the Drake arena can execute;
+2. rank: each candidate assessed from the robot's experience and ranked;
+3. execute: the chosen plan in the Drake arena, every primitive recorded as it finishes,
+   with a replay written;
+4. update: the chosen plan assessed again from the experience that now holds this run;
+5. compare: how the run sits in what was expected of it.
+
+The experience lives in a database that grows with every run (``--db``, else
+``$SELFASSESS_DB``, else the user data directory's); a new one starts from the embedded
+training, so the first run already knows what the training taught.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from typing import Any, cast
+
+import click
+import numpy as np
+
+from selfassess.cli.common import domain_options, emit_json, load, progress
+
+SCHEMA = "selfassess.run-report/1"
+
+
+def _say(step: int, text: str) -> None:
+    click.echo(f"[{step}/5] {text}", err=False)
+
+
+def _atomic(path: str, text: str) -> None:
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text if text.endswith("\n") else text + "\n")
+    os.replace(tmp, path)
+
+
+def open_store(path: str) -> tuple[Any, int]:
+    """The experience database at ``path``; when it holds nothing yet, it is first filled
+    with the embedded training. Returns the store and how many observations were seeded."""
+    from selfassess.assess.experience import ExperienceStore, embedded
+
+    store = ExperienceStore(path)
+    seeded = 0
+    if store.count() == 0:
+        seeded, _ = store.add_many(embedded("default").observations)
+    return store, seeded
+
+
+@click.command("run")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="selfassess-run",
+              show_default=True,
+              help="Directory for ranking.html, plan.plan, replay.html and report.json.")
+@click.option("--db", type=click.Path(dir_okay=False),
+              help="Experience database the run learns from and records into (default: "
+              "$SELFASSESS_DB, else the user data directory's); a new one starts from the "
+              "embedded training.")
+@click.option("-k", "k", type=click.IntRange(min=1), default=5, show_default=True,
+              help="How many candidate plans.")
+@click.option("--planner", default="pyperplan", show_default=True,
+              help="unified-planning engine (see 'selfassess plan --help').")
+@click.option("--by", type=click.Choice(["success", "time", "reward"]), default="success",
+              show_default=True, help="What the ranking maximises.")
+@click.option("--runs", type=click.IntRange(min=2), default=1000, show_default=True,
+              help="Monte-Carlo runs per plan.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the simulations and of the arena episode.")
+@click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
+              show_default=True)
+@click.option("--no-replay", is_flag=True, help="Do not write the Meshcat replay.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the report as JSON (docs/json.md) instead of text.")
+@domain_options
+def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, seed: int,
+        mode: str, no_replay: bool, as_json: bool, domain_path: str | None,
+        problem_path: str | None) -> None:
+    """The main job: plan, rank, execute the chosen plan in the Drake arena, learn from it,
+    and compare what happened with what was expected."""
+    from selfassess.assess import Mode, assess, load_experience
+    from selfassess.assess.compare import RunRecord, one_run
+    from selfassess.assess.experience import Observation, default_db_path
+    from selfassess.cli import ranking as render
+    from selfassess.cli.execute import Episodes, Replay, trace_lines
+    from selfassess.cli.planning import candidates_for
+    from selfassess.domains.model import Call
+    from selfassess.domains.tasks import Task
+    from selfassess.drake_arena.executors import REGISTRY, check_registry
+    from selfassess.planner import write_plan
+    from selfassess.planner.engines import to_plan
+    from selfassess.planner.planfile import plan_script
+    from selfassess.planner.rank import Options
+    from selfassess.planner.rank import rank as do_rank
+    from selfassess.planner.rank import to_json as ranking_json
+
+    echo = (lambda _text: None) if as_json else click.echo
+    domain, problem = load(domain_path, problem_path)
+    check_registry(domain)
+    path = db or os.environ.get("SELFASSESS_DB") or default_db_path()
+    os.makedirs(out_dir, exist_ok=True)
+    store, seeded = open_store(path)
+    try:
+        goal = f"the goal of {os.path.basename(problem.path)}"
+        cannot = frozenset(a for a in domain.actions if a not in REGISTRY)
+        if not as_json:
+            _say(1, f"planning: {k} candidate plans for {goal} ({planner}"
+                 + (f"; without {', '.join(sorted(cannot))}, which the arena cannot "
+                    "execute" if cannot else "") + ")")
+        found, info, _ = candidates_for(problem, path, k, planner, "eliminate", "none", 60.0,
+                                        cannot)
+        echo(f"      {len(found.plans)} plan(s) in {found.seconds:.1f} s "
+             f"({found.searches} search(es))")
+
+        experience = load_experience(path)
+        before_n = len(experience.observations)
+        if not as_json:
+            _say(2, f"ranking them by {by}, {runs} simulated runs each, from "
+                 f"{experience.description}: {before_n} observations"
+                 + (f" ({seeded} seeded from the embedded training)" if seeded else ""))
+        with progress(len(found.plans), "      assessing", minimum=1) as step:
+            ranking = do_rank(problem, list(found.plans), experience,
+                              opts=Options(by), runs=runs, seed=seed,
+                              mode=cast(Mode, mode), task=goal, planner=info,
+                              progress=step)
+        _atomic(os.path.join(out_dir, "ranking.html"), render.page(ranking))
+        if not as_json:
+            # The table and the reason for the choice; the plans' steps are in ranking.html.
+            for line in render.text(ranking).split("\n\nplan ")[0].splitlines():
+                echo(f"      {line}" if line else "")
+            echo(f"      wrote {os.path.join(out_dir, 'ranking.html')}")
+
+        chosen = ranking.entries[0]
+        plan = to_plan(chosen.candidate.steps, f"candidate {chosen.number}")
+        plan_path = os.path.join(out_dir, "plan.plan")
+        write_plan(plan, plan_path)
+        script = plan_script(plan, problem)
+        parsed = Task(Call(script.name, (), script.pos), script)
+        replay_path = None if no_replay else os.path.join(out_dir, "replay.html")
+        if not as_json:
+            _say(3, f"executing plan {chosen.number} ({len(chosen.candidate.steps)} steps, "
+                 f"written to {plan_path}) in the Drake arena, seed {seed}")
+        runner = Episodes(domain, problem, parsed, backend="drake", mode=cast(Mode, mode),
+                          tag="train", replay=None if no_replay else Replay())
+        episode = f"run-{seed}-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
+        seen: list[Observation] = []
+        total = len(chosen.candidate.steps)
+
+        def record(obs: Observation) -> None:
+            store.add(obs)  # committed before the next action starts: a crash loses nothing
+            seen.append(obs)
+            echo(f"      {len(seen):>3}/{total} {obs.action}({', '.join(obs.args)})  "
+                 f"{obs.duration:.1f} s")
+
+        done, wall, notes = runner.run(np.random.default_rng([seed, 0]), record=record,
+                                       episode=episode, replay_path=replay_path)
+        actual = RunRecord.of(f"plan {chosen.number}", done)
+        if not as_json:
+            verdict = "success" if done.success else \
+                f"failure at {actual.failure_location}: {done.reason}"
+            echo(f"      {verdict}; {done.duration:.1f} s simulated in {wall:.1f} s")
+            for line in trace_lines(done.trace)[1:]:
+                echo(f"      {line}")
+            if replay_path:
+                echo(f"      wrote {replay_path} (opens offline in a browser)")
+
+        after = load_experience(path)
+        again = assess(problem, script, (), after, runs=runs, seed=seed,
+                       mode=cast(Mode, mode), label=f"plan {chosen.number}")
+        p0 = chosen.scored.assessment.success_probability
+        p1 = again.assessment.success_probability
+        if not as_json:
+            _say(4, f"learning: {len(seen)} observation(s) recorded into {path} "
+                 f"(episode {episode}); {before_n} → {len(after.observations)} observations")
+            echo(f"      plan {chosen.number}'s P(success), same seed: {p0:.3f} → {p1:.3f}")
+
+        expected = [RunRecord.of(f"plan {chosen.number}", r)
+                    for r in chosen.scored.simulation.runs]
+        cmp = one_run(expected, actual)
+        if not as_json:
+            _say(5, "expected against actual for this run")
+            for line in _one_run_lines(cmp):
+                echo(f"      {line}")
+        report = {
+            "schema": SCHEMA, "goal": goal, "database": path, "seeded": seeded,
+            "ranking": ranking_json(ranking), "chosen": chosen.number,
+            "plan_file": plan_path, "episode": episode, "replay": replay_path,
+            "execution": {"success": done.success, "duration": done.duration,
+                          "wall_seconds": wall, "failure_location": actual.failure_location,
+                          "reason": done.reason, "observations": len(seen),
+                          "skill_errors": [{"location": a, "message": b} for a, b in notes]},
+            "update": {"observations_before": before_n,
+                       "observations_after": len(after.observations),
+                       "success_probability_before": p0, "success_probability_after": p1},
+            "comparison": cmp,
+        }
+        _atomic(os.path.join(out_dir, "report.json"), json.dumps(report, indent=2))
+        if as_json:
+            emit_json(report)
+        else:
+            echo(f"      wrote {os.path.join(out_dir, 'report.json')}")
+    finally:
+        store.close()
+
+
+def _one_run_lines(cmp: dict[str, Any]) -> list[str]:
+    exp = cmp["expected"]
+    lo, hi = exp["success_interval"]
+    act = cmp["actual"]
+    lines = [f"expected: success {exp['success_probability']:.3f} (95% {lo:.3f}–{hi:.3f}), "
+             f"{exp['duration']['mean']:.1f} ± {exp['duration']['std']:.1f} s",
+             "actual:   " + ("success" if act["success"] else
+                             f"failure at {act['failure_location']}")
+             + f", {act['duration']:.1f} s"]
+    p = cmp["outcome_probability"]
+    rank = cmp["outcome_rank"]
+    if rank is None:
+        lines.append("no simulated run ended this way: the experience had not seen it coming")
+    else:
+        lines.append(f"the expected runs gave this outcome probability {p:.3f} "
+                     f"({_ordinal(rank)} most likely of {cmp['outcomes']} outcomes)")
+    among = "expected runs with this outcome" if cmp["duration_compared_with"] == \
+        "runs with the same outcome" else "all expected runs"
+    lines.append(f"its duration is at the {_ordinal(round(100 * cmp['duration_percentile']))} "
+                 f"percentile of {among}")
+    return lines
+
+
+def _ordinal(n: int) -> str:
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
