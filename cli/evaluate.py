@@ -1,5 +1,8 @@
 """``selfassess evaluate``: expected against actual for one task, in one command.
 
+It writes the paper's figures (failure locations, time to completion) as PNG and SVG and one
+self-contained ``report.html`` beside the runs.
+
 The expected side simulates the task from the learned model; the actual side executes it in
 the Drake arena. Evaluation runs are stored as they finish, in their own database with the
 tag ``eval`` (kept out of what any assessment learns from) and one line a run in
@@ -68,6 +71,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     the paper's Tables III and IV do."""
     from selfassess.assess import assess, load_experience
     from selfassess.assess.compare import RunRecord, compare
+    from selfassess.assess.figures import write_report
     from selfassess.cli.render import comparison_text
     from selfassess.drake_arena.world import Arenas
 
@@ -119,8 +123,12 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     result = compare(expected, actual_runs)
     result["task"] = label
     result["experience"] = experience.description
+    where = f"Expected from {experience.description}; actual runs in {runs_path}"
+    written = write_report(result, expected, actual_runs, label, out_dir, where)
+    result["files"] = written
     if as_json:
         emit_json(result)
     else:
         click.echo(comparison_text(result, label))
-        click.echo(f"Expected from {experience.description}; actual runs in {runs_path}")
+        click.echo(where)
+        click.echo(f"Figures and report: {', '.join(written)}")

@@ -188,7 +188,9 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
 @click.argument("expected", type=click.Path(dir_okay=False))
 @click.argument("actual", type=click.Path(dir_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
-def compare(expected: str, actual: str, as_json: bool) -> None:
+@click.option("--report", "report_dir", type=click.Path(file_okay=False),
+              help="Also write the figures (PNG, SVG) and a self-contained report.html here.")
+def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -> None:
     """Compare EXPECTED (simulated) with ACTUAL (executed) runs of one task, as runs files
     written by 'assess --save-runs' or by a robot."""
     from selfassess.assess.compare import compare as do_compare
@@ -196,10 +198,19 @@ def compare(expected: str, actual: str, as_json: bool) -> None:
 
     exp, act = read_runs(expected), read_runs(actual)
     result = do_compare(exp, act)
+    task = exp[0].task or act[0].task
+    if report_dir:
+        from selfassess.assess.figures import write_report
+
+        os.makedirs(report_dir, exist_ok=True)
+        result["files"] = write_report(result, exp, act, task, report_dir,
+                                       f"expected runs {expected}; actual runs {actual}")
     if as_json:
         emit_json(result)
     else:
-        click.echo(comparison_text(result, exp[0].task or act[0].task))
+        click.echo(comparison_text(result, task))
+        if report_dir:
+            click.echo(f"Figures and report: {', '.join(result['files'])}")
 
 
 # --- experience -------------------------------------------------------------------------------

@@ -1,0 +1,109 @@
+"""The evaluation figures and the self-contained HTML report, rendered in a real browser.
+
+The runs compared are real: simulated from the stand-in's training, and executed episodes of
+the stand-in world (the Drake arena's own evaluation report is made the same way by
+``selfassess evaluate``, tested in tests/test_arena_exec.py).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from selfassess.cli.main import cli
+
+TASK = "fetch(robot, largegear, caddy)"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+# CI installs Debian's chromium and sets this, so that a missing browser fails there.
+REQUIRED = os.environ.get("SELFASSESS_REQUIRE_BROWSER") == "1"
+
+
+def invoke(*args: str) -> str:
+    result = CliRunner().invoke(cli, list(args))
+    assert result.exit_code == 0, result.output + result.stderr
+    return result.output
+
+
+@pytest.fixture(scope="module")
+def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("report")
+    invoke("assess", TASK, "--db", "standin", "--runs", "500", "--seed", "3",
+           "--save-runs", str(d / "expected.jsonl"))
+    invoke("execute", TASK, "--backend", "standin", "--episodes", "40", "--seed", "4",
+           "--save-runs", str(d / "actual.jsonl"))
+    out = invoke("compare", str(d / "expected.jsonl"), str(d / "actual.jsonl"), "--report",
+                 str(d))
+    assert "Figures and report:" in out
+    return d
+
+
+def test_figures_are_png_and_svg(report_dir: Path) -> None:
+    for name in ("locations", "durations"):
+        png = (report_dir / f"fig-{name}.png").read_bytes()
+        assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 5000
+        root = ET.parse(report_dir / f"fig-{name}.svg").getroot()
+        assert root.tag.endswith("svg")
+    svg = (report_dir / "fig-durations.svg").read_text(encoding="utf-8")
+    assert "D_KL" in svg or "D&#95;KL" in svg or "KL" in svg
+
+
+def test_report_is_self_contained(report_dir: Path) -> None:
+    page = (report_dir / "report.html").read_text(encoding="utf-8")
+    # Nothing fetched from anywhere: no external scripts, styles, images or fonts.
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//)""", page)
+    assert "@import" not in page and "url(http" not in page
+    assert page.count("data:image/png;base64,") == 2
+    assert page.count("<svg") >= 2
+    assert "Table III" in page and "Table IV" in page
+    # The same runs give the same report, byte for byte.
+    first = page
+    invoke("compare", str(report_dir / "expected.jsonl"), str(report_dir / "actual.jsonl"),
+           "--report", str(report_dir))
+    assert (report_dir / "report.html").read_text(encoding="utf-8") == first
+
+
+def _chromium(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
+    assert CHROMIUM is not None
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+             "--no-first-run", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync", f"--user-data-dir={tmp}",
+             "--virtual-time-budget=5000"]
+    return subprocess.run([CHROMIUM, *flags, *args], capture_output=True, text=True,
+                          timeout=120, check=True)
+
+
+@pytest.mark.skipif(CHROMIUM is None and not REQUIRED,
+                    reason="no chromium (Debian's chromium package); CI requires it")
+def test_report_renders_in_a_headless_browser(report_dir: Path, tmp_path: Path) -> None:
+    url = (report_dir / "report.html").as_uri()
+    dom = _chromium("--dump-dom", url, tmp=tmp_path / "profile").stdout
+    # The page's own check, run by the browser after load: both PNGs decoded, both inline
+    # SVGs laid out with a size, and the tables' rows there.
+    body = re.search(r"<body[^>]*>", dom)
+    assert body is not None, dom[:500]
+    tag = body.group(0)
+    assert 'data-images="2/2"' in tag, tag
+    assert 'data-svgs="2/2"' in tag, tag
+    rows = re.search(r'data-tables="(\d+)"', tag)
+    assert rows is not None and int(rows.group(1)) >= 3 + 4
+    assert "Expected and actual performance (Table III)" in dom
+    assert "failure-location distance (total variation)" in dom
+
+    # And it is drawn: a screenshot of the page has the figures' colours in it.
+    shot = tmp_path / "shot.png"
+    _chromium(f"--screenshot={shot}", "--window-size=1100,2600", url,
+              tmp=tmp_path / "profile2")
+    import matplotlib.image as mpimg
+    import numpy as np
+
+    img = mpimg.imread(shot)[..., :3]
+    blue = np.all(np.abs(img - np.array([0x4C, 0x72, 0xB0]) / 255) < 0.08, axis=-1).sum()
+    orange = np.all(np.abs(img - np.array([0xDD, 0x84, 0x52]) / 255) < 0.08, axis=-1).sum()
+    assert blue > 2000 and orange > 2000, (blue, orange)
