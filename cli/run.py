@@ -82,7 +82,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
     and compare what happened with what was expected."""
     from selfassess.assess import Mode, assess, load_experience
     from selfassess.assess.compare import RunRecord, one_run
-    from selfassess.assess.experience import Observation, default_db_path
+    from selfassess.assess.experience import EMBEDDED, Observation, default_db_path
     from selfassess.cli import ranking as render
     from selfassess.cli.execute import Episodes, Replay, trace_lines
     from selfassess.cli.planning import candidates_for
@@ -100,6 +100,10 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
     domain, problem = load(domain_path, problem_path)
     check_registry(domain)
     path = db or os.environ.get("SELFASSESS_DB") or default_db_path()
+    if path in EMBEDDED:
+        raise click.BadParameter(f"the embedded experience '{path}' is read-only and the run "
+                                 "records into its database: give a file (a new one starts "
+                                 "from the embedded training)", param_hint="'--db'")
     os.makedirs(out_dir, exist_ok=True)
     store, seeded = open_store(path)
     try:

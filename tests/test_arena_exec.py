@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sqlite3
 from pathlib import Path
 
@@ -267,6 +268,11 @@ def test_evaluate_compares_and_resumes(tmp_path: Path) -> None:
     assert data["experience"].startswith("embedded arena training")
     lines = (out / "actual.jsonl").read_text().splitlines()
     assert len(lines) == 2
+    # The paper's figures and the report, beside the runs.
+    names = {os.path.basename(f) for f in data["files"]}
+    assert names == {"fig-locations.png", "fig-locations.svg", "fig-durations.png",
+                     "fig-durations.svg", "report.html"}
+    assert "Table III" in (out / "report.html").read_text(encoding="utf-8")
     with ExperienceStore(str(out / "eval.db"), create=False) as store:
         n = store.count()
         assert n >= 2 and not list(store.observations(tag="train"))  # kept out of learning

@@ -223,3 +223,9 @@ def test_assess_with_the_arena_training() -> None:
     # durations and modes of outcomes never seen back off.
     assert not [b for b in data["backed_off"] if "] outcomes: backed off" in b]
     assert data["backed_off"]
+
+
+def test_run_refuses_to_record_into_the_embedded_experience() -> None:
+    result = CliRunner().invoke(cli, ["run", "--db", "default"])
+    assert result.exit_code == 2
+    assert "'default' is read-only" in result.stderr and "\n" not in result.stderr.strip()

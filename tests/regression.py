@@ -1,0 +1,91 @@
+"""The stored values of the regression tests (tests/test_regression.py), and how to remake them.
+
+    python tests/regression.py --write
+
+assesses the paper's two tasks from the shipped default experience and ranks the candidate
+plans of the assemble goal, with pinned seeds, and writes ``tests/data/regression.json``.
+Remake it only when a change of behaviour is meant (new training data, a new model), and say
+so in the commit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from typing import Any
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+STORED = os.path.join(HERE, "data", "regression.json")
+TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
+RUNS = 2000
+SEED = 11
+RANK_K = 3
+RANK_RUNS = 1000
+WITHOUT = ("load-caddy", "place-onboard", "deliver-onboard")
+COMMAND = "python tests/regression.py --write"
+
+
+def measure() -> dict[str, Any]:
+    """The figures the regression tests hold the code to, measured now."""
+    from selfassess.assess import assess, load_experience
+    from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+    from selfassess.domains.tasks import parse_task
+    from selfassess.planner.candidates import candidates
+    from selfassess.planner.engines import engine_spec, prepare
+    from selfassess.planner.rank import Options, rank
+
+    domain = load_domain(bundled_domain_dir())
+    problem = load_problem(domain, domain.default_problem or "")
+    experience = load_experience("default")
+    out: dict[str, Any] = {"command": COMMAND, "experience": experience.description,
+                           "sha256": (experience.provenance or {}).get("sha256"),
+                           "runs": RUNS, "seed": SEED, "tasks": {}}
+    for text in TASKS:
+        task = parse_task(text, problem)
+        a = assess(problem, task.target, task.call.args, experience, runs=RUNS, seed=SEED,
+                   exact=True).assessment
+        assert a.exact is not None and a.duration is not None
+        out["tasks"][text] = {
+            "success_probability": a.success_probability,
+            "duration_mean": a.duration.mean,
+            "duration_std": a.duration.std,
+            "exact_success_probability": a.exact.success_probability,
+            "exact_expected_duration": a.exact.expected_duration,
+            "most_likely_failure": a.most_likely_failure.path
+            if a.most_likely_failure else None,
+        }
+    spec = engine_spec("pyperplan")
+    prepared = prepare(problem, spec).without_actions(frozenset(WITHOUT))
+    found = candidates(problem, spec, prepared, k=RANK_K)
+    ranking = rank(problem, list(found.plans), experience, opts=Options("success"),
+                   runs=RANK_RUNS, seed=SEED, mode="strict", task="assemble goal",
+                   planner={"engine": "pyperplan", "method": "eliminate"})
+    out["ranking"] = {"k": RANK_K, "runs": RANK_RUNS, "without": list(WITHOUT), "plans": [
+        {"steps": [f"{n}({', '.join(a)})" for n, a in e.candidate.steps],
+         "score": e.score,
+         "duration_mean": e.scored.assessment.duration.mean
+         if e.scored.assessment.duration else None}
+        for e in ranking.entries]}
+    return out
+
+
+def main() -> int:
+    """Print the figures measured now; with --write, store them."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--write", action="store_true", help=f"write {STORED}")
+    args = ap.parse_args()
+    values = measure()
+    text = json.dumps(values, indent=2) + "\n"
+    if args.write:
+        os.makedirs(os.path.dirname(STORED), exist_ok=True)
+        with open(STORED, "w", encoding="utf-8") as f:
+            f.write(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

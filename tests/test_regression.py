@@ -1,0 +1,86 @@
+"""Regression: the assessment of the shipped model and the ranking report, with pinned seeds,
+against the values stored in tests/data/regression.json (``python tests/regression.py
+--write`` remakes them).
+
+The bounds are the sample size's. Same code, same seed, same numbers: a run of the same code
+reproduces every stored value exactly. What the bounds allow for is a change in the noise
+alone (another order of random draws, another numpy), under which a Monte-Carlo estimate
+moves like the difference of two independent estimates: for a proportion from n runs, a
+standard deviation of sqrt(2 p (1 - p) / n); for a mean, sqrt(2) σ / sqrt(n). A change within
+Z = 4.5 of those (a false alarm about once in 150,000 comparisons) is noise; beyond, it is a
+change of behaviour and fails. The exact evaluator has no noise: its values must hold to
+1e-9, so a change in what the model learned fails loudly however small.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import pytest
+from regression import STORED, measure
+
+Z = 4.5
+
+
+@pytest.fixture(scope="module")
+def stored() -> dict[str, Any]:
+    with open(STORED, encoding="utf-8") as f:
+        return json.load(f)  # type: ignore[no-any-return]
+
+
+@pytest.fixture(scope="module")
+def now() -> dict[str, Any]:
+    return measure()
+
+
+def proportion_bound(p: float, n: int) -> float:
+    return Z * math.sqrt(2 * max(p * (1 - p), 1.0 / n) / n)
+
+
+def mean_bound(std: float, n: int) -> float:
+    return Z * math.sqrt(2) * std / math.sqrt(n)
+
+
+def test_the_stored_values_are_of_the_shipped_model(stored: dict[str, Any],
+                                                    now: dict[str, Any]) -> None:
+    assert now["sha256"] == stored["sha256"], \
+        "the shipped experience changed: remake the stored values (tests/regression.py)"
+
+
+@pytest.mark.parametrize("task", ["fetch(robot, largegear, caddy)", "assemble(robot, caddy)"])
+def test_assessment_of_the_shipped_model(task: str, stored: dict[str, Any],
+                                         now: dict[str, Any]) -> None:
+    n = stored["runs"]
+    old, new = stored["tasks"][task], now["tasks"][task]
+    # What the model is: exact, no noise.
+    assert new["exact_success_probability"] == pytest.approx(
+        old["exact_success_probability"], abs=1e-9)
+    assert new["exact_expected_duration"] == pytest.approx(
+        old["exact_expected_duration"], abs=1e-6)
+    # What the Monte-Carlo engine says of it: within the noise of n runs.
+    p = old["success_probability"]
+    assert abs(new["success_probability"] - p) <= proportion_bound(p, n)
+    assert abs(new["duration_mean"] - old["duration_mean"]) <= \
+        mean_bound(old["duration_std"], n)
+    # And the estimate agrees with the exact value within its own noise (one estimate).
+    pe = new["exact_success_probability"]
+    assert abs(new["success_probability"] - pe) <= Z * math.sqrt(max(pe * (1 - pe), 1 / n) / n)
+
+
+def test_ranking_report(stored: dict[str, Any], now: dict[str, Any]) -> None:
+    old, new = stored["ranking"], now["ranking"]
+    n = old["runs"]
+    # The planner is deterministic: the same candidates.
+    assert sorted(tuple(p["steps"]) for p in new["plans"]) == \
+        sorted(tuple(p["steps"]) for p in old["plans"])
+    by_steps = {tuple(p["steps"]): p for p in new["plans"]}
+    for p in old["plans"]:
+        q = by_steps[tuple(p["steps"])]
+        assert abs(q["score"] - p["score"]) <= proportion_bound(p["score"], n)
+    # The winner must stay the winner where the stored gap is wider than noise could close.
+    first, second = old["plans"][0], old["plans"][1]
+    gap = first["score"] - second["score"]
+    if gap > proportion_bound(first["score"], n) + proportion_bound(second["score"], n):
+        assert new["plans"][0]["steps"] == first["steps"]
