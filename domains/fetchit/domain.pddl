@@ -90,9 +90,13 @@
 
   ; carry(agent, object, location): drive from the part's station to a location holding it,
   ; by the short route.
+  ; carry and place: two alternative pre-conditions, the part held in a side grasp or in a
+  ; top grasp. The robot acts differently in each (a part held from the top hangs lower and
+  ; is let go of from above), so it learns each from its own experience.
   (:action carry
     :parameters (?a - agent ?p - part ?l - location)
-    :precondition (and (holding ?a ?p) (at ?a ?p))
+    :precondition (or (and (holding ?a ?p) (at ?a ?p) (not (grasp-from-top ?a ?p)))
+                      (and (holding ?a ?p) (at ?a ?p) (grasp-from-top ?a ?p)))
     :effect (and (at ?a ?l) (not (at ?a ?p)) (holding ?a ?p)))
 
   (:action carry-perimeter
@@ -103,7 +107,10 @@
   ; place(agent, object, caddy): put the held part into its caddy compartment.
   (:action place
     :parameters (?a - agent ?p - part ?c - container)
-    :precondition (and (holding ?a ?p) (at ?a ?c) (not (caddy-loaded ?a ?c)))
+    :precondition (or (and (holding ?a ?p) (at ?a ?c) (not (caddy-loaded ?a ?c))
+                           (not (grasp-from-top ?a ?p)))
+                      (and (holding ?a ?p) (at ?a ?c) (not (caddy-loaded ?a ?c))
+                           (grasp-from-top ?a ?p)))
     :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p))
                  (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)))
 
