@@ -122,8 +122,9 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         before_n = len(experience.observations)
         if not as_json:
             _say(2, f"ranking them by {by}, {runs} simulated runs each, from "
-                 f"{experience.description}: {before_n} observations"
-                 + (f" ({seeded} seeded from the embedded training)" if seeded else ""))
+                 f"{experience.description}"
+                 + (f"; {seeded} of them seeded from the embedded training" if seeded
+                    else ""))
         with progress(len(found.plans), "      assessing", minimum=1) as step:
             ranking = do_rank(problem, list(found.plans), experience,
                               opts=Options(by), runs=runs, seed=seed,
