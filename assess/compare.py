@@ -9,6 +9,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from selfassess.assess.experience import json_lines
 from selfassess.assess.interpreter import Run, location
 from selfassess.assess.stats import kl_gaussian, kl_knn, summarize, total_variation, wilson
@@ -99,9 +101,48 @@ def compare(expected: Sequence[RunRecord], actual: Sequence[RunRecord]) -> dict[
         "duration_kl": kl,
         "failure_location_tv": total_variation(dist_e, dist_a),
         "expected_inside_actual_interval": lo <= exp["success_probability"] <= hi,
+        "noise": noise_floor(expected, n),
         "note": f"with {n} actual runs the 95% interval of the actual success rate is "
                 f"{hi - lo:.2f} wide",
     }
+
+
+def noise_floor(expected: Sequence[RunRecord], n: int, *, draws: int = 1000,
+                seed: int = 0) -> dict[str, Any] | None:
+    """What the distances come to from sampling noise alone, with ``n`` actual runs.
+
+    Even a model that is exactly right does not give zero: ``n`` actual runs are a sample,
+    and a sample's location distribution and durations differ from the model's. Splitting
+    the expected runs at random, ``draws`` times, into ``n`` that play the actual runs and
+    the rest that play the expected ones (so the model is right by construction, and the
+    two sides are independent, as they are in an evaluation) and measuring each split as
+    :func:`compare` does gives the distances to expect under that hypothesis: their mean
+    and 95th percentile. An observed distance above the 95th percentile is evidence that the
+    model is wrong; one below it is not, whatever a target says. None when there are fewer
+    than ``2 n`` expected runs to split. Seeded: the same runs give the same figures.
+    """
+    m = len(expected)
+    if n < 2 or m < 2 * n:
+        return None
+    rng = np.random.default_rng(seed)
+    keys = sorted({r.failure_location if not r.success else "success" for r in expected})
+    index = {k: i for i, k in enumerate(keys)}
+    cat = np.array([index[r.failure_location if not r.success else "success"]
+                    for r in expected])
+    dur = np.array([r.duration for r in expected])
+    tv, kls, knn = np.empty(draws), np.empty(draws), np.empty(draws)
+    for i in range(draws):
+        perm = rng.permutation(m)
+        a, e = perm[:n], perm[n:]
+        pa = np.bincount(cat[a], minlength=len(keys)) / n
+        pe = np.bincount(cat[e], minlength=len(keys)) / (m - n)
+        tv[i] = 0.5 * np.abs(pa - pe).sum()
+        kls[i] = kl_gaussian(dur[a], dur[e])
+        knn[i] = kl_knn(dur[a], dur[e])
+    return {"runs": n, "draws": draws, "seed": seed,
+            "tv_mean": float(tv.mean()), "tv_95": float(np.quantile(tv, 0.95)),
+            "kl_mean": float(kls.mean()), "kl_95": float(np.quantile(kls, 0.95)),
+            "knn_mean": float(knn.mean()), "knn_95": float(np.quantile(knn, 0.95))}
 
 
 def one_run(expected: Sequence[RunRecord], actual: RunRecord) -> dict[str, Any]:

@@ -185,7 +185,22 @@ def _measures(result: dict[str, Any]) -> str:
             f"<tr><th>failure-location distance (total variation)</th>"
             f"<td>{result['failure_location_tv']:.3f}</td></tr>"
             f"<tr><th>expected success probability</th><td>{inside} the actual 95% "
-            f"interval</td></tr></table><p class='note'>{html.escape(result['note'])}</p>")
+            f"interval</td></tr>" + _noise_rows(result.get("noise")) +
+            f"</table><p class='note'>{html.escape(result['note'])}</p>")
+
+
+def _noise_rows(noise: dict[str, Any] | None) -> str:
+    if not noise:
+        return ""
+    head = (f"from sampling noise alone at {noise['runs']} actual runs (mean; 95th "
+            "percentile)")
+    return (f"<tr><th colspan='2'>{head}</th></tr>"
+            f"<tr><th>duration D<sub>KL</sub>, normal fits</th>"
+            f"<td>{noise['kl_mean']:.3f}; {noise['kl_95']:.3f}</td></tr>"
+            f"<tr><th>duration D<sub>KL</sub>, 1-nearest-neighbour</th>"
+            f"<td>{noise['knn_mean']:.3f}; {noise['knn_95']:.3f}</td></tr>"
+            f"<tr><th>failure-location total variation</th>"
+            f"<td>{noise['tv_mean']:.3f}; {noise['tv_95']:.3f}</td></tr>")
 
 
 # The page checks itself once loaded: every picture decoded and every inline SVG laid out.

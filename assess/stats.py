@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 Z95 = 1.959963984540054
 QUANTILES = (5, 25, 50, 75, 95)
@@ -48,7 +49,7 @@ def summarize(values: Sequence[float]) -> Summary | None:
                    {q: float(v) for q, v in zip(QUANTILES, qs, strict=True)})
 
 
-def kl_gaussian(actual: Sequence[float], expected: Sequence[float]) -> float:
+def kl_gaussian(actual: npt.ArrayLike, expected: npt.ArrayLike) -> float:
     """D_KL(P‖Q) between normal fits of the actual (P) and expected (Q) samples.
 
     Closed form: log(σ_Q/σ_P) + (σ_P² + (μ_P − μ_Q)²) / (2σ_Q²) − 1/2. A zero standard
@@ -63,7 +64,7 @@ def kl_gaussian(actual: Sequence[float], expected: Sequence[float]) -> float:
     return float(math.log(sq / sp) + (sp * sp + (mp - mq) ** 2) / (2 * sq * sq) - 0.5)
 
 
-def kl_knn(actual: Sequence[float], expected: Sequence[float]) -> float:
+def kl_knn(actual: npt.ArrayLike, expected: npt.ArrayLike) -> float:
     """D_KL(P‖Q) by the 1-nearest-neighbour estimator of Wang, Kulkarni and Verdú (2009).
 
     For 1-D samples x (n from P) and y (m from Q):

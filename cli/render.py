@@ -104,6 +104,13 @@ def comparison_text(c: dict[str, Any], task: str) -> str:
         rows.append(f"Duration D_KL(P_actual ‖ Q_expected): {kl['value']:.3f} (normal fits); "
                     f"{kl['knn']:.3f} (1-nearest-neighbour estimator)")
     rows.append(f"Failure-location distance (total variation): {c['failure_location_tv']:.3f}")
+    noise = c.get("noise")
+    if noise and "kl_95" in noise:
+        rows.append(f"From sampling noise alone at {noise['runs']} actual runs (the model "
+                    f"right by construction, {noise['draws']} draws): D_KL {noise['kl_mean']:.3f} "
+                    f"(95% ≤ {noise['kl_95']:.3f}) normal, {noise['knn_mean']:.3f} "
+                    f"(95% ≤ {noise['knn_95']:.3f}) 1-NN; total variation "
+                    f"{noise['tv_mean']:.3f} (95% ≤ {noise['tv_95']:.3f})")
     verdict = "inside" if c["expected_inside_actual_interval"] else "OUTSIDE"
     rows.append(f"Expected success probability is {verdict} the actual 95% interval; "
                 f"{c['note']}")

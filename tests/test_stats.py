@@ -45,3 +45,32 @@ def test_total_variation() -> None:
     assert total_variation({"a": 0.5, "b": 0.5}, {"a": 0.5, "b": 0.5}) == 0.0
     assert total_variation({"a": 1.0}, {"b": 1.0}) == 1.0
     assert total_variation({"a": 0.6, "b": 0.4}, {"a": 0.4, "c": 0.6}) == pytest.approx(0.6)
+
+
+def test_noise_floor_shrinks_with_runs_and_separates_another_model() -> None:
+    from selfassess.assess import assess
+    from selfassess.assess.compare import RunRecord, compare, noise_floor
+    from selfassess.assess.experience import embedded
+    from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+    from selfassess.domains.tasks import parse_task
+
+    domain = load_domain(bundled_domain_dir())
+    problem = load_problem(domain, domain.default_problem or "")
+    task = parse_task("fetch(robot, largegear, caddy)", problem)
+
+    def runs(db: str, n: int, seed: int) -> list[RunRecord]:
+        s = assess(problem, task.target, task.call.args, embedded(db), runs=n, seed=seed)
+        return [RunRecord.of("t", r) for r in s.simulation.runs]
+
+    expected = runs("arena", 1000, 1)
+    small, large = noise_floor(expected, 25, draws=300), noise_floor(expected, 200, draws=300)
+    assert small is not None and large is not None
+    # More actual runs, less noise: the floor falls (as 1/sqrt(n) for the TV).
+    assert small["tv_mean"] > large["tv_mean"] > 0
+    assert small["kl_mean"] > large["kl_mean"] >= 0
+    assert noise_floor(expected, 25, draws=300) == small  # seeded
+    assert noise_floor(expected, 600) is None  # not enough runs to split
+    # A different model (the stand-in's fetch fails at pickup, the arena's rarely) is far
+    # outside the noise of its own sample size.
+    other = compare(expected, runs("standin", 100, 2))
+    assert other["failure_location_tv"] > other["noise"]["tv_95"]
