@@ -26,7 +26,7 @@ import numpy as np
 
 from selfassess.assess.compare import RunRecord
 
-MAX_LOCATIONS = 10  # the rest are summed into "other"
+MAX_LOCATIONS = 14  # the rest are summed into "other"
 EXPECTED_COLOUR, ACTUAL_COLOUR = "#4C72B0", "#DD8452"
 
 
@@ -100,7 +100,7 @@ def locations_figure(expected: Sequence[RunRecord], actual: Sequence[RunRecord],
     ax.set_xlabel("fraction of runs")
     title = f"Where runs of {task} ended"
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     return _render(fig, "locations", title)
 

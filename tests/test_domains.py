@@ -62,8 +62,8 @@ def test_table_ii_scripts(fetchit: Domain) -> None:
 def test_groups_partition_the_effects(fetchit: Domain) -> None:
     carry = fetchit.actions["carry"]
     assert [g.name for g in carry.groups] == ["arrive", "keep"]
-    assert {f.name: f.group for f in carry.failures} == {"stuck": "arrive", "off-station": "arrive",
-                                                        "dropped": "keep"}
+    assert {f.name: f.group for f in carry.failures} == {
+        "stuck": "arrive", "off-station": "arrive", "dropped": "keep", "lost-grip": "keep"}
 
 
 def test_gotos_and_bounds(shuttle: Domain, fetchit: Domain) -> None:
