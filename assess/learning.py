@@ -200,7 +200,12 @@ class LearnedModel:
 
     def model(self, action: Action, args: tuple[str, ...], state: frozenset[Atom]) -> ActionModel:
         """The distribution of ``action(args)`` started in ``state`` (whose Π must hold)."""
-        piset = pre_set(action, args, state)
+        return self.model_of(action, args, pre_set(action, args, state))
+
+    def model_of(self, action: Action, args: tuple[str, ...], piset: frozenset[int]
+                 ) -> ActionModel:
+        """The distribution of ``action(args)`` when exactly the disjuncts ``piset`` of its
+        pre-condition hold."""
         key = (action.name, args, piset)
         cached = self._cache.get(key)
         if cached is None:
