@@ -1,24 +1,28 @@
 """Learning from experience, simulating tasks, and scoring them.
 
 The public entry point is :func:`assess`: from a problem's initial state, simulate a task (an
-action, a script or a plan) with the reference interpreter over the model learned from the
-given experience, and summarise the runs into an :class:`Assessment`.
+action, a script or a plan) over the model learned from the
+given experience (by the vectorized engine, or by the reference interpreter), and summarise
+the runs into an :class:`Assessment`.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+
+import numpy as np
 
 from selfassess.assess.exact import ExactEvaluator
 from selfassess.assess.experience import Experience, load_experience
 from selfassess.assess.interpreter import MODES, Mode, Target
 from selfassess.assess.learning import LearnedModel
-from selfassess.assess.report import Assessment, build
-from selfassess.assess.simulate import Simulation, simulate
-from selfassess.domains.model import Problem, Script, binding_of
+from selfassess.assess.report import Assessment, build, summarise
+from selfassess.assess.simulate import Simulation, VectorSimulation, simulate, simulate_vector
+from selfassess.domains.model import Atom, Problem, Script, binding_of
 
-__all__ = ["MODES", "Assessment", "Experience", "LearnedModel", "Mode",
+__all__ = ["ENGINES", "MODES", "Assessment", "Experience", "LearnedModel", "Mode",
            "Scored", "assess", "load_experience"]
 
 
@@ -27,22 +31,60 @@ class Scored:
     """An assessment together with the runs it summarises."""
 
     assessment: Assessment
-    simulation: Simulation
+    simulation: Simulation | VectorSimulation
+
+
+ENGINES = ("vector", "reference")
 
 
 def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: Experience,
            *, runs: int = 1000, seed: int = 0, mode: Mode = "strict", exact: bool = False,
            label: str | None = None, model: LearnedModel | None = None,
-           progress: Callable[[int], None] | None = None) -> Scored:
-    """Assess ``target(args)`` from the problem's initial state. Same seed, same numbers."""
+           progress: Callable[[int], None] | None = None,
+           engine: str = "vector") -> Scored:
+    """Assess ``target(args)`` from the problem's initial state. Same seed, same numbers.
+
+    ``engine``: ``vector`` (the default; many runs at once, :mod:`selfassess.assess.vector`)
+    or ``reference`` (the reference interpreter, one run at a time, with each run's trace).
+    The two agree in distribution, not draw for draw.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
     model = model or LearnedModel(problem.domain, experience.observations, problem.objects)
-    sim = simulate(model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
-                   progress=progress)
     ex = ExactEvaluator(model, mode).evaluate(target, args, problem.init) if exact else None
     script = target if isinstance(target, Script) else None
     binding = binding_of(target.params, args)
     task = label or f"{target.name}({', '.join(args)})"
     standin = bool(experience.provenance and experience.provenance.get("standin"))
-    a = build(task, script, binding, problem.init, sim.runs, sim.backoffs, mode=mode, seed=seed,
-              experience=experience.description, standin=standin, exact=ex)
-    return Scored(a, sim)
+    if engine == "reference":
+        sim: Simulation | VectorSimulation = simulate(
+            model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
+            progress=progress)
+        assert isinstance(sim, Simulation)
+        a = build(task, script, binding, problem.init, sim.runs, sim.backoffs, mode=mode,
+                  seed=seed, experience=experience.description, standin=standin, exact=ex)
+        return Scored(a, sim)
+    vs = simulate_vector(model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
+                         progress=progress)
+    v = vs.vector
+    failed = ~v.success
+    stops: Counter[tuple[tuple[str, ...], str | None]] = Counter()
+    roots: Counter[tuple[tuple[str, ...], str | None]] = Counter()
+    pairs_s = np.stack([v.stop[failed], v.reason[failed]], axis=1)
+    pairs_r = np.stack([v.root[failed], v.reason[failed]], axis=1)
+    for pairs, out in ((pairs_s, stops), (pairs_r, roots)):
+        if len(pairs):
+            keys, counts = np.unique(pairs, axis=0, return_counts=True)
+            for (pid, rid), c in zip(keys.tolist(), counts.tolist(), strict=True):
+                out[(v.paths[pid], v.reasons[rid])] += c
+    width = len(v.atoms)
+    states: Counter[frozenset[Atom]] = Counter()
+    for key, c in v.failure_states.items():
+        bits = np.unpackbits(np.frombuffer(key, dtype=np.uint8))[:width].astype(bool)
+        states[frozenset(a for a, on in zip(v.atoms, bits, strict=True) if on)] += c
+    a = summarise(task, script, binding, problem.init, success=v.success,
+                  durations=v.duration, stops=stops, roots=roots, states=states,
+                  backoffs=vs.backoffs, mode=mode, seed=seed,
+                  experience=experience.description, standin=standin, exact=ex,
+                  engine="vector")
+    return Scored(a, vs)

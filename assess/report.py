@@ -13,6 +13,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from selfassess.assess.exact import ExactResult
 from selfassess.assess.interpreter import Run, location
 from selfassess.assess.learning import Backoff
@@ -84,6 +86,7 @@ class Assessment:
     standin: bool
     exact: ExactResult | None = None
     durations: tuple[float, ...] = field(default=(), repr=False)
+    engine: str = "reference"
 
     @property
     def most_likely_failure(self) -> Location | None:
@@ -99,7 +102,7 @@ class Assessment:
             "mode": self.mode,
             "runs": self.runs,
             "seed": self.seed,
-            "engine": "reference",
+            "engine": self.engine,
             "experience": self.experience,
             "standin_experience": self.standin,
             "success_probability": self.success_probability,
@@ -127,16 +130,18 @@ class Assessment:
         return out
 
 
-def _locations(paths: Sequence[tuple[str, ...]], reasons: Sequence[str | None], n: int,
-               level: int | None) -> tuple[Location, ...]:
+Located = Counter[tuple[tuple[str, ...], str | None]]  # (path, reason) -> runs
+
+
+def _locations(pairs: Located, n: int, level: int | None) -> tuple[Location, ...]:
     counts: Counter[str] = Counter()
     why: dict[str, Counter[str | None]] = {}
     depth: dict[str, int] = {}
-    for path, reason in zip(paths, reasons, strict=True):
+    for (path, reason), c in sorted(pairs.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
         cut = path if level is None else path[: level + 1]
         key = location(cut)
-        counts[key] += 1
-        why.setdefault(key, Counter())[reason] += 1
+        counts[key] += c
+        why.setdefault(key, Counter())[reason] += c
         depth[key] = len(cut) - 1
     # Most likely first; ties broken by the path text so that the order is reproducible.
     ordered = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
@@ -149,31 +154,46 @@ def build(task: str, target_script: Script | None, binding: dict[str, str],
           mode: str, seed: int, experience: str, standin: bool,
           exact: ExactResult | None = None) -> Assessment:
     """Summarise simulated runs of one task into an assessment."""
-    n = len(runs)
-    ok = [r for r in runs if r.success]
     failed = [r for r in runs if not r.success]
-    stops = [r.stop or () for r in failed]
-    reasons = [r.reason for r in failed]
-    max_depth = max((len(p) - 1 for p in stops), default=0)
-    by_level = {lvl: _locations(stops, reasons, n, lvl) for lvl in range(1, max_depth + 1)}
-    roots = _locations([r.root or () for r in failed], reasons, n, None)
-    states: Counter[tuple[tuple[str, ...], tuple[str, ...], str | None]] = Counter()
-    for r in failed:
-        added = tuple(sorted(str(a) for a in r.state - init))
-        removed = tuple(sorted(str(a) for a in init - r.state))
-        states[(added, removed, _named_failure(target_script, binding, r.state))] += 1
+    stops: Located = Counter((r.stop or (), r.reason) for r in failed)
+    roots: Located = Counter((r.root or (), r.reason) for r in failed)
+    states: Counter[frozenset[Atom]] = Counter(r.state for r in failed)
+    return summarise(task, target_script, binding, init,
+                     success=np.array([r.success for r in runs], dtype=bool),
+                     durations=np.array([r.duration for r in runs], dtype=float),
+                     stops=stops, roots=roots, states=states, backoffs=backoffs, mode=mode,
+                     seed=seed, experience=experience, standin=standin, exact=exact,
+                     engine="reference")
+
+
+def summarise(task: str, target_script: Script | None, binding: dict[str, str],
+              init: frozenset[Atom], *, success: np.ndarray, durations: np.ndarray,
+              stops: Located, roots: Located, states: Counter[frozenset[Atom]],
+              backoffs: Sequence[Backoff], mode: str, seed: int, experience: str,
+              standin: bool, exact: ExactResult | None, engine: str) -> Assessment:
+    """The assessment from what the runs came to: outcomes and durations, run by run;
+    where the failed ones stopped (and why), their root causes and final states, counted.
+    Every engine summarises through here, so their reports cannot drift apart."""
+    n = len(success)
+    k = int(success.sum())
+    max_depth = max((len(p) - 1 for p, _ in stops), default=0)
+    by_level = {lvl: _locations(stops, n, lvl) for lvl in range(1, max_depth + 1)}
+    named: Counter[tuple[tuple[str, ...], tuple[str, ...], str | None]] = Counter()
+    for state, c in states.items():
+        added = tuple(sorted(str(a) for a in state - init))
+        removed = tuple(sorted(str(a) for a in init - state))
+        named[(added, removed, _named_failure(target_script, binding, state))] += c
     fstates = tuple(FailureState(a, rm, m, c, c / n) for (a, rm, m), c in
-                    sorted(states.items(), key=lambda kv: (-kv[1], kv[0][0], kv[0][1])))
-    durations = tuple(r.duration for r in runs)
+                    sorted(named.items(), key=lambda kv: (-kv[1], kv[0][0], kv[0][1])))
     return Assessment(
         task=task, mode=mode, runs=n, seed=seed, experience=experience,
-        successes=len(ok), success_probability=len(ok) / n,
-        success_interval=wilson(len(ok), n), duration=summarize(durations),
-        duration_success=summarize([r.duration for r in ok]),
-        failure_locations=_locations(stops, reasons, n, None), by_level=by_level,
-        root_causes=roots, failure_states=fstates,
+        successes=k, success_probability=k / n,
+        success_interval=wilson(k, n), duration=summarize(durations),
+        duration_success=summarize(durations[success]),
+        failure_locations=_locations(stops, n, None), by_level=by_level,
+        root_causes=_locations(roots, n, None), failure_states=fstates,
         backed_off=tuple(sorted({str(b) for b in backoffs})), standin=standin, exact=exact,
-        durations=durations)
+        durations=tuple(durations.tolist()), engine=engine)
 
 
 def _named_failure(script: Script | None, binding: dict[str, str],

@@ -1,15 +1,25 @@
-"""Monte-Carlo assessment with the reference interpreter over the learned-model world."""
+"""Monte-Carlo assessment over the learned-model world: the reference interpreter one run at a
+time (:func:`simulate`), or the vectorized engine many at once (:func:`simulate_vector`).
+
+Both give a simulation with the same reading: each run's outcome and duration as arrays,
+each run as a :class:`~selfassess.assess.compare.RunRecord`, and the back-offs used.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from selfassess.assess.interpreter import Interpreter, Mode, Outcome, Run, Target
+from selfassess.assess.interpreter import Interpreter, Mode, Outcome, Run, Target, location
 from selfassess.assess.learning import Backoff, LearnedModel
+from selfassess.assess.vector import VectorEngine, VectorRuns
 from selfassess.domains.model import Action, Atom, apply
+
+if TYPE_CHECKING:
+    from selfassess.assess.compare import RunRecord
 
 
 class ModelWorld:
@@ -41,10 +51,54 @@ class ModelWorld:
 
 @dataclass(frozen=True)
 class Simulation:
-    """The runs of one Monte-Carlo assessment and the back-offs they used."""
+    """The runs of one Monte-Carlo assessment by the reference interpreter (each with its
+    trace) and the back-offs they used."""
 
     runs: tuple[Run, ...]
     backoffs: tuple[Backoff, ...]
+
+    def outcomes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each run's success (bool) and duration (s)."""
+        return (np.array([r.success for r in self.runs], dtype=bool),
+                np.array([r.duration for r in self.runs], dtype=float))
+
+    def records(self, task: str) -> list[RunRecord]:
+        """Each run as a runs-file record."""
+        from selfassess.assess.compare import RunRecord
+
+        return [RunRecord.of(task, r) for r in self.runs]
+
+
+@dataclass(frozen=True)
+class VectorSimulation:
+    """The runs of one Monte-Carlo assessment by the vectorized engine, as arrays."""
+
+    vector: VectorRuns
+    backoffs: tuple[Backoff, ...]
+
+    def outcomes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each run's success (bool) and duration (s)."""
+        return self.vector.success, self.vector.duration
+
+    def records(self, task: str) -> list[RunRecord]:
+        """Each run as a runs-file record."""
+        from selfassess.assess.compare import RunRecord
+
+        v = self.vector
+        where = [location(p) for p in v.paths]
+        return [RunRecord(task, bool(ok), float(d), "success" if ok else where[s],
+                          "success" if ok else where[r])
+                for ok, d, s, r in zip(v.success.tolist(), v.duration.tolist(),
+                                       v.stop.tolist(), v.root.tolist(), strict=True)]
+
+
+def simulate_vector(model: LearnedModel, target: Target, args: tuple[str, ...],
+                    state: frozenset[Atom], *, runs: int, seed: int, mode: Mode,
+                    progress: Callable[[int], None] | None = None) -> VectorSimulation:
+    """Run the task ``runs`` times from ``state`` with the vectorized engine; same seed,
+    same runs."""
+    v = VectorEngine(model, target, args, state, mode).run(runs, seed, progress)
+    return VectorSimulation(v, v.backoffs)
 
 
 def simulate(model: LearnedModel, target: Target, args: tuple[str, ...],

@@ -39,7 +39,7 @@ class Summary:
                 "quantiles": {str(q): v for q, v in self.quantiles.items()}}
 
 
-def summarize(values: Sequence[float]) -> Summary | None:
+def summarize(values: Sequence[float] | np.ndarray) -> Summary | None:
     """Summary of a sample; None for an empty one."""
     if len(values) == 0:
         return None

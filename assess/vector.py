@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from selfassess.assess.interpreter import END, Mode, Target, call_label, failure_text
-from selfassess.assess.learning import ActionModel, Backoff, LearnedModel
+from selfassess.assess.interpreter import END, Mode, Target, call_label, failure_text, unmet
+from selfassess.assess.learning import ActionModel, Backoff, Durations, LearnedModel, pre_set
 from selfassess.domains.model import (
     Action,
     Atom,
@@ -41,7 +41,9 @@ from selfassess.domains.model import (
     Dnf,
     Goto,
     Script,
+    apply,
     binding_of,
+    dnf_holds,
     ground_conj,
     ground_dnf,
 )
@@ -58,18 +60,47 @@ class _Cond:
 
     conjs: list[tuple[np.ndarray, np.ndarray, Conj]]
 
-    def holds(self, S: np.ndarray) -> np.ndarray:
-        out = np.zeros(len(S), dtype=bool)
-        for cols, pols, _ in self.conjs:
-            out |= np.all(S[:, cols] == pols, axis=1) if len(cols) else True
+    def holds(self, S: np.ndarray, rows: Rows) -> np.ndarray:
+        """Whether the DNF holds, for each of ``rows``."""
+        out = np.zeros(len(rows), dtype=bool)
+        for k in range(len(self.conjs)):
+            out |= self.conj(S, rows, k)
         return out
 
-    def each(self, S: np.ndarray) -> np.ndarray:
-        """Which disjuncts hold: rollouts × disjuncts."""
-        out = np.empty((len(S), len(self.conjs)), dtype=bool)
-        for k, (cols, pols, _) in enumerate(self.conjs):
-            out[:, k] = np.all(S[:, cols] == pols, axis=1) if len(cols) else True
+    def conj(self, S: np.ndarray, rows: Rows, k: int) -> np.ndarray:
+        """Whether disjunct ``k`` holds, for each of ``rows``: one column gather a literal
+        (the state is column-major), never a copy of whole rows."""
+        cols, pols, _ = self.conjs[k]
+        out = np.ones(len(rows), dtype=bool)
+        for c, p in zip(cols.tolist(), pols.tolist(), strict=True):
+            col = S[:, c][rows]
+            out &= col if p else ~col
         return out
+
+    def missing(self, S: np.ndarray, rows: Rows, k: int) -> np.ndarray:
+        """Which literals of disjunct ``k`` are unmet: rows × literals."""
+        cols, pols, _ = self.conjs[k]
+        out = np.empty((len(rows), len(cols)), dtype=bool)
+        for j, (c, p) in enumerate(zip(cols.tolist(), pols.tolist(), strict=True)):
+            col = S[:, c][rows]
+            out[:, j] = ~col if p else col
+        return out
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """One ground action's learned branches as arrays: cumulative probabilities, the
+    columns their updates touch with what each branch does there (``S = S & keep | put``),
+    each branch's duration distribution, success and failure reason."""
+
+    cum: np.ndarray
+    cols: np.ndarray
+    keep: np.ndarray
+    put: np.ndarray
+    label: np.ndarray
+    durations: list[Durations]
+    ok: np.ndarray
+    reason: np.ndarray
 
 
 @dataclass
@@ -121,11 +152,16 @@ class VectorEngine:
     """Rollouts of ``target(args)`` from ``init`` under ``model``, many at a time."""
 
     def __init__(self, model: LearnedModel, target: Target, args: tuple[str, ...],
-                 init: frozenset[Atom], mode: Mode = "strict") -> None:
+                 init: frozenset[Atom], mode: Mode = "strict", *,
+                 shared_strict: bool = True) -> None:
         if mode not in ("strict", "monitor"):
             raise ValueError(f"unknown mode {mode!r}; valid: strict, monitor")
         self.model, self.target, self.args, self.init, self.mode = model, target, args, \
             init, mode
+        # The strict semantics runs on one shared state (see _chunk_strict); False runs it
+        # on the general per-rollout state instead, which the tests use to check one
+        # against the other.
+        self.shared_strict = shared_strict
         self.domain = model.domain
         self.col: dict[Atom, int] = {}
         for a in sorted(init, key=str):
@@ -142,7 +178,10 @@ class VectorEngine:
         self._reason_id: dict[str, int] = {}
         self._conds: dict[Dnf, _Cond] = {}
         self._models: dict[tuple[str, tuple[str, ...], frozenset[int]], ActionModel] = {}
+        self._plans: dict[tuple[str, tuple[str, ...], frozenset[int]], _Plan] = {}
         self.backoffs: set[Backoff] = set()
+        # Every bulk draw, (kind, size, parameter): what a benchmark replays as its floor.
+        self.draws: list[tuple[str, int, float]] = []
 
     # --- compilation --------------------------------------------------------------------
     def _column(self, atom: Atom) -> int:
@@ -231,7 +270,10 @@ class VectorEngine:
         done = 0
         for chunk, start in enumerate(range(0, runs, CHUNK)):
             n = min(CHUNK, runs - start)
-            parts.append(self._chunk(n, np.random.default_rng([seed, chunk]), states))
+            rng = np.random.default_rng([seed, chunk])
+            shared = self.mode == "strict" and self.shared_strict
+            parts.append(self._chunk_strict(n, rng, states) if shared
+                         else self._chunk(n, rng, states))
             done += n
             if progress is not None:
                 progress(done)
@@ -239,18 +281,174 @@ class VectorEngine:
         return VectorRuns(cat[0], cat[1], cat[2], cat[3], cat[4], self.paths, self.reasons,
                           self.atoms, states, tuple(sorted(self.backoffs, key=str)))
 
+    # --- strict semantics: one shared state ---------------------------------------------
+    # Under the strict semantics a failed step ends the run, and every action has exactly
+    # one branch in which all its groups succeed. So the rollouts still running have all
+    # seen the same branches and are in one and the same state: the state, the program
+    # counters and every condition are computed once, and only what differs between the
+    # rollouts (which branch each one drew, its duration) is an array.
+
+    def _chunk_strict(self, n: int, rng: np.random.Generator, states: Counter[bytes]
+                      ) -> tuple[np.ndarray, ...]:
+        self.rng = rng
+        self.D = np.zeros(n)
+        self.stop_a = np.full(n, NONE, dtype=np.int64)
+        self.root_a = self.stop_a.copy()
+        self.reason_a = self.stop_a.copy()
+        self.states = states
+        label = call_label(self.target.name, self.args) \
+            if not self.target.name.startswith("plan:") else self.target.name
+        # The rollouts still running and their durations so far, aligned: a run's total is
+        # written to D when it fails or finishes, never scattered step by step.
+        alive, d, _ = self._s_call(self.target, self.args, (label,), np.arange(n),
+                                   np.zeros(n), self.init, [])
+        self.D[alive] = d
+        success = np.zeros(n, dtype=bool)
+        success[alive] = True
+        return success, self.D, self.stop_a, self.root_a, self.reason_a
+
+    def _s_fail(self, rows: Rows, d: np.ndarray, stop: int, reason: int,
+                state: frozenset[Atom]) -> None:
+        # Strict semantics has no culprits to consult: the root cause is where it stopped.
+        self.D[rows] = d
+        self.stop_a[rows] = stop
+        self.root_a[rows] = stop
+        self.reason_a[rows] = reason
+        row = np.zeros(len(self.atoms), dtype=bool)
+        for a in state:
+            row[self.col[a]] = True
+        self.states[np.packbits(row).tobytes()] += len(rows)
+
+    def _s_call(self, target: Target, args: tuple[str, ...], path: tuple[str, ...],
+                alive: Rows, d: np.ndarray, state: frozenset[Atom], stack: list[str]
+                ) -> tuple[Rows, np.ndarray, frozenset[Atom]]:
+        b = binding_of(target.params, args)
+        here = self._pid(path)
+        for what, dnf in (("pre-condition", target.pre), ("operating condition",
+                                                          target.operating)):
+            g = ground_dnf(dnf, b)
+            if not dnf_holds(g, state):
+                text = ", ".join(map(str, unmet(g, state)))
+                self._s_fail(alive, d, here, self._rid(f"{what} not met: {text}"), state)
+                return alive[:0], d[:0], state
+        if isinstance(target, Action):
+            return self._s_primitive(target, args, here, alive, d, state)
+        return self._s_script(target, args, b, path, here, alive, d, state, stack)
+
+    def _s_primitive(self, action: Action, args: tuple[str, ...], here: int, alive: Rows,
+                     d: np.ndarray, state: frozenset[Atom]
+                     ) -> tuple[Rows, np.ndarray, frozenset[Atom]]:
+        piset = pre_set(action, args, state)
+        m = self._model(action, args, piset)
+        plan = self._branch_plan(action, args, piset)
+        n = len(alive)
+        self.draws.append(("random", n, 0.0))
+        u = self.rng.random(n)
+        # Branch 0 is the one where every group succeeds (each group lists success first),
+        # so one comparison tells the survivors; only the few that failed need their branch.
+        # Durations are drawn label by label in the same order as the general engine.
+        if plan.ok[0]:
+            failed = np.flatnonzero(u >= plan.cum[0])
+            n_ok = n - len(failed)
+            dur_ok = _draw(plan.durations[0], self.rng, n_ok, self.draws) if n_ok else None
+            if len(failed):
+                pick = np.minimum(np.searchsorted(plan.cum, u[failed], side="right"),
+                                  len(plan.cum) - 1)
+                df = d[failed]
+                label = plan.label[pick]
+                for li in np.flatnonzero(np.bincount(label)):
+                    sel = label == li
+                    df[sel] += _draw(plan.durations[li], self.rng, int(sel.sum()), self.draws)
+                rows = alive[failed]
+                for bi in np.flatnonzero(np.bincount(pick)):
+                    sel = pick == bi
+                    self._s_fail(rows[sel], df[sel], here, int(plan.reason[bi]),
+                                 self._after(m, int(bi), state))
+                keep = np.ones(n, dtype=bool)
+                keep[failed] = False
+                alive, d = alive[keep], d[keep]
+                if dur_ok is not None:
+                    d += dur_ok
+            elif dur_ok is not None:
+                d = d + dur_ok  # a new array: the caller's is not ours to change
+            return alive, d, self._after(m, 0, state)
+        # No branch where everything succeeds (a group learned to always fail): all fail.
+        pick = np.minimum(np.searchsorted(plan.cum, u, side="right"), len(plan.cum) - 1)
+        d = d.copy()
+        label = plan.label[pick]
+        for li in np.flatnonzero(np.bincount(label)):
+            sel = label == li
+            d[sel] += _draw(plan.durations[li], self.rng, int(sel.sum()), self.draws)
+        for bi in np.flatnonzero(np.bincount(pick)):
+            sel = pick == bi
+            self._s_fail(alive[sel], d[sel], here, int(plan.reason[bi]),
+                         self._after(m, int(bi), state))
+        return alive[:0], d[:0], state
+
+    @staticmethod
+    def _after(m: ActionModel, bi: int, state: frozenset[Atom]) -> frozenset[Atom]:
+        for lits in m.branches[bi].updates:
+            state = apply(state, lits)
+        return state
+
+    def _s_script(self, script: Script, args: tuple[str, ...], b: dict[str, str],
+                  path: tuple[str, ...], here: int, alive: Rows, d: np.ndarray,
+                  state: frozenset[Atom], stack: list[str]
+                  ) -> tuple[Rows, np.ndarray, frozenset[Atom]]:
+        if script.max_depth is not None and stack.count(script.name) >= script.max_depth:
+            self._s_fail(alive, d, here,
+                         self._rid(f"depth bound ({script.max_depth}) reached"), state)
+            return alive[:0], d[:0], state
+        inner = [*stack, script.name]
+        pc = steps = 0
+        while pc < len(script.body):
+            if not len(alive):
+                return alive, d, state
+            steps += 1
+            if steps > script.max_steps:
+                self._s_fail(alive, d, here,
+                             self._rid(f"step bound ({script.max_steps}) reached"), state)
+                return alive[:0], d[:0], state
+            step = script.body[pc]
+            if isinstance(step, Goto):
+                jump = dnf_holds(ground_dnf(step.condition, b), state)
+                pc = step.target - 1 if jump else pc + 1
+                continue
+            sub_args = tuple(b.get(a, a) for a in step.args)
+            target: Target = self.domain.actions.get(step.name) or \
+                self.domain.scripts[step.name]
+            child = (*path, f"{pc + 1}:{call_label(step.name, sub_args)}")
+            alive, d, state = self._s_call(target, sub_args, child, alive, d, state, inner)
+            pc += 1
+        if not len(alive):
+            return alive, d, state
+        effect = ground_conj(script.effect, b)
+        state = apply(state, effect)  # Algorithm 1, line 29
+        missing = tuple(lit for lit in effect if not lit.holds(state))
+        what = "success condition"
+        if not missing and script.goal is not None and not dnf_holds(script.goal, state):
+            missing, what = unmet(script.goal, state), "goal"
+        if missing:
+            self._s_fail(alive, d, self._pid((*path, END)),
+                         self._rid(f"{what} not met at the end: "
+                                   f"{', '.join(map(str, missing))}"), state)
+            return alive[:0], d[:0], state
+        return alive, d, state
+
     def _chunk(self, n: int, rng: np.random.Generator, states: Counter[bytes]
                ) -> tuple[np.ndarray, ...]:
         self.rng = rng
-        self.S = np.tile(self.init_row, (n, 1))
+        # Column-major: conditions read a few columns of many rollouts.
+        self.S = np.asfortranarray(np.tile(self.init_row, (n, 1)))
         self.D = np.zeros(n)
         self.clock = 0
         if self.mode == "monitor":
             nb = len(self._blameable)
             self.cul = np.full((n, nb), NONE, dtype=np.int64)
             self.cul_t = np.zeros((n, nb), dtype=np.int64)
-            self.bcols = np.array([c for c, _ in self._blameable], dtype=np.int64)
-            self.bpols = np.array([p for _, p in self._blameable], dtype=bool)
+            self._blame_of_col: dict[int, list[tuple[int, bool]]] = {}
+            for (c, pol), j in self._blameable.items():
+                self._blame_of_col.setdefault(c, []).append((j, pol))
         label = call_label(self.target.name, self.args) \
             if not self.target.name.startswith("plan:") else self.target.name
         rows = np.arange(n)
@@ -264,13 +462,17 @@ class VectorEngine:
         return ~failed, self.D.copy(), f.stop, f.root, f.reason
 
     # --- the culprit table (monitor) ----------------------------------------------------
-    def _heal(self, rows: Rows) -> None:
-        if self.mode != "monitor" or not len(self.bcols):
+    def _heal(self, rows: Rows, cols: np.ndarray) -> None:
+        """Forget the culprits of literals that hold again. Only the columns ``cols`` just
+        written can have changed, so only their literals are looked at."""
+        if self.mode != "monitor" or not len(rows):
             return
-        holds = self.S[np.ix_(rows, self.bcols)] == self.bpols
-        sub = self.cul[rows]
-        sub[holds] = NONE
-        self.cul[rows] = sub
+        for c in cols.tolist():
+            for j, pol in self._blame_of_col.get(c, ()):
+                held = self.S[:, c][rows] == pol
+                if held.any():
+                    r = rows[held]
+                    self.cul[r, j] = NONE
 
     def _blame(self, rows: Rows, conj: Conj, root: np.ndarray) -> None:
         """setdefault(lit, root) for each literal of ``conj`` not holding, in order."""
@@ -314,16 +516,16 @@ class VectorEngine:
         return out
 
     # --- calls --------------------------------------------------------------------------
-    def _unmet(self, cond: _Cond, S: np.ndarray) -> tuple[list[Conj], np.ndarray]:
+    def _unmet(self, cond: _Cond, rows: Rows) -> tuple[list[Conj], np.ndarray]:
         """Per rollout, the unmet literals of the disjunct closest to holding (fewest
         unmet, then first), as an index into the returned list of literal tuples."""
         if not cond.conjs:
-            return [()], np.zeros(len(S), dtype=np.int64)
-        miss = [S[:, cols] != pols for cols, pols, _ in cond.conjs]
+            return [()], np.zeros(len(rows), dtype=np.int64)
+        miss = [cond.missing(self.S, rows, k) for k in range(len(cond.conjs))]
         counts = np.stack([m.sum(axis=1) for m in miss], axis=1)
         best = np.argmin(counts, axis=1)
         out: list[Conj] = []
-        which = np.empty(len(S), dtype=np.int64)
+        which = np.empty(len(rows), dtype=np.int64)
         for k in np.unique(best):
             sel = best == k
             pats, inv = np.unique(miss[k][sel], axis=0, return_inverse=True)
@@ -343,12 +545,14 @@ class VectorEngine:
         for what, dnf in (("pre-condition", target.pre), ("operating condition",
                                                           target.operating)):
             cond = self._cond(ground_dnf(dnf, b))
-            S = self.S[rows[alive]]
-            ok = cond.holds(S)
+            if cond.conjs == [] or any(len(c[0]) for c in cond.conjs):
+                ok = cond.holds(self.S, rows[alive])
+            else:
+                continue  # a disjunct without literals: always holds
             if ok.all():
                 continue
             bad_rows = rows[alive][~ok]
-            missing, which = self._unmet(cond, self.S[bad_rows])
+            missing, which = self._unmet(cond, bad_rows)
             reason = np.array([self._rid(f"{what} not met: {', '.join(map(str, m))}")
                                for m in missing], dtype=np.int64)[which]
             root = self._root_of(bad_rows, missing, which,
@@ -384,39 +588,79 @@ class VectorEngine:
                    path: tuple[str, ...], here: int, rows: Rows) -> _Fails:
         fails = _Fails.none(len(rows))
         pre = self._cond(ground_dnf(action.pre, b))
-        each = pre.each(self.S[rows])
-        code = each @ (1 << np.arange(each.shape[1], dtype=np.int64))
+        k = len(pre.conjs)
+        code = np.zeros(len(rows), dtype=np.int64)
+        if k > 1:  # with one disjunct, it holds wherever the action started
+            for i in range(k):
+                code |= pre.conj(self.S, rows, i).astype(np.int64) << i
+        else:
+            code[:] = 1 if k else 0
         effects = ground_conj(action.effects, b)
-        for c in np.unique(code):
-            sel = np.flatnonzero(code == c)
+        for c in np.flatnonzero(np.bincount(code)):
+            sel = np.flatnonzero(code == c) if k > 1 else np.arange(len(rows))
             r = rows[sel]
-            piset = frozenset(i for i in range(each.shape[1]) if int(c) >> i & 1)
-            m = self._model(action, args, piset)
-            cum = np.cumsum([br.prob for br in m.branches])
+            piset = frozenset(i for i in range(k) if int(c) >> i & 1)
+            plan = self._branch_plan(action, args, piset)
+            self.draws.append(("random", len(r), 0.0))
             u = self.rng.random(len(r))
-            pick = np.minimum(np.searchsorted(cum, u, side="right"), len(m.branches) - 1)
-            for bi in np.unique(pick):
-                br = m.branches[bi]
-                s = pick == bi
-                rr = r[s]
-                for lits in br.updates:
-                    neg = [self.col[lit.atom] for lit in lits if not lit.positive]
-                    pos = [self.col[lit.atom] for lit in lits if lit.positive]
-                    if neg:
-                        self.S[np.ix_(rr, neg)] = False
-                    if pos:
-                        self.S[np.ix_(rr, pos)] = True
-                self.D[rr] += _draw(m.durations[br.label], self.rng, len(rr))
-                self._heal(rr)
-                if all(br.groups_ok):
-                    continue
-                text = ", ".join(failure_text(action, br.groups_ok, br.modes))
+            pick = np.minimum(np.searchsorted(plan.cum, u, side="right"), len(plan.cum) - 1)
+            # Every branch's STRIPS updates at once: per touched column, keep, clear or set.
+            for j, col in enumerate(plan.cols.tolist()):
+                cur = self.S[:, col][r]
+                self.S[r, col] = (cur & plan.keep[pick, j]) | plan.put[pick, j]
+            label = plan.label[pick]
+            for li in np.flatnonzero(np.bincount(label)):
+                s = label == li
+                self.D[r[s]] += _draw(plan.durations[li], self.rng, int(s.sum()), self.draws)
+            self._heal(r, plan.cols)
+            bad = ~plan.ok[pick]
+            if bad.any():
                 mask = np.zeros(len(rows), dtype=bool)
-                mask[sel[s]] = True
-                fails.set(mask, started=True, stop=here, root=here,
-                          reason=self._rid(f"success condition not met: {text}"))
-                self._blame(rr, effects, np.full(len(rr), here, dtype=np.int64))
+                mask[sel[bad]] = True
+                reason = np.full(len(rows), NONE, dtype=np.int64)
+                reason[sel[bad]] = plan.reason[pick[bad]]
+                fails.set(mask, started=True, stop=here, root=here, reason=reason)
+                self._blame(r[bad], effects, np.full(int(bad.sum()), here, dtype=np.int64))
         return fails
+
+    def _branch_plan(self, action: Action, args: tuple[str, ...], piset: frozenset[int]
+                     ) -> _Plan:
+        """The learned branches of ``action(args)`` under ``piset``, compiled to arrays."""
+        key = (action.name, args, piset)
+        plan = self._plans.get(key)
+        if plan is not None:
+            return plan
+        m = self._model(action, args, piset)
+        touched: dict[int, int] = {}
+        for br in m.branches:
+            for lits in br.updates:
+                for lit in lits:
+                    touched.setdefault(self.col[lit.atom], len(touched))
+        nb, nc = len(m.branches), len(touched)
+        keep = np.ones((nb, nc), dtype=bool)
+        put = np.zeros((nb, nc), dtype=bool)
+        for bi, br in enumerate(m.branches):
+            for lits in br.updates:  # in order; within one, deletions before additions
+                for lit in lits:
+                    if not lit.positive:
+                        j = touched[self.col[lit.atom]]
+                        keep[bi, j], put[bi, j] = False, False
+                for lit in lits:
+                    if lit.positive:
+                        j = touched[self.col[lit.atom]]
+                        keep[bi, j], put[bi, j] = False, True
+        labels = list(dict.fromkeys(br.label for br in m.branches))
+        reason = [self._rid("success condition not met: " + ", ".join(
+            failure_text(action, br.groups_ok, br.modes))) if not all(br.groups_ok) else NONE
+            for br in m.branches]
+        plan = _Plan(np.cumsum([br.prob for br in m.branches]),
+                     np.array(list(touched), dtype=np.int64), keep, put,
+                     np.array([labels.index(br.label) for br in m.branches], dtype=np.int64),
+                     [m.durations[lb] for lb in labels],
+                     np.array([all(br.groups_ok) for br in m.branches], dtype=bool),
+                     np.array(reason, dtype=np.int64))
+        self._plans[key] = plan
+        return plan
 
     def _script(self, script: Script, args: tuple[str, ...], b: dict[str, str],
                 path: tuple[str, ...], here: int, rows: Rows, stack: list[str]) -> _Fails:
@@ -437,8 +681,11 @@ class VectorEngine:
             live = np.flatnonzero(active & (pc < len(body)))
             if not len(live):
                 break
-            for p in np.unique(pc[live]):
-                at = live[pc[live] == p]
+            for p in np.flatnonzero(np.bincount(pc[live])):
+                # pc moves as steps run: take the rollouts at p now, and still running.
+                at = live[(pc[live] == p) & active[live]]
+                if not len(at):
+                    continue
                 steps[at] += 1
                 over = at[steps[at] > script.max_steps]
                 if len(over):
@@ -453,7 +700,7 @@ class VectorEngine:
                         continue
                 step = body[p]
                 if isinstance(step, Goto):
-                    jump = self._cond(ground_dnf(step.condition, b)).holds(self.S[rows[at]])
+                    jump = self._cond(ground_dnf(step.condition, b)).holds(self.S, rows[at])
                     pc[at] = np.where(jump, step.target - 1, p + 1)
                     continue
                 sub_args = tuple(b.get(a, a) for a in step.args)
@@ -507,24 +754,24 @@ class VectorEngine:
                 self.S[np.ix_(r, neg)] = False
             if pos:
                 self.S[np.ix_(r, pos)] = True
-            self._heal(r)
+            self._heal(r, np.array(neg + pos, dtype=np.int64))
         eff = self._cond((effect,))
-        ok = eff.holds(self.S[r]) if effect else np.ones(len(r), dtype=bool)
+        ok = eff.holds(self.S, r) if effect else np.ones(len(r), dtype=bool)
         end = self._pid((*path, END))
         n = len(rows)
         # Unmet Σ literals first; only where Σ holds does the goal (of a plan) count.
         if not ok.all():
             bad = np.flatnonzero(~ok)
-            missing, which = self._unmet(eff, self.S[r[bad]])
+            missing, which = self._unmet(eff, r[bad])
             self._fail_end(rows, done[bad], missing, which, "success condition", last_root,
                            end, fails, n)
         if script.goal is not None and ok.any():
             good = np.flatnonzero(ok)
             goal = self._cond(script.goal)
-            reached = goal.holds(self.S[r[good]])
+            reached = goal.holds(self.S, r[good])
             if not reached.all():
                 g = good[~reached]
-                missing, which = self._unmet(goal, self.S[r[g]])
+                missing, which = self._unmet(goal, r[g])
                 self._fail_end(rows, done[g], missing, which, "goal", last_root, end, fails, n)
 
     def _fail_end(self, rows: Rows, where: np.ndarray, missing: list[Conj], which: np.ndarray,
@@ -541,14 +788,29 @@ class VectorEngine:
         fails.set(mask, started=True, stop=end, root=full_root, reason=full_reason)
 
 
-def _draw(d: object, rng: np.random.Generator, n: int) -> np.ndarray:
-    samples = getattr(d, "samples")
-    if samples is not None:
-        return samples[rng.integers(len(samples), size=n)]
-    mean, std = getattr(d, "mean"), getattr(d, "std")
-    if std <= 0:
-        return np.full(n, mean)
-    shape = (mean / std) ** 2
-    return rng.gamma(shape, mean / shape, size=n)
+def _draw(d: Durations, rng: np.random.Generator, n: int,
+          log: list[tuple[str, int, float]]) -> np.ndarray:
+    """``n`` draws of :meth:`Durations.draw`, at once."""
+    if d.samples is not None:
+        log.append(("integers", n, float(len(d.samples))))
+        out: np.ndarray = d.samples[rng.integers(len(d.samples), size=n)]
+        return out
+    if d.std <= 0:
+        return np.full(n, d.mean)
+    shape = (d.mean / d.std) ** 2
+    log.append(("gamma", n, shape))
+    return rng.gamma(shape, d.mean / shape, size=n)
+
+
+def replay_draws(draws: list[tuple[str, int, float]], rng: np.random.Generator) -> None:
+    """Draw the same random numbers as a run that logged ``draws``, and nothing else: the
+    floor under any engine that consumes them."""
+    for kind, n, x in draws:
+        if kind == "random":
+            rng.random(n)
+        elif kind == "integers":
+            rng.integers(int(x), size=n)
+        else:
+            rng.gamma(x, 1.0, size=n)
 
 

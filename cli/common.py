@@ -34,7 +34,8 @@ def db_option(f: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--runs, --seed, --mode, --exact."""
+    """--runs, --seed, --mode, --exact, --engine."""
+    f = engine_option(f)
     f = click.option("--exact", is_flag=True,
                      help="Also run the exact evaluator (forward propagation).")(f)
     f = click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
@@ -46,6 +47,14 @@ def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
                      help="Monte-Carlo runs.")(f)
     return f
+
+
+def engine_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    """--engine."""
+    return click.option("--engine", type=click.Choice(["vector", "reference"]),
+                        default="vector", show_default=True,
+                        help="vector: many runs at once in numpy; reference: the reference "
+                        "interpreter, one run at a time (the executable specification).")(f)
 
 
 def load(domain_path: str | None, problem_path: str | None) -> tuple[Domain, Problem]:

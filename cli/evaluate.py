@@ -20,7 +20,7 @@ import click
 import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
-from selfassess.cli.common import domain_options, emit_json, load
+from selfassess.cli.common import domain_options, emit_json, engine_option, load
 from selfassess.cli.execute import Episodes, task_or_plan
 
 EVAL_TAG = "eval"
@@ -63,9 +63,10 @@ def _read_runs(path: str) -> dict[str, dict[str, Any]]:
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
               help="Directory for expected.jsonl, actual.jsonl and eval.db (resumes).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON.")
+@engine_option
 @domain_options
 def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: int,
-             seed: int, mode: str, db: str, out_dir: str, as_json: bool,
+             seed: int, mode: str, db: str, out_dir: str, as_json: bool, engine: str,
              domain_path: str | None, problem_path: str | None) -> None:
     """Simulate TASK from experience and execute it in the Drake arena; compare the two as
     the paper's Tables III and IV do."""
@@ -82,8 +83,8 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     experience = load_experience(db)
     os.makedirs(out_dir, exist_ok=True)
     scored = assess(problem, parsed.target, parsed.call.args, experience, runs=simulations,
-                    seed=seed, mode=mode)  # type: ignore[arg-type]
-    expected = [RunRecord.of(label, r) for r in scored.simulation.runs]
+                    seed=seed, mode=mode, engine=engine)  # type: ignore[arg-type]
+    expected = scored.simulation.records(label)
     tmp = os.path.join(out_dir, f"expected.jsonl.tmp-{os.getpid()}")
     with open(tmp, "w", encoding="utf-8") as f:
         for one in expected:

@@ -83,22 +83,23 @@ def main() -> None:
 
 
 def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, mode: str,
-            exact: bool, label: str | None = None) -> Any:
+            exact: bool, engine: str, label: str | None = None) -> Any:
     from selfassess.assess import Mode, assess, load_experience
 
     experience = load_experience(db)
-    with progress(runs, f"simulating {label or task}") as step:
+    with progress(runs, f"simulating {label or task}",
+                  minimum=200 if engine == "reference" else 200_000) as step:
         return assess(problem, task.target, task.call.args, experience, runs=runs, seed=seed,
-                      mode=cast(Mode, mode), exact=exact, label=label, progress=step)
+                      mode=cast(Mode, mode), exact=exact, label=label, progress=step,
+                      engine=engine)
 
 
 def _save_runs(path: str, task: str, scored: Any) -> None:
-    from selfassess.assess.compare import RunRecord
 
     tmp = f"{path}.tmp-{os.getpid()}"
     with open(tmp, "w", encoding="utf-8") as f:
-        for run in scored.simulation.runs:
-            f.write(json.dumps(RunRecord.of(task, run).to_json()) + "\n")
+        for record in scored.simulation.records(task):
+            f.write(json.dumps(record.to_json()) + "\n")
     os.replace(tmp, path)
 
 
@@ -116,7 +117,7 @@ def _save_runs(path: str, task: str, scored: Any) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def assess(task: str | None, plan_path: str | None, domain_path: str | None,
            problem_path: str | None, db: str | None, runs: int, seed: int, mode: str,
-           exact: bool, save_runs: str | None, as_json: bool) -> None:
+           exact: bool, engine: str, save_runs: str | None, as_json: bool) -> None:
     """Assess TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file."""
     from selfassess.domains.model import Call
     from selfassess.planner import check_plan, plan_script, read_plan
@@ -133,7 +134,7 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
         label = f"plan {plan_path} ({len(plan.steps)} steps)"
     else:
         parsed = parse_task(task or "", problem)
-    scored = _assess(problem, parsed, db, runs, seed, mode, exact, label)
+    scored = _assess(problem, parsed, db, runs, seed, mode, exact, engine, label)
     if save_runs:
         _save_runs(save_runs, scored.assessment.task, scored)
     if as_json:
@@ -149,12 +150,12 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
 @sim_options
 @click.option("--json", "as_json", is_flag=True, help="Print the answer and the assessment.")
 def ask(question: str, domain_path: str | None, problem_path: str | None, db: str | None,
-        runs: int, seed: int, mode: str, exact: bool, as_json: bool) -> None:
+        runs: int, seed: int, mode: str, exact: bool, engine: str, as_json: bool) -> None:
     """Answer a QUESTION in the paper's words, e.g.
     "What are your expected performance measures for task fetch a large gear?"."""
     _, problem = load(domain_path, problem_path)
     q = parse_question(question, problem)
-    scored = _assess(problem, q.task, db, runs, seed, mode, exact)
+    scored = _assess(problem, q.task, db, runs, seed, mode, exact, engine)
     text = answer(q, scored.assessment)
     if as_json:
         emit_json({"question": question, "kind": q.kind, "task": str(q.task), "answer": text,
@@ -169,12 +170,13 @@ def ask(question: str, domain_path: str | None, problem_path: str | None, db: st
 @sim_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON: a list of assessments.")
 def report(domain_path: str | None, problem_path: str | None, db: str | None, runs: int,
-           seed: int, mode: str, exact: bool, as_json: bool) -> None:
+           seed: int, mode: str, exact: bool, engine: str, as_json: bool) -> None:
     """The FetchIt! report: assess fetch(robot, largegear, caddy) and assemble(robot, caddy)."""
     _, problem = load(domain_path, problem_path)
     results = []
     for text in PAPER_TASKS:
-        scored = _assess(problem, parse_task(text, problem), db, runs, seed, mode, exact)
+        scored = _assess(problem, parse_task(text, problem), db, runs, seed, mode, exact,
+                         engine)
         results.append(scored.assessment)
     if as_json:
         emit_json([a.to_json() for a in results])

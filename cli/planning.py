@@ -9,7 +9,7 @@ from typing import Any, cast
 
 import click
 
-from selfassess.cli.common import db_option, domain_options, emit_json, load
+from selfassess.cli.common import db_option, domain_options, emit_json, engine_option, load
 from selfassess.domains.model import Problem
 
 
@@ -134,6 +134,7 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
+@engine_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json", "markdown", "html"]),
               default="text", show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Same as --format json.")
@@ -142,7 +143,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
          planner: str, method: str, optimize: str, timeout: float,
          without: tuple[str, ...], by: str,
          deadline: float | None, reward: float, time_cost: float, runs: int, seed: int,
-         mode: str, fmt: str, as_json: bool, out: str | None) -> None:
+         mode: str, engine: str, fmt: str, as_json: bool, out: str | None) -> None:
     """Find k candidate plans, assess each, and rank them: which would the robot choose, and
     why."""
     from selfassess.assess import Mode
@@ -158,7 +159,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     goal = f"the goal of {os.path.basename(problem.path)}"
     result = do_rank(problem, list(found.plans), experience,
                      opts=Options(by, deadline, reward, time_cost), runs=runs, seed=seed,
-                     mode=cast(Mode, mode), task=goal, planner=info)
+                     mode=cast(Mode, mode), task=goal, planner=info, engine=engine)
     fmt = "json" if as_json else fmt
     if fmt == "json":
         text = json.dumps(to_json(result), indent=2)

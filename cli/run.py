@@ -23,7 +23,7 @@ from typing import Any, cast
 import click
 import numpy as np
 
-from selfassess.cli.common import domain_options, emit_json, load, progress
+from selfassess.cli.common import domain_options, emit_json, engine_option, load, progress
 
 SCHEMA = "selfassess.run-report/1"
 
@@ -72,11 +72,12 @@ def open_store(path: str) -> tuple[Any, int]:
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
 @click.option("--no-replay", is_flag=True, help="Do not write the Meshcat replay.")
+@engine_option
 @click.option("--json", "as_json", is_flag=True,
               help="Print the report as JSON (docs/json.md) instead of text.")
 @domain_options
 def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, seed: int,
-        mode: str, no_replay: bool, as_json: bool, domain_path: str | None,
+        mode: str, no_replay: bool, engine: str, as_json: bool, domain_path: str | None,
         problem_path: str | None) -> None:
     """The main job: plan, rank, execute the chosen plan in the Drake arena, learn from it,
     and compare what happened with what was expected."""
@@ -129,7 +130,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
             ranking = do_rank(problem, list(found.plans), experience,
                               opts=Options(by), runs=runs, seed=seed,
                               mode=cast(Mode, mode), task=goal, planner=info,
-                              progress=step)
+                              progress=step, engine=engine)
         _atomic(os.path.join(out_dir, "ranking.html"), render.page(ranking))
         if not as_json:
             # The table and the reason for the choice; the plans' steps are in ranking.html.
@@ -173,7 +174,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
 
         after = load_experience(path)
         again = assess(problem, script, (), after, runs=runs, seed=seed,
-                       mode=cast(Mode, mode), label=f"plan {chosen.number}")
+                       mode=cast(Mode, mode), label=f"plan {chosen.number}", engine=engine)
         p0 = chosen.scored.assessment.success_probability
         p1 = again.assessment.success_probability
         if not as_json:
@@ -181,8 +182,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                  f"(episode {episode}); {before_n} → {len(after.observations)} observations")
             echo(f"      plan {chosen.number}'s P(success), same seed: {p0:.3f} → {p1:.3f}")
 
-        expected = [RunRecord.of(f"plan {chosen.number}", r)
-                    for r in chosen.scored.simulation.runs]
+        expected = chosen.scored.simulation.records(f"plan {chosen.number}")
         cmp = one_run(expected, actual)
         if not as_json:
             _say(5, "expected against actual for this run")

@@ -14,8 +14,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from selfassess.assess import Scored, assess
 from selfassess.assess.experience import Experience
 from selfassess.assess.interpreter import Mode
@@ -73,10 +71,9 @@ class Ranking:
 
 
 def _score(scored: Scored, opts: Options) -> tuple[float, tuple[float, float]]:
-    runs = scored.simulation.runs
-    n = len(runs)
-    ok = np.array([r.success for r in runs], dtype=float)
-    dur = np.array([r.duration for r in runs])
+    success, dur = scored.simulation.outcomes()
+    n = len(success)
+    ok = success.astype(float)
     if opts.by == "success":
         k = int(ok.sum())
         return k / n, wilson(k, n)
@@ -94,7 +91,7 @@ def _score(scored: Scored, opts: Options) -> tuple[float, tuple[float, float]]:
 
 def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, opts: Options,
          runs: int, seed: int, mode: Mode, task: str, planner: dict[str, Any],
-         progress: Callable[[int], None] | None = None) -> Ranking:
+         progress: Callable[[int], None] | None = None, engine: str = "vector") -> Ranking:
     """Assess every candidate and rank them on ``opts.by``; ``progress(i)`` is called as the
     i-th plan's assessment is done."""
     if opts.by not in CRITERIA:
@@ -108,7 +105,7 @@ def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, op
     for i, cand in enumerate(plans, start=1):
         script = plan_script(to_plan(cand.steps, f"candidate {i}"), problem)
         s = assess(problem, script, (), experience, runs=runs, seed=seed, mode=mode,
-                   label=f"plan {i}", model=model)
+                   label=f"plan {i}", model=model, engine=engine)
         score, interval = _score(s, opts)
         scored.append((i, cand, s, score, interval))
         if progress is not None:

@@ -60,7 +60,7 @@ def test_noise_floor_shrinks_with_runs_and_separates_another_model() -> None:
 
     def runs(db: str, n: int, seed: int) -> list[RunRecord]:
         s = assess(problem, task.target, task.call.args, embedded(db), runs=n, seed=seed)
-        return [RunRecord.of("t", r) for r in s.simulation.runs]
+        return s.simulation.records("t")
 
     expected = runs("arena", 1000, 1)
     small, large = noise_floor(expected, 25, draws=300), noise_floor(expected, 200, draws=300)
