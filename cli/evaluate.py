@@ -52,7 +52,7 @@ def _read_runs(path: str) -> dict[str, dict[str, Any]]:
               help="Evaluate a plan file instead of a task.")
 @click.option("--runs", "actual", type=click.IntRange(min=1), default=15, show_default=True,
               help="Episodes executed in the arena (the paper's 15).")
-@click.option("--simulations", type=click.IntRange(min=2), default=1000, show_default=True,
+@click.option("--simulations", type=click.IntRange(min=2), default=10_000, show_default=True,
               help="Runs simulated from the learned model.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",

@@ -65,8 +65,9 @@ def open_store(path: str) -> tuple[Any, int]:
               help="unified-planning engine (see 'selfassess plan --help').")
 @click.option("--by", type=click.Choice(["success", "time", "reward"]), default="success",
               show_default=True, help="What the ranking maximises.")
-@click.option("--runs", type=click.IntRange(min=2), default=1000, show_default=True,
-              help="Monte-Carlo runs per plan.")
+@click.option("--runs", type=click.IntRange(min=2), default=10_000, show_default=True,
+              help="Monte-Carlo runs per plan (the vectorized engine makes 10,000 cheap, "
+              "and plans a few points apart separable).")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the simulations and of the arena episode.")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
