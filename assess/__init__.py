@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -20,6 +20,7 @@ from selfassess.assess.interpreter import MODES, Mode, Target
 from selfassess.assess.learning import LearnedModel
 from selfassess.assess.report import Assessment, build, summarise
 from selfassess.assess.simulate import Simulation, VectorSimulation, simulate, simulate_vector
+from selfassess.assess.uncertainty import posterior
 from selfassess.domains.model import Atom, Problem, Script, binding_of
 
 __all__ = ["ENGINES", "MODES", "Assessment", "Experience", "LearnedModel", "Mode",
@@ -41,12 +42,13 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
            *, runs: int = 1000, seed: int = 0, mode: Mode = "strict", exact: bool = False,
            label: str | None = None, model: LearnedModel | None = None,
            progress: Callable[[int], None] | None = None,
-           engine: str = "vector") -> Scored:
+           engine: str = "vector", posterior_draws: int = 0) -> Scored:
     """Assess ``target(args)`` from the problem's initial state. Same seed, same numbers.
 
     ``engine``: ``vector`` (the default; many runs at once, :mod:`selfassess.assess.vector`)
     or ``reference`` (the reference interpreter, one run at a time, with each run's trace).
-    The two agree in distribution, not draw for draw.
+    The two agree in distribution, not draw for draw. ``posterior_draws`` > 0 adds the
+    interval the experience itself allows (:mod:`selfassess.assess.uncertainty`).
     """
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
@@ -56,6 +58,8 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
     binding = binding_of(target.params, args)
     task = label or f"{target.name}({', '.join(args)})"
     standin = bool(experience.provenance and experience.provenance.get("standin"))
+    post = posterior(model, target, args, problem.init, mode=mode, draws=posterior_draws,
+                     seed=seed) if posterior_draws else None
     if engine == "reference":
         sim: Simulation | VectorSimulation = simulate(
             model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
@@ -63,7 +67,7 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
         assert isinstance(sim, Simulation)
         a = build(task, script, binding, problem.init, sim.runs, sim.backoffs, mode=mode,
                   seed=seed, experience=experience.description, standin=standin, exact=ex)
-        return Scored(a, sim)
+        return Scored(replace(a, posterior=post), sim)
     vs = simulate_vector(model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
                          progress=progress)
     v = vs.vector
@@ -87,4 +91,4 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
                   backoffs=vs.backoffs, mode=mode, seed=seed,
                   experience=experience.description, standin=standin, exact=ex,
                   engine="vector")
-    return Scored(a, vs)
+    return Scored(replace(a, posterior=post), vs)

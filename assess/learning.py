@@ -213,7 +213,8 @@ class LearnedModel:
             self._cache[key] = cached
         return cached
 
-    def _build(self, action: Action, args: tuple[str, ...], piset: frozenset[int]) -> ActionModel:
+    def _build(self, action: Action, args: tuple[str, ...], piset: frozenset[int],
+               rng: np.random.Generator | None = None) -> ActionModel:
         call = f"{action.name}({', '.join(args)})"
         pre = pre_set_text(action, piset)
         ground = self._ground.get((action.name, args, piset))
@@ -235,21 +236,23 @@ class LearnedModel:
                 f"no experience of {call} with pre-condition {pre} (nor of '{action.name}' "
                 f"on arguments of the same types) and no ':prior' for '{action.name}' in the "
                 "domain's companion file; record executions of it or declare a prior")
-        group_p = self._group_p(action, counts)
-        modes = [self._modes(action, gi, counts, call, pre, backoffs)
+        group_p = self._group_p(action, counts, rng)
+        modes = [self._modes(action, gi, counts, call, pre, backoffs, rng)
                  for gi in range(len(action.groups))]
         branches = self._branches(action, args, group_p, modes)
         durations: dict[str, Durations] = {}
         for br in branches:
             if br.label not in durations:
-                durations[br.label] = self._durations(action, br.label, counts, typed, call,
-                                                      pre, backoffs)
+                durations[br.label] = _resampled(
+                    self._durations(action, br.label, counts, typed, call, pre, backoffs), rng)
         return ActionModel(call, pre, level, counts.n if counts else 0, tuple(group_p),
                            tuple(branches), durations, tuple(backoffs))
 
-    def _group_p(self, action: Action, counts: _Counts | None) -> list[float]:
+    def _group_p(self, action: Action, counts: _Counts | None,
+                 rng: np.random.Generator | None = None) -> list[float]:
         # Posterior mean of a Beta prior: the declared prior's pseudo-counts, else Beta(1, 1),
-        # so that 25 successes in 25 tries never become "always succeeds".
+        # so that 25 successes in 25 tries never become "always succeeds". With ``rng``, a
+        # draw from that posterior instead of its mean.
         if action.prior is not None:
             a0 = action.prior.success * action.prior.weight
             b0 = (1 - action.prior.success) * action.prior.weight
@@ -258,22 +261,38 @@ class LearnedModel:
         out = []
         for gi in range(len(action.groups)):
             if counts is None:
-                out.append(action.prior.success if action.prior else 0.0)
+                if rng is not None and action.prior is not None and a0 > 0 and b0 > 0:
+                    out.append(float(rng.beta(a0, b0)))
+                else:
+                    out.append(action.prior.success if action.prior else 0.0)
+            elif rng is not None:
+                out.append(float(rng.beta(counts.success[gi] + a0,
+                                          counts.n - counts.success[gi] + b0)))
             else:
                 out.append((counts.success[gi] + a0) / (counts.n + a0 + b0))
         return out
 
     def _modes(self, action: Action, gi: int, counts: _Counts | None, call: str, pre: str,
-               backoffs: list[Backoff]) -> list[tuple[str | None, float]]:
+               backoffs: list[Backoff], rng: np.random.Generator | None = None
+               ) -> list[tuple[str | None, float]]:
+        # Frequencies of the modes seen; with ``rng``, a draw from the Dirichlet posterior
+        # of those counts (under a uniform prior) instead.
         seen = counts.modes.get(gi) if counts is not None else None
         if seen:
+            items = sorted(seen.items(), key=lambda kv: str(kv[0]))
+            if rng is not None:
+                w = rng.dirichlet([c + 1.0 for _, c in items])
+                return [(m, float(q)) for (m, _), q in zip(items, w, strict=True)]
             total = sum(seen.values())
-            return [(m, c / total) for m, c in sorted(seen.items(), key=lambda kv: str(kv[0]))]
+            return [(m, c / total) for m, c in items]
         declared = action.failures_of(action.groups[gi].name)
         if not declared:
             return [(None, 1.0)]
         backoffs.append(Backoff(call, pre, f"failure modes of group '{action.groups[gi].name}'",
                                 "uniform over the declared modes (no failure observed)"))
+        if rng is not None:
+            w = rng.dirichlet(np.ones(len(declared)))
+            return [(f.name, float(q)) for f, q in zip(declared, w, strict=True)]
         return [(f.name, 1.0 / len(declared)) for f in declared]
 
     def _branches(self, action: Action, args: tuple[str, ...], group_p: list[float],
@@ -324,6 +343,46 @@ class LearnedModel:
             return _empirical(counts.all_durations)
         raise ModelError(f"no duration observed for {call} and no ':prior' for "
                          f"'{action.name}' in the domain's companion file")
+
+
+def _resampled(d: Durations, rng: np.random.Generator | None) -> Durations:
+    """With ``rng``, a bootstrap resample of an empirical duration distribution (the
+    uncertainty of what was observed); otherwise ``d`` itself."""
+    if rng is None or d.samples is None:
+        return d
+    arr = d.samples[rng.integers(len(d.samples), size=len(d.samples))]
+    return Durations(arr, float(arr.mean()), float(arr.std()))
+
+
+class PosteriorModel:
+    """One draw of every learned parameter from its posterior given the experience: a
+    model the engines simulate with like a :class:`LearnedModel`.
+
+    Success groups are drawn from their Beta posteriors, failure modes from Dirichlet
+    posteriors over the counts seen, durations are bootstrap resamples of those observed.
+    Each ground action's draw is made once, when first needed, so one draw is one
+    consistent world.
+    """
+
+    def __init__(self, base: LearnedModel, rng: np.random.Generator) -> None:
+        self.base = base
+        self.domain = base.domain
+        self.objects = base.objects
+        self.rng = rng
+        self._cache: dict[Key, ActionModel] = {}
+
+    def model(self, action: Action, args: tuple[str, ...], state: frozenset[Atom]) -> ActionModel:
+        """As :meth:`LearnedModel.model`, under this draw."""
+        return self.model_of(action, args, pre_set(action, args, state))
+
+    def model_of(self, action: Action, args: tuple[str, ...], piset: frozenset[int]
+                 ) -> ActionModel:
+        """As :meth:`LearnedModel.model_of`, under this draw."""
+        key = (action.name, args, piset)
+        m = self._cache.get(key)
+        if m is None:
+            m = self._cache[key] = self.base._build(action, args, piset, self.rng)
+        return m
 
 
 def _empirical(values: list[float]) -> Durations:

@@ -19,6 +19,7 @@ from selfassess.assess.exact import ExactResult
 from selfassess.assess.interpreter import Run, location
 from selfassess.assess.learning import Backoff
 from selfassess.assess.stats import Summary, summarize, wilson
+from selfassess.assess.uncertainty import Posterior
 from selfassess.domains.model import Atom, Script, conj_holds, ground_conj
 
 SCHEMA = "selfassess.assessment/1"
@@ -87,6 +88,7 @@ class Assessment:
     exact: ExactResult | None = None
     durations: tuple[float, ...] = field(default=(), repr=False)
     engine: str = "reference"
+    posterior: Posterior | None = None
 
     @property
     def most_likely_failure(self) -> Location | None:
@@ -116,6 +118,7 @@ class Assessment:
             "most_likely_failure": mlf.to_json() if mlf else None,
             "root_causes": [loc.to_json() for loc in self.root_causes],
             "failure_states": [fs.to_json() for fs in self.failure_states],
+            "posterior": self.posterior.to_json() if self.posterior else None,
             "backed_off": list(self.backed_off),
         }
         if self.exact is not None:

@@ -32,7 +32,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from selfassess.assess.interpreter import END, Mode, Target, call_label, failure_text, unmet
-from selfassess.assess.learning import ActionModel, Backoff, Durations, LearnedModel, pre_set
+from selfassess.assess.learning import (
+    ActionModel,
+    Backoff,
+    Durations,
+    LearnedModel,
+    PosteriorModel,
+    pre_set,
+)
 from selfassess.domains.model import (
     Action,
     Atom,
@@ -151,8 +158,8 @@ class VectorRuns:
 class VectorEngine:
     """Rollouts of ``target(args)`` from ``init`` under ``model``, many at a time."""
 
-    def __init__(self, model: LearnedModel, target: Target, args: tuple[str, ...],
-                 init: frozenset[Atom], mode: Mode = "strict", *,
+    def __init__(self, model: LearnedModel | PosteriorModel, target: Target,
+                 args: tuple[str, ...], init: frozenset[Atom], mode: Mode = "strict", *,
                  shared_strict: bool = True) -> None:
         if mode not in ("strict", "monitor"):
             raise ValueError(f"unknown mode {mode!r}; valid: strict, monitor")
@@ -179,9 +186,19 @@ class VectorEngine:
         self._conds: dict[Dnf, _Cond] = {}
         self._models: dict[tuple[str, tuple[str, ...], frozenset[int]], ActionModel] = {}
         self._plans: dict[tuple[str, tuple[str, ...], frozenset[int]], _Plan] = {}
+        self._ground: dict[tuple[str, tuple[str, ...]],
+                           tuple[dict[str, str], tuple[tuple[str, Dnf], ...]]] = {}
         self.backoffs: set[Backoff] = set()
         # Every bulk draw, (kind, size, parameter): what a benchmark replays as its floor.
         self.draws: list[tuple[str, int, float]] = []
+
+    def use_model(self, model: LearnedModel | PosteriorModel) -> None:
+        """Simulate under another model of the same domain from now on (a posterior draw):
+        the compiled task is kept, the learned branches are not."""
+        self.model = model
+        self._models.clear()
+        self._plans.clear()
+        self.backoffs = set()
 
     # --- compilation --------------------------------------------------------------------
     def _column(self, atom: Atom) -> int:
@@ -307,6 +324,18 @@ class VectorEngine:
         success[alive] = True
         return success, self.D, self.stop_a, self.root_a, self.reason_a
 
+    def _grounded(self, target: Target, args: tuple[str, ...]
+                  ) -> tuple[dict[str, str], tuple[tuple[str, Dnf], ...]]:
+        """The call's binding and its ground Π and Ω, made once per engine."""
+        key = (target.name, args)
+        g = self._ground.get(key)
+        if g is None:
+            b = binding_of(target.params, args)
+            g = self._ground[key] = (b, (("pre-condition", ground_dnf(target.pre, b)),
+                                         ("operating condition",
+                                          ground_dnf(target.operating, b))))
+        return g
+
     def _s_fail(self, rows: Rows, d: np.ndarray, stop: int, reason: int,
                 state: frozenset[Atom]) -> None:
         # Strict semantics has no culprits to consult: the root cause is where it stopped.
@@ -322,11 +351,9 @@ class VectorEngine:
     def _s_call(self, target: Target, args: tuple[str, ...], path: tuple[str, ...],
                 alive: Rows, d: np.ndarray, state: frozenset[Atom], stack: list[str]
                 ) -> tuple[Rows, np.ndarray, frozenset[Atom]]:
-        b = binding_of(target.params, args)
+        b, conds = self._grounded(target, args)
         here = self._pid(path)
-        for what, dnf in (("pre-condition", target.pre), ("operating condition",
-                                                          target.operating)):
-            g = ground_dnf(dnf, b)
+        for what, g in conds:
             if not dnf_holds(g, state):
                 text = ", ".join(map(str, unmet(g, state)))
                 self._s_fail(alive, d, here, self._rid(f"{what} not met: {text}"), state)

@@ -103,6 +103,11 @@ def answer(q: Question, a: Assessment) -> str:
     task = str(q.task)
     success = (f"I expect to complete {task} with probability {a.success_probability:.2f} "
                f"(95% between {lo:.2f} and {hi:.2f}, from {a.runs} simulated runs).")
+    if a.posterior is not None:
+        plo, phi = a.posterior.success_interval
+        given = f" given {a.posterior.basis}" if a.posterior.basis else ""
+        success += (f" How sure my experience makes me of that: 95% between {plo:.2f} and "
+                    f"{phi:.2f}{given}.")
     d, ds = a.duration, a.duration_success
     duration = ""
     if d is not None:

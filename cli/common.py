@@ -34,7 +34,11 @@ def db_option(f: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--runs, --seed, --mode, --exact, --engine."""
+    """--runs, --seed, --mode, --exact, --engine, --posterior."""
+    f = click.option("--posterior", "posterior_draws", type=click.IntRange(min=0),
+                     default=100, show_default=True,
+                     help="Draws of the model's parameters from their posteriors given the "
+                     "experience, for the interval the experience allows (0: none).")(f)
     f = engine_option(f)
     f = click.option("--exact", is_flag=True,
                      help="Also run the exact evaluator (forward propagation).")(f)

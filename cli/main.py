@@ -83,7 +83,7 @@ def main() -> None:
 
 
 def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, mode: str,
-            exact: bool, engine: str, label: str | None = None) -> Any:
+            exact: bool, engine: str, posterior_draws: int, label: str | None = None) -> Any:
     from selfassess.assess import Mode, assess, load_experience
 
     experience = load_experience(db)
@@ -91,7 +91,7 @@ def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, 
                   minimum=200 if engine == "reference" else 200_000) as step:
         return assess(problem, task.target, task.call.args, experience, runs=runs, seed=seed,
                       mode=cast(Mode, mode), exact=exact, label=label, progress=step,
-                      engine=engine)
+                      engine=engine, posterior_draws=posterior_draws)
 
 
 def _save_runs(path: str, task: str, scored: Any) -> None:
@@ -117,7 +117,8 @@ def _save_runs(path: str, task: str, scored: Any) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def assess(task: str | None, plan_path: str | None, domain_path: str | None,
            problem_path: str | None, db: str | None, runs: int, seed: int, mode: str,
-           exact: bool, engine: str, save_runs: str | None, as_json: bool) -> None:
+           exact: bool, engine: str, posterior_draws: int, save_runs: str | None,
+           as_json: bool) -> None:
     """Assess TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file."""
     from selfassess.domains.model import Call
     from selfassess.planner import check_plan, plan_script, read_plan
@@ -134,7 +135,8 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
         label = f"plan {plan_path} ({len(plan.steps)} steps)"
     else:
         parsed = parse_task(task or "", problem)
-    scored = _assess(problem, parsed, db, runs, seed, mode, exact, engine, label)
+    scored = _assess(problem, parsed, db, runs, seed, mode, exact, engine, posterior_draws,
+                     label)
     if save_runs:
         _save_runs(save_runs, scored.assessment.task, scored)
     if as_json:
@@ -150,12 +152,13 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
 @sim_options
 @click.option("--json", "as_json", is_flag=True, help="Print the answer and the assessment.")
 def ask(question: str, domain_path: str | None, problem_path: str | None, db: str | None,
-        runs: int, seed: int, mode: str, exact: bool, engine: str, as_json: bool) -> None:
+        runs: int, seed: int, mode: str, exact: bool, engine: str, posterior_draws: int,
+        as_json: bool) -> None:
     """Answer a QUESTION in the paper's words, e.g.
     "What are your expected performance measures for task fetch a large gear?"."""
     _, problem = load(domain_path, problem_path)
     q = parse_question(question, problem)
-    scored = _assess(problem, q.task, db, runs, seed, mode, exact, engine)
+    scored = _assess(problem, q.task, db, runs, seed, mode, exact, engine, posterior_draws)
     text = answer(q, scored.assessment)
     if as_json:
         emit_json({"question": question, "kind": q.kind, "task": str(q.task), "answer": text,
@@ -170,13 +173,14 @@ def ask(question: str, domain_path: str | None, problem_path: str | None, db: st
 @sim_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON: a list of assessments.")
 def report(domain_path: str | None, problem_path: str | None, db: str | None, runs: int,
-           seed: int, mode: str, exact: bool, engine: str, as_json: bool) -> None:
+           seed: int, mode: str, exact: bool, engine: str, posterior_draws: int,
+           as_json: bool) -> None:
     """The FetchIt! report: assess fetch(robot, largegear, caddy) and assemble(robot, caddy)."""
     _, problem = load(domain_path, problem_path)
     results = []
     for text in PAPER_TASKS:
         scored = _assess(problem, parse_task(text, problem), db, runs, seed, mode, exact,
-                         engine)
+                         engine, posterior_draws)
         results.append(scored.assessment)
     if as_json:
         emit_json([a.to_json() for a in results])

@@ -45,6 +45,9 @@ def assessment_text(a: Assessment, *, limit: int = 8) -> str:
         "",
         f"Success probability  {a.success_probability:.3f}   95% interval {lo:.3f}–{hi:.3f} "
         f"({a.successes} of {a.runs} simulated runs)",
+        *([f"  from experience    {a.posterior.sentence(a.success_probability)} "
+           f"({a.posterior.draws} posterior draws × {a.posterior.runs_per_draw} runs)"]
+          if a.posterior is not None else []),
         f"Duration (s), all    {_dur(a.duration)}",
         f"  successful runs    {_dur(a.duration_success)}",
     ]
