@@ -25,6 +25,7 @@ rollout at a time): the two agree in distribution, not draw for draw.
 
 from __future__ import annotations
 
+import zlib
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -160,7 +161,7 @@ class VectorEngine:
 
     def __init__(self, model: LearnedModel | PosteriorModel, target: Target,
                  args: tuple[str, ...], init: frozenset[Atom], mode: Mode = "strict", *,
-                 shared_strict: bool = True) -> None:
+                 shared_strict: bool = True, common_random_numbers: bool = True) -> None:
         if mode not in ("strict", "monitor"):
             raise ValueError(f"unknown mode {mode!r}; valid: strict, monitor")
         self.model, self.target, self.args, self.init, self.mode = model, target, args, \
@@ -169,6 +170,10 @@ class VectorEngine:
         # on the general per-rollout state instead, which the tests use to check one
         # against the other.
         self.shared_strict = shared_strict
+        # Strict semantics on the shared state keys its random numbers by ground action
+        # (common random numbers across the plans of one ranking); False draws them in
+        # sequence, as the general engine does.
+        self.crn = common_random_numbers and shared_strict
         self.domain = model.domain
         self.col: dict[Atom, int] = {}
         for a in sorted(init, key=str):
@@ -288,6 +293,7 @@ class VectorEngine:
         for chunk, start in enumerate(range(0, runs, CHUNK)):
             n = min(CHUNK, runs - start)
             rng = np.random.default_rng([seed, chunk])
+            self._seed, self._chunk_i = seed, chunk
             shared = self.mode == "strict" and self.shared_strict
             parts.append(self._chunk_strict(n, rng, states) if shared
                          else self._chunk(n, rng, states))
@@ -308,6 +314,8 @@ class VectorEngine:
     def _chunk_strict(self, n: int, rng: np.random.Generator, states: Counter[bytes]
                       ) -> tuple[np.ndarray, ...]:
         self.rng = rng
+        self._n = n
+        self._occ: dict[tuple[str, tuple[str, ...]], int] = {}
         self.D = np.zeros(n)
         self.stop_a = np.full(n, NONE, dtype=np.int64)
         self.root_a = self.stop_a.copy()
@@ -369,15 +377,36 @@ class VectorEngine:
         m = self._model(action, args, piset)
         plan = self._branch_plan(action, args, piset)
         n = len(alive)
-        self.draws.append(("random", n, 0.0))
-        u = self.rng.random(n)
+        rng = self.rng
+        if self.crn:
+            # Common random numbers: the k-th execution of this ground action in rollout i
+            # draws from a stream of its own, keyed by (seed, chunk, action, k), so that
+            # another plan executing it too sees the same outcome in rollout i.
+            key = (action.name, args)
+            occ = self._occ.get(key, 0)
+            self._occ[key] = occ + 1
+            tag = zlib.crc32(call_label(action.name, args).encode())
+            g = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 0])
+            self.draws.append(("random", self._n, 0.0))
+            u = g.random(self._n)[alive]
+            rng = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 1])
+        else:
+            self.draws.append(("random", n, 0.0))
+            u = rng.random(n)
         # Branch 0 is the one where every group succeeds (each group lists success first),
         # so one comparison tells the survivors; only the few that failed need their branch.
         # Durations are drawn label by label in the same order as the general engine.
         if plan.ok[0]:
             failed = np.flatnonzero(u >= plan.cum[0])
             n_ok = n - len(failed)
-            dur_ok = _draw(plan.durations[0], self.rng, n_ok, self.draws) if n_ok else None
+            if self.crn and n_ok:
+                # The successful ones' durations are paired across plans too.
+                full = _draw(plan.durations[0], rng, self._n, self.draws)
+                keep0 = np.ones(n, dtype=bool)
+                keep0[failed] = False
+                dur_ok = full[alive[keep0]]
+            else:
+                dur_ok = _draw(plan.durations[0], rng, n_ok, self.draws) if n_ok else None
             if len(failed):
                 pick = np.minimum(np.searchsorted(plan.cum, u[failed], side="right"),
                                   len(plan.cum) - 1)
@@ -385,7 +414,7 @@ class VectorEngine:
                 label = plan.label[pick]
                 for li in np.flatnonzero(np.bincount(label)):
                     sel = label == li
-                    df[sel] += _draw(plan.durations[li], self.rng, int(sel.sum()), self.draws)
+                    df[sel] += _draw(plan.durations[li], rng, int(sel.sum()), self.draws)
                 rows = alive[failed]
                 for bi in np.flatnonzero(np.bincount(pick)):
                     sel = pick == bi
@@ -405,7 +434,7 @@ class VectorEngine:
         label = plan.label[pick]
         for li in np.flatnonzero(np.bincount(label)):
             sel = label == li
-            d[sel] += _draw(plan.durations[li], self.rng, int(sel.sum()), self.draws)
+            d[sel] += _draw(plan.durations[li], rng, int(sel.sum()), self.draws)
         for bi in np.flatnonzero(np.bincount(pick)):
             sel = pick == bi
             self._s_fail(alive[sel], d[sel], here, int(plan.reason[bi]),

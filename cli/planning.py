@@ -135,6 +135,10 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
 @engine_option
+@click.option("--race", "do_race", is_flag=True,
+              help="Race the plans instead (vectorized engine, strict): rounds of 2,000 paired "
+              "rollouts, dropping a plan once it is behind beyond a Bonferroni bound "
+              "(planner/race.py); text or --json.")
 @click.option("--format", "fmt", type=click.Choice(["text", "json", "markdown", "html"]),
               default="text", show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Same as --format json.")
@@ -143,7 +147,8 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
          planner: str, method: str, optimize: str, timeout: float,
          without: tuple[str, ...], by: str,
          deadline: float | None, reward: float, time_cost: float, runs: int, seed: int,
-         mode: str, engine: str, fmt: str, as_json: bool, out: str | None) -> None:
+         mode: str, engine: str, do_race: bool, fmt: str, as_json: bool,
+         out: str | None) -> None:
     """Find k candidate plans, assess each, and rank them: which would the robot choose, and
     why."""
     from selfassess.assess import Mode
@@ -157,6 +162,10 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     found, info, experience = candidates_for(problem, db, k, planner, method, optimize,
                                              timeout, excluded(problem, without))
     goal = f"the goal of {os.path.basename(problem.path)}"
+    if do_race:
+        _race(problem, list(found.plans), experience, Options(by, deadline, reward, time_cost),
+              seed, mode, goal, as_json or fmt == "json")
+        return
     result = do_rank(problem, list(found.plans), experience,
                      opts=Options(by, deadline, reward, time_cost), runs=runs, seed=seed,
                      mode=cast(Mode, mode), task=goal, planner=info, engine=engine)
@@ -177,3 +186,39 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
         click.echo(f"wrote the ranking of {len(result.entries)} plan(s) to {out}")
     else:
         click.echo(text)
+
+
+def _race(problem: Problem, plans: list[Any], experience: Any, opts: Any, seed: int,
+          mode: str, goal: str, as_json: bool) -> None:
+    from selfassess.planner.race import race
+
+    if mode != "strict":
+        raise click.UsageError("--race pairs rollouts under the strict semantics: drop "
+                               "--mode monitor")
+    r = race(problem, plans, experience, opts=opts, seed=seed)
+    rows = sorted(r.lanes, key=lambda lane: (lane.dropped_after is not None,
+                                             -(lane.dropped_after or 0), -lane.mean))
+    if as_json:
+        emit_json({"schema": "selfassess.race/1", "task": goal, "criterion": opts.by,
+                   "winner": r.winner, "rounds": r.rounds, "batch": r.batch,
+                   "rollouts": r.rollouts, "z": r.z, "plans": [
+                       {"candidate": lane.number, "origin": lane.candidate.origin,
+                        "actions": [f"{n}({', '.join(a)})" for n, a in lane.candidate.steps],
+                        "rollouts": lane.n, "mean": lane.mean,
+                        "dropped_after": lane.dropped_after,
+                        "behind": list(lane.behind) if lane.behind else None}
+                       for lane in rows]})
+        return
+    click.echo(f"Racing {len(plans)} candidate plan(s) for {goal} by {opts.by}: rounds of "
+               f"{r.batch} paired rollouts, z = {r.z:.2f} (α = 0.05 over every comparison "
+               "and look)")
+    click.echo(f"{'plan':>4}  {'rollouts':>9}  {'mean':>8}  status")
+    for lane in rows:
+        status = "winner" if lane.number == r.winner else (
+            f"dropped after {lane.dropped_after:,}: behind the leader's same rollouts by "
+            f"{lane.behind[0]:.4f} ± {lane.behind[1]:.4f}"
+            if lane.dropped_after is not None and lane.behind is not None
+            else "left: within noise of the leader")
+        click.echo(f"{lane.number:>4}  {lane.n:>9,}  {lane.mean:>8.4f}  {status}")
+    verdict = f"plan {r.winner}" if r.winner else "no single plan"
+    click.echo(f"{verdict} after {r.rounds} round(s), {r.rollouts:,} rollouts in all")

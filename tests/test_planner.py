@@ -264,3 +264,26 @@ def _fetchit(name: str) -> str:
     from selfassess.domains import bundled_domain_dir
 
     return os.path.join(bundled_domain_dir(), "problems", name)
+
+
+def test_rank_race_cli() -> None:
+    from click.testing import CliRunner
+
+    from selfassess.cli.main import cli
+
+    args = ["rank", "-k", "4", "--race", "--json", "--without", "load-caddy", "--without",
+            "place-onboard", "--without", "deliver-onboard"]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["schema"] == "selfassess.race/1" and len(data["plans"]) == 4
+    left = [p for p in data["plans"] if p["dropped_after"] is None]
+    assert left and data["rollouts"] == sum(p["rollouts"] for p in data["plans"])
+    for p in data["plans"]:
+        if p["dropped_after"] is not None:
+            mean, se = p["behind"]
+            assert mean > data["z"] * se  # the stopping rule, as documented
+    again = CliRunner().invoke(cli, args)
+    assert json.loads(again.stdout) == data  # seeded
+    bad = CliRunner().invoke(cli, ["rank", "--race", "--mode", "monitor"])
+    assert bad.exit_code == 2 and "strict" in bad.stderr
