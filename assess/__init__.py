@@ -42,13 +42,15 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
            *, runs: int = 1000, seed: int = 0, mode: Mode = "strict", exact: bool = False,
            label: str | None = None, model: LearnedModel | None = None,
            progress: Callable[[int], None] | None = None,
-           engine: str = "vector", posterior_draws: int = 0) -> Scored:
+           engine: str = "vector", posterior_draws: int = 0,
+           common_random_numbers: bool = False) -> Scored:
     """Assess ``target(args)`` from the problem's initial state. Same seed, same numbers.
 
     ``engine``: ``vector`` (the default; many runs at once, :mod:`selfassess.assess.vector`)
     or ``reference`` (the reference interpreter, one run at a time, with each run's trace).
     The two agree in distribution, not draw for draw. ``posterior_draws`` > 0 adds the
     interval the experience itself allows (:mod:`selfassess.assess.uncertainty`).
+    ``common_random_numbers`` pairs the runs of plans that are compared (a ranking).
     """
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
@@ -69,7 +71,7 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
                   seed=seed, experience=experience.description, standin=standin, exact=ex)
         return Scored(replace(a, posterior=post), sim)
     vs = simulate_vector(model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
-                         progress=progress)
+                         progress=progress, common_random_numbers=common_random_numbers)
     v = vs.vector
     failed = ~v.success
     stops: Counter[tuple[tuple[str, ...], str | None]] = Counter()

@@ -94,10 +94,13 @@ class VectorSimulation:
 
 def simulate_vector(model: LearnedModel, target: Target, args: tuple[str, ...],
                     state: frozenset[Atom], *, runs: int, seed: int, mode: Mode,
-                    progress: Callable[[int], None] | None = None) -> VectorSimulation:
+                    progress: Callable[[int], None] | None = None,
+                    common_random_numbers: bool = False) -> VectorSimulation:
     """Run the task ``runs`` times from ``state`` with the vectorized engine; same seed,
-    same runs."""
-    v = VectorEngine(model, target, args, state, mode).run(runs, seed, progress)
+    same runs. ``common_random_numbers``: key the draws by ground action (strict), to pair
+    the runs of plans compared with each other."""
+    v = VectorEngine(model, target, args, state, mode,
+                     common_random_numbers=common_random_numbers).run(runs, seed, progress)
     return VectorSimulation(v, v.backoffs)
 
 

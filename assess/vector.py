@@ -161,7 +161,7 @@ class VectorEngine:
 
     def __init__(self, model: LearnedModel | PosteriorModel, target: Target,
                  args: tuple[str, ...], init: frozenset[Atom], mode: Mode = "strict", *,
-                 shared_strict: bool = True, common_random_numbers: bool = True) -> None:
+                 shared_strict: bool = True, common_random_numbers: bool = False) -> None:
         if mode not in ("strict", "monitor"):
             raise ValueError(f"unknown mode {mode!r}; valid: strict, monitor")
         self.model, self.target, self.args, self.init, self.mode = model, target, args, \
@@ -170,9 +170,9 @@ class VectorEngine:
         # on the general per-rollout state instead, which the tests use to check one
         # against the other.
         self.shared_strict = shared_strict
-        # Strict semantics on the shared state keys its random numbers by ground action
-        # (common random numbers across the plans of one ranking); False draws them in
-        # sequence, as the general engine does.
+        # With common random numbers, strict semantics on the shared state keys its random
+        # numbers by ground action (so the plans of one ranking are paired); without, it
+        # draws them in sequence, as the general engine does.
         self.crn = common_random_numbers and shared_strict
         self.domain = model.domain
         self.col: dict[Atom, int] = {}
@@ -399,14 +399,16 @@ class VectorEngine:
         if plan.ok[0]:
             failed = np.flatnonzero(u >= plan.cum[0])
             n_ok = n - len(failed)
+            dur_ok: np.ndarray | None = None
             if self.crn and n_ok:
-                # The successful ones' durations are paired across plans too.
-                full = _draw(plan.durations[0], rng, self._n, self.draws)
+                # The successful ones' durations are paired across plans too: drawn for the
+                # whole chunk, then taken for the rollouts still running.
                 keep0 = np.ones(n, dtype=bool)
                 keep0[failed] = False
-                dur_ok = full[alive[keep0]]
-            else:
-                dur_ok = _draw(plan.durations[0], rng, n_ok, self.draws) if n_ok else None
+                dur_ok = _draw(plan.durations[0], rng, self._n, self.draws,
+                               rows=alive[keep0])
+            elif n_ok:
+                dur_ok = _draw(plan.durations[0], rng, n_ok, self.draws)
             if len(failed):
                 pick = np.minimum(np.searchsorted(plan.cum, u[failed], side="right"),
                                   len(plan.cum) - 1)
@@ -845,17 +847,20 @@ class VectorEngine:
 
 
 def _draw(d: Durations, rng: np.random.Generator, n: int,
-          log: list[tuple[str, int, float]]) -> np.ndarray:
-    """``n`` draws of :meth:`Durations.draw`, at once."""
+          log: list[tuple[str, int, float]], rows: np.ndarray | None = None) -> np.ndarray:
+    """``n`` draws of :meth:`Durations.draw`, at once; with ``rows``, only those of the
+    ``n`` (the stream is the same, the work on the rest is skipped where it can be)."""
     if d.samples is not None:
         log.append(("integers", n, float(len(d.samples))))
-        out: np.ndarray = d.samples[rng.integers(len(d.samples), size=n)]
+        idx = rng.integers(len(d.samples), size=n)
+        out: np.ndarray = d.samples[idx if rows is None else idx[rows]]
         return out
     if d.std <= 0:
-        return np.full(n, d.mean)
+        return np.full(n if rows is None else len(rows), d.mean)
     shape = (d.mean / d.std) ** 2
     log.append(("gamma", n, shape))
-    return rng.gamma(shape, d.mean / shape, size=n)
+    g = rng.gamma(shape, d.mean / shape, size=n)
+    return g if rows is None else g[rows]
 
 
 def replay_draws(draws: list[tuple[str, int, float]], rng: np.random.Generator) -> None:

@@ -79,13 +79,15 @@ def main() -> None:
     # outcome is (z · sd_P / Δ_P)², with Δ_P the exact difference and sd_P the paired
     # difference's standard deviation (20,000 rollouts); the split needs the largest.
     z1 = float(norm.ppf(1 - 0.05 / (2 * (len(plans) - 1))))
-    eb = VectorEngine(model, scripts[int(order[0])], (), problem.init, "strict")
+    eb = VectorEngine(model, scripts[int(order[0])], (), problem.init, "strict",
+                      common_random_numbers=True)
     vb = values(*_outcomes(eb.run(20_000, seed=7)), opts)
     need = 0
     for i in range(len(plans)):
         if i == int(order[0]):
             continue
-        e = VectorEngine(model, scripts[i], (), problem.init, "strict")
+        e = VectorEngine(model, scripts[i], (), problem.init, "strict",
+                         common_random_numbers=True)
         d = vb - values(*_outcomes(e.run(20_000, seed=7)), opts)
         delta = exact[int(order[0])] - exact[i]
         need = max(need, math.ceil((z1 * float(d.std(ddof=1)) / delta) ** 2))

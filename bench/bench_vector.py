@@ -4,10 +4,13 @@
 
 Prints, on the shipped default experience (the Drake arena's training):
 
-1. assemble(robot, caddy), both semantics: rollouts per second of the reference interpreter
-   and of the vectorized engine, their ratio, and the *floor*: the time numpy takes merely
-   to draw the same random numbers the vectorized rollouts consumed (the engine logs every
-   bulk draw; the floor replays them and does nothing else), as the engine's multiple of it.
+1. assemble(robot, caddy), both semantics (strict also with the common random numbers
+   of a ranking, whose keyed streams draw for every rollout of a chunk): rollouts per
+   second of the reference interpreter and of the vectorized engine, their ratio, and the
+   *floor*: the time numpy
+   takes merely to draw the same random numbers the vectorized rollouts consumed (the engine
+   logs every bulk draw; the floor replays them and does nothing else), as the engine's
+   multiple of it.
 2. 10^6 rollouts of assemble: seconds and peak memory (tracemalloc) per semantics.
 3. Time against plan length (10 to 1,000 steps: a drive, then repeated ``find`` at the
    station) and against rollouts (10^3 to 10^6), strict semantics.
@@ -59,12 +62,18 @@ def main() -> None:
     vec_runs = 20_000 if args.quick else 200_000
 
     print("1. assemble(robot, caddy): rollouts per second")
-    print(f"{'mode':<8} {'reference':>10} {'vector':>11} {'× ref':>7} {'floor/s':>12} "
+    print(f"{'mode':<16} {'reference':>10} {'vector':>11} {'× ref':>7} {'floor/s':>12} "
           f"{'× floor':>8}")
-    for mode in ("strict", "monitor"):
-        ref = ref_runs / best(lambda mode=mode: simulate(model, t, a, init, runs=ref_runs,
-                                                         seed=1, mode=mode), args.repeat)
-        eng = VectorEngine(model, t, a, init, mode)  # type: ignore[arg-type]
+    refs: dict[str, float] = {}
+    for name, mode, crn in (("strict", "strict", False), ("strict, CRN", "strict", True),
+                            ("monitor", "monitor", False)):
+        if mode not in refs:
+            refs[mode] = ref_runs / best(
+                lambda mode=mode: simulate(model, t, a, init, runs=ref_runs, seed=1,
+                                           mode=mode), args.repeat)
+        ref = refs[mode]
+        eng = VectorEngine(model, t, a, init, mode,  # type: ignore[arg-type]
+                           common_random_numbers=crn)
         eng.run(1000, seed=0)  # compile and learn once, as a ranking would
         vec_t = best(lambda eng=eng: eng.run(vec_runs, seed=1), args.repeat)
         eng.draws.clear()
@@ -73,7 +82,7 @@ def main() -> None:
         floor_t = best(lambda draws=draws: replay_draws(draws, np.random.default_rng(0)),
                        args.repeat)
         vec = vec_runs / vec_t
-        print(f"{mode:<8} {ref:>10,.0f} {vec:>11,.0f} {vec / ref:>7.0f} "
+        print(f"{name:<16} {ref:>10,.0f} {vec:>11,.0f} {vec / ref:>7.0f} "
               f"{vec_runs / floor_t:>12,.0f} {vec_t / floor_t:>8.2f}")
 
     big = 100_000 if args.quick else 1_000_000

@@ -175,13 +175,14 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
 
         after = load_experience(path)
         again = assess(problem, script, (), after, runs=runs, seed=seed,
-                       mode=cast(Mode, mode), label=f"plan {chosen.number}", engine=engine)
+                       mode=cast(Mode, mode), label=f"plan {chosen.number}", engine=engine,
+                       common_random_numbers=True)  # as the ranking drew: only learning differs
         p0 = chosen.scored.assessment.success_probability
         p1 = again.assessment.success_probability
         if not as_json:
             _say(4, f"learning: {len(seen)} observation(s) recorded into {path} "
                  f"(episode {episode}); {before_n} → {len(after.observations)} observations")
-            echo(f"      plan {chosen.number}'s P(success), same seed: {p0:.3f} → {p1:.3f}")
+            echo(f"      plan {chosen.number}'s P(success), same random numbers: {p0:.4f} → {p1:.4f}")
 
         expected = chosen.scored.simulation.records(f"plan {chosen.number}")
         cmp = one_run(expected, actual)

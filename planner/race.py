@@ -1,10 +1,10 @@
 """Ranking many plans without wasting rollouts: common random numbers and racing.
 
 **Common random numbers.** Under the strict semantics the vectorized engine keys its random
-numbers by ground action and occurrence (``VectorEngine(common_random_numbers=True)``, the
-default): rollout i of two plans that both execute ``pickup(robot, largegear)`` draws the
-same outcome for it. The difference of two plans is then estimated from paired rollouts,
-with far less noise than from independent ones.
+numbers by ground action and occurrence (``VectorEngine(common_random_numbers=True)``,
+as rankings and races use it): rollout i of two plans that both execute
+``pickup(robot, largegear)`` draws the same outcome for it. The difference of two plans is
+then estimated from paired rollouts, with far less noise than from independent ones.
 
 **Racing** (sequential elimination). Plans are simulated in rounds of ``batch`` rollouts
 (round r seeded by ``(seed, r)``, the same for every plan, so the rounds stay paired). After
@@ -100,7 +100,8 @@ def race(problem: Problem, plans: list[Candidate], experience: Experience, *, op
     model = LearnedModel(problem.domain, experience.observations, problem.objects)
     lanes = [Lane(i, c) for i, c in enumerate(plans, start=1)]
     engines = [VectorEngine(model, plan_script(to_plan(c.steps, f"candidate {i}"), problem),
-                            (), problem.init, mode) for i, c in enumerate(plans, start=1)]
+                            (), problem.init, mode, common_random_numbers=True)
+               for i, c in enumerate(plans, start=1)]
     k = len(plans)
     z = float(norm.ppf(1 - alpha / (2 * max(k - 1, 1) * max_rounds)))
     alive = list(range(k))
@@ -136,7 +137,8 @@ def equal_split_needed(problem: Problem, plans: list[Candidate], experience: Exp
     from every other; returns (rollouts in all, the winner or None at ``limit``)."""
     model = LearnedModel(problem.domain, experience.observations, problem.objects)
     engines = [VectorEngine(model, plan_script(to_plan(c.steps, f"candidate {i}"), problem),
-                            (), problem.init, mode) for i, c in enumerate(plans, start=1)]
+                            (), problem.init, mode, common_random_numbers=True)
+               for i, c in enumerate(plans, start=1)]
     k = len(plans)
     z = float(norm.ppf(1 - alpha / (2 * max(k - 1, 1))))
     n = start

@@ -3,7 +3,8 @@
 Criteria: ``success`` (probability of success, higher first), ``time`` (expected duration,
 lower first), ``deadline`` (probability of succeeding within the deadline), ``reward``
 (expected reward: R × P(success) − c × E[duration]). Every plan is simulated with the same
-seed, so that their runs share random numbers where their steps agree.
+seed and, by the vectorized engine under strict semantics, with common random numbers
+(draws keyed by ground action), so that their runs are paired where their steps agree.
 """
 
 from __future__ import annotations
@@ -105,7 +106,8 @@ def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, op
     for i, cand in enumerate(plans, start=1):
         script = plan_script(to_plan(cand.steps, f"candidate {i}"), problem)
         s = assess(problem, script, (), experience, runs=runs, seed=seed, mode=mode,
-                   label=f"plan {i}", model=model, engine=engine)
+                   label=f"plan {i}", model=model, engine=engine,
+                   common_random_numbers=True)
         score, interval = _score(s, opts)
         scored.append((i, cand, s, score, interval))
         if progress is not None:

@@ -46,7 +46,8 @@ def test_common_random_numbers_pair_the_plans(plans: list,  # type: ignore[type-
     # plans agree on every step they share and only their few different steps remain.
     assert sd[True] < sd[False] / 2, sd
     # Still a valid estimate of each plan: its own success rate does not move.
-    va = VectorEngine(model, a, (), fetchit_problem.init).run(20_000, seed=3)
+    va = VectorEngine(model, a, (), fetchit_problem.init,
+                      common_random_numbers=True).run(20_000, seed=3)
     ex = ExactEvaluator(model, "strict").evaluate(a, (), fetchit_problem.init)
     p = ex.success_probability
     assert abs(va.success.mean() - p) <= 4.5 * np.sqrt(p * (1 - p) / 20_000) + 1 / 20_000

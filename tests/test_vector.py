@@ -169,8 +169,8 @@ def test_shared_strict_state_is_the_general_engine_draw_for_draw(
     for model in (arena_model, standin_model):
         for task in FETCHIT_TASKS:
             t = parse_task(task, fetchit_problem)
-            a = VectorEngine(model, t.target, t.call.args, fetchit_problem.init, "strict",
-                             common_random_numbers=False).run(5000, seed=12)
+            a = VectorEngine(model, t.target, t.call.args, fetchit_problem.init,
+                             "strict").run(5000, seed=12)
             b = VectorEngine(model, t.target, t.call.args, fetchit_problem.init, "strict",
                              shared_strict=False).run(5000, seed=12)
             assert np.array_equal(a.success, b.success), task
