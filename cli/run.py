@@ -182,7 +182,8 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         if not as_json:
             _say(4, f"learning: {len(seen)} observation(s) recorded into {path} "
                  f"(episode {episode}); {before_n} → {len(after.observations)} observations")
-            echo(f"      plan {chosen.number}'s P(success), same random numbers: {p0:.4f} → {p1:.4f}")
+            echo(f"      plan {chosen.number}'s P(success), same random numbers: "
+                 f"{p0:.4f} → {p1:.4f}")
 
         expected = chosen.scored.simulation.records(f"plan {chosen.number}")
         cmp = one_run(expected, actual)
