@@ -584,13 +584,22 @@ class VectorEngine:
         best = np.argmin(counts, axis=1)
         out: list[Conj] = []
         which = np.empty(len(rows), dtype=np.int64)
-        for k in np.unique(best):
+        for k in np.flatnonzero(np.bincount(best)):
             sel = best == k
-            pats, inv = np.unique(miss[k][sel], axis=0, return_inverse=True)
             conj = cond.conjs[k][2]
+            m = miss[k][sel]
             base = len(out)
-            for p in pats:
-                out.append(tuple(lit for lit, m in zip(conj, p, strict=True) if m))
+            if m.shape[1] <= 62:
+                # Each row's pattern of unmet literals as one integer: a 1-D unique.
+                code = m.astype(np.int64) @ (np.int64(1) << np.arange(m.shape[1],
+                                                                       dtype=np.int64))
+                codes, inv = np.unique(code, return_inverse=True)
+                for c in codes.tolist():
+                    out.append(tuple(lit for j, lit in enumerate(conj) if c >> j & 1))
+            else:
+                pats, inv = np.unique(m, axis=0, return_inverse=True)
+                for p in pats:
+                    out.append(tuple(lit for lit, bit in zip(conj, p, strict=True) if bit))
             which[sel] = base + inv.ravel()
         return out, which
 
