@@ -63,10 +63,14 @@ def _read_runs(path: str) -> dict[str, dict[str, Any]]:
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
               help="Directory for expected.jsonl, actual.jsonl and eval.db (resumes).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON.")
+@click.option("--posterior", "posterior_draws", type=click.IntRange(min=0), default=100,
+              show_default=True,
+              help="Posterior draws for the interval the experience allows (0: none).")
 @engine_option
 @domain_options
 def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: int,
-             seed: int, mode: str, db: str, out_dir: str, as_json: bool, engine: str,
+             seed: int, mode: str, db: str, out_dir: str, as_json: bool,
+             posterior_draws: int, engine: str,
              domain_path: str | None, problem_path: str | None) -> None:
     """Simulate TASK from experience and execute it in the Drake arena; compare the two as
     the paper's Tables III and IV do."""
@@ -83,7 +87,8 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     experience = load_experience(db)
     os.makedirs(out_dir, exist_ok=True)
     scored = assess(problem, parsed.target, parsed.call.args, experience, runs=simulations,
-                    seed=seed, mode=mode, engine=engine)  # type: ignore[arg-type]
+                    seed=seed, mode=mode, engine=engine,  # type: ignore[arg-type]
+                    posterior_draws=posterior_draws)
     expected = scored.simulation.records(label)
     tmp = os.path.join(out_dir, f"expected.jsonl.tmp-{os.getpid()}")
     with open(tmp, "w", encoding="utf-8") as f:
@@ -124,6 +129,15 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     result = compare(expected, actual_runs)
     result["task"] = label
     result["experience"] = experience.description
+    post = scored.assessment.posterior
+    if post is not None:
+        # The Monte-Carlo interval says how well the runs know the model; this one, how well
+        # the experience knows the robot. An actual rate outside the first but inside the
+        # second is what a model learned from this much experience can be expected to miss.
+        lo, hi = post.success_interval
+        alo, ahi = result["actual"]["success_interval"]
+        result["expected"]["posterior"] = post.to_json()
+        result["actual_overlaps_posterior"] = alo <= hi and lo <= ahi
     where = f"Expected from {experience.description}; actual runs in {runs_path}"
     written = write_report(result, expected, actual_runs, label, out_dir, where)
     result["files"] = written

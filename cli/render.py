@@ -114,6 +114,13 @@ def comparison_text(c: dict[str, Any], task: str) -> str:
                     f"(95% ≤ {noise['kl_95']:.3f}) normal, {noise['knn_mean']:.3f} "
                     f"(95% ≤ {noise['knn_95']:.3f}) 1-NN; total variation "
                     f"{noise['tv_mean']:.3f} (95% ≤ {noise['tv_95']:.3f})")
+    post = c["expected"].get("posterior")
+    if post:
+        plo, phi = post["success_interval"]
+        given = f" given {post['basis']['text']}" if post.get("basis") else ""
+        overlap = "overlaps" if c.get("actual_overlaps_posterior") else "does NOT overlap"
+        rows.append(f"The experience allows an expected success of {plo:.3f}–{phi:.3f}{given}; "
+                    f"the actual interval {overlap} it")
     verdict = "inside" if c["expected_inside_actual_interval"] else "OUTSIDE"
     rows.append(f"Expected success probability is {verdict} the actual 95% interval; "
                 f"{c['note']}")

@@ -266,6 +266,10 @@ def test_evaluate_compares_and_resumes(tmp_path: Path) -> None:
     data = json.loads(first.stdout)
     assert data["actual"]["runs"] == 2 and data["expected"]["runs"] == 200
     assert data["experience"].startswith("embedded arena training")
+    # Besides the Monte-Carlo interval, the interval the experience allows, and whether
+    # the actual one meets it.
+    lo, hi = data["expected"]["posterior"]["success_interval"]
+    assert 0 <= lo <= hi <= 1 and isinstance(data["actual_overlaps_posterior"], bool)
     lines = (out / "actual.jsonl").read_text().splitlines()
     assert len(lines) == 2
     # The paper's figures and the report, beside the runs.
