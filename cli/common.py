@@ -29,8 +29,9 @@ def db_option(f: Callable[..., Any]) -> Callable[..., Any]:
     """--db."""
     return click.option("--db", type=click.Path(dir_okay=False),
                         help="Experience database (default: $SELFASSESS_DB, else the user data "
-                        "directory's, else the embedded default experience; 'default' forces "
-                        "the embedded one, 'arena' the embedded Drake-arena training).")(f)
+                        "directory's, else the embedded default experience, the Drake arena's "
+                        "training; 'default' or 'arena' force it, 'standin' names the "
+                        "stand-in model's training).")(f)
 
 
 def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
