@@ -514,9 +514,19 @@ class VectorEngine:
         failed = f.failed
         if failed.any():
             packed = np.packbits(self.S[failed], axis=1)
-            keys, counts = np.unique(packed, axis=0, return_counts=True)
-            for k, c in zip(keys, counts, strict=True):
-                states[k.tobytes()] += int(c)
+            if packed.shape[1] <= 8:
+                # Up to 64 atoms: each state is one integer, and a 1-D unique is quick.
+                wide = np.zeros((len(packed), 8), dtype=np.uint8)
+                wide[:, :packed.shape[1]] = packed
+                keys1, counts = np.unique(wide.view(np.uint64).ravel(), return_counts=True)
+                width = packed.shape[1]
+                for k, c in zip(keys1.tolist(), counts.tolist(), strict=True):
+                    states[np.array([k], dtype=np.uint64).view(np.uint8)[:width].tobytes()] \
+                        += int(c)
+            else:
+                keys, counts = np.unique(packed, axis=0, return_counts=True)
+                for k, c in zip(keys, counts, strict=True):
+                    states[k.tobytes()] += int(c)
         return ~failed, self.D.copy(), f.stop, f.root, f.reason
 
     # --- the culprit table (monitor) ----------------------------------------------------
@@ -531,6 +541,13 @@ class VectorEngine:
                 if held.any():
                     r = rows[held]
                     self.cul[r, j] = NONE
+
+    def _heal_col(self, rows: Rows, col: int, value: np.ndarray) -> None:
+        """Forget the culprits of column ``col``'s literals that ``value`` now makes hold."""
+        for j, pol in self._blame_of_col.get(col, ()):
+            held = value == pol
+            if held.any():
+                self.cul[rows[held], j] = NONE
 
     def _blame(self, rows: Rows, conj: Conj, root: np.ndarray) -> None:
         """setdefault(lit, root) for each literal of ``conj`` not holding, in order."""
@@ -674,12 +691,18 @@ class VectorEngine:
             # Every branch's STRIPS updates at once: per touched column, keep, clear or set.
             for j, col in enumerate(plan.cols.tolist()):
                 cur = self.S[:, col][r]
-                self.S[r, col] = (cur & plan.keep[pick, j]) | plan.put[pick, j]
+                new = (cur & plan.keep[pick, j]) | plan.put[pick, j]
+                self.S[r, col] = new
+                if self.mode == "monitor":
+                    # A culprit is forgotten when its literal holds again: only where this
+                    # column just changed can that happen.
+                    changed = cur != new
+                    if changed.any():
+                        self._heal_col(r[changed], col, new[changed])
             label = plan.label[pick]
             for li in np.flatnonzero(np.bincount(label)):
                 s = label == li
                 self.D[r[s]] += _draw(plan.durations[li], self.rng, int(s.sum()), self.draws)
-            self._heal(r, plan.cols)
             bad = ~plan.ok[pick]
             if bad.any():
                 mask = np.zeros(len(rows), dtype=bool)

@@ -11,7 +11,8 @@ Prints, on the shipped default experience (the Drake arena's training):
    takes merely to draw the same random numbers the vectorized rollouts consumed (the engine
    logs every bulk draw; the floor replays them and does nothing else), as the engine's
    multiple of it.
-2. 10^6 rollouts of assemble: seconds and peak memory (tracemalloc) per semantics.
+2. 10^6 rollouts of assemble: seconds, and peak memory (tracemalloc, in a second run that
+   is not timed) per semantics.
 3. Time against plan length (10 to 1,000 steps: a drive, then repeated ``find`` at the
    station) and against rollouts (10^3 to 10^6), strict semantics.
 
@@ -90,10 +91,12 @@ def main() -> None:
     print(f"{'mode':<8} {'seconds':>8} {'peak MB':>8} {'success':>8}")
     for mode in ("strict", "monitor"):
         eng = VectorEngine(model, t, a, init, mode)  # type: ignore[arg-type]
-        tracemalloc.start()
         t0 = time.perf_counter()
         v = eng.run(big, seed=2)
         secs = time.perf_counter() - t0
+        # Memory in a second run: tracemalloc slows every allocation, so not timed.
+        tracemalloc.start()
+        eng.run(big, seed=2)
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         print(f"{mode:<8} {secs:>8.2f} {peak / 2**20:>8.1f} {v.success.mean():>8.4f}")
