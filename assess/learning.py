@@ -384,6 +384,10 @@ class PosteriorModel:
             m = self._cache[key] = self.base._build(action, args, piset, self.rng)
         return m
 
+    def drawn(self) -> dict[Key, ActionModel]:
+        """The ground actions drawn so far under this draw, by (action, args, disjuncts)."""
+        return dict(self._cache)
+
 
 def _empirical(values: list[float]) -> Durations:
     arr = np.asarray(values, dtype=float)

@@ -102,7 +102,7 @@ def posterior(model: LearnedModel, target: Target, args: tuple[str, ...],
         v = engine.run(runs, seed=seed * 7919 + k)
         ps[k] = v.success.mean()
         ds[k] = v.duration.mean()
-        for key, am in pm._cache.items():
+        for key, am in pm.drawn().items():
             per_key[key].append(am.success_probability)
             info[key] = (am.call, am.pre, am.level, am.n)
     basis = None

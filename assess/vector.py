@@ -530,18 +530,6 @@ class VectorEngine:
         return ~failed, self.D.copy(), f.stop, f.root, f.reason
 
     # --- the culprit table (monitor) ----------------------------------------------------
-    def _heal(self, rows: Rows, cols: np.ndarray) -> None:
-        """Forget the culprits of literals that hold again. Only the columns ``cols`` just
-        written can have changed, so only their literals are looked at."""
-        if self.mode != "monitor" or not len(rows):
-            return
-        for c in cols.tolist():
-            for j, pol in self._blame_of_col.get(c, ()):
-                held = self.S[:, c][rows] == pol
-                if held.any():
-                    r = rows[held]
-                    self.cul[r, j] = NONE
-
     def _heal_col(self, rows: Rows, col: int, value: np.ndarray) -> None:
         """Forget the culprits of column ``col``'s literals that ``value`` now makes hold."""
         for j, pol in self._blame_of_col.get(col, ()):
@@ -629,10 +617,7 @@ class VectorEngine:
         for what, dnf in (("pre-condition", target.pre), ("operating condition",
                                                           target.operating)):
             cond = self._cond(ground_dnf(dnf, b))
-            if cond.conjs == [] or any(len(c[0]) for c in cond.conjs):
-                ok = cond.holds(self.S, rows[alive])
-            else:
-                continue  # a disjunct without literals: always holds
+            ok = cond.holds(self.S, rows[alive])
             if ok.all():
                 continue
             bad_rows = rows[alive][~ok]
@@ -844,7 +829,7 @@ class VectorEngine:
                 self.S[np.ix_(r, neg)] = False
             if pos:
                 self.S[np.ix_(r, pos)] = True
-            self._heal(r, np.array(neg + pos, dtype=np.int64))
+            # Strict semantics keeps no culprits, so there is nothing to heal here.
         eff = self._cond((effect,))
         ok = eff.holds(self.S, r) if effect else np.ones(len(r), dtype=bool)
         end = self._pid((*path, END))

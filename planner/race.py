@@ -126,38 +126,3 @@ def race(problem: Problem, plans: list[Candidate], experience: Experience, *, op
     total = sum(lane.n for lane in lanes)
     winner = lanes[alive[0]].number if len(alive) == 1 else None
     return Race(tuple(lanes), winner, rounds, total, z, batch)
-
-
-def equal_split_needed(problem: Problem, plans: list[Candidate], experience: Experience, *,
-                       opts: Options, seed: int = 0, mode: Mode = "strict",
-                       alpha: float = ALPHA, start: int = 1000,
-                       limit: int = 1_000_000) -> tuple[int, int | None]:
-    """The baseline: the fewest rollouts per plan (doubling from ``start``) at which one
-    look with the same paired test, z = Φ⁻¹(1 − α / (2 (k − 1))), separates the best plan
-    from every other; returns (rollouts in all, the winner or None at ``limit``)."""
-    model = LearnedModel(problem.domain, experience.observations, problem.objects)
-    engines = [VectorEngine(model, plan_script(to_plan(c.steps, f"candidate {i}"), problem),
-                            (), problem.init, mode, common_random_numbers=True)
-               for i, c in enumerate(plans, start=1)]
-    k = len(plans)
-    z = float(norm.ppf(1 - alpha / (2 * max(k - 1, 1))))
-    n = start
-    while n <= limit:
-        vals = []
-        for e in engines:
-            v = e.run(n, seed=seed)
-            vals.append(values(v.success, v.duration, opts))
-        leader = max(range(k), key=lambda i: (vals[i].mean(), -i))
-        separated = True
-        for i in range(k):
-            if i == leader:
-                continue
-            diff = vals[leader] - vals[i]
-            sd = float(diff.std(ddof=1))
-            if not (diff.mean() > z * sd / math.sqrt(n) and (sd > 0 or diff.mean() > 0)):
-                separated = False
-                break
-        if separated:
-            return n * k, leader + 1
-        n *= 2
-    return limit * k, None
