@@ -48,6 +48,7 @@ from selfassess.domains.model import (
     Conj,
     Dnf,
     Goto,
+    Literal,
     Script,
     apply,
     binding_of,
@@ -137,6 +138,48 @@ class _Fails:
             arr[mask] = v if isinstance(v, int) else v[mask]
 
 
+# How a call ended for a group: (stop, root cause, reason, started, fatal), ids as in
+# :class:`VectorRuns`.
+_Fail = tuple[int, int, int, bool, bool]
+# The interpreter's culprit table: (literal, who was blamed), in the order blamed.
+_Culprits = tuple[tuple[Literal, int], ...]
+
+
+@dataclass(eq=False)
+class _Group:
+    """Rollouts in one configuration (state, culprits, context) and their durations so far.
+    ``ctx`` nests one ``(caller's context, pc, steps, last root)`` per script frame."""
+
+    rows: np.ndarray
+    d: np.ndarray
+    state: frozenset[Atom]
+    cul: _Culprits
+    ctx: tuple[object, ...]
+
+    @classmethod
+    def join(cls, groups: list[_Group]) -> _Group:
+        """One group of the rollouts of ``groups`` (all of one configuration)."""
+        g = groups[0]
+        return cls(np.concatenate([x.rows for x in groups]),
+                   np.concatenate([x.d for x in groups]), g.state, g.cul, g.ctx)
+
+
+def _remove(rows: np.ndarray, d: np.ndarray, out: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """``rows`` and ``d`` without the positions ``out`` (ascending), in O(len(out)): the
+    last ones move into the holes. Rollouts are exchangeable, so their order is free, and
+    an ordered compaction would cost a pass over all of them at every step."""
+    n, k = len(rows), len(out)
+    m = n - k
+    holes = out[out < m]
+    tail = np.ones(k, dtype=bool)
+    tail[out[out >= m] - m] = False
+    src = np.arange(m, n)[tail]
+    rows[holes] = rows[src]
+    d[holes] = d[src]
+    return rows[:m], d[:m]
+
+
 @dataclass
 class VectorRuns:
     """The rollouts of one task, as arrays (ids index :attr:`paths` and :attr:`reasons`)."""
@@ -161,19 +204,19 @@ class VectorEngine:
 
     def __init__(self, model: LearnedModel | PosteriorModel, target: Target,
                  args: tuple[str, ...], init: frozenset[Atom], mode: Mode = "strict", *,
-                 shared_strict: bool = True, common_random_numbers: bool = False) -> None:
+                 grouped: bool = True, common_random_numbers: bool = False) -> None:
         if mode not in ("strict", "monitor"):
             raise ValueError(f"unknown mode {mode!r}; valid: strict, monitor")
         self.model, self.target, self.args, self.init, self.mode = model, target, args, \
             init, mode
-        # The strict semantics runs on one shared state (see _chunk_strict); False runs it
-        # on the general per-rollout state instead, which the tests use to check one
-        # against the other.
-        self.shared_strict = shared_strict
-        # With common random numbers, strict semantics on the shared state keys its random
-        # numbers by ground action (so the plans of one ranking are paired); without, it
-        # draws them in sequence, as the general engine does.
-        self.crn = common_random_numbers and shared_strict
+        # Rollouts run in groups of one configuration (see _chunk_grouped); False runs them
+        # on a per-rollout state matrix instead, which the tests hold against the grouped
+        # runs, and which stays fast where configurations are many.
+        self.grouped = grouped
+        # With common random numbers, the strict semantics (whose live rollouts are one
+        # group) keys its random numbers by ground action, so that the plans of one ranking
+        # are paired; without, they are drawn in sequence.
+        self.crn = common_random_numbers and grouped and mode == "strict"
         self.domain = model.domain
         self.col: dict[Atom, int] = {}
         for a in sorted(init, key=str):
@@ -194,6 +237,12 @@ class VectorEngine:
         self._ground: dict[tuple[str, tuple[str, ...]],
                            tuple[dict[str, str], tuple[tuple[str, Dnf], ...]]] = {}
         self.backoffs: set[Backoff] = set()
+        self._holds_memo: dict[tuple[int, frozenset[Atom]], bool] = {}
+        self._heal_memo: dict[tuple[_Culprits, frozenset[Atom]], _Culprits] = {}
+        self._after_memo: dict[tuple[object, ...], frozenset[Atom]] = {}
+        self._pisets: dict[tuple[str, tuple[str, ...], frozenset[Atom]], frozenset[int]] = {}
+        self._effects: dict[tuple[str, tuple[str, ...]], Conj] = {}
+        self._gotos: dict[tuple[str, tuple[str, ...], int], Dnf] = {}
         # Every bulk draw, (kind, size, parameter): what a benchmark replays as its floor.
         self.draws: list[tuple[str, int, float]] = []
 
@@ -203,6 +252,7 @@ class VectorEngine:
         self.model = model
         self._models.clear()
         self._plans.clear()
+        self._after_memo.clear()
         self.backoffs = set()
 
     # --- compilation --------------------------------------------------------------------
@@ -294,8 +344,7 @@ class VectorEngine:
             n = min(CHUNK, runs - start)
             rng = np.random.default_rng([seed, chunk])
             self._seed, self._chunk_i = seed, chunk
-            shared = self.mode == "strict" and self.shared_strict
-            parts.append(self._chunk_strict(n, rng, states) if shared
+            parts.append(self._chunk_grouped(n, rng, states) if self.grouped
                          else self._chunk(n, rng, states))
             done += n
             if progress is not None:
@@ -304,33 +353,44 @@ class VectorEngine:
         return VectorRuns(cat[0], cat[1], cat[2], cat[3], cat[4], self.paths, self.reasons,
                           self.atoms, states, tuple(sorted(self.backoffs, key=str)))
 
-    # --- strict semantics: one shared state ---------------------------------------------
-    # Under the strict semantics a failed step ends the run, and every action has exactly
-    # one branch in which all its groups succeed. So the rollouts still running have all
-    # seen the same branches and are in one and the same state: the state, the program
-    # counters and every condition are computed once, and only what differs between the
-    # rollouts (which branch each one drew, its duration) is an array.
+    # --- grouped: rollouts that share a configuration share its work --------------------
+    # Rollouts only differ by the branches they drew, and most draw the same ones, so at any
+    # point they fall into few *configurations*: the same state, the same culprit table and
+    # the same place in the program (program counter, step count and last failure of every
+    # script frame). A group is one configuration and the rollouts in it: conditions,
+    # program counters, GOTOs and culprits are the interpreter's own, computed once a group
+    # on its frozenset state; only the branch each rollout draws and its duration are
+    # arrays. A primitive splits a group by branch; groups that come to the same
+    # configuration merge again. Under the strict semantics a failed step ends its run, and
+    # every action has exactly one branch in which all groups succeed, so the rollouts still
+    # running are always one group.
 
-    def _chunk_strict(self, n: int, rng: np.random.Generator, states: Counter[bytes]
-                      ) -> tuple[np.ndarray, ...]:
+    def _chunk_grouped(self, n: int, rng: np.random.Generator, states: Counter[bytes]
+                       ) -> tuple[np.ndarray, ...]:
         self.rng = rng
         self._n = n
         self._occ: dict[tuple[str, tuple[str, ...]], int] = {}
-        self.D = np.zeros(n)
-        self.stop_a = np.full(n, NONE, dtype=np.int64)
-        self.root_a = self.stop_a.copy()
-        self.reason_a = self.stop_a.copy()
-        self.states = states
         label = call_label(self.target.name, self.args) \
             if not self.target.name.startswith("plan:") else self.target.name
-        # The rollouts still running and their durations so far, aligned: a run's total is
-        # written to D when it fails or finishes, never scattered step by step.
-        alive, d, _ = self._s_call(self.target, self.args, (label,), np.arange(n),
-                                   np.zeros(n), self.init, [])
-        self.D[alive] = d
+        start = _Group(np.arange(n), np.zeros(n), self.init, (), ())
         success = np.zeros(n, dtype=bool)
-        success[alive] = True
-        return success, self.D, self.stop_a, self.root_a, self.reason_a
+        duration = np.zeros(n)
+        stop = np.full(n, NONE, dtype=np.int64)
+        root, reason = stop.copy(), stop.copy()
+        for g, f in self._g_call(self.target, self.args, (label,), [start], []):
+            duration[g.rows] = g.d
+            if f is None:
+                success[g.rows] = True
+                continue
+            stop[g.rows], root[g.rows], reason[g.rows] = f[0], f[1], f[2]
+            states[self._packed(g.state)] += len(g.rows)
+        return success, duration, stop, root, reason
+
+    def _packed(self, state: frozenset[Atom]) -> bytes:
+        row = np.zeros(len(self.atoms), dtype=bool)
+        for a in state:
+            row[self.col[a]] = True
+        return np.packbits(row).tobytes()
 
     def _grounded(self, target: Target, args: tuple[str, ...]
                   ) -> tuple[dict[str, str], tuple[tuple[str, Dnf], ...]]:
@@ -344,104 +404,58 @@ class VectorEngine:
                                           ground_dnf(target.operating, b))))
         return g
 
-    def _s_fail(self, rows: Rows, d: np.ndarray, stop: int, reason: int,
-                state: frozenset[Atom]) -> None:
-        # Strict semantics has no culprits to consult: the root cause is where it stopped.
-        self.D[rows] = d
-        self.stop_a[rows] = stop
-        self.root_a[rows] = stop
-        self.reason_a[rows] = reason
-        row = np.zeros(len(self.atoms), dtype=bool)
-        for a in state:
-            row[self.col[a]] = True
-        self.states[np.packbits(row).tobytes()] += len(rows)
+    def _holds(self, dnf: Dnf, state: frozenset[Atom]) -> bool:
+        # Keyed by identity: every DNF asked about is one of the engine's cached ground
+        # formulas, and frozensets cache their hash.
+        key = (id(dnf), state)
+        h = self._holds_memo.get(key)
+        if h is None:
+            h = self._holds_memo[key] = dnf_holds(dnf, state)
+        return h
 
-    def _s_call(self, target: Target, args: tuple[str, ...], path: tuple[str, ...],
-                alive: Rows, d: np.ndarray, state: frozenset[Atom], stack: list[str]
-                ) -> tuple[Rows, np.ndarray, frozenset[Atom]]:
-        b, conds = self._grounded(target, args)
-        here = self._pid(path)
-        for what, g in conds:
-            if not dnf_holds(g, state):
-                text = ", ".join(map(str, unmet(g, state)))
-                self._s_fail(alive, d, here, self._rid(f"{what} not met: {text}"), state)
-                return alive[:0], d[:0], state
-        if isinstance(target, Action):
-            return self._s_primitive(target, args, here, alive, d, state)
-        return self._s_script(target, args, b, path, here, alive, d, state, stack)
+    def _effect(self, target: Target, args: tuple[str, ...]) -> Conj:
+        key = (target.name, args)
+        e = self._effects.get(key)
+        if e is None:
+            b = binding_of(target.params, args)
+            e = self._effects[key] = ground_conj(
+                target.effects if isinstance(target, Action) else target.effect, b)
+        return e
 
-    def _s_primitive(self, action: Action, args: tuple[str, ...], here: int, alive: Rows,
-                     d: np.ndarray, state: frozenset[Atom]
-                     ) -> tuple[Rows, np.ndarray, frozenset[Atom]]:
-        piset = pre_set(action, args, state)
-        m = self._model(action, args, piset)
-        plan = self._branch_plan(action, args, piset)
-        n = len(alive)
-        rng = self.rng
-        if self.crn:
-            # Common random numbers: the k-th execution of this ground action in rollout i
-            # draws from a stream of its own, keyed by (seed, chunk, action, k), so that
-            # another plan executing it too sees the same outcome in rollout i.
-            key = (action.name, args)
-            occ = self._occ.get(key, 0)
-            self._occ[key] = occ + 1
-            tag = zlib.crc32(call_label(action.name, args).encode())
-            g = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 0])
-            self.draws.append(("random", self._n, 0.0))
-            u = g.random(self._n)[alive]
-            rng = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 1])
-        else:
-            self.draws.append(("random", n, 0.0))
-            u = rng.random(n)
-        # Branch 0 is the one where every group succeeds (each group lists success first),
-        # so one comparison tells the survivors; only the few that failed need their branch.
-        # Durations are drawn label by label in the same order as the general engine.
-        if plan.ok[0]:
-            failed = np.flatnonzero(u >= plan.cum[0])
-            n_ok = n - len(failed)
-            dur_ok: np.ndarray | None = None
-            if self.crn and n_ok:
-                # The successful ones' durations are paired across plans too: drawn for the
-                # whole chunk, then taken for the rollouts still running.
-                keep0 = np.ones(n, dtype=bool)
-                keep0[failed] = False
-                dur_ok = _draw(plan.durations[0], rng, self._n, self.draws,
-                               rows=alive[keep0])
-            elif n_ok:
-                dur_ok = _draw(plan.durations[0], rng, n_ok, self.draws)
-            if len(failed):
-                pick = np.minimum(np.searchsorted(plan.cum, u[failed], side="right"),
-                                  len(plan.cum) - 1)
-                df = d[failed]
-                label = plan.label[pick]
-                for li in np.flatnonzero(np.bincount(label)):
-                    sel = label == li
-                    df[sel] += _draw(plan.durations[li], rng, int(sel.sum()), self.draws)
-                rows = alive[failed]
-                for bi in np.flatnonzero(np.bincount(pick)):
-                    sel = pick == bi
-                    self._s_fail(rows[sel], df[sel], here, int(plan.reason[bi]),
-                                 self._after(m, int(bi), state))
-                keep = np.ones(n, dtype=bool)
-                keep[failed] = False
-                alive, d = alive[keep], d[keep]
-                if dur_ok is not None:
-                    d += dur_ok
-            elif dur_ok is not None:
-                d = d + dur_ok  # a new array: the caller's is not ours to change
-            return alive, d, self._after(m, 0, state)
-        # No branch where everything succeeds (a group learned to always fail): all fail.
-        pick = np.minimum(np.searchsorted(plan.cum, u, side="right"), len(plan.cum) - 1)
-        d = d.copy()
-        label = plan.label[pick]
-        for li in np.flatnonzero(np.bincount(label)):
-            sel = label == li
-            d[sel] += _draw(plan.durations[li], rng, int(sel.sum()), self.draws)
-        for bi in np.flatnonzero(np.bincount(pick)):
-            sel = pick == bi
-            self._s_fail(alive[sel], d[sel], here, int(plan.reason[bi]),
-                         self._after(m, int(bi), state))
-        return alive[:0], d[:0], state
+    @staticmethod
+    def _g_root(cul: _Culprits, missing: Conj, here: int) -> int:
+        # The earliest-blamed of the unmet literals: the first thing that went wrong.
+        for lit, root in cul:
+            if lit in missing:
+                return root
+        return here
+
+    def _heal(self, cul: _Culprits, state: frozenset[Atom]) -> _Culprits:
+        """The culprits whose literal still does not hold in ``state``."""
+        if not cul:
+            return cul
+        key = (cul, state)
+        h = self._heal_memo.get(key)
+        if h is None:
+            h = self._heal_memo[key] = tuple(c for c in cul if not c[0].holds(state))
+        return h
+
+    @staticmethod
+    def _g_blame(cul: _Culprits, intended: Conj, state: frozenset[Atom], root: int
+                 ) -> _Culprits:
+        """setdefault(lit, root) for each literal of ``intended`` not holding, in order."""
+        have = {lit for lit, _ in cul}
+        add = tuple((lit, root) for lit in intended if not lit.holds(state)
+                    and lit not in have)
+        return cul + add if add else cul
+
+    def _g_after(self, m: ActionModel, key: tuple[str, tuple[str, ...], frozenset[int]],
+                 bi: int, state: frozenset[Atom]) -> frozenset[Atom]:
+        k = (key, bi, state)
+        s = self._after_memo.get(k)
+        if s is None:
+            s = self._after_memo[k] = self._after(m, bi, state)
+        return s
 
     @staticmethod
     def _after(m: ActionModel, bi: int, state: frozenset[Atom]) -> frozenset[Atom]:
@@ -449,49 +463,236 @@ class VectorEngine:
             state = apply(state, lits)
         return state
 
-    def _s_script(self, script: Script, args: tuple[str, ...], b: dict[str, str],
-                  path: tuple[str, ...], here: int, alive: Rows, d: np.ndarray,
-                  state: frozenset[Atom], stack: list[str]
-                  ) -> tuple[Rows, np.ndarray, frozenset[Atom]]:
+    def _g_call(self, target: Target, args: tuple[str, ...], path: tuple[str, ...],
+                groups: list[_Group], stack: list[str]) -> list[tuple[_Group, _Fail | None]]:
+        b, conds = self._grounded(target, args)
+        here = self._pid(path)
+        out: list[tuple[_Group, _Fail | None]] = []
+        go = []
+        for g in groups:
+            for what, dnf in conds:
+                if not self._holds(dnf, g.state):
+                    missing = unmet(dnf, g.state)
+                    text = ", ".join(map(str, missing))
+                    out.append((g, (here, self._g_root(g.cul, missing, here),
+                                    self._rid(f"{what} not met: {text}"), False, False)))
+                    break
+            else:
+                go.append(g)
+        if go:
+            if isinstance(target, Action):
+                out += self._g_primitive(target, args, here, go)
+            else:
+                out += self._g_script(target, args, b, path, here, go, stack)
+        return out
+
+    def _g_primitive(self, action: Action, args: tuple[str, ...], here: int,
+                     groups: list[_Group]) -> list[tuple[_Group, _Fail | None]]:
+        out: list[tuple[_Group, _Fail | None]] = []
+        effects = self._effect(action, args)
+        for g in groups:
+            pk = (action.name, args, g.state)
+            piset = self._pisets.get(pk)
+            if piset is None:
+                piset = self._pisets[pk] = pre_set(action, args, g.state)
+            key = (action.name, args, piset)
+            m = self._model(action, args, piset)
+            plan = self._branch_plan(action, args, piset)
+            n = len(g.rows)
+            rng = self.rng
+            if self.crn:
+                # Common random numbers: the k-th execution of this ground action in rollout
+                # i draws from a stream of its own, keyed by (seed, chunk, action, k), so
+                # that another plan executing it too sees the same outcome in rollout i.
+                occ = self._occ.get((action.name, args), 0)
+                self._occ[(action.name, args)] = occ + 1
+                tag = zlib.crc32(call_label(action.name, args).encode())
+                self.draws.append(("random", self._n, 0.0))
+                u = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 0]
+                                          ).random(self._n)[g.rows]
+                rng = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 1])
+            else:
+                self.draws.append(("random", n, 0.0))
+                u = rng.random(n)
+            if plan.ok[0]:
+                # Branch 0 is the one where every group succeeds (each group lists success
+                # first), so one comparison tells the survivors; only the few that failed
+                # need their branch. The survivors' durations are drawn first, so that with
+                # common random numbers they are paired across plans.
+                failed = np.flatnonzero(u >= plan.cum[0])
+                f_rows, f_d, f_u = g.rows[failed], g.d[failed], u[failed]
+                if len(failed):
+                    g.rows, g.d = _remove(g.rows, g.d, failed)
+                if len(g.rows):
+                    g.d += _draw(plan.durations[0], rng, self._n, self.draws, rows=g.rows) \
+                        if self.crn else _draw(plan.durations[0], rng, len(g.rows),
+                                               self.draws)
+                if len(failed):
+                    out += self._g_branches(g, f_rows, f_d, f_u, plan, m, key, effects,
+                                            here, rng)
+                if len(g.rows):
+                    state = self._g_after(m, key, 0, g.state)
+                    g.cul = self._heal(g.cul, state)
+                    g.state = state
+                    out.append((g, None))
+            else:
+                # No branch where everything succeeds (a group learned to always fail).
+                out += self._g_branches(g, g.rows, g.d.copy(), u, plan, m, key, effects,
+                                        here, rng)
+        return self._merge(out)
+
+    def _g_branches(self, g: _Group, rows: np.ndarray, d: np.ndarray, u: np.ndarray,
+                    plan: _Plan, m: ActionModel,
+                    key: tuple[str, tuple[str, ...], frozenset[int]], effects: Conj,
+                    here: int, rng: np.random.Generator
+                    ) -> list[tuple[_Group, _Fail | None]]:
+        """The groups of rollouts ``rows`` of ``g`` (durations so far ``d``, owned), which
+        drew ``u``: one per branch."""
+        pick = np.minimum(np.searchsorted(plan.cum, u, side="right"), len(plan.cum) - 1)
+        label = plan.label[pick]
+        for li in np.flatnonzero(np.bincount(label)):
+            sel = label == li
+            d[sel] += _draw(plan.durations[li], rng, int(sel.sum()), self.draws)
+        out: list[tuple[_Group, _Fail | None]] = []
+        for bi in np.flatnonzero(np.bincount(pick)).tolist():
+            sel = pick == bi
+            state = self._g_after(m, key, bi, g.state)
+            cul = self._heal(g.cul, state)
+            f: _Fail | None = None
+            if not plan.ok[bi]:
+                cul = self._g_blame(cul, effects, state, here)
+                f = (here, here, int(plan.reason[bi]), True, False)
+            out.append((_Group(rows[sel], d[sel], state, cul, g.ctx), f))
+        return out
+
+    def _g_script(self, script: Script, args: tuple[str, ...], b: dict[str, str],
+                  path: tuple[str, ...], here: int, groups: list[_Group], stack: list[str]
+                  ) -> list[tuple[_Group, _Fail | None]]:
+        out: list[tuple[_Group, _Fail | None]] = []
         if script.max_depth is not None and stack.count(script.name) >= script.max_depth:
-            self._s_fail(alive, d, here,
-                         self._rid(f"depth bound ({script.max_depth}) reached"), state)
-            return alive[:0], d[:0], state
+            f: _Fail = (here, here, self._rid(f"depth bound ({script.max_depth}) reached"),
+                        True, True)
+            return [(g, f) for g in groups]
         inner = [*stack, script.name]
-        pc = steps = 0
-        while pc < len(script.body):
-            if not len(alive):
-                return alive, d, state
-            steps += 1
-            if steps > script.max_steps:
-                self._s_fail(alive, d, here,
-                             self._rid(f"step bound ({script.max_steps}) reached"), state)
-                return alive[:0], d[:0], state
-            step = script.body[pc]
+        body = script.body
+        # A frame's entry in each group's context: (caller's context, pc, steps, last root).
+        entries = groups
+        for g in entries:
+            g.ctx = (g.ctx, 0, 0, NONE)
+        while entries:
+            done = [g for g in entries if g.ctx[1] >= len(body)]
+            if done:
+                entries = [g for g in entries if g.ctx[1] < len(body)]
+                out += self._g_finish(script, args, path, done)
+                if not entries:
+                    break
+            p = min(g.ctx[1] for g in entries)
+            rest = [g for g in entries if g.ctx[1] != p]
+            at = []
+            for g in entries:
+                if g.ctx[1] != p:
+                    continue
+                outer, _, steps, last = g.ctx
+                if steps + 1 > script.max_steps:
+                    g.ctx = outer
+                    out.append((g, (here, here,
+                                    self._rid(f"step bound ({script.max_steps}) reached"),
+                                    True, True)))
+                    continue
+                g.ctx = (outer, p, steps + 1, last)
+                at.append(g)
+            step = body[p]
             if isinstance(step, Goto):
-                jump = dnf_holds(ground_dnf(step.condition, b), state)
-                pc = step.target - 1 if jump else pc + 1
+                cond = self._goto(script, args, b, p)
+                for g in at:
+                    outer, _, steps, last = g.ctx
+                    g.ctx = (outer, step.target - 1 if self._holds(cond, g.state) else p + 1,
+                             steps, last)
+                entries = self._merge_groups(rest + at)
                 continue
             sub_args = tuple(b.get(a, a) for a in step.args)
             target: Target = self.domain.actions.get(step.name) or \
                 self.domain.scripts[step.name]
-            child = (*path, f"{pc + 1}:{call_label(step.name, sub_args)}")
-            alive, d, state = self._s_call(target, sub_args, child, alive, d, state, inner)
-            pc += 1
-        if not len(alive):
-            return alive, d, state
-        effect = ground_conj(script.effect, b)
-        state = apply(state, effect)  # Algorithm 1, line 29
-        missing = tuple(lit for lit in effect if not lit.holds(state))
-        what = "success condition"
-        if not missing and script.goal is not None and not dnf_holds(script.goal, state):
-            missing, what = unmet(script.goal, state), "goal"
-        if missing:
-            self._s_fail(alive, d, self._pid((*path, END)),
-                         self._rid(f"{what} not met at the end: "
-                                   f"{', '.join(map(str, missing))}"), state)
-            return alive[:0], d[:0], state
-        return alive, d, state
+            child = (*path, f"{p + 1}:{call_label(step.name, sub_args)}")
+            nxt = []
+            for g, fl in self._g_call(target, sub_args, child, at, inner) if at else ():
+                outer, _, steps, last = g.ctx
+                if fl is None:
+                    g.ctx = (outer, p + 1, steps, last)
+                    nxt.append(g)
+                    continue
+                if isinstance(target, Script) and fl[3]:
+                    g.cul = self._g_blame(g.cul, self._effect(target, sub_args), g.state,
+                                          fl[1])
+                if self.mode == "strict" or fl[4] or not fl[3]:
+                    # This script did start: to its caller it failed while running.
+                    g.ctx = outer
+                    out.append((g, (fl[0], fl[1], fl[2], True, fl[4])))
+                    continue
+                g.ctx = (outer, p + 1, steps, fl[1])
+                nxt.append(g)
+            entries = self._merge_groups(rest + nxt)
+        return self._merge(out)
+
+    def _goto(self, script: Script, args: tuple[str, ...], b: dict[str, str], pc: int
+              ) -> Dnf:
+        key = (script.name, args, pc)
+        c = self._gotos.get(key)
+        if c is None:
+            step = script.body[pc]
+            assert isinstance(step, Goto)
+            c = self._gotos[key] = ground_dnf(step.condition, b)
+        return c
+
+    def _g_finish(self, script: Script, args: tuple[str, ...], path: tuple[str, ...],
+                  groups: list[_Group]) -> list[tuple[_Group, _Fail | None]]:
+        effect = self._effect(script, args)
+        end = self._pid((*path, END))
+        out: list[tuple[_Group, _Fail | None]] = []
+        for g in groups:
+            outer, _, _, last = g.ctx
+            g.ctx = outer
+            if self.mode == "strict":
+                # Algorithm 1, line 29: a script that ran to its end applies its Σ.
+                g.state = apply(g.state, effect)
+                g.cul = self._heal(g.cul, g.state)
+            missing = tuple(lit for lit in effect if not lit.holds(g.state))
+            what = "success condition"
+            if not missing and script.goal is not None and \
+                    not dnf_holds(script.goal, g.state):
+                missing, what = unmet(script.goal, g.state), "goal"
+            if not missing:
+                out.append((g, None))
+                continue
+            root = self._g_root(g.cul, missing, last if last != NONE else end)
+            out.append((g, (end, root, self._rid(f"{what} not met at the end: "
+                                                 f"{', '.join(map(str, missing))}"),
+                            True, False)))
+        return out
+
+    @staticmethod
+    def _merge(items: list[tuple[_Group, _Fail | None]]
+               ) -> list[tuple[_Group, _Fail | None]]:
+        """Groups of one configuration and one outcome, as one group."""
+        if len(items) < 2:
+            return items
+        by: dict[tuple[object, ...], list[_Group]] = {}
+        for g, f in items:
+            by.setdefault((g.ctx, g.state, g.cul, f), []).append(g)
+        if len(by) == len(items):
+            return items
+        return [(_Group.join(gs), k[3]) for k, gs in by.items()]  # type: ignore[misc]
+
+    @staticmethod
+    def _merge_groups(groups: list[_Group]) -> list[_Group]:
+        if len(groups) < 2:
+            return groups
+        by: dict[tuple[object, ...], list[_Group]] = {}
+        for g in groups:
+            by.setdefault((g.ctx, g.state, g.cul), []).append(g)
+        if len(by) == len(groups):
+            return groups
+        return [_Group.join(gs) for gs in by.values()]
 
     def _chunk(self, n: int, rng: np.random.Generator, states: Counter[bytes]
                ) -> tuple[np.ndarray, ...]:

@@ -21,7 +21,7 @@ from selfassess.assess.experience import Experience, embedded
 from selfassess.assess.interpreter import location
 from selfassess.assess.learning import LearnedModel
 from selfassess.assess.simulate import simulate
-from selfassess.assess.vector import CHUNK, VectorEngine
+from selfassess.assess.vector import CHUNK, VectorEngine, VectorRuns
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import parse_task
 
@@ -161,21 +161,55 @@ def test_a_million_rollouts_of_assemble_stay_within_500_mb(arena_model: LearnedM
         assert peak < 500 * 2**20, (mode, peak / 2**20)
 
 
-def test_shared_strict_state_is_the_general_engine_draw_for_draw(
+def test_grouped_strict_runs_consume_the_per_rollout_engines_random_numbers(
         arena_model: LearnedModel, standin_model: LearnedModel,
         fetchit_problem: Problem) -> None:
-    """Strict semantics on one shared state consumes the same random numbers in the same
-    order as the per-rollout engine, so the two give identical runs, not just similar."""
+    """Under the strict semantics the grouped engine draws the same random numbers in the
+    same order as the per-rollout engine. It hands them to the rollouts in another order
+    (it moves the last live rollout into a failed one's place), so the two give the same
+    counts of every outcome, the same failure states and the same total time: identical
+    up to which rollout is which."""
     for model in (arena_model, standin_model):
         for task in FETCHIT_TASKS:
             t = parse_task(task, fetchit_problem)
-            a = VectorEngine(model, t.target, t.call.args, fetchit_problem.init,
-                             "strict").run(5000, seed=12)
-            b = VectorEngine(model, t.target, t.call.args, fetchit_problem.init, "strict",
-                             shared_strict=False).run(5000, seed=12)
-            assert np.array_equal(a.success, b.success), task
-            assert np.array_equal(a.duration, b.duration), task
-            pa = [a.paths[i] for i in a.stop[~a.success]]
-            pb = [b.paths[i] for i in b.stop[~b.success]]
-            assert pa == pb, task
+            ea = VectorEngine(model, t.target, t.call.args, fetchit_problem.init, "strict")
+            eb = VectorEngine(model, t.target, t.call.args, fetchit_problem.init, "strict",
+                              grouped=False)
+            a, b = ea.run(5000, seed=12), eb.run(5000, seed=12)
+            assert ea.draws == eb.draws, task
+            assert a.success.sum() == b.success.sum(), task
+
+            def outcomes(v: VectorRuns) -> Counter[tuple[str, str, str]]:
+                return Counter((location(v.paths[s]), location(v.paths[r]), v.reasons[why])
+                               for s, r, why in zip(v.stop[~v.success].tolist(),
+                                                    v.root[~v.success].tolist(),
+                                                    v.reason[~v.success].tolist(),
+                                                    strict=True))
+
+            assert outcomes(a) == outcomes(b), task
             assert a.failure_states == b.failure_states, task
+            assert a.duration.sum() == pytest.approx(b.duration.sum(), rel=1e-12), task
+
+
+@pytest.mark.parametrize("task", FETCHIT_TASKS)
+def test_grouped_monitor_runs_agree_with_the_per_rollout_engine(
+        arena_model: LearnedModel, fetchit_problem: Problem, task: str) -> None:
+    """Two implementations of the monitor semantics, as two samples of 40,000: success, mean
+    duration and every root cause within 4.5 standard errors of the difference."""
+    t = parse_task(task, fetchit_problem)
+    runs = 40_000
+    a = VectorEngine(arena_model, t.target, t.call.args, fetchit_problem.init,
+                     "monitor").run(runs, seed=5)
+    b = VectorEngine(arena_model, t.target, t.call.args, fetchit_problem.init, "monitor",
+                     grouped=False).run(runs, seed=6)
+    q = (a.success.mean() + b.success.mean()) / 2
+    assert abs(a.success.mean() - b.success.mean()) <= \
+        K * math.sqrt(2 * q * (1 - q) / runs) + 2 / runs
+    assert abs(a.duration.mean() - b.duration.mean()) <= \
+        K * math.sqrt((a.duration.var() + b.duration.var()) / runs)
+    ca = Counter(location(a.paths[i]) for i in a.root[~a.success].tolist())
+    cb = Counter(location(b.paths[i]) for i in b.root[~b.success].tolist())
+    for loc in set(ca) | set(cb):
+        q = (ca[loc] + cb[loc]) / (2 * runs)
+        assert abs(ca[loc] - cb[loc]) / runs <= K * math.sqrt(2 * q * (1 - q) / runs) + \
+            2 / runs, loc
