@@ -3,19 +3,24 @@
 It has exactly the semantics of the reference interpreter (:mod:`selfassess.assess.
 interpreter`, docs/semantics.md), strict and monitor, over the learned-model world; the
 tests hold the two to the same distributions and both to the exact evaluator. What differs
-is how the work is laid out:
+is how the work is laid out. By default (``grouped=True``):
 
-- **State**: a boolean matrix, rollouts × the task's relevant ground atoms (every atom a
-  condition, effect or failure mode of a call the task can reach mentions, and the initial
-  state's).
-- **Control**: the interpreter's recursion over the (static) call tree, each call executed
-  for the subset of rollouts that reach it, with a program counter per rollout inside each
-  script so that ``IF φ GOTO n`` loops run rollout by rollout.
-- **Sampling**: for each ground primitive and each set of pre-condition disjuncts that holds,
-  the learned outcome branches are drawn for all rollouts there with one ``searchsorted``,
-  their STRIPS updates applied column-wise, and durations drawn in bulk.
-- **Root causes** (monitor semantics): the interpreter's culprit table, literal → who was
-  blamed first, becomes two arrays per blameable literal (who, and when, per rollout).
+- **Groups**: rollouts in the same *configuration* (state, culprit table, and place in the
+  program: program counter, step count and last failure of each script frame) are one
+  group. Conditions, GOTOs, culprits and Σ are the interpreter's own, evaluated once a
+  group on its frozenset state (and remembered per configuration); only the branch each
+  rollout draws and its duration are arrays.
+- **Sampling**: a primitive draws the learned outcome branches for a group's rollouts with
+  one comparison (the all-succeed branch) or one ``searchsorted``, and splits the group by
+  branch; the many small groups of one call (the few rollouts of each failure history,
+  under the monitor semantics) share one draw. Durations are drawn in bulk.
+- **Merging**: groups that reach the same configuration at the same program counter become
+  one again. Under the strict semantics the live rollouts are always one group.
+
+``grouped=False`` is the other layout: a boolean matrix of rollouts × the task's relevant
+ground atoms, a program counter per rollout in each script, and the culprit table as two
+arrays per blameable literal. It is held against the grouped one in the tests, and it does
+not slow down where configurations are many.
 
 Rollouts run in chunks of :data:`CHUNK`, each with its own generator seeded by
 ``(seed, chunk)``, so memory is bounded and the same seed gives the same numbers whatever
@@ -58,6 +63,7 @@ from selfassess.domains.model import (
 )
 
 CHUNK = 65536  # rollouts per chunk: fixed, so that results do not depend on the machine
+BATCH = 1024  # groups smaller than this share their draws (see _g_primitive)
 NONE = -1
 
 Rows = np.ndarray  # int64 indices of rollouts within the chunk
@@ -141,27 +147,46 @@ class _Fails:
 # How a call ended for a group: (stop, root cause, reason, started, fatal), ids as in
 # :class:`VectorRuns`.
 _Fail = tuple[int, int, int, bool, bool]
-# The interpreter's culprit table: (literal, who was blamed), in the order blamed.
-_Culprits = tuple[tuple[Literal, int], ...]
+# The interpreter's culprit table: (literal id, who was blamed), in the order blamed.
+_Culprits = tuple[tuple[int, int], ...]
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class _Group:
     """Rollouts in one configuration (state, culprits, context) and their durations so far.
-    ``ctx`` nests one ``(caller's context, pc, steps, last root)`` per script frame."""
+    ``ctx`` is where they are in the program: an id of :meth:`VectorEngine._cx`, 0 at the
+    top. The rollouts are kept in parts, (rows, durations) each, so that merging groups
+    costs no copy: the parts are joined only where one draw needs them whole."""
 
-    rows: np.ndarray
-    d: np.ndarray
+    parts: list[tuple[np.ndarray, np.ndarray]]
+    n: int
     state: frozenset[Atom]
     cul: _Culprits
-    ctx: tuple[object, ...]
+    ctx: int
+
+    @classmethod
+    def of(cls, rows: np.ndarray, d: np.ndarray, state: frozenset[Atom], cul: _Culprits,
+           ctx: int) -> _Group:
+        """A group of one part."""
+        return cls([(rows, d)], len(rows), state, cul, ctx)
 
     @classmethod
     def join(cls, groups: list[_Group]) -> _Group:
         """One group of the rollouts of ``groups`` (all of one configuration)."""
-        g = groups[0]
-        return cls(np.concatenate([x.rows for x in groups]),
-                   np.concatenate([x.d for x in groups]), g.state, g.cul, g.ctx)
+        g = groups[0]  # consumed, as are the others: their parts move into the join
+        for x in groups[1:]:
+            g.parts.extend(x.parts)
+            g.n += x.n
+        if len(g.parts) > 64:
+            g.whole()  # bounded: a group that keeps absorbing small ones stays few parts
+        return g
+
+    def whole(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rollouts and their durations as one part (owned by the group)."""
+        if len(self.parts) > 1:
+            self.parts = [(np.concatenate([r for r, _ in self.parts]),
+                           np.concatenate([d for _, d in self.parts]))]
+        return self.parts[0]
 
 
 def _remove(rows: np.ndarray, d: np.ndarray, out: np.ndarray
@@ -243,6 +268,18 @@ class VectorEngine:
         self._pisets: dict[tuple[str, tuple[str, ...], frozenset[Atom]], frozenset[int]] = {}
         self._effects: dict[tuple[str, tuple[str, ...]], Conj] = {}
         self._gotos: dict[tuple[str, tuple[str, ...], int], Dnf] = {}
+        self._lit_id: dict[Literal, int] = {}
+        # Context ids: 0 is the top; the rest are (outer, pc, steps, last) of _cx.
+        self._frames: list[tuple[int, int, int, int]] = [(0, 0, 0, NONE)]
+        self._frame_id: dict[tuple[int, int, int, int], int] = {}
+        self._blame_memo: dict[tuple[object, ...], _Culprits] = {}
+        self._to_memo: dict[tuple[object, ...],
+                            tuple[frozenset[Atom], _Culprits, _Fail | None]] = {}
+        self._end_memo: dict[tuple[object, ...],
+                             tuple[frozenset[Atom], _Culprits, _Fail | None]] = {}
+        self._start_memo: dict[tuple[int, frozenset[Atom], _Culprits], _Fail | None] = {}
+        self._packed_memo: dict[frozenset[Atom], bytes] = {}
+        self._lit_of: list[Literal] = []
         # Every bulk draw, (kind, size, parameter): what a benchmark replays as its floor.
         self.draws: list[tuple[str, int, float]] = []
 
@@ -253,6 +290,7 @@ class VectorEngine:
         self._models.clear()
         self._plans.clear()
         self._after_memo.clear()
+        self._to_memo.clear()
         self.backoffs = set()
 
     # --- compilation --------------------------------------------------------------------
@@ -372,25 +410,30 @@ class VectorEngine:
         self._occ: dict[tuple[str, tuple[str, ...]], int] = {}
         label = call_label(self.target.name, self.args) \
             if not self.target.name.startswith("plan:") else self.target.name
-        start = _Group(np.arange(n), np.zeros(n), self.init, (), ())
+        start = _Group.of(np.arange(n), np.zeros(n), self.init, (), 0)
         success = np.zeros(n, dtype=bool)
         duration = np.zeros(n)
         stop = np.full(n, NONE, dtype=np.int64)
         root, reason = stop.copy(), stop.copy()
         for g, f in self._g_call(self.target, self.args, (label,), [start], []):
-            duration[g.rows] = g.d
-            if f is None:
-                success[g.rows] = True
-                continue
-            stop[g.rows], root[g.rows], reason[g.rows] = f[0], f[1], f[2]
-            states[self._packed(g.state)] += len(g.rows)
+            for rows, d in g.parts:
+                duration[rows] = d
+                if f is None:
+                    success[rows] = True
+                else:
+                    stop[rows], root[rows], reason[rows] = f[0], f[1], f[2]
+            if f is not None:
+                states[self._packed(g.state)] += g.n
         return success, duration, stop, root, reason
 
     def _packed(self, state: frozenset[Atom]) -> bytes:
-        row = np.zeros(len(self.atoms), dtype=bool)
-        for a in state:
-            row[self.col[a]] = True
-        return np.packbits(row).tobytes()
+        p = self._packed_memo.get(state)
+        if p is None:
+            row = np.zeros(len(self.atoms), dtype=bool)
+            for a in state:
+                row[self.col[a]] = True
+            p = self._packed_memo[state] = np.packbits(row).tobytes()
+        return p
 
     def _grounded(self, target: Target, args: tuple[str, ...]
                   ) -> tuple[dict[str, str], tuple[tuple[str, Dnf], ...]]:
@@ -422,11 +465,18 @@ class VectorEngine:
                 target.effects if isinstance(target, Action) else target.effect, b)
         return e
 
-    @staticmethod
-    def _g_root(cul: _Culprits, missing: Conj, here: int) -> int:
+    def _lid(self, lit: Literal) -> int:
+        i = self._lit_id.get(lit)
+        if i is None:
+            i = self._lit_id[lit] = len(self._lit_of)
+            self._lit_of.append(lit)
+        return i
+
+    def _g_root(self, cul: _Culprits, missing: Conj, here: int) -> int:
         # The earliest-blamed of the unmet literals: the first thing that went wrong.
+        ids = {self._lid(lit) for lit in missing}
         for lit, root in cul:
-            if lit in missing:
+            if lit in ids:
                 return root
         return here
 
@@ -437,17 +487,25 @@ class VectorEngine:
         key = (cul, state)
         h = self._heal_memo.get(key)
         if h is None:
-            h = self._heal_memo[key] = tuple(c for c in cul if not c[0].holds(state))
+            h = self._heal_memo[key] = tuple(
+                c for c in cul if not self._lit_of[c[0]].holds(state))
         return h
 
-    @staticmethod
-    def _g_blame(cul: _Culprits, intended: Conj, state: frozenset[Atom], root: int
+    def _g_blame(self, cul: _Culprits, intended: Conj, state: frozenset[Atom], root: int
                  ) -> _Culprits:
         """setdefault(lit, root) for each literal of ``intended`` not holding, in order."""
-        have = {lit for lit, _ in cul}
-        add = tuple((lit, root) for lit in intended if not lit.holds(state)
-                    and lit not in have)
-        return cul + add if add else cul
+        key = (cul, id(intended), state, root)  # ``intended``: one of the cached effects
+        out = self._blame_memo.get(key)
+        if out is None:
+            have = {lit for lit, _ in cul}
+            add = []
+            for lit in intended:
+                i = self._lid(lit)
+                if i not in have and not lit.holds(state):
+                    have.add(i)
+                    add.append((i, root))
+            out = self._blame_memo[key] = cul + tuple(add) if add else cul
+        return out
 
     def _g_after(self, m: ActionModel, key: tuple[str, tuple[str, ...], frozenset[int]],
                  bi: int, state: frozenset[Atom]) -> frozenset[Atom]:
@@ -470,15 +528,14 @@ class VectorEngine:
         out: list[tuple[_Group, _Fail | None]] = []
         go = []
         for g in groups:
-            for what, dnf in conds:
-                if not self._holds(dnf, g.state):
-                    missing = unmet(dnf, g.state)
-                    text = ", ".join(map(str, missing))
-                    out.append((g, (here, self._g_root(g.cul, missing, here),
-                                    self._rid(f"{what} not met: {text}"), False, False)))
-                    break
-            else:
+            key = (here, g.state, g.cul)
+            f = self._start_memo.get(key, 0)
+            if f == 0:
+                f = self._start_memo[key] = self._g_start(conds, g, here)
+            if f is None:
                 go.append(g)
+            else:
+                out.append((g, f))  # type: ignore[arg-type]
         if go:
             if isinstance(target, Action):
                 out += self._g_primitive(target, args, here, go)
@@ -486,60 +543,144 @@ class VectorEngine:
                 out += self._g_script(target, args, b, path, here, go, stack)
         return out
 
+    def _g_start(self, conds: tuple[tuple[str, Dnf], ...], g: _Group, here: int
+                 ) -> _Fail | None:
+        """Why the call cannot start in ``g``'s configuration (Π or Ω unmet), or None."""
+        for what, dnf in conds:
+            if not dnf_holds(dnf, g.state):
+                missing = unmet(dnf, g.state)
+                text = ", ".join(map(str, missing))
+                return (here, self._g_root(g.cul, missing, here),
+                        self._rid(f"{what} not met: {text}"), False, False)
+        return None
+
     def _g_primitive(self, action: Action, args: tuple[str, ...], here: int,
                      groups: list[_Group]) -> list[tuple[_Group, _Fail | None]]:
         out: list[tuple[_Group, _Fail | None]] = []
         effects = self._effect(action, args)
+        # Groups under the same learned branches (the same Π disjuncts hold): the large
+        # ones one by one, the small ones (most of them, in the monitor semantics: the few
+        # rollouts of each failure history) with one draw for all.
+        buckets: dict[frozenset[int], list[_Group]] = {}
         for g in groups:
             pk = (action.name, args, g.state)
             piset = self._pisets.get(pk)
             if piset is None:
                 piset = self._pisets[pk] = pre_set(action, args, g.state)
+            buckets.setdefault(piset, []).append(g)
+        for piset, gs in buckets.items():
             key = (action.name, args, piset)
             m = self._model(action, args, piset)
             plan = self._branch_plan(action, args, piset)
-            n = len(g.rows)
-            rng = self.rng
-            if self.crn:
-                # Common random numbers: the k-th execution of this ground action in rollout
-                # i draws from a stream of its own, keyed by (seed, chunk, action, k), so
-                # that another plan executing it too sees the same outcome in rollout i.
-                occ = self._occ.get((action.name, args), 0)
-                self._occ[(action.name, args)] = occ + 1
-                tag = zlib.crc32(call_label(action.name, args).encode())
-                self.draws.append(("random", self._n, 0.0))
-                u = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 0]
-                                          ).random(self._n)[g.rows]
-                rng = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 1])
+            small = [g for g in gs if g.n < BATCH and not self.crn]
+            if len(small) > 1:
+                out += self._g_batch(small, plan, m, key, effects, here)
             else:
-                self.draws.append(("random", n, 0.0))
-                u = rng.random(n)
-            if plan.ok[0]:
-                # Branch 0 is the one where every group succeeds (each group lists success
-                # first), so one comparison tells the survivors; only the few that failed
-                # need their branch. The survivors' durations are drawn first, so that with
-                # common random numbers they are paired across plans.
-                failed = np.flatnonzero(u >= plan.cum[0])
-                f_rows, f_d, f_u = g.rows[failed], g.d[failed], u[failed]
-                if len(failed):
-                    g.rows, g.d = _remove(g.rows, g.d, failed)
-                if len(g.rows):
-                    g.d += _draw(plan.durations[0], rng, self._n, self.draws, rows=g.rows) \
-                        if self.crn else _draw(plan.durations[0], rng, len(g.rows),
-                                               self.draws)
-                if len(failed):
-                    out += self._g_branches(g, f_rows, f_d, f_u, plan, m, key, effects,
-                                            here, rng)
-                if len(g.rows):
-                    state = self._g_after(m, key, 0, g.state)
-                    g.cul = self._heal(g.cul, state)
-                    g.state = state
-                    out.append((g, None))
-            else:
-                # No branch where everything succeeds (a group learned to always fail).
-                out += self._g_branches(g, g.rows, g.d.copy(), u, plan, m, key, effects,
+                small = []
+            for g in gs:
+                if not (small and g.n < BATCH):
+                    out += self._g_one(g, action, args, plan, m, key, effects, here)
+        return out
+
+    def _g_batch(self, gs: list[_Group], plan: _Plan, m: ActionModel,
+                 key: tuple[str, tuple[str, ...], frozenset[int]], effects: Conj,
+                 here: int) -> list[tuple[_Group, _Fail | None]]:
+        """One primitive for several small groups at once: one draw of branches and one
+        of durations a label for all, then a group per (group, branch) drawn."""
+        sizes = [g.n for g in gs]
+        rows = np.concatenate([r for g in gs for r, _ in g.parts])
+        d = np.concatenate([x for g in gs for _, x in g.parts])
+        self.draws.append(("random", len(rows), 0.0))
+        u = self.rng.random(len(rows))
+        nb = len(plan.cum)
+        pick = np.minimum(np.searchsorted(plan.cum, u, side="right"), nb - 1)
+        label = plan.label[pick]
+        for li in np.flatnonzero(np.bincount(label)):
+            sel = label == li
+            d[sel] += _draw(plan.durations[li], self.rng, int(sel.sum()), self.draws)
+        k = np.repeat(np.arange(len(gs)) * nb, sizes) + pick
+        order = np.argsort(k, kind="stable")
+        counts = np.bincount(k, minlength=len(gs) * nb)
+        ends = np.cumsum(counts)
+        rows, d = rows[order], d[order]
+        out: list[tuple[_Group, _Fail | None]] = []
+        cells = np.flatnonzero(counts)
+        his = ends[cells].tolist()
+        los = (ends[cells] - counts[cells]).tolist()
+        memo, pid = self._to_memo, id(plan)
+        for c, lo, hi in zip(cells.tolist(), los, his, strict=True):
+            i, bi = divmod(c, nb)
+            g = gs[i]
+            t = memo.get((pid, bi, g.state, g.cul, here))
+            state, cul, f = t if t is not None else \
+                self._g_to(plan, m, key, effects, here, bi, g)
+            out.append((_Group([(rows[lo:hi], d[lo:hi])], hi - lo, state, cul, g.ctx), f))
+        return out
+
+    def _g_to(self, plan: _Plan, m: ActionModel,
+              key: tuple[str, tuple[str, ...], frozenset[int]], effects: Conj, here: int,
+              bi: int, g: _Group) -> tuple[frozenset[Atom], _Culprits, _Fail | None]:
+        """Where branch ``bi`` of the primitive at ``here`` takes ``g``'s configuration:
+        the state, the culprits (healed, and blamed on ``here`` if it failed), the fail."""
+        k = (id(plan), bi, g.state, g.cul, here)  # plans live as long as this memo
+        t = self._to_memo.get(k)
+        if t is None:
+            state = self._g_after(m, key, bi, g.state)
+            cul = self._heal(g.cul, state)
+            f: _Fail | None = None
+            if not plan.ok[bi]:
+                cul = self._g_blame(cul, effects, state, here)
+                f = (here, here, int(plan.reason[bi]), True, False)
+            t = self._to_memo[k] = (state, cul, f)
+        return t
+
+    def _g_one(self, g: _Group, action: Action, args: tuple[str, ...], plan: _Plan,
+               m: ActionModel, key: tuple[str, tuple[str, ...], frozenset[int]],
+               effects: Conj, here: int) -> list[tuple[_Group, _Fail | None]]:
+        """One primitive for the rollouts of one group."""
+        out: list[tuple[_Group, _Fail | None]] = []
+        rows, d = g.whole()
+        n = len(rows)
+        rng = self.rng
+        if self.crn:
+            # Common random numbers: the k-th execution of this ground action in rollout
+            # i draws from a stream of its own, keyed by (seed, chunk, action, k), so
+            # that another plan executing it too sees the same outcome in rollout i.
+            occ = self._occ.get((action.name, args), 0)
+            self._occ[(action.name, args)] = occ + 1
+            tag = zlib.crc32(call_label(action.name, args).encode())
+            self.draws.append(("random", self._n, 0.0))
+            u = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 0]
+                                      ).random(self._n)[rows]
+            rng = np.random.default_rng([self._seed, self._chunk_i, tag, occ, 1])
+        else:
+            self.draws.append(("random", n, 0.0))
+            u = rng.random(n)
+        if plan.ok[0]:
+            # Branch 0 is the one where every group succeeds (each group lists success
+            # first), so one comparison tells the survivors; only the few that failed
+            # need their branch. The survivors' durations are drawn first, so that with
+            # common random numbers they are paired across plans.
+            failed = np.flatnonzero(u >= plan.cum[0])
+            f_rows, f_d, f_u = rows[failed], d[failed], u[failed]
+            if len(failed):
+                rows, d = _remove(rows, d, failed)
+                g.parts, g.n = [(rows, d)], len(rows)
+            if len(rows):
+                d += _draw(plan.durations[0], rng, self._n, self.draws, rows=rows) \
+                    if self.crn else _draw(plan.durations[0], rng, len(rows), self.draws)
+            if len(failed):
+                out += self._g_branches(g, f_rows, f_d, f_u, plan, m, key, effects,
                                         here, rng)
-        return self._merge(out)
+            if len(rows):
+                state = self._g_after(m, key, 0, g.state)
+                g.cul = self._heal(g.cul, state)
+                g.state = state
+                out.append((g, None))
+        else:
+            # No branch where everything succeeds (a group learned to always fail).
+            out += self._g_branches(g, rows, d.copy(), u, plan, m, key, effects, here, rng)
+        return out
 
     def _g_branches(self, g: _Group, rows: np.ndarray, d: np.ndarray, u: np.ndarray,
                     plan: _Plan, m: ActionModel,
@@ -556,13 +697,8 @@ class VectorEngine:
         out: list[tuple[_Group, _Fail | None]] = []
         for bi in np.flatnonzero(np.bincount(pick)).tolist():
             sel = pick == bi
-            state = self._g_after(m, key, bi, g.state)
-            cul = self._heal(g.cul, state)
-            f: _Fail | None = None
-            if not plan.ok[bi]:
-                cul = self._g_blame(cul, effects, state, here)
-                f = (here, here, int(plan.reason[bi]), True, False)
-            out.append((_Group(rows[sel], d[sel], state, cul, g.ctx), f))
+            state, cul, f = self._g_to(plan, m, key, effects, here, bi, g)
+            out.append((_Group.of(rows[sel], d[sel], state, cul, g.ctx), f))
         return out
 
     def _g_script(self, script: Script, args: tuple[str, ...], b: dict[str, str],
@@ -575,51 +711,62 @@ class VectorEngine:
             return [(g, f) for g in groups]
         inner = [*stack, script.name]
         body = script.body
-        # A frame's entry in each group's context: (caller's context, pc, steps, last root).
-        entries = groups
-        for g in entries:
-            g.ctx = (g.ctx, 0, 0, NONE)
-        while entries:
-            done = [g for g in entries if g.ctx[1] >= len(body)]
-            if done:
-                entries = [g for g in entries if g.ctx[1] < len(body)]
-                out += self._g_finish(script, args, path, done)
-                if not entries:
-                    break
-            p = min(g.ctx[1] for g in entries)
-            rest = [g for g in entries if g.ctx[1] != p]
+        counted = len(body) > script.max_steps or any(isinstance(s, Goto) for s in body)
+        frames = self._frames
+        # The groups waiting at each program counter, by configuration: a group arriving
+        # where one like it waits joins it. A frame's part of a group's context is (the
+        # caller's context, pc, steps, last root).
+        pending: dict[int, dict[tuple[int, frozenset[Atom], _Culprits], _Group]] = {}
+
+        def put(g: _Group, pc: int) -> None:
+            at_pc = pending.setdefault(pc, {})
+            k = (g.ctx, g.state, g.cul)
+            have = at_pc.get(k)
+            at_pc[k] = g if have is None else _Group.join([have, g])
+
+        for g in groups:
+            g.ctx = self._cx(g.ctx, 0, 0, NONE)
+            put(g, 0)
+        while pending:
+            p = min(pending)
+            waiting = list(pending.pop(p).values())
+            if p >= len(body):
+                out += self._g_finish(script, args, path, waiting)
+                continue
             at = []
-            for g in entries:
-                if g.ctx[1] != p:
-                    continue
-                outer, _, steps, last = g.ctx
+            for g in waiting:
+                outer, _, steps, last = frames[g.ctx]
                 if steps + 1 > script.max_steps:
                     g.ctx = outer
                     out.append((g, (here, here,
                                     self._rid(f"step bound ({script.max_steps}) reached"),
                                     True, True)))
                     continue
-                g.ctx = (outer, p, steps + 1, last)
+                # Without a GOTO a body runs each step once, so when it fits in the step
+                # bound the count cannot matter: kept at 0, it does not keep apart
+                # groups that are otherwise alike.
+                g.ctx = self._cx(outer, p, steps + 1 if counted else 0, last)
                 at.append(g)
+            if not at:
+                continue
             step = body[p]
             if isinstance(step, Goto):
                 cond = self._goto(script, args, b, p)
                 for g in at:
-                    outer, _, steps, last = g.ctx
-                    g.ctx = (outer, step.target - 1 if self._holds(cond, g.state) else p + 1,
-                             steps, last)
-                entries = self._merge_groups(rest + at)
+                    outer, _, steps, last = frames[g.ctx]
+                    to = step.target - 1 if self._holds(cond, g.state) else p + 1
+                    g.ctx = self._cx(outer, to, steps, last)
+                    put(g, to)
                 continue
             sub_args = tuple(b.get(a, a) for a in step.args)
             target: Target = self.domain.actions.get(step.name) or \
                 self.domain.scripts[step.name]
             child = (*path, f"{p + 1}:{call_label(step.name, sub_args)}")
-            nxt = []
-            for g, fl in self._g_call(target, sub_args, child, at, inner) if at else ():
-                outer, _, steps, last = g.ctx
+            for g, fl in self._g_call(target, sub_args, child, at, inner):
+                outer, _, steps, last = frames[g.ctx]
                 if fl is None:
-                    g.ctx = (outer, p + 1, steps, last)
-                    nxt.append(g)
+                    g.ctx = self._cx(outer, p + 1, steps, last)
+                    put(g, p + 1)
                     continue
                 if isinstance(target, Script) and fl[3]:
                     g.cul = self._g_blame(g.cul, self._effect(target, sub_args), g.state,
@@ -629,10 +776,19 @@ class VectorEngine:
                     g.ctx = outer
                     out.append((g, (fl[0], fl[1], fl[2], True, fl[4])))
                     continue
-                g.ctx = (outer, p + 1, steps, fl[1])
-                nxt.append(g)
-            entries = self._merge_groups(rest + nxt)
-        return self._merge(out)
+                g.ctx = self._cx(outer, p + 1, steps, fl[1])
+                put(g, p + 1)
+        return out
+
+    def _cx(self, outer: int, pc: int, steps: int, last: int) -> int:
+        """The id of a script frame's context: the caller's context id, the program
+        counter, the steps taken and the last failure's root cause (an id, or NONE)."""
+        k = (outer, pc, steps, last)
+        i = self._frame_id.get(k)
+        if i is None:
+            i = self._frame_id[k] = len(self._frames)
+            self._frames.append(k)
+        return i
 
     def _goto(self, script: Script, args: tuple[str, ...], b: dict[str, str], pc: int
               ) -> Dnf:
@@ -646,53 +802,38 @@ class VectorEngine:
 
     def _g_finish(self, script: Script, args: tuple[str, ...], path: tuple[str, ...],
                   groups: list[_Group]) -> list[tuple[_Group, _Fail | None]]:
-        effect = self._effect(script, args)
         end = self._pid((*path, END))
         out: list[tuple[_Group, _Fail | None]] = []
         for g in groups:
-            outer, _, _, last = g.ctx
+            outer, _, _, last = self._frames[g.ctx]
+            k = (end, g.state, g.cul, last)
+            t = self._end_memo.get(k)
+            if t is None:
+                t = self._end_memo[k] = self._g_end(script, args, end, g.state, g.cul, last)
             g.ctx = outer
-            if self.mode == "strict":
-                # Algorithm 1, line 29: a script that ran to its end applies its Σ.
-                g.state = apply(g.state, effect)
-                g.cul = self._heal(g.cul, g.state)
-            missing = tuple(lit for lit in effect if not lit.holds(g.state))
-            what = "success condition"
-            if not missing and script.goal is not None and \
-                    not dnf_holds(script.goal, g.state):
-                missing, what = unmet(script.goal, g.state), "goal"
-            if not missing:
-                out.append((g, None))
-                continue
-            root = self._g_root(g.cul, missing, last if last != NONE else end)
-            out.append((g, (end, root, self._rid(f"{what} not met at the end: "
-                                                 f"{', '.join(map(str, missing))}"),
-                            True, False)))
+            g.state, g.cul, f = t
+            out.append((g, f))
         return out
 
-    @staticmethod
-    def _merge(items: list[tuple[_Group, _Fail | None]]
-               ) -> list[tuple[_Group, _Fail | None]]:
-        """Groups of one configuration and one outcome, as one group."""
-        if len(items) < 2:
-            return items
-        by: dict[tuple[object, ...], list[_Group]] = {}
-        for g, f in items:
-            by.setdefault((g.ctx, g.state, g.cul, f), []).append(g)
-        if len(by) == len(items):
-            return items
-        return [(_Group.join(gs), k[3]) for k, gs in by.items()]  # type: ignore[misc]
-
-    @staticmethod
-    def _merge_groups(groups: list[_Group]) -> list[_Group]:
-        if len(groups) < 2:
-            return groups
-        by: dict[tuple[object, ...], list[_Group]] = {}
-        for g in groups:
-            by.setdefault((g.ctx, g.state, g.cul), []).append(g)
-        if len(by) == len(groups):
-            return groups
-        return [_Group.join(gs) for gs in by.values()]
+    def _g_end(self, script: Script, args: tuple[str, ...], end: int,
+               state: frozenset[Atom], cul: _Culprits, last: int
+               ) -> tuple[frozenset[Atom], _Culprits, _Fail | None]:
+        """A script that ran to its end, from one configuration: Σ (and a plan's goal)."""
+        effect = self._effect(script, args)
+        if self.mode == "strict":
+            # Algorithm 1, line 29: a script that ran to its end applies its Σ.
+            state = apply(state, effect)
+            cul = self._heal(cul, state)
+        missing = tuple(lit for lit in effect if not lit.holds(state))
+        what = "success condition"
+        if not missing and script.goal is not None and not dnf_holds(script.goal, state):
+            missing, what = unmet(script.goal, state), "goal"
+        if not missing:
+            return state, cul, None
+        root = self._g_root(cul, missing, last if last != NONE else end)
+        return state, cul, (end, root, self._rid(f"{what} not met at the end: "
+                                                 f"{', '.join(map(str, missing))}"),
+                            True, False)
 
     def _chunk(self, n: int, rng: np.random.Generator, states: Counter[bytes]
                ) -> tuple[np.ndarray, ...]:

@@ -6,7 +6,8 @@ Prints, on the shipped default experience (the Drake arena's training):
 
 1. assemble(robot, caddy), both semantics (strict also with the common random numbers
    of a ranking, whose keyed streams draw for every rollout of a chunk): rollouts per
-   second of the reference interpreter and of the vectorized engine, their ratio, and the
+   second of the reference interpreter and of the vectorized engine (grouped, the default;
+   for monitor also the per-rollout state matrix, ``grouped=False``), their ratio, and the
    *floor*: the time numpy
    takes merely to draw the same random numbers the vectorized rollouts consumed (the engine
    logs every bulk draw; the floor replays them and does nothing else), as the engine's
@@ -66,15 +67,17 @@ def main() -> None:
     print(f"{'mode':<16} {'reference':>10} {'vector':>11} {'× ref':>7} {'floor/s':>12} "
           f"{'× floor':>8}")
     refs: dict[str, float] = {}
-    for name, mode, crn in (("strict", "strict", False), ("strict, CRN", "strict", True),
-                            ("monitor", "monitor", False)):
+    for name, mode, crn, grouped in (
+            ("strict", "strict", False, True), ("strict, CRN", "strict", True, True),
+            ("monitor", "monitor", False, True),
+            ("monitor, matrix", "monitor", False, False)):
         if mode not in refs:
             refs[mode] = ref_runs / best(
                 lambda mode=mode: simulate(model, t, a, init, runs=ref_runs, seed=1,
                                            mode=mode), args.repeat)
         ref = refs[mode]
         eng = VectorEngine(model, t, a, init, mode,  # type: ignore[arg-type]
-                           common_random_numbers=crn)
+                           common_random_numbers=crn, grouped=grouped)
         eng.run(1000, seed=0)  # compile and learn once, as a ranking would
         vec_t = best(lambda eng=eng: eng.run(vec_runs, seed=1), args.repeat)
         eng.draws.clear()

@@ -149,15 +149,13 @@ def test_same_seed_same_numbers_and_chunks_independent(arena_model: LearnedModel
 def test_a_million_rollouts_of_assemble_stay_within_500_mb(arena_model: LearnedModel,
                                                            fetchit_problem: Problem) -> None:
     t = parse_task("assemble(robot, caddy)", fetchit_problem)
-    for mode, runs in (("strict", 1_000_000), ("monitor", 200_000)):
+    for mode, runs in (("strict", 1_000_000), ("monitor", 1_000_000)):
         tracemalloc.start()
         v = VectorEngine(arena_model, t.target, t.call.args, fetchit_problem.init,
                          mode).run(runs, seed=0)  # type: ignore[arg-type]
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         assert len(v) == runs
-        # Chunking bounds the working set: monitor's is per chunk, so 200,000 rollouts
-        # show what a million would.
         assert peak < 500 * 2**20, (mode, peak / 2**20)
 
 
