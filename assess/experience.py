@@ -16,7 +16,7 @@ import math
 import os
 import re
 import sqlite3
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from importlib import resources
@@ -25,8 +25,11 @@ from typing import Any
 from selfassess.domains.errors import ExperienceError, Position, choices
 from selfassess.domains.model import Atom, Domain
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 ENV_DB = "SELFASSESS_DB"
+# A file descriptor to which the store writes the uid of every observation it has committed,
+# a line each, once it is committed: the acknowledgement channel a supervising process reads.
+ENV_ACK_FD = "SELFASSESS_ACK_FD"
 _ATOM = re.compile(r"^\s*([A-Za-z][\w-]*)\s*(?:\((.*)\))?\s*$")
 REQUIRED = ("action", "args", "before", "after", "duration")
 OPTIONAL = ("time", "source", "path", "episode", "tag", "uid")
@@ -252,7 +255,23 @@ CREATE TABLE IF NOT EXISTS observations (
 );
 CREATE INDEX IF NOT EXISTS observations_action ON observations (action);
 CREATE INDEX IF NOT EXISTS observations_episode ON observations (episode);
+CREATE INDEX IF NOT EXISTS observations_tag ON observations (tag);
 """
+
+# The statements that take a database from version k to k + 1, in order. Every version a
+# selfassess ever wrote has its step here, so any older database can be brought forward.
+MIGRATIONS: dict[int, tuple[str, ...]] = {
+    # 2: assessments read one tag (train) of the experience: index it.
+    1: ("CREATE INDEX IF NOT EXISTS observations_tag ON observations (tag)",),
+}
+
+
+def _say_nothing(message: str) -> None:
+    """The default for :data:`notify`."""
+
+
+# Where the store says what it did on the user's behalf (a migration); the CLI prints it.
+notify: Callable[[str], None] = _say_nothing
 
 
 def default_db_path() -> str:
@@ -271,6 +290,8 @@ class ExperienceStore:
 
     def __init__(self, path: str, *, create: bool = True) -> None:
         self.path = path
+        ack = os.environ.get(ENV_ACK_FD, "")
+        self._ack_fd: int | None = int(ack) if ack.isdigit() else None
         if not create and not os.path.exists(path):
             raise ExperienceError(f"no experience database at '{path}'", Position(path, 1, 1))
         parent = os.path.dirname(os.path.abspath(path))
@@ -302,10 +323,17 @@ class ExperienceStore:
             raise ExperienceError("an SQLite database, but not a selfassess experience "
                                   f"database (tables: {', '.join(sorted(tables))})",
                                   Position(self.path, 1, 1))
+        if tables and version < 1:
+            db.close()
+            raise ExperienceError(f"database schema version {version} is not one selfassess "
+                                  f"wrote (versions 1 to {SCHEMA_VERSION})",
+                                  Position(self.path, 1, 1))
         # A read-only file cannot switch to WAL: reads still work, and writes report the error.
         with contextlib.suppress(sqlite3.OperationalError):
             db.execute("PRAGMA journal_mode = WAL")
         db.execute("PRAGMA synchronous = FULL")
+        if tables and version < SCHEMA_VERSION:
+            self._migrate(version)
         if not tables:
             try:
                 db.execute("BEGIN IMMEDIATE")
@@ -321,6 +349,54 @@ class ExperienceStore:
                     db.execute("ROLLBACK")
                 raise ExperienceError(f"cannot create the experience database: {exc}",
                                       Position(self.path, 1, 1)) from exc
+
+    def _migrate(self, version: int) -> None:
+        """Bring a version-``version`` database forward to :data:`SCHEMA_VERSION`: a backup
+        first, then every step in one transaction, so that it is either all done or not
+        at all (and the backup is kept either way)."""
+        db = self._db
+        where = Position(self.path, 1, 1)
+        try:
+            db.execute("BEGIN IMMEDIATE")
+        except sqlite3.Error as exc:
+            db.close()
+            raise ExperienceError(f"database schema version {version} needs migrating to "
+                                  f"version {SCHEMA_VERSION}, but the database cannot be "
+                                  f"written ({exc})", where) from exc
+        now, part = version, ""
+        try:
+            # Another process may have migrated it while this one waited for the lock.
+            now = db.execute("PRAGMA user_version").fetchone()[0]
+            if now >= SCHEMA_VERSION:
+                db.execute("COMMIT")
+                return
+            backup = _backup_path(self.path, now)
+            part = f"{backup}.part"
+            # A second connection reads the database as it is, which the lock this one
+            # holds keeps still, into the backup; only a whole backup gets its name.
+            with contextlib.closing(sqlite3.connect(self.path)) as src, \
+                    contextlib.closing(sqlite3.connect(part)) as dst:
+                src.backup(dst)
+            os.replace(part, backup)
+            part = ""
+            for step in range(now, SCHEMA_VERSION):
+                for stmt in MIGRATIONS[step]:
+                    db.execute(stmt)
+            db.execute("INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)",
+                       (str(SCHEMA_VERSION),))
+            db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            db.execute("COMMIT")
+        except (sqlite3.Error, OSError) as exc:
+            if db.in_transaction:
+                db.execute("ROLLBACK")
+            db.close()
+            if part and os.path.exists(part):
+                os.unlink(part)
+            raise ExperienceError(f"cannot migrate the database from schema version {now} "
+                                  f"to {SCHEMA_VERSION} ({exc}); it is unchanged", where) \
+                from exc
+        notify(f"{self.path}: migrated the experience database from schema version {now} "
+               f"to {SCHEMA_VERSION}; the version-{now} database is kept as {backup}")
 
     def __enter__(self) -> ExperienceStore:
         return self
@@ -357,6 +433,15 @@ class ExperienceStore:
                 self._db.execute("ROLLBACK")
             raise ExperienceError(f"cannot write to the experience database: {exc}",
                                   Position(self.path, 1, 1)) from exc
+        if self._ack_fd is not None and rows:
+            data = "".join(f"{r[0]}\n" for r in rows).encode()
+            try:
+                while data:
+                    data = data[os.write(self._ack_fd, data):]
+            except OSError:
+                # The records are committed whoever listens; a reader gone stops the acks,
+                # not the recording.
+                self._ack_fd = None
         return inserted, len(rows) - inserted
 
     def observations(self, *, tag: str | None = None) -> list[Observation]:
@@ -387,6 +472,16 @@ class ExperienceStore:
         rows = self._db.execute("SELECT DISTINCT episode FROM observations "
                                 "WHERE episode IS NOT NULL")
         return {r[0] for r in rows}
+
+
+def _backup_path(path: str, version: int) -> str:
+    """``experience.db.v1.bak``, or with a number when that is taken: never overwritten."""
+    out = f"{path}.v{version}.bak"
+    k = 1
+    while os.path.exists(out):
+        k += 1
+        out = f"{path}.v{version}.{k}.bak"
+    return out
 
 
 def _row(o: Observation) -> tuple[Any, ...]:

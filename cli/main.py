@@ -68,6 +68,13 @@ def cli() -> None:
     Before it acts, the robot answers from its own experience: how likely am I to succeed,
     where will I most likely fail and why, and how long will it take.
     """
+    from selfassess.assess import experience
+
+    experience.notify = _notice
+
+
+def _notice(message: str) -> None:
+    click.echo(f"selfassess: {message}", err=True)
 
 
 cli.add_command(plan)

@@ -12,6 +12,7 @@ import textwrap
 from pathlib import Path
 
 from selfassess.assess.experience import (
+    SCHEMA_VERSION,
     ExperienceStore,
     embedded,
     read_jsonl,
@@ -39,7 +40,7 @@ def test_wal_and_schema_version(tmp_path: Path) -> None:
     ExperienceStore(str(db)).close()
     con = sqlite3.connect(db)
     assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-    assert con.execute("PRAGMA user_version").fetchone()[0] == 1
+    assert con.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
     con.close()
 
 
