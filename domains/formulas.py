@@ -261,6 +261,11 @@ def _conj_of_up(exp: Any) -> Conj | None:
             continue
         positive = not p.is_not()
         fl = p if positive else p.arg(0)
+        if fl.is_bool_constant():
+            # The walker can leave a negated constant, e.g. of (not (and)): not true.
+            if fl.bool_constant_value() == positive:
+                continue
+            return None
         atom = Atom(fl.fluent().name.lower(), tuple(_arg_name(a) for a in fl.args))
         if lits.get(atom, positive) != positive:
             return None

@@ -17,6 +17,12 @@ def test_wilson_contains_the_estimate_and_narrows() -> None:
     lo2, hi2 = wilson(600, 1000)
     assert hi2 - lo2 < 0.07
     assert wilson(0, 0) == (0.0, 1.0)
+    # The estimate is inside its interval at every k, the ends included (rounding once put
+    # the lower end at 8.7e-19 for k = 0, found by tests/test_properties.py).
+    for n in (1, 7, 300, 10_000):
+        for k in (0, 1, n // 2, n - 1, n):
+            lo, hi = wilson(k, n)
+            assert 0 <= lo <= k / n <= hi <= 1, (k, n)
 
 
 def test_kl_gaussian_of_the_papers_table_iii() -> None:
