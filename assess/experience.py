@@ -195,7 +195,9 @@ def json_lines(path: str, what: str) -> Iterator[tuple[Position, Any]]:
         except json.JSONDecodeError as exc:
             last = i == len(lines) or (i == len(lines) - 1 and not lines[-1])
             hint = " (the last line is cut short: was the log truncated?)" if last else ""
-            raise ExperienceError(f"not valid JSON: {exc.msg}{hint}",
+            # json's messages end "... at" (the position, which the error gives itself).
+            msg = re.sub(r"\s+(starting\s+)?at$", "", exc.msg)
+            raise ExperienceError(f"not valid JSON: {msg}{hint}",
                                   Position(path, i, exc.colno)) from None
         yield Position(path, i, 1), record
 

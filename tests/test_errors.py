@@ -7,6 +7,8 @@ import json
 import os
 import shutil
 import sqlite3
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,6 +65,13 @@ CASES = [
     Case("unbounded-recursion", "domain.assess", "    :max-depth 3\n", "",
          "script 'retry-pick' calls itself (retry-pick -> retry-pick) without a bound; add "
          "':max-depth N' to 'retry-pick'", "retry-pick ?r ?x)\n"),
+    Case("mutual-recursion", "domain.assess", "  ; The same call twice",
+         "  (:script ping\n    :parameters (?r - robot ?x - thing)\n    :effect (looked ?r)\n"
+         "    :body ((look ?r ?x) (pong ?r ?x)))\n  (:script pong\n"
+         "    :parameters (?r - robot ?x - thing)\n    :effect (looked ?r)\n"
+         "    :body ((ping ?r ?x)))\n  ; The same call twice",
+         "script 'ping' calls itself (ping -> pong -> ping) without a bound; add "
+         "':max-depth N' to 'ping'", "ping ?r ?x)))"),
     Case("unknown-call", "domain.assess", "(move-to ?r ?p)\n           (put-down",
          "(move-too ?r ?p)\n           (put-down",
          "unknown action or script 'move-too'; valid: look, look-twice, move-to, pick-up, "
@@ -207,7 +216,9 @@ def test_nan_duration(tmp_path: Path) -> None:
     result = CliRunner().invoke(cli, ["experience", "import", str(f), "--db",
                                       str(tmp_path / "x.db")])
     assert result.exit_code == 2
-    assert "field 'duration' must be finite and non-negative, found nan" in result.stderr
+    assert result.stderr.strip() == (f"selfassess: {f}:1:1: field 'duration' must be finite "
+                                     "and non-negative, found nan")
+    assert not (tmp_path / "x.db").exists()
 
 
 def test_truncated_last_line(tmp_path: Path) -> None:
@@ -216,7 +227,10 @@ def test_truncated_last_line(tmp_path: Path) -> None:
     result = CliRunner().invoke(cli, ["experience", "import", str(f), "--db",
                                       str(tmp_path / "x.db")])
     assert result.exit_code == 2
-    assert f"{f}:2:" in result.stderr and "the last line is cut short" in result.stderr
+    assert result.stderr.strip() == (f"selfassess: {f}:2:38: not valid JSON: Unterminated "
+                                     "string (the last line is cut short: was the log "
+                                     "truncated?)")
+    assert not (tmp_path / "x.db").exists()
 
 
 def test_not_a_database(tmp_path: Path) -> None:
@@ -245,16 +259,30 @@ def test_newer_schema_is_refused(tmp_path: Path) -> None:
 
 
 def test_read_only_database(tmp_path: Path) -> None:
+    """A database file the process may not write: one line, exit status 2, nothing added.
+    Root ignores file modes, so as root the command runs without the capabilities that let
+    it (setpriv drops CAP_DAC_OVERRIDE and CAP_FOWNER from its bounding set)."""
     db = tmp_path / "ro.db"
     f = tmp_path / "log.jsonl"
     f.write_text(json.dumps(GOOD) + "\n")
     assert CliRunner().invoke(cli, ["experience", "import", str(f), "--db", str(db)]).exit_code \
         == 0
-    if os.geteuid() == 0:
-        pytest.skip("root ignores file permissions")
+    f.write_text(json.dumps(GOOD | {"duration": 7.0}) + "\n")
     os.chmod(db, 0o444)
-    result = CliRunner().invoke(cli, ["experience", "import", str(f), "--db", str(db)])
-    assert result.exit_code == 2
+    command = [sys.executable, "-c", "from selfassess.cli.main import main; main()",
+               "experience", "import", str(f), "--db", str(db)]
+    if os.geteuid() == 0:
+        setpriv = shutil.which("setpriv")
+        if setpriv is None:
+            pytest.skip("running as root, and no setpriv to drop the override")
+        command = [setpriv, "--bounding-set=-dac_override,-dac_read_search,-fowner",
+                   *command]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip() == (f"selfassess: {db}:1:1: cannot write to the experience "
+                                     "database: attempt to write a readonly database")
+    with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
+        assert con.execute("SELECT count(*) FROM observations").fetchone()[0] == 1
 
 
 def test_click_usage_errors_are_one_line() -> None:
