@@ -235,8 +235,13 @@ def dnf_of(expression: Any, environment: Any) -> Dnf:
     Disjuncts that contain a literal and its negation are dropped; duplicate disjuncts too.
     """
     from unified_planning.model.walkers import Dnf as DnfWalker
+    from unified_planning.model.walkers import Simplifier
 
-    exp = DnfWalker(environment).get_dnf_expression(expression)
+    # Simplified first: the walker turns a conjunction whose parts simplify to true, such as
+    # (and (and) (and)), into false (unified-planning 1.x), and a simplified formula has no
+    # constants left inside it.
+    simple = Simplifier(environment).simplify(expression)
+    exp = DnfWalker(environment).get_dnf_expression(simple)
     disjuncts = list(exp.args) if exp.is_or() else [exp]
     out: list[Conj] = []
     for d in disjuncts:

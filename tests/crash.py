@@ -32,7 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,8 +49,8 @@ class Tally:
     kills: int = 0
     acknowledged: int = 0  # acknowledged records checked present after the kills
     checks: int = 0  # integrity checks passed
-    complete: int = 0  # kills that came after the job had finished its writes
-    notes: list[str] = field(default_factory=list)
+    finished: int = 0  # runs that ended before the moment drawn for their kill
+    after_commit: int = 0  # imports killed after their one transaction committed
 
 
 def run(args: list[str], env: dict[str, str], *, after_acks: int | None = None,
@@ -129,7 +129,7 @@ def kill_train(work: Path, kills: int, rng: np.random.Generator, env: dict[str, 
         check(db, acked, tally)
         tally.kills += killed
         if not killed:
-            tally.complete += 1
+            tally.finished += 1
             db.unlink()  # it finished before the kill: start over, to kill it again
             for extra in ("-wal", "-shm"):
                 Path(f"{db}{extra}").unlink(missing_ok=True)
@@ -156,7 +156,8 @@ def kill_import(work: Path, kills: int, rng: np.random.Generator, env: dict[str,
         stored = check(db, set(got), tally)
         assert stored in (set(), want), f"an import left {len(stored)} of {len(want)} records"
         tally.kills += killed
-        tally.complete += stored == want
+        tally.finished += not killed
+        tally.after_commit += killed and stored == want
         run(["experience", "import", str(log), "--db", str(db)], env)
         check(db, set(got), tally)
         assert uids(db) == sorted(want), "a repeated import differs from one import"
@@ -175,7 +176,7 @@ def kill_execute(work: Path, kills: int, rng: np.random.Generator,
         acked |= set(got)
         check(db, acked, tally)
         tally.kills += killed
-        tally.complete += not killed
+        tally.finished += not killed
     return tally
 
 
@@ -204,10 +205,11 @@ def main(argv: list[str] | None = None) -> dict[str, Tally]:
         if args.executes:
             out["execute"] = kill_execute(work, args.executes, rng, env)
         wall = time.monotonic() - t0
-    print(f"{'job':<8} {'kills':>6} {'acknowledged checked':>21} {'integrity checks':>17} "
-          f"{'finished first':>15}")
+    print(f"{'job':<8} {'kills':>6} {'acknowledged records checked':>29} "
+          f"{'integrity checks':>17} {'runs not killed':>16} {'killed after commit':>20}")
     for job, t in out.items():
-        print(f"{job:<8} {t.kills:>6} {t.acknowledged:>21,} {t.checks:>17} {t.complete:>15}")
+        print(f"{job:<8} {t.kills:>6} {t.acknowledged:>29,} {t.checks:>17} {t.finished:>16} "
+              f"{t.after_commit if job == 'import' else '':>20}")
     print(f"all: {sum(t.kills for t in out.values())} kills, nothing acknowledged lost, "
           f"integrity ok, resumed runs equal to uninterrupted ones ({wall:.0f} s)")
     return out

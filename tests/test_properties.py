@@ -93,6 +93,7 @@ DOMAIN = """(define (domain prop)
 
 @given(trees())
 @example(("not", ("and", [])))  # the walker once left a negated constant that crashed here
+@example(("and", [("and", []), ("and", [])]))  # and made false of a conjunction of trues
 @settings(max_examples=60 * SCALE)
 def test_every_formula_becomes_an_equivalent_dnf(tree: Tree) -> None:
     with tempfile.TemporaryDirectory() as tmp:
