@@ -22,7 +22,8 @@ ground atoms, a program counter per rollout in each script, and the culprit tabl
 arrays per blameable literal. It is held against the grouped one in the tests, and it does
 not slow down where configurations are many.
 
-Rollouts run in chunks of :data:`CHUNK`, each with its own generator seeded by
+Rollouts run in chunks of :data:`CHUNK` (:data:`MATRIX_CHUNK` for the matrix), each with its
+own generator seeded by
 ``(seed, chunk)``, so memory is bounded and the same seed gives the same numbers whatever
 the machine. The random streams are not those of the reference interpreter (which draws one
 rollout at a time): the two agree in distribution, not draw for draw.
@@ -62,7 +63,12 @@ from selfassess.domains.model import (
     ground_dnf,
 )
 
-CHUNK = 65536  # rollouts per chunk: fixed, so that results do not depend on the machine
+# Rollouts per chunk: fixed, so that results do not depend on the machine. The grouped
+# engine's work per chunk grows with its configurations, not its rollouts, so it takes large
+# chunks (about 60 MB of arrays each); the per-rollout matrix keeps runs × atoms and
+# runs × culprits, so it takes smaller ones.
+CHUNK = 524288
+MATRIX_CHUNK = 65536
 BATCH = 1024  # groups smaller than this share their draws (see _g_primitive)
 NONE = -1
 
@@ -196,10 +202,11 @@ def _remove(rows: np.ndarray, d: np.ndarray, out: np.ndarray
     an ordered compaction would cost a pass over all of them at every step."""
     n, k = len(rows), len(out)
     m = n - k
-    holes = out[out < m]
+    cut = int(np.searchsorted(out, m))
+    holes = out[:cut]  # the removed positions before the new end: to be filled
     tail = np.ones(k, dtype=bool)
-    tail[out[out >= m] - m] = False
-    src = np.arange(m, n)[tail]
+    tail[out[cut:] - m] = False  # the last k positions that stay: they fill the holes
+    src = np.flatnonzero(tail) + m
     rows[holes] = rows[src]
     d[holes] = d[src]
     return rows[:m], d[:m]
@@ -282,6 +289,11 @@ class VectorEngine:
         self._lit_of: list[Literal] = []
         # Every bulk draw, (kind, size, parameter): what a benchmark replays as its floor.
         self.draws: list[tuple[str, int, float]] = []
+
+    @property
+    def chunk(self) -> int:
+        """Rollouts per chunk (:data:`CHUNK`, or :data:`MATRIX_CHUNK` when not grouped)."""
+        return CHUNK if self.grouped else MATRIX_CHUNK
 
     def use_model(self, model: LearnedModel | PosteriorModel) -> None:
         """Simulate under another model of the same domain from now on (a posterior draw):
@@ -378,8 +390,8 @@ class VectorEngine:
         parts = []
         states: Counter[bytes] = Counter()
         done = 0
-        for chunk, start in enumerate(range(0, runs, CHUNK)):
-            n = min(CHUNK, runs - start)
+        for chunk, start in enumerate(range(0, runs, self.chunk)):
+            n = min(self.chunk, runs - start)
             rng = np.random.default_rng([seed, chunk])
             self._seed, self._chunk_i = seed, chunk
             parts.append(self._chunk_grouped(n, rng, states) if self.grouped
@@ -1212,7 +1224,7 @@ def _draw(d: Durations, rng: np.random.Generator, n: int,
     if d.samples is not None:
         log.append(("integers", n, float(len(d.samples))))
         idx = rng.integers(len(d.samples), size=n)
-        out: np.ndarray = d.samples[idx if rows is None else idx[rows]]
+        out: np.ndarray = np.take(d.samples, idx if rows is None else idx[rows])
         return out
     if d.std <= 0:
         return np.full(n if rows is None else len(rows), d.mean)

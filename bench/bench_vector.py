@@ -17,8 +17,9 @@ Prints, on the shipped default experience (the Drake arena's training):
 3. Time against plan length (10 to 1,000 steps: a drive, then repeated ``find`` at the
    station) and against rollouts (10^3 to 10^6), strict semantics.
 
-Best of ``--repeat`` for each figure; compare ratios between runs, not absolute times (these
-machines are noisy).
+Best of ``--repeat`` for each figure; the multiple of the floor is the median over
+``--repeat`` pairs of engine and floor timed in turn, with its range. Compare ratios between
+runs, not absolute times (these machines are noisy).
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ def best(f: Callable[[], Any], repeat: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
     args = ap.parse_args()
     domain = load_domain(bundled_domain_dir())
@@ -61,11 +62,11 @@ def main() -> None:
     task = parse_task("assemble(robot, caddy)", problem)
     t, a, init = task.target, task.call.args, problem.init
     ref_runs = 300 if args.quick else 2000
-    vec_runs = 20_000 if args.quick else 200_000
+    vec_runs = 20_000 if args.quick else 2**20  # two chunks
 
     print("1. assemble(robot, caddy): rollouts per second")
     print(f"{'mode':<16} {'reference':>10} {'vector':>11} {'× ref':>7} {'floor/s':>12} "
-          f"{'× floor':>8}")
+          f"{'× floor':>8} (range)")
     refs: dict[str, float] = {}
     for name, mode, crn, grouped in (
             ("strict", "strict", False, True), ("strict, CRN", "strict", True, True),
@@ -79,15 +80,21 @@ def main() -> None:
         eng = VectorEngine(model, t, a, init, mode,  # type: ignore[arg-type]
                            common_random_numbers=crn, grouped=grouped)
         eng.run(1000, seed=0)  # compile and learn once, as a ranking would
-        vec_t = best(lambda eng=eng: eng.run(vec_runs, seed=1), args.repeat)
         eng.draws.clear()
         eng.run(vec_runs, seed=1)
         draws = list(eng.draws)
-        floor_t = best(lambda draws=draws: replay_draws(draws, np.random.default_rng(0)),
-                       args.repeat)
+        # The engine and its floor timed in turn, so that both see the same machine: the
+        # multiple is the median of the pairs, with their spread.
+        pairs = [(best(lambda eng=eng: eng.run(vec_runs, seed=1), 1),
+                  best(lambda draws=draws: replay_draws(draws, np.random.default_rng(0)), 1))
+                 for _ in range(args.repeat)]
+        vec_t = min(p[0] for p in pairs)
+        floor_t = min(p[1] for p in pairs)
+        ratios = sorted(v / f for v, f in pairs)
         vec = vec_runs / vec_t
         print(f"{name:<16} {ref:>10,.0f} {vec:>11,.0f} {vec / ref:>7.0f} "
-              f"{vec_runs / floor_t:>12,.0f} {vec_t / floor_t:>8.2f}")
+              f"{vec_runs / floor_t:>12,.0f} {ratios[len(ratios) // 2]:>8.2f} "
+              f"({ratios[0]:.2f}–{ratios[-1]:.2f})")
 
     big = 100_000 if args.quick else 1_000_000
     print(f"\n2. {big:,} rollouts of assemble(robot, caddy)")

@@ -21,7 +21,7 @@ from selfassess.assess.experience import Experience, embedded
 from selfassess.assess.interpreter import location
 from selfassess.assess.learning import LearnedModel
 from selfassess.assess.simulate import simulate
-from selfassess.assess.vector import CHUNK, VectorEngine, VectorRuns
+from selfassess.assess.vector import CHUNK, MATRIX_CHUNK, VectorEngine, VectorRuns
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import parse_task
 
@@ -134,15 +134,19 @@ def test_the_report_is_the_same_shape_from_either_engine(fetchit_problem: Proble
 def test_same_seed_same_numbers_and_chunks_independent(arena_model: LearnedModel,
                                                        fetchit_problem: Problem) -> None:
     t = parse_task("assemble(robot, caddy)", fetchit_problem)
-    for mode in ("strict", "monitor"):
-        e = VectorEngine(arena_model, t.target, t.call.args, fetchit_problem.init, mode)  # type: ignore[arg-type]
-        a = e.run(CHUNK + 100, seed=4)
+    for mode, grouped in (("strict", True), ("monitor", True), ("monitor", False)):
+        e = VectorEngine(arena_model, t.target, t.call.args, fetchit_problem.init,
+                         mode,  # type: ignore[arg-type]
+                         grouped=grouped)
+        size = e.chunk
+        assert size == (CHUNK if grouped else MATRIX_CHUNK)
+        a = e.run(size + 100, seed=4)
         b = VectorEngine(arena_model, t.target, t.call.args, fetchit_problem.init,
-                         mode).run(CHUNK + 100, seed=4)  # type: ignore[arg-type]
+                         mode, grouped=grouped).run(size + 100, seed=4)  # type: ignore[arg-type]
         assert np.array_equal(a.duration, b.duration) and np.array_equal(a.stop, b.stop)
         # The first chunk does not depend on how many runs come after it.
-        c = e.run(CHUNK, seed=4)
-        assert np.array_equal(a.duration[:CHUNK], c.duration)
+        c = e.run(size, seed=4)
+        assert np.array_equal(a.duration[:size], c.duration)
         assert e.run(1000, seed=5).duration.tolist() != c.duration[:1000].tolist()
 
 
