@@ -122,6 +122,11 @@ class _Plan:
     durations: list[Durations]
     ok: np.ndarray
     reason: np.ndarray
+    # Per branch, an id of what it does (its STRIPS updates and failure reason), whatever
+    # its probability: where it takes a configuration depends on nothing else, so the
+    # transitions remembered hold across models (a posterior draw re-learns only the
+    # probabilities and durations).
+    sig: tuple[int, ...] = ()
 
 
 @dataclass
@@ -276,6 +281,7 @@ class VectorEngine:
         self._effects: dict[tuple[str, tuple[str, ...]], Conj] = {}
         self._gotos: dict[tuple[str, tuple[str, ...], int], Dnf] = {}
         self._lit_id: dict[Literal, int] = {}
+        self._sig_id: dict[tuple[tuple[Conj, ...], int], int] = {}
         # Context ids: 0 is the top; the rest are (outer, pc, steps, last) of _cx.
         self._frames: list[tuple[int, int, int, int]] = [(0, 0, 0, NONE)]
         self._frame_id: dict[tuple[int, int, int, int], int] = {}
@@ -301,8 +307,6 @@ class VectorEngine:
         self.model = model
         self._models.clear()
         self._plans.clear()
-        self._after_memo.clear()
-        self._to_memo.clear()
         self.backoffs = set()
 
     # --- compilation --------------------------------------------------------------------
@@ -519,9 +523,9 @@ class VectorEngine:
             out = self._blame_memo[key] = cul + tuple(add) if add else cul
         return out
 
-    def _g_after(self, m: ActionModel, key: tuple[str, tuple[str, ...], frozenset[int]],
-                 bi: int, state: frozenset[Atom]) -> frozenset[Atom]:
-        k = (key, bi, state)
+    def _g_after(self, m: ActionModel, plan: _Plan, bi: int, state: frozenset[Atom]
+                 ) -> frozenset[Atom]:
+        k = (plan.sig[bi], state)
         s = self._after_memo.get(k)
         if s is None:
             s = self._after_memo[k] = self._after(m, bi, state)
@@ -619,11 +623,11 @@ class VectorEngine:
         cells = np.flatnonzero(counts)
         his = ends[cells].tolist()
         los = (ends[cells] - counts[cells]).tolist()
-        memo, pid = self._to_memo, id(plan)
+        memo, sig = self._to_memo, plan.sig
         for c, lo, hi in zip(cells.tolist(), los, his, strict=True):
             i, bi = divmod(c, nb)
             g = gs[i]
-            t = memo.get((pid, bi, g.state, g.cul, here))
+            t = memo.get((sig[bi], g.state, g.cul, here))
             state, cul, f = t if t is not None else \
                 self._g_to(plan, m, key, effects, here, bi, g)
             out.append((_Group([(rows[lo:hi], d[lo:hi])], hi - lo, state, cul, g.ctx), f))
@@ -634,10 +638,10 @@ class VectorEngine:
               bi: int, g: _Group) -> tuple[frozenset[Atom], _Culprits, _Fail | None]:
         """Where branch ``bi`` of the primitive at ``here`` takes ``g``'s configuration:
         the state, the culprits (healed, and blamed on ``here`` if it failed), the fail."""
-        k = (id(plan), bi, g.state, g.cul, here)  # plans live as long as this memo
+        k = (plan.sig[bi], g.state, g.cul, here)
         t = self._to_memo.get(k)
         if t is None:
-            state = self._g_after(m, key, bi, g.state)
+            state = self._g_after(m, plan, bi, g.state)
             cul = self._heal(g.cul, state)
             f: _Fail | None = None
             if not plan.ok[bi]:
@@ -685,7 +689,7 @@ class VectorEngine:
                 out += self._g_branches(g, f_rows, f_d, f_u, plan, m, key, effects,
                                         here, rng)
             if len(rows):
-                state = self._g_after(m, key, 0, g.state)
+                state = self._g_after(m, plan, 0, g.state)
                 g.cul = self._heal(g.cul, state)
                 g.state = state
                 out.append((g, None))
@@ -1082,12 +1086,14 @@ class VectorEngine:
         reason = [self._rid("success condition not met: " + ", ".join(
             failure_text(action, br.groups_ok, br.modes))) if not all(br.groups_ok) else NONE
             for br in m.branches]
+        sig = tuple(self._sig_id.setdefault((br.updates, r), len(self._sig_id))
+                    for br, r in zip(m.branches, reason, strict=True))
         plan = _Plan(np.cumsum([br.prob for br in m.branches]),
                      np.array(list(touched), dtype=np.int64), keep, put,
                      np.array([labels.index(br.label) for br in m.branches], dtype=np.int64),
                      [m.durations[lb] for lb in labels],
                      np.array([all(br.groups_ok) for br in m.branches], dtype=bool),
-                     np.array(reason, dtype=np.int64))
+                     np.array(reason, dtype=np.int64), sig)
         self._plans[key] = plan
         return plan
 
