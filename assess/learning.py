@@ -165,6 +165,7 @@ class LearnedModel:
         self._ground: dict[Key, _Counts] = defaultdict(_Counts)
         self._typed: dict[Key, _Counts] = defaultdict(_Counts)
         self._cache: dict[Key, ActionModel] = {}
+        self._lits: dict[tuple[str, tuple[str, ...]], tuple[tuple[Conj, ...], dict[str, Conj]]] = {}
         self.ignored = 0
         self.used = 0
         for obs in observations:
@@ -215,6 +216,8 @@ class LearnedModel:
 
     def _build(self, action: Action, args: tuple[str, ...], piset: frozenset[int],
                rng: np.random.Generator | None = None) -> ActionModel:
+        if rng is not None:
+            return self._drawn(action, args, piset, rng)
         call = f"{action.name}({', '.join(args)})"
         pre = pre_set_text(action, piset)
         ground = self._ground.get((action.name, args, piset))
@@ -247,6 +250,32 @@ class LearnedModel:
                     self._durations(action, br.label, counts, typed, call, pre, backoffs), rng)
         return ActionModel(call, pre, level, counts.n if counts else 0, tuple(group_p),
                            tuple(branches), durations, tuple(backoffs))
+
+    def _drawn(self, action: Action, args: tuple[str, ...], piset: frozenset[int],
+               rng: np.random.Generator) -> ActionModel:
+        """One posterior draw of the model of ``action(args)`` under ``piset``: what the
+        experience gives (counts, back-offs, the durations observed) is the learned model's,
+        only the parameters are drawn, in the order the learned model would draw them."""
+        base = self.model_of(action, args, piset)
+        key = (action.name, args, piset)
+        counts = self._ground.get(key) if base.level == "ground" else \
+            self._typed.get((action.name, self._types(args), piset)) \
+            if base.level == "typed" else None
+        group_p = self._group_p(action, counts, rng)
+        modes = [self._modes(action, gi, counts, base.call, base.pre, [], rng)
+                 for gi in range(len(action.groups))]
+        branches = self._branches(action, args, group_p, modes)
+        durations: dict[str, Durations] = {}
+        for br in branches:
+            if br.label not in durations:
+                durations[br.label] = _resampled(base.durations[br.label], rng) \
+                    if br.label in base.durations else \
+                    _resampled(self._durations(
+                        action, br.label, counts,
+                        self._typed.get((action.name, self._types(args), piset)), base.call,
+                        base.pre, []), rng)
+        return ActionModel(base.call, base.pre, base.level, base.n, tuple(group_p),
+                           tuple(branches), durations, base.backoffs)
 
     def _group_p(self, action: Action, counts: _Counts | None,
                  rng: np.random.Generator | None = None) -> list[float]:
@@ -297,19 +326,24 @@ class LearnedModel:
 
     def _branches(self, action: Action, args: tuple[str, ...], group_p: list[float],
                   modes: list[list[tuple[str | None, float]]]) -> list[Branch]:
-        b = binding_of(action.params, args)
+        grounded = self._lits.get((action.name, args))
+        if grounded is None:  # the same for every draw: ground once
+            b = binding_of(action.params, args)
+            first: dict[str, Conj] = {}
+            for f in action.failures:
+                first.setdefault(f.name, ground_conj(f.literals, b))
+            grounded = self._lits[(action.name, args)] = (
+                tuple(ground_conj(g.literals, b) for g in action.groups), first)
+        group_lits, mode_lits = grounded
         names = tuple(g.name for g in action.groups)
         per_group: list[list[tuple[bool, str | None, float, Conj]]] = []
-        for gi, g in enumerate(action.groups):
+        for gi in range(len(action.groups)):
             opts: list[tuple[bool, str | None, float, Conj]] = []
             if group_p[gi] > 0:
-                opts.append((True, None, group_p[gi], ground_conj(g.literals, b)))
+                opts.append((True, None, group_p[gi], group_lits[gi]))
             if group_p[gi] < 1:
                 for mode, q in modes[gi]:
-                    lits: Conj = ()
-                    if mode is not None:
-                        fm = next(f for f in action.failures if f.name == mode)
-                        lits = ground_conj(fm.literals, b)
+                    lits: Conj = () if mode is None else mode_lits[mode]
                     opts.append((False, mode, (1 - group_p[gi]) * q, lits))
             per_group.append(opts)
         out = []

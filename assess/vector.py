@@ -282,6 +282,9 @@ class VectorEngine:
         self._gotos: dict[tuple[str, tuple[str, ...], int], Dnf] = {}
         self._lit_id: dict[Literal, int] = {}
         self._sig_id: dict[tuple[tuple[Conj, ...], int], int] = {}
+        self._shapes: dict[tuple[object, ...], tuple[
+            np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+            tuple[int, ...], list[str]]] = {}
         # Context ids: 0 is the top; the rest are (outer, pc, steps, last) of _cx.
         self._frames: list[tuple[int, int, int, int]] = [(0, 0, 0, NONE)]
         self._frame_id: dict[tuple[int, int, int, int], int] = {}
@@ -1064,6 +1067,23 @@ class VectorEngine:
         if plan is not None:
             return plan
         m = self._model(action, args, piset)
+        # What the branches do is the same under every posterior draw (only probabilities
+        # and durations differ): compiled once per shape.
+        shape = (key, tuple((br.groups_ok, br.modes) for br in m.branches))
+        s = self._shapes.get(shape)
+        if s is None:
+            s = self._shapes[shape] = self._compile(action, m)
+        cols, keep, put, label, ok, reason, sig, labels = s
+        plan = _Plan(np.cumsum([br.prob for br in m.branches]), cols, keep, put, label,
+                     [m.durations[lb] for lb in labels], ok, reason, sig)
+        self._plans[key] = plan
+        return plan
+
+    def _compile(self, action: Action, m: ActionModel) -> tuple[
+            np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+            tuple[int, ...], list[str]]:
+        """The arrays of what ``m``'s branches do: touched columns, keep and put masks,
+        duration labels, success, failure reasons, signatures, and the labels in order."""
         touched: dict[int, int] = {}
         for br in m.branches:
             for lits in br.updates:
@@ -1088,14 +1108,10 @@ class VectorEngine:
             for br in m.branches]
         sig = tuple(self._sig_id.setdefault((br.updates, r), len(self._sig_id))
                     for br, r in zip(m.branches, reason, strict=True))
-        plan = _Plan(np.cumsum([br.prob for br in m.branches]),
-                     np.array(list(touched), dtype=np.int64), keep, put,
-                     np.array([labels.index(br.label) for br in m.branches], dtype=np.int64),
-                     [m.durations[lb] for lb in labels],
-                     np.array([all(br.groups_ok) for br in m.branches], dtype=bool),
-                     np.array(reason, dtype=np.int64), sig)
-        self._plans[key] = plan
-        return plan
+        return (np.array(list(touched), dtype=np.int64), keep, put,
+                np.array([labels.index(br.label) for br in m.branches], dtype=np.int64),
+                np.array([all(br.groups_ok) for br in m.branches], dtype=bool),
+                np.array(reason, dtype=np.int64), sig, labels)
 
     def _script(self, script: Script, args: tuple[str, ...], b: dict[str, str],
                 path: tuple[str, ...], here: int, rows: Rows, stack: list[str]) -> _Fails:
