@@ -19,6 +19,7 @@ from selfassess.domains.model import (
     Atom,
     Call,
     Conj,
+    Dnf,
     Goto,
     Literal,
     Script,
@@ -87,6 +88,28 @@ class ExactEvaluator:
         self.model = model
         self.mode = mode
         self.domain = model.domain
+        # A call's distribution is a function of where it is (its path and the scripts
+        # above it), the state and the culprits: configurations of a caller that differ
+        # only in their step count or last failure reach the same calls, computed once.
+        self._memo: dict[tuple[Path, tuple[str, ...], frozenset[Atom], Culprits], Dist] = {}
+        self._ground: dict[tuple[str, tuple[str, ...], str], object] = {}
+
+    def _g(self, target: Target, args: tuple[str, ...], what: str) -> object:
+        """``target(args)``'s ground Π, Ω or Σ (``what``), made once: grounding is most of
+        the work otherwise."""
+        key = (target.name, args, what)
+        g = self._ground.get(key)
+        if g is None:
+            b = binding_of(target.params, args)
+            if what == "pre":
+                g = ground_dnf(target.pre, b)
+            elif what == "operating":
+                g = ground_dnf(target.operating, b)
+            else:
+                g = ground_conj(target.effects if isinstance(target, Action)
+                                else target.effect, b)
+            self._ground[key] = g
+        return g
 
     def evaluate(self, target: Target, args: tuple[str, ...],
                  state: frozenset[Atom]) -> ExactResult:
@@ -108,9 +131,17 @@ class ExactEvaluator:
 
     def _call(self, target: Target, args: tuple[str, ...], path: Path, stack: list[str],
               state: frozenset[Atom], culprits: Culprits) -> Dist:
-        b = binding_of(target.params, args)
-        for dnf in (target.pre, target.operating):
-            g = ground_dnf(dnf, b)
+        key = (path, tuple(stack), state, culprits)
+        dist = self._memo.get(key)
+        if dist is None:
+            dist = self._memo[key] = self._compute(target, args, path, stack, state,
+                                                   culprits)
+        return dist  # shared: callers read it, never change it
+
+    def _compute(self, target: Target, args: tuple[str, ...], path: Path, stack: list[str],
+                 state: frozenset[Atom], culprits: Culprits) -> Dist:
+        for what in ("pre", "operating"):
+            g: Dnf = self._g(target, args, what)  # type: ignore[assignment]
             if not dnf_holds(g, state):
                 root = _root(culprits, unmet(g, state), path)
                 return {(state, culprits, _Fail(path, root, started=False)): (1.0, 0.0)}
@@ -121,7 +152,7 @@ class ExactEvaluator:
     def _primitive(self, action: Action, args: tuple[str, ...], path: Path,
                    state: frozenset[Atom], culprits: Culprits) -> Dist:
         m = self.model.model(action, args, state)
-        effects = ground_conj(action.effects, binding_of(action.params, args))
+        effects: Conj = self._g(action, args, "effect")  # type: ignore[assignment]
         out: Dist = {}
         for br in m.branches:
             s = state
@@ -150,14 +181,18 @@ class ExactEvaluator:
             nxt: dict[Run, tuple[float, float]] = {}
             for (pc, steps, s, c, last), (p, d) in frontier.items():
                 if pc >= len(script.body):
-                    self._finish(script, b, path, s, c, last, p, d, out)
+                    self._finish(script, args, b, path, s, c, last, p, d, out)
                     continue
                 if steps + 1 > script.max_steps:
                     _add(out, (s, c, _Fail(path, path, True, True)), p, d)
                     continue
                 step = script.body[pc]
                 if isinstance(step, Goto):
-                    jump = dnf_holds(ground_dnf(step.condition, b), s)
+                    gk = (script.name, args, f"goto {pc}")
+                    cond = self._ground.get(gk)
+                    if cond is None:
+                        cond = self._ground[gk] = ground_dnf(step.condition, b)
+                    jump = dnf_holds(cond, s)  # type: ignore[arg-type]
                     _merge(nxt, (step.target - 1 if jump else pc + 1, steps + 1, s, c, last),
                            p, d)
                     continue
@@ -182,7 +217,7 @@ class ExactEvaluator:
         dist = self._call(target, args, child, stack, state, culprits)
         if not isinstance(target, Script):
             return dist
-        effect = ground_conj(target.effect, binding_of(target.params, args))
+        effect: Conj = self._g(target, args, "effect")  # type: ignore[assignment]
         out: Dist = {}
         for (s, c, fail), (p, d) in dist.items():
             if fail is not None and fail.started:
@@ -190,9 +225,10 @@ class ExactEvaluator:
             _add(out, (s, c, fail), p, d)
         return out
 
-    def _finish(self, script: Script, b: dict[str, str], path: Path, s: frozenset[Atom],
-                c: Culprits, last: _Fail | None, p: float, d: float, out: Dist) -> None:
-        effect = ground_conj(script.effect, b)
+    def _finish(self, script: Script, args: tuple[str, ...], b: dict[str, str], path: Path,
+                s: frozenset[Atom], c: Culprits, last: _Fail | None, p: float, d: float,
+                out: Dist) -> None:
+        effect: Conj = self._g(script, args, "effect")  # type: ignore[assignment]
         if self.mode == "strict":
             s = apply(s, effect)
             c = _heal(s, c)

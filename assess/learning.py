@@ -166,6 +166,7 @@ class LearnedModel:
         self._typed: dict[Key, _Counts] = defaultdict(_Counts)
         self._cache: dict[Key, ActionModel] = {}
         self._lits: dict[tuple[str, tuple[str, ...]], tuple[tuple[Conj, ...], dict[str, Conj]]] = {}
+        self._pisets: dict[tuple[str, tuple[str, ...], frozenset[Atom]], frozenset[int]] = {}
         self.ignored = 0
         self.used = 0
         for obs in observations:
@@ -201,7 +202,11 @@ class LearnedModel:
 
     def model(self, action: Action, args: tuple[str, ...], state: frozenset[Atom]) -> ActionModel:
         """The distribution of ``action(args)`` started in ``state`` (whose Π must hold)."""
-        return self.model_of(action, args, pre_set(action, args, state))
+        key = (action.name, args, state)
+        piset = self._pisets.get(key)
+        if piset is None:
+            piset = self._pisets[key] = pre_set(action, args, state)
+        return self.model_of(action, args, piset)
 
     def model_of(self, action: Action, args: tuple[str, ...], piset: frozenset[int]
                  ) -> ActionModel:

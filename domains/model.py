@@ -20,6 +20,18 @@ class Atom:
 
     pred: str
     args: tuple[str, ...] = ()
+    # Atoms are hashed all the time (every state is a frozenset of them): hashed once.
+    _hash: int = field(default=0, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_hash", hash((self.pred, self.args)))
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Rebuilt, not restored: string hashes differ between processes.
+        return (Atom, (self.pred, self.args))
 
     def __str__(self) -> str:
         return f"{self.pred}({', '.join(self.args)})"
@@ -35,6 +47,16 @@ class Literal:
 
     atom: Atom
     positive: bool = True
+    _hash: int = field(default=0, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_hash", hash((self.atom._hash, self.positive)))
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Literal, (self.atom, self.positive))
 
     def __str__(self) -> str:
         return str(self.atom) if self.positive else f"¬{self.atom}"
