@@ -1,7 +1,7 @@
 """An older experience database is migrated forward in one transaction, with a backup kept;
 a newer one is refused naming both versions. ``tests/data/experience-v1.db`` is a real
 database written by selfassess at schema version 1 (40 observations of the stand-in's
-training)."""
+training; how, in tests/data/README.md)."""
 
 from __future__ import annotations
 
