@@ -238,8 +238,8 @@ def dnf_of(expression: Any, environment: Any) -> Dnf:
     from unified_planning.model.walkers import Simplifier
 
     # Simplified first: the walker turns a conjunction whose parts simplify to true, such as
-    # (and (and) (and)), into false (unified-planning 1.x), and a simplified formula has no
-    # constants left inside it.
+    # (and (and) (and)), into false (unified-planning 1.x), and leaves the negated constant
+    # of (not (and)); a simplified formula has no constants left inside it.
     simple = Simplifier(environment).simplify(expression)
     exp = DnfWalker(environment).get_dnf_expression(simple)
     disjuncts = list(exp.args) if exp.is_or() else [exp]
@@ -266,11 +266,6 @@ def _conj_of_up(exp: Any) -> Conj | None:
             continue
         positive = not p.is_not()
         fl = p if positive else p.arg(0)
-        if fl.is_bool_constant():
-            # The walker can leave a negated constant, e.g. of (not (and)): not true.
-            if fl.bool_constant_value() == positive:
-                continue
-            return None
         atom = Atom(fl.fluent().name.lower(), tuple(_arg_name(a) for a in fl.args))
         if lits.get(atom, positive) != positive:
             return None
