@@ -19,15 +19,12 @@ from selfassess.domains.model import (
     Atom,
     Call,
     Conj,
-    Dnf,
     Goto,
+    Grounded,
     Literal,
     Script,
     apply,
-    binding_of,
     dnf_holds,
-    ground_conj,
-    ground_dnf,
 )
 
 Culprits = tuple[tuple[Literal, Path], ...]
@@ -92,24 +89,7 @@ class ExactEvaluator:
         # above it), the state and the culprits: configurations of a caller that differ
         # only in their step count or last failure reach the same calls, computed once.
         self._memo: dict[tuple[Path, tuple[str, ...], frozenset[Atom], Culprits], Dist] = {}
-        self._ground: dict[tuple[str, tuple[str, ...], str], object] = {}
-
-    def _g(self, target: Target, args: tuple[str, ...], what: str) -> object:
-        """``target(args)``'s ground Π, Ω or Σ (``what``), made once: grounding is most of
-        the work otherwise."""
-        key = (target.name, args, what)
-        g = self._ground.get(key)
-        if g is None:
-            b = binding_of(target.params, args)
-            if what == "pre":
-                g = ground_dnf(target.pre, b)
-            elif what == "operating":
-                g = ground_dnf(target.operating, b)
-            else:
-                g = ground_conj(target.effects if isinstance(target, Action)
-                                else target.effect, b)
-            self._ground[key] = g
-        return g
+        self.ground = Grounded()
 
     def evaluate(self, target: Target, args: tuple[str, ...],
                  state: frozenset[Atom]) -> ExactResult:
@@ -140,8 +120,7 @@ class ExactEvaluator:
 
     def _compute(self, target: Target, args: tuple[str, ...], path: Path, stack: list[str],
                  state: frozenset[Atom], culprits: Culprits) -> Dist:
-        for what in ("pre", "operating"):
-            g: Dnf = self._g(target, args, what)  # type: ignore[assignment]
+        for g in self.ground.conditions(target, args):
             if not dnf_holds(g, state):
                 root = _root(culprits, unmet(g, state), path)
                 return {(state, culprits, _Fail(path, root, started=False)): (1.0, 0.0)}
@@ -152,7 +131,7 @@ class ExactEvaluator:
     def _primitive(self, action: Action, args: tuple[str, ...], path: Path,
                    state: frozenset[Atom], culprits: Culprits) -> Dist:
         m = self.model.model(action, args, state)
-        effects: Conj = self._g(action, args, "effect")  # type: ignore[assignment]
+        effects = self.ground.effect(action, args)
         out: Dist = {}
         for br in m.branches:
             s = state
@@ -172,7 +151,7 @@ class ExactEvaluator:
         if script.max_depth is not None and stack.count(script.name) >= script.max_depth:
             _add(out, (state, culprits, _Fail(path, path, True, True)), 1.0, 0.0)
             return out
-        b = binding_of(script.params, args)
+        b = self.ground.binding(script, args)
         inner = [*stack, script.name]
         # Running configurations: (pc, steps, state, culprits, last failure).
         Run = tuple[int, int, frozenset[Atom], Culprits, _Fail | None]
@@ -181,18 +160,14 @@ class ExactEvaluator:
             nxt: dict[Run, tuple[float, float]] = {}
             for (pc, steps, s, c, last), (p, d) in frontier.items():
                 if pc >= len(script.body):
-                    self._finish(script, args, b, path, s, c, last, p, d, out)
+                    self._finish(script, args, path, s, c, last, p, d, out)
                     continue
                 if steps + 1 > script.max_steps:
                     _add(out, (s, c, _Fail(path, path, True, True)), p, d)
                     continue
                 step = script.body[pc]
                 if isinstance(step, Goto):
-                    gk = (script.name, args, f"goto {pc}")
-                    cond = self._ground.get(gk)
-                    if cond is None:
-                        cond = self._ground[gk] = ground_dnf(step.condition, b)
-                    jump = dnf_holds(cond, s)  # type: ignore[arg-type]
+                    jump = dnf_holds(self.ground.goto(script, args, pc), s)
                     _merge(nxt, (step.target - 1 if jump else pc + 1, steps + 1, s, c, last),
                            p, d)
                     continue
@@ -217,7 +192,7 @@ class ExactEvaluator:
         dist = self._call(target, args, child, stack, state, culprits)
         if not isinstance(target, Script):
             return dist
-        effect: Conj = self._g(target, args, "effect")  # type: ignore[assignment]
+        effect = self.ground.effect(target, args)
         out: Dist = {}
         for (s, c, fail), (p, d) in dist.items():
             if fail is not None and fail.started:
@@ -225,10 +200,9 @@ class ExactEvaluator:
             _add(out, (s, c, fail), p, d)
         return out
 
-    def _finish(self, script: Script, args: tuple[str, ...], b: dict[str, str], path: Path,
-                s: frozenset[Atom], c: Culprits, last: _Fail | None, p: float, d: float,
-                out: Dist) -> None:
-        effect: Conj = self._g(script, args, "effect")  # type: ignore[assignment]
+    def _finish(self, script: Script, args: tuple[str, ...], path: Path, s: frozenset[Atom],
+                c: Culprits, last: _Fail | None, p: float, d: float, out: Dist) -> None:
+        effect = self.ground.effect(script, args)
         if self.mode == "strict":
             s = apply(s, effect)
             c = _heal(s, c)

@@ -262,10 +262,9 @@ class LearnedModel:
         experience gives (counts, back-offs, the durations observed) is the learned model's,
         only the parameters are drawn, in the order the learned model would draw them."""
         base = self.model_of(action, args, piset)
-        key = (action.name, args, piset)
-        counts = self._ground.get(key) if base.level == "ground" else \
-            self._typed.get((action.name, self._types(args), piset)) \
-            if base.level == "typed" else None
+        typed = self._typed.get((action.name, self._types(args), piset))
+        counts = {"ground": self._ground.get((action.name, args, piset)),
+                  "typed": typed}.get(base.level)  # the counts the learned model used
         group_p = self._group_p(action, counts, rng)
         modes = [self._modes(action, gi, counts, base.call, base.pre, [], rng)
                  for gi in range(len(action.groups))]
@@ -275,10 +274,8 @@ class LearnedModel:
             if br.label not in durations:
                 durations[br.label] = _resampled(base.durations[br.label], rng) \
                     if br.label in base.durations else \
-                    _resampled(self._durations(
-                        action, br.label, counts,
-                        self._typed.get((action.name, self._types(args), piset)), base.call,
-                        base.pre, []), rng)
+                    _resampled(self._durations(action, br.label, counts, typed, base.call,
+                                               base.pre, []), rng)
         return ActionModel(base.call, base.pre, base.level, base.n, tuple(group_p),
                            tuple(branches), durations, base.backoffs)
 

@@ -54,6 +54,7 @@ from selfassess.domains.model import (
     Conj,
     Dnf,
     Goto,
+    Grounded,
     Literal,
     Script,
     apply,
@@ -71,6 +72,7 @@ CHUNK = 524288
 MATRIX_CHUNK = 65536
 BATCH = 1024  # groups smaller than this share their draws (see _g_primitive)
 NONE = -1
+_CONDITIONS = ("pre-condition", "operating condition")
 
 Rows = np.ndarray  # int64 indices of rollouts within the chunk
 
@@ -271,15 +273,12 @@ class VectorEngine:
         self._conds: dict[Dnf, _Cond] = {}
         self._models: dict[tuple[str, tuple[str, ...], frozenset[int]], ActionModel] = {}
         self._plans: dict[tuple[str, tuple[str, ...], frozenset[int]], _Plan] = {}
-        self._ground: dict[tuple[str, tuple[str, ...]],
-                           tuple[dict[str, str], tuple[tuple[str, Dnf], ...]]] = {}
+        self.ground = Grounded()
         self.backoffs: set[Backoff] = set()
         self._holds_memo: dict[tuple[int, frozenset[Atom]], bool] = {}
         self._heal_memo: dict[tuple[_Culprits, frozenset[Atom]], _Culprits] = {}
         self._after_memo: dict[tuple[object, ...], frozenset[Atom]] = {}
         self._pisets: dict[tuple[str, tuple[str, ...], frozenset[Atom]], frozenset[int]] = {}
-        self._effects: dict[tuple[str, tuple[str, ...]], Conj] = {}
-        self._gotos: dict[tuple[str, tuple[str, ...], int], Dnf] = {}
         self._lit_id: dict[Literal, int] = {}
         self._sig_id: dict[tuple[tuple[Conj, ...], int], int] = {}
         self._shapes: dict[tuple[object, ...], tuple[
@@ -454,18 +453,6 @@ class VectorEngine:
             p = self._packed_memo[state] = np.packbits(row).tobytes()
         return p
 
-    def _grounded(self, target: Target, args: tuple[str, ...]
-                  ) -> tuple[dict[str, str], tuple[tuple[str, Dnf], ...]]:
-        """The call's binding and its ground Π and Ω, made once per engine."""
-        key = (target.name, args)
-        g = self._ground.get(key)
-        if g is None:
-            b = binding_of(target.params, args)
-            g = self._ground[key] = (b, (("pre-condition", ground_dnf(target.pre, b)),
-                                         ("operating condition",
-                                          ground_dnf(target.operating, b))))
-        return g
-
     def _holds(self, dnf: Dnf, state: frozenset[Atom]) -> bool:
         # Keyed by identity: every DNF asked about is one of the engine's cached ground
         # formulas, and frozensets cache their hash.
@@ -474,15 +461,6 @@ class VectorEngine:
         if h is None:
             h = self._holds_memo[key] = dnf_holds(dnf, state)
         return h
-
-    def _effect(self, target: Target, args: tuple[str, ...]) -> Conj:
-        key = (target.name, args)
-        e = self._effects.get(key)
-        if e is None:
-            b = binding_of(target.params, args)
-            e = self._effects[key] = ground_conj(
-                target.effects if isinstance(target, Action) else target.effect, b)
-        return e
 
     def _lid(self, lit: Literal) -> int:
         i = self._lit_id.get(lit)
@@ -542,7 +520,8 @@ class VectorEngine:
 
     def _g_call(self, target: Target, args: tuple[str, ...], path: tuple[str, ...],
                 groups: list[_Group], stack: list[str]) -> list[tuple[_Group, _Fail | None]]:
-        b, conds = self._grounded(target, args)
+        b = self.ground.binding(target, args)
+        conds = tuple(zip(_CONDITIONS, self.ground.conditions(target, args), strict=True))
         here = self._pid(path)
         out: list[tuple[_Group, _Fail | None]] = []
         go = []
@@ -576,7 +555,7 @@ class VectorEngine:
     def _g_primitive(self, action: Action, args: tuple[str, ...], here: int,
                      groups: list[_Group]) -> list[tuple[_Group, _Fail | None]]:
         out: list[tuple[_Group, _Fail | None]] = []
-        effects = self._effect(action, args)
+        effects = self.ground.effect(action, args)
         # Groups under the same learned branches (the same Π disjuncts hold): the large
         # ones one by one, the small ones (most of them, in the monitor semantics: the few
         # rollouts of each failure history) with one draw for all.
@@ -770,7 +749,7 @@ class VectorEngine:
                 continue
             step = body[p]
             if isinstance(step, Goto):
-                cond = self._goto(script, args, b, p)
+                cond = self.ground.goto(script, args, p)
                 for g in at:
                     outer, _, steps, last = frames[g.ctx]
                     to = step.target - 1 if self._holds(cond, g.state) else p + 1
@@ -788,7 +767,7 @@ class VectorEngine:
                     put(g, p + 1)
                     continue
                 if isinstance(target, Script) and fl[3]:
-                    g.cul = self._g_blame(g.cul, self._effect(target, sub_args), g.state,
+                    g.cul = self._g_blame(g.cul, self.ground.effect(target, sub_args), g.state,
                                           fl[1])
                 if self.mode == "strict" or fl[4] or not fl[3]:
                     # This script did start: to its caller it failed while running.
@@ -809,16 +788,6 @@ class VectorEngine:
             self._frames.append(k)
         return i
 
-    def _goto(self, script: Script, args: tuple[str, ...], b: dict[str, str], pc: int
-              ) -> Dnf:
-        key = (script.name, args, pc)
-        c = self._gotos.get(key)
-        if c is None:
-            step = script.body[pc]
-            assert isinstance(step, Goto)
-            c = self._gotos[key] = ground_dnf(step.condition, b)
-        return c
-
     def _g_finish(self, script: Script, args: tuple[str, ...], path: tuple[str, ...],
                   groups: list[_Group]) -> list[tuple[_Group, _Fail | None]]:
         end = self._pid((*path, END))
@@ -838,7 +807,7 @@ class VectorEngine:
                state: frozenset[Atom], cul: _Culprits, last: int
                ) -> tuple[frozenset[Atom], _Culprits, _Fail | None]:
         """A script that ran to its end, from one configuration: Σ (and a plan's goal)."""
-        effect = self._effect(script, args)
+        effect = self.ground.effect(script, args)
         if self.mode == "strict":
             # Algorithm 1, line 29: a script that ran to its end applies its Σ.
             state = apply(state, effect)

@@ -276,3 +276,53 @@ def action_atoms(action: Action, binding: Mapping[str, str]) -> frozenset[Atom]:
     lits.extend(action.effects)
     lits.extend(lit for f in action.failures for lit in f.literals)
     return frozenset(lit.atom.ground(binding) for lit in lits)
+
+
+class Grounded:
+    """The ground formulas of the calls an evaluator makes, each grounded once: conditions,
+    effects and GOTO conditions of a call are the same every time it is reached, and
+    grounding them anew is much of an evaluator's work otherwise."""
+
+    def __init__(self) -> None:
+        self._bindings: dict[tuple[str, tuple[str, ...]], dict[str, str]] = {}
+        self._conditions: dict[tuple[str, tuple[str, ...]], tuple[Dnf, Dnf]] = {}
+        self._effects: dict[tuple[str, tuple[str, ...]], Conj] = {}
+        self._gotos: dict[tuple[str, tuple[str, ...], int], Dnf] = {}
+
+    def binding(self, target: Action | Script, args: tuple[str, ...]) -> dict[str, str]:
+        """``target``'s parameters bound to ``args`` (shared: not to be changed)."""
+        key = (target.name, args)
+        b = self._bindings.get(key)
+        if b is None:
+            b = self._bindings[key] = binding_of(target.params, args)
+        return b
+
+    def conditions(self, target: Action | Script, args: tuple[str, ...]) -> tuple[Dnf, Dnf]:
+        """The ground pre-condition Π and operating condition Ω of ``target(args)``."""
+        key = (target.name, args)
+        c = self._conditions.get(key)
+        if c is None:
+            b = self.binding(target, args)
+            c = self._conditions[key] = (ground_dnf(target.pre, b),
+                                         ground_dnf(target.operating, b))
+        return c
+
+    def effect(self, target: Action | Script, args: tuple[str, ...]) -> Conj:
+        """The ground effects of an action, or the success condition Σ of a script."""
+        key = (target.name, args)
+        e = self._effects.get(key)
+        if e is None:
+            e = self._effects[key] = ground_conj(
+                target.effects if isinstance(target, Action) else target.effect,
+                self.binding(target, args))
+        return e
+
+    def goto(self, script: Script, args: tuple[str, ...], pc: int) -> Dnf:
+        """The ground condition of the ``IF φ GOTO n`` at step ``pc`` of ``script(args)``."""
+        key = (script.name, args, pc)
+        c = self._gotos.get(key)
+        if c is None:
+            step = script.body[pc]
+            assert isinstance(step, Goto)
+            c = self._gotos[key] = ground_dnf(step.condition, self.binding(script, args))
+        return c
