@@ -21,6 +21,7 @@ from selfassess.assess.learning import LearnedModel
 from selfassess.assess.report import Assessment, build, summarise
 from selfassess.assess.simulate import Simulation, VectorSimulation, simulate, simulate_vector
 from selfassess.assess.uncertainty import posterior
+from selfassess.domains.errors import ModelError
 from selfassess.domains.model import Atom, Problem, Script, binding_of
 
 __all__ = ["ENGINES", "MODES", "Assessment", "Experience", "LearnedModel", "Mode",
@@ -36,6 +37,22 @@ class Scored:
 
 
 ENGINES = ("vector", "reference")
+
+
+def require_estimates(model: LearnedModel, target: Target, experience: Experience) -> None:
+    """Fail, naming every one of them at once, when some action ``target`` may run has
+    neither experience nor a declared prior: nothing can be assessed without them."""
+    missing = model.lacking(target)
+    if not missing:
+        return
+    domain = model.domain
+    where = domain.companion_path or "a companion file beside the domain (selfassess init " \
+        f"{domain.domain_path} writes one)"
+    raise ModelError(
+        f"cannot assess {target.name}: no experience of {len(missing)} action(s) it may run "
+        f"and no ':prior' declared for them: {', '.join(missing)} (experience: "
+        f"{experience.description}); record executions of them, or declare a prior for each "
+        f"in {where}")
 
 
 def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: Experience,
@@ -55,6 +72,7 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
     model = model or LearnedModel(problem.domain, experience.observations, problem.objects)
+    require_estimates(model, target, experience)
     ex = ExactEvaluator(model, mode).evaluate(target, args, problem.init) if exact else None
     script = target if isinstance(target, Script) else None
     binding = binding_of(target.params, args)

@@ -23,16 +23,17 @@ from importlib import resources
 from typing import Any
 
 from selfassess.domains.errors import ExperienceError, Position, choices
+from selfassess.domains.identity import DomainTag, domain_tag
 from selfassess.domains.model import Atom, Domain
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 ENV_DB = "SELFASSESS_DB"
 # A file descriptor to which the store writes the uid of every observation it has committed,
 # a line each, once it is committed: the acknowledgement channel a supervising process reads.
 ENV_ACK_FD = "SELFASSESS_ACK_FD"
 _ATOM = re.compile(r"^\s*([A-Za-z][\w-]*)\s*(?:\((.*)\))?\s*$")
 REQUIRED = ("action", "args", "before", "after", "duration")
-OPTIONAL = ("time", "source", "path", "episode", "tag", "uid")
+OPTIONAL = ("time", "source", "path", "episode", "tag", "uid", "domain")
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,7 @@ class Observation:
 
     ``before`` and ``after`` hold the atoms that were true (closed world: an atom not listed
     was false); the learner looks only at the atoms the action's conditions mention.
+    ``domain`` is the domain it was recorded for (None: recorded before records kept it).
     """
 
     action: str
@@ -54,14 +56,16 @@ class Observation:
     episode: str | None = None
     tag: str = "train"
     uid: str = field(default="", compare=False)
+    domain: DomainTag | None = None
 
     def with_uid(self) -> Observation:
         """This observation with its content hash as ``uid`` if it has none."""
         return self if self.uid else replace(self, uid=content_uid(self))
 
     def to_json(self) -> dict[str, Any]:
-        """The JSON Lines record of this observation (docs/experience.md)."""
-        return {
+        """The JSON Lines record of this observation (docs/experience.md); ``domain`` only
+        where the record knows it."""
+        out: dict[str, Any] = {
             "action": self.action,
             "args": list(self.args),
             "before": sorted(str(a) for a in self.before),
@@ -74,13 +78,21 @@ class Observation:
             "tag": self.tag,
             "uid": self.with_uid().uid,
         }
+        if self.domain is not None:
+            out["domain"] = self.domain.to_json()
+        return out
 
 
 def content_uid(obs: Observation) -> str:
-    """A hash of everything an observation says: the same record imported twice is one."""
-    body = json.dumps([obs.action, list(obs.args), sorted(map(str, obs.before)),
-                       sorted(map(str, obs.after)), repr(obs.duration), obs.time, obs.source,
-                       obs.path, obs.episode, obs.tag], separators=(",", ":"))
+    """A hash of everything an observation says: the same record imported twice is one.
+    The domain counts where the record has one (the same execution recorded for two domains
+    is two records); a record without one hashes as it did before domains were kept."""
+    fields: list[Any] = [obs.action, list(obs.args), sorted(map(str, obs.before)),
+                         sorted(map(str, obs.after)), repr(obs.duration), obs.time, obs.source,
+                         obs.path, obs.episode, obs.tag]
+    if obs.domain is not None:
+        fields.append([obs.domain.name, obs.domain.fingerprint])
+    body = json.dumps(fields, separators=(",", ":"))
     return hashlib.sha256(body.encode()).hexdigest()[:32]
 
 
@@ -138,16 +150,28 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
             raise fail(f"field '{key}': {exc}") from None
     for key in OPTIONAL:
         value = record.get(key)
-        if value is not None and not isinstance(value, str):
+        if key != "domain" and value is not None and not isinstance(value, str):
             raise fail(f"field '{key}' must be a string or null, found {value!r}")
     obs = Observation(action.lower(), tuple(a.lower() for a in args), atoms["before"],
                       atoms["after"], float(duration), record.get("time"),
                       record.get("source") or "import", record.get("path") or "",
                       record.get("episode"), record.get("tag") or "train",
-                      record.get("uid") or "")
-    if domain is not None:
+                      record.get("uid") or "", _tag_of(record.get("domain"), fail))
+    if domain is not None and (obs.domain is None or obs.domain.name == domain.name):
+        # A record of another domain is that domain's to check; it is kept, not learned from.
         check_against_domain(obs, domain, pos)
     return obs.with_uid()
+
+
+def _tag_of(value: Any, fail: Callable[[str], ExperienceError]) -> DomainTag | None:
+    """The record's ``domain`` field: null, or ``{"name": ..., "fingerprint": ...}``."""
+    if value is None:
+        return None
+    if not isinstance(value, dict) or set(value) != {"name", "fingerprint"} \
+            or not all(isinstance(v, str) and v for v in value.values()):
+        raise fail("field 'domain' must be null or an object with the strings 'name' and "
+                   f"'fingerprint', found {value!r}")
+    return DomainTag(value["name"].lower(), value["fingerprint"])
 
 
 def check_against_domain(obs: Observation, domain: Domain, pos: Position | None) -> None:
@@ -253,11 +277,14 @@ CREATE TABLE IF NOT EXISTS observations (
     source TEXT NOT NULL,
     path TEXT NOT NULL,
     episode TEXT,
-    tag TEXT NOT NULL
+    tag TEXT NOT NULL,
+    domain TEXT,
+    fingerprint TEXT
 );
 CREATE INDEX IF NOT EXISTS observations_action ON observations (action);
 CREATE INDEX IF NOT EXISTS observations_episode ON observations (episode);
 CREATE INDEX IF NOT EXISTS observations_tag ON observations (tag);
+CREATE INDEX IF NOT EXISTS observations_domain ON observations (domain, fingerprint);
 """
 
 # The statements that take a database from version k to k + 1, in order. Every version a
@@ -265,6 +292,10 @@ CREATE INDEX IF NOT EXISTS observations_tag ON observations (tag);
 MIGRATIONS: dict[int, tuple[str, ...]] = {
     # 2: assessments read one tag (train) of the experience: index it.
     1: ("CREATE INDEX IF NOT EXISTS observations_tag ON observations (tag)",),
+    # 3: every record knows the domain it was recorded for (NULL: recorded before this).
+    2: ("ALTER TABLE observations ADD COLUMN domain TEXT",
+        "ALTER TABLE observations ADD COLUMN fingerprint TEXT",
+        "CREATE INDEX IF NOT EXISTS observations_domain ON observations (domain, fingerprint)"),
 }
 
 
@@ -288,13 +319,21 @@ def default_db_path() -> str:
 
 
 class ExperienceStore:
-    """An experience database file. Use as a context manager, or call :meth:`close`."""
+    """An experience database file. Use as a context manager, or call :meth:`close`.
 
-    def __init__(self, path: str, *, create: bool = True) -> None:
+    ``domain``: the domain this store records for; :meth:`add` and :meth:`add_many` give it
+    to every observation that does not name one itself. ``create``: make the file when it
+    does not exist (and say so through :data:`notify`), else an error.
+    """
+
+    def __init__(self, path: str, *, create: bool = True,
+                 domain: DomainTag | None = None) -> None:
         self.path = path
+        self.domain = domain
         ack = os.environ.get(ENV_ACK_FD, "")
         self._ack_fd: int | None = int(ack) if ack.isdigit() else None
-        if not create and not os.path.exists(path):
+        exists = os.path.exists(path)
+        if not create and not exists:
             raise ExperienceError(f"no experience database at '{path}'", Position(path, 1, 1))
         parent = os.path.dirname(os.path.abspath(path))
         try:
@@ -309,6 +348,8 @@ class ExperienceStore:
             self._db.close()
             raise ExperienceError(f"not a selfassess experience database ({exc})",
                                   Position(path, 1, 1)) from exc
+        if not exists:
+            notify(f"{path}: created a new experience database")
 
     def _setup(self) -> None:
         db = self._db
@@ -420,14 +461,14 @@ class ExperienceStore:
 
         Returns (inserted, already present).
         """
-        rows = [_row(o.with_uid()) for o in observations]
+        rows = [_row(self._stamped(o).with_uid()) for o in observations]
         try:
             self._db.execute("BEGIN IMMEDIATE")
             before = self._db.total_changes
             self._db.executemany(
                 "INSERT OR IGNORE INTO observations (uid, action, args, before, after, "
-                "duration, time, source, path, episode, tag) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
-                rows)
+                "duration, time, source, path, episode, tag, domain, fingerprint) "
+                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)", rows)
             inserted = self._db.total_changes - before
             self._db.execute("COMMIT")
         except sqlite3.Error as exc:
@@ -446,18 +487,35 @@ class ExperienceStore:
                 self._ack_fd = None
         return inserted, len(rows) - inserted
 
-    def observations(self, *, tag: str | None = None) -> list[Observation]:
-        """Every observation, oldest first; only those with ``tag`` when given."""
-        return list(self.iter_observations(tag=tag))
+    def _stamped(self, obs: Observation) -> Observation:
+        if obs.domain is None and self.domain is not None:
+            # The uid is the content's with its domain: an unstamped uid would not be.
+            return replace(obs, domain=self.domain, uid="" if not obs.uid or
+                           obs.uid == content_uid(obs) else obs.uid)
+        return obs
 
-    def iter_observations(self, *, tag: str | None = None) -> Iterator[Observation]:
-        """Observations one by one, oldest first."""
+    def observations(self, *, tag: str | None = None,
+                     domain: DomainTag | None = None) -> list[Observation]:
+        """Every observation, oldest first; only those with ``tag`` when given, and only
+        those of ``domain`` and those recorded before records kept their domain when
+        given (the caller decides whether those older ones fit)."""
+        return list(self.iter_observations(tag=tag, domain=domain))
+
+    def iter_observations(self, *, tag: str | None = None,
+                          domain: DomainTag | None = None) -> Iterator[Observation]:
+        """Observations one by one, oldest first (see :meth:`observations`)."""
         sql = ("SELECT uid, action, args, before, after, duration, time, source, path, "
-               "episode, tag FROM observations")
+               "episode, tag, domain, fingerprint FROM observations")
+        where: list[str] = []
         params: tuple[str, ...] = ()
         if tag is not None:
-            sql += " WHERE tag = ?"
-            params = (tag,)
+            where.append("tag = ?")
+            params += (tag,)
+        if domain is not None:
+            where.append("((domain = ? AND fingerprint = ?) OR domain IS NULL)")
+            params += (domain.name, domain.fingerprint)
+        if where:
+            sql += " WHERE " + " AND ".join(where)
         try:
             for row in self._db.execute(sql + " ORDER BY id", params):
                 yield _obs(row)
@@ -468,6 +526,17 @@ class ExperienceStore:
     def count(self) -> int:
         """How many observations are stored."""
         return int(self._db.execute("SELECT COUNT(*) FROM observations").fetchone()[0])
+
+    def domains(self, *, tag: str | None = None) -> dict[DomainTag | None, int]:
+        """How many observations each domain has (None: recorded before records kept
+        their domain); only those with ``tag`` when given."""
+        sql = "SELECT domain, fingerprint, COUNT(*) FROM observations"
+        params: tuple[str, ...] = ()
+        if tag is not None:
+            sql += " WHERE tag = ?"
+            params = (tag,)
+        rows = self._db.execute(sql + " GROUP BY domain, fingerprint", params).fetchall()
+        return {(DomainTag(d, f) if d is not None else None): int(n) for d, f, n in rows}
 
     def episodes(self) -> set[str]:
         """The episode identifiers present, for resuming long runs."""
@@ -489,15 +558,17 @@ def _backup_path(path: str, version: int) -> str:
 def _row(o: Observation) -> tuple[Any, ...]:
     return (o.uid, o.action, json.dumps(list(o.args)),
             json.dumps(sorted(map(str, o.before))), json.dumps(sorted(map(str, o.after))),
-            o.duration, o.time, o.source, o.path, o.episode, o.tag)
+            o.duration, o.time, o.source, o.path, o.episode, o.tag,
+            o.domain.name if o.domain else None, o.domain.fingerprint if o.domain else None)
 
 
 def _obs(row: tuple[Any, ...]) -> Observation:
-    uid, action, args, before, after, duration, time, source, path, episode, tag = row
+    uid, action, args, before, after, duration, time, source, path, episode, tag, dom, fp = row
     return Observation(action, tuple(json.loads(args)),
                        frozenset(parse_atom(a) for a in json.loads(before)),
                        frozenset(parse_atom(a) for a in json.loads(after)),
-                       float(duration), time, source, path, episode, tag, uid)
+                       float(duration), time, source, path, episode, tag, uid,
+                       DomainTag(dom, fp) if dom is not None else None)
 
 
 # --- where assessments take their experience from ---------------------------------------------
@@ -508,11 +579,17 @@ DEFAULT_PROVENANCE = "arena_experience.json"
 
 @dataclass(frozen=True)
 class Experience:
-    """The observations an assessment learns from, and a line saying where they came from."""
+    """The observations an assessment learns from, and a line saying where they came from.
+
+    ``domain`` is the domain they were selected for (None: no selection); ``elsewhere``
+    counts what the source holds for other domains, which is kept but not learned from.
+    """
 
     observations: tuple[Observation, ...]
     description: str
     provenance: dict[str, Any] | None = None
+    domain: DomainTag | None = None
+    elsewhere: tuple[tuple[str, int], ...] = ()
 
 
 # Experience shipped with selfassess, by the name ``--db`` takes. The default is the training
@@ -538,14 +615,26 @@ def write_experience(observations: Sequence[Observation], out_dir: str, stem: st
     return provenance
 
 
-def embedded(name: str = "default") -> Experience:
-    """An experience shipped with selfassess (see ``EMBEDDED``), with its provenance."""
+def embedded(name: str = "default", domain: Domain | None = None) -> Experience:
+    """An experience shipped with selfassess (see ``EMBEDDED``), with its provenance; for
+    ``domain``, nothing unless it is the domain the experience was recorded for."""
     stem, what = EMBEDDED[name]
     data = resources.files("selfassess.assess") / "data"
+    prov = json.loads((data / f"{stem}.json").read_text(encoding="utf-8"))
+    recorded = _tag_of(prov.get("domain"), ExperienceError)
+    label = f"{what}: {prov['label']}"
+    if domain is not None:
+        mine = domain_tag(domain)
+        if recorded != mine:
+            n = int(prov.get("observations", 0))
+            return Experience((), f"{what}: nothing of domain {mine} (it holds {n} "
+                              f"observations of domain {recorded}, not used)", prov, mine,
+                              ((str(recorded), n),))
     with resources.as_file(data / f"{stem}.jsonl.gz") as path:
         obs = read_jsonl(str(path), None)
-    prov = json.loads((data / f"{stem}.json").read_text(encoding="utf-8"))
-    return Experience(tuple(obs), f"{what}: {prov['label']}", prov)
+    if recorded is not None:
+        obs = [replace(o, domain=recorded) for o in obs]
+    return Experience(tuple(obs), label, prov, recorded)
 
 
 def embedded_default() -> Experience:
@@ -553,15 +642,66 @@ def embedded_default() -> Experience:
     return embedded("default")
 
 
-def load_experience(db: str | None, *, tag: str | None = "train") -> Experience:
-    """The experience of ``db``; with no ``db``, the default database if it exists (see
-    :func:`default_db_path`), else the embedded default experience."""
+def load_experience(db: str | None, domain: Domain | None = None, *,
+                    tag: str | None = "train") -> Experience:
+    """The experience of ``db`` for ``domain``: its observations recorded for that domain,
+    and those recorded before records kept their domain that name its actions and
+    predicates. With no ``db``: ``$SELFASSESS_DB``, else the user data directory's database
+    if it exists, else the embedded default. A database that was named but does not exist
+    is an error (a typo must not silently assess from other data)."""
     if db in EMBEDDED:
-        return embedded(db)
+        return embedded(db, domain)
+    env = os.environ.get(ENV_DB)
     path = db or default_db_path()
-    if db is None and not os.path.exists(path):
-        return embedded_default()
+    if db is None and not env and not os.path.exists(path):
+        return embedded("default", domain)
+    if not os.path.exists(path):
+        named = f"${ENV_DB} names '{path}'" if db is None else f"no experience database at " \
+            f"'{path}'"
+        raise ExperienceError(f"{named}, which does not exist" if db is None else named,
+                              Position(path, 1, 1))
+    mine = domain_tag(domain) if domain is not None else None
     with ExperienceStore(path, create=False) as store:
-        obs = tuple(store.observations(tag=tag))
+        found = store.observations(tag=tag, domain=mine)
+        counts = store.domains(tag=tag) if mine is not None else {}
+    obs, legacy = _fitting(found, domain)
     what = f"database {path}" + (f", tag '{tag}'" if tag else "")
-    return Experience(obs, f"{what} ({len(obs)} observations)")
+    elsewhere = tuple(sorted((str(d) if d else "unknown", n) for d, n in counts.items()
+                             if d != mine and d is not None))
+    skipped = counts.get(None, 0) - legacy
+    if skipped:
+        elsewhere += (("no domain recorded, not this domain's actions", skipped),)
+    return Experience(tuple(obs), f"{what} ({_held(len(obs), mine, legacy, elsewhere)})",
+                      None, mine, elsewhere)
+
+
+def _fitting(found: list[Observation], domain: Domain | None
+             ) -> tuple[list[Observation], int]:
+    """The observations that fit ``domain``: its own, and those without a domain whose
+    action, arity and predicates are the domain's. Returns them and how many had none."""
+    if domain is None:
+        return found, 0
+    out: list[Observation] = []
+    legacy = 0
+    for o in found:
+        if o.domain is None:
+            try:
+                check_against_domain(o, domain, None)
+            except ExperienceError:
+                continue
+            legacy += 1
+        out.append(o)
+    return out, legacy
+
+
+def _held(n: int, mine: DomainTag | None, legacy: int,
+          elsewhere: tuple[tuple[str, int], ...]) -> str:
+    """``4643 observations of domain fetchit (…)``, and what else the store holds."""
+    text = f"{n} observations" + (f" of domain {mine}" if mine else "")
+    if legacy:
+        text += f", {legacy} of them recorded before records kept their domain"
+    if elsewhere:
+        text += "; not used: " + ", ".join(f"{k} observations of domain {d}" if not
+                                             d.startswith("no domain") else f"{k} with {d}"
+                                             for d, k in elsewhere)
+    return text

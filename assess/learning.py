@@ -22,8 +22,10 @@ from selfassess.domains.errors import ModelError
 from selfassess.domains.model import (
     Action,
     Atom,
+    Call,
     Conj,
     Domain,
+    Script,
     binding_of,
     conj_holds,
     ground_conj,
@@ -169,6 +171,7 @@ class LearnedModel:
         self._pisets: dict[tuple[str, tuple[str, ...], frozenset[Atom]], frozenset[int]] = {}
         self.ignored = 0
         self.used = 0
+        self._observed: set[str] = set()
         for obs in observations:
             self._learn(obs)
 
@@ -181,6 +184,7 @@ class LearnedModel:
             self.ignored += 1  # another domain's action: kept in the store, unused here
             return
         self.used += 1
+        self._observed.add(action.name)
         piset = pre_set(action, obs.args, obs.before)
         cls = classify(action, obs.args, obs.after)
         label = outcome_label(cls.groups_ok, cls.modes, tuple(g.name for g in action.groups))
@@ -194,6 +198,28 @@ class LearnedModel:
                     counts.modes[gi][cls.modes[gi]] += 1
             counts.durations[label].append(obs.duration)
             counts.all_durations.append(obs.duration)
+
+    def lacking(self, target: Action | Script) -> list[str]:
+        """The primitive actions ``target`` may run (itself, or every action its script
+        calls, however deep) of which there is no observation at all and no declared
+        prior: what must be recorded or declared before it can be assessed."""
+        seen: set[str] = set()
+        todo: list[Action | Script] = [target]
+        out: set[str] = set()
+        while todo:
+            t = todo.pop()
+            if t.name in seen:
+                continue
+            seen.add(t.name)
+            if isinstance(t, Action):
+                if t.prior is None and t.name not in self._observed:
+                    out.add(t.name)
+                continue
+            for step in t.body:
+                if isinstance(step, Call):
+                    todo.append(self.domain.actions.get(step.name)
+                                or self.domain.scripts[step.name])
+        return sorted(out)
 
     def counts(self, action: Action, args: tuple[str, ...], piset: frozenset[int]) -> int:
         """How many observations the ground key has."""

@@ -30,6 +30,7 @@ from selfassess.assess.experience import (
 from selfassess.assess.standin import LABEL, StandinWorld
 from selfassess.assess.training import VARIANTS, protocol, train
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.domains.identity import domain_tag
 
 SEED = 2019
 FETCHES = 25
@@ -59,7 +60,8 @@ def generate(out_dir: str) -> dict[str, Any]:
                      "assemble_scripts": ["assemble", "assemble-onboard"],
                      "semantics": "strict"},
         "seed": SEED,
-        "domain": "fetchit",
+        # The records carry no domain of their own: the whole file is this domain's.
+        "domain": domain_tag(domain).to_json(),
         "problem": "problems/assemble.pddl",
         "observations": len(observations),
         "episodes": len(episodes),

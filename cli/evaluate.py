@@ -22,6 +22,7 @@ import numpy as np
 from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.cli.common import domain_options, emit_json, engine_option, load
 from selfassess.cli.execute import Episodes, task_or_plan
+from selfassess.domains.identity import domain_tag
 
 EVAL_TAG = "eval"
 
@@ -84,7 +85,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     parsed = task_or_plan(task, plan_path, problem)
     Arenas.check(domain, parsed.target, parsed.call.args)
     label = f"plan {plan_path}" if plan_path else str(parsed)
-    experience = load_experience(db)
+    experience = load_experience(db, domain)
     os.makedirs(out_dir, exist_ok=True)
     scored = assess(problem, parsed.target, parsed.call.args, experience, runs=simulations,
                     seed=seed, mode=mode, engine=engine,  # type: ignore[arg-type]
@@ -101,7 +102,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     runner = Episodes(domain, problem, parsed, backend="drake", mode=mode,  # type: ignore[arg-type]
                       tag=EVAL_TAG)
     prefix = f"eval-{_slug(label)}-{mode}-{seed}"
-    with ExperienceStore(os.path.join(out_dir, "eval.db")) as store:
+    with ExperienceStore(os.path.join(out_dir, "eval.db"), domain=domain_tag(domain)) as store:
         for i in range(actual):
             episode = f"{prefix}-{i:04d}"
             if episode in done:

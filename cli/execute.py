@@ -15,6 +15,7 @@ import numpy as np
 from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Node, Run, location
 from selfassess.cli.common import domain_options, emit_json, load
+from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Call, Domain, Problem
 from selfassess.domains.tasks import Task, parse_task
 
@@ -200,7 +201,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     stamp = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
     runner = Episodes(domain, problem, parsed, backend=backend, mode=mode,  # type: ignore[arg-type]
                       tag=tag, replay=Replay() if replay_path else None)
-    store = ExperienceStore(db) if db else None
+    store = ExperienceStore(db, domain=domain_tag(domain)) if db else None
     docs: list[dict[str, Any]] = []
     try:
         for i in range(episodes):

@@ -25,11 +25,13 @@ from selfassess.cli.common import (
 )
 from selfassess.cli.evaluate import evaluate
 from selfassess.cli.execute import execute
+from selfassess.cli.init import init
 from selfassess.cli.planning import plan, rank
 from selfassess.cli.render import assessment_text, comparison_text
 from selfassess.cli.run import run as run_command
 from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
+from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Problem
 from selfassess.domains.tasks import Task, parse_task
 
@@ -82,6 +84,7 @@ cli.add_command(rank)
 cli.add_command(execute)
 cli.add_command(evaluate)
 cli.add_command(run_command)
+cli.add_command(init)
 
 
 def main() -> None:
@@ -93,7 +96,7 @@ def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, 
             exact: bool, engine: str, posterior_draws: int, label: str | None = None) -> Any:
     from selfassess.assess import Mode, assess, load_experience
 
-    experience = load_experience(db)
+    experience = load_experience(db, problem.domain)
     with progress(runs, f"simulating {label or task}",
                   minimum=200 if engine == "reference" else 200_000) as step:
         return assess(problem, task.target, task.call.args, experience, runs=runs, seed=seed,
@@ -253,7 +256,7 @@ def experience_import(file: str, db: str | None, domain_path: str | None) -> Non
     domain = load_domain(domain_path or bundled_domain_dir())
     records = read_jsonl(file, domain)
     path = _store_path(db)
-    with ExperienceStore(path) as store:
+    with ExperienceStore(path, domain=domain_tag(domain)) as store:
         inserted, dup = store.add_many(records)
         total = store.count()
     click.echo(f"imported {inserted} observation(s) into {path}"
@@ -285,8 +288,8 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
     from selfassess.assess.experience import load_experience
     from selfassess.assess.summary import summarize_experience
 
-    _, problem = load(domain_path, problem_path)
-    exp = load_experience(db, tag=None)
+    domain, problem = load(domain_path, problem_path)
+    exp = load_experience(db, domain, tag=None)
     summary = summarize_experience(problem, exp)
     if as_json:
         emit_json(summary)
@@ -357,7 +360,7 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
         def make_world(rng: Any, _task: Any) -> Any:
             return StandinWorld(domain, rng)
     # Drake episodes take seconds each: show progress from the first.
-    with ExperienceStore(db) as store, \
+    with ExperienceStore(db, domain=domain_tag(domain)) as store, \
             progress(len(episodes), "training", enabled=True,
                      minimum=1 if backend == "drake" else 200) as step:
         count = [0]

@@ -62,7 +62,7 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str, metho
     from selfassess.planner.engines import engine_spec, prepare
 
     spec = engine_spec(planner, costs=optimize != "none", topk=method == "topk")
-    experience = load_experience(db)
+    experience = load_experience(db, problem.domain)
     prepared = prepare(problem, spec, split_disjuncts=optimize != "none")
     if without:
         prepared = prepared.without_actions(without)

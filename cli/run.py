@@ -24,6 +24,8 @@ import click
 import numpy as np
 
 from selfassess.cli.common import domain_options, emit_json, engine_option, load, progress
+from selfassess.domains.identity import domain_tag
+from selfassess.domains.model import Domain
 
 SCHEMA = "selfassess.run-report/1"
 
@@ -39,15 +41,16 @@ def _atomic(path: str, text: str) -> None:
     os.replace(tmp, path)
 
 
-def open_store(path: str) -> tuple[Any, int]:
-    """The experience database at ``path``; when it holds nothing yet, it is first filled
-    with the embedded training. Returns the store and how many observations were seeded."""
+def open_store(path: str, domain: Domain) -> tuple[Any, int]:
+    """The experience database at ``path``, recording for ``domain``; when it holds nothing
+    yet, it is first filled with the embedded training (if that is this domain's). Returns
+    the store and how many observations were seeded."""
     from selfassess.assess.experience import ExperienceStore, embedded
 
-    store = ExperienceStore(path)
+    store = ExperienceStore(path, domain=domain_tag(domain))
     seeded = 0
     if store.count() == 0:
-        seeded, _ = store.add_many(embedded("default").observations)
+        seeded, _ = store.add_many(embedded("default", domain).observations)
     return store, seeded
 
 
@@ -107,7 +110,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                                  "records into its database: give a file (a new one starts "
                                  "from the embedded training)", param_hint="'--db'")
     os.makedirs(out_dir, exist_ok=True)
-    store, seeded = open_store(path)
+    store, seeded = open_store(path, domain)
     try:
         goal = f"the goal of {os.path.basename(problem.path)}"
         cannot = frozenset(a for a in domain.actions if a not in REGISTRY)
@@ -120,7 +123,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         echo(f"      {len(found.plans)} plan(s) in {found.seconds:.1f} s "
              f"({found.searches} search(es))")
 
-        experience = load_experience(path)
+        experience = load_experience(path, domain)
         before_n = len(experience.observations)
         if not as_json:
             _say(2, f"ranking them by {by}, {runs} simulated runs each, from "
@@ -173,7 +176,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
             if replay_path:
                 echo(f"      wrote {replay_path} (opens offline in a browser)")
 
-        after = load_experience(path)
+        after = load_experience(path, domain)
         again = assess(problem, script, (), after, runs=runs, seed=seed,
                        mode=cast(Mode, mode), label=f"plan {chosen.number}", engine=engine,
                        common_random_numbers=True)  # as the ranking drew: only learning differs

@@ -16,7 +16,7 @@ from selfassess.domains.formulas import Signature
 from selfassess.domains.model import TRUE, Action, Domain, Problem, SuccessGroup
 from selfassess.domains.pddl import precondition_dnf, read_domain_file, read_problem_file
 
-__all__ = ["bundled_domain_dir", "load_domain", "load_problem"]
+__all__ = ["COMPANION_SUFFIX", "bundled_domain_dir", "load_domain", "load_problem"]
 
 COMPANION_SUFFIX = ".assess"
 
@@ -38,10 +38,13 @@ def _paths(path: str) -> tuple[str, str | None]:
     return domain, companion if os.path.isfile(companion) else None
 
 
-def load_domain(path: str) -> Domain:
+def load_domain(path: str, *, companion: bool = True) -> Domain:
     """Read a domain from a directory holding ``domain.pddl`` (and ``domain.assess``), or
-    from a ``.pddl`` file whose companion, if any, stands beside it."""
+    from a ``.pddl`` file whose companion, if any, stands beside it; with ``companion``
+    False, the PDDL file alone."""
     domain_path, companion_path = _paths(path)
+    if not companion:
+        companion_path = None
     pddl = read_domain_file(domain_path)
     extras = {}
     scripts = {}

@@ -24,6 +24,7 @@ from typing import Any
 from selfassess.assess.experience import ExperienceStore, write_experience
 from selfassess.assess.training import KIT, Episode, protocol, train
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.domains.identity import domain_tag
 from selfassess.drake_arena import ARENA_VERSION
 
 SEED = 2019
@@ -72,7 +73,7 @@ def generate(db: str, out_dir: str) -> dict[str, Any]:
     todo = episodes()
     arenas = Arenas(domain)
     t0 = time.perf_counter()
-    with ExperienceStore(db) as store:
+    with ExperienceStore(db, domain=domain_tag(domain)) as store:
         ran = train(problem, todo, store,
                     lambda rng, task: arenas.episode(task.target, task.call.args,
                                                      problem.init, rng).world,
@@ -85,6 +86,8 @@ def generate(db: str, out_dir: str) -> dict[str, Any]:
         "standin": False,
         "world": "selfassess.drake_arena.world.ArenaWorld",
         "arena_version": ARENA_VERSION,
+        # The records carry no domain of their own: the whole file is this domain's.
+        "domain": domain_tag(domain).to_json(),
         "protocol": {"name": f"{PROTOCOL}, then fetch variants", "fetches_per_part": FETCHES,
                      "assemblies": ASSEMBLES,
                      "variants": list(VARIANTS), "variant_fetches_per_part": FETCHES},

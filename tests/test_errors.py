@@ -193,7 +193,7 @@ JSONL = [
     ({**GOOD, "before": ["at(robot)"]}, "arity mismatch in atom 'at(robot)': 'at' takes 2 "
      "argument(s)"),
     ({**GOOD, "color": "red"}, "unknown field(s) color; valid: action, args, before, after, "
-     "duration, time, source, path, episode, tag, uid"),
+     "duration, time, source, path, episode, tag, uid, domain"),
 ]
 
 
@@ -255,7 +255,7 @@ def test_newer_schema_is_refused(tmp_path: Path) -> None:
     assert result.exit_code == 2
     assert result.stderr.strip() == (
         f"selfassess: {db}:1:1: database schema version 99 is newer than this selfassess "
-        "supports (version 2); upgrade selfassess")
+        "supports (version 3); upgrade selfassess")
 
 
 def test_read_only_database(tmp_path: Path) -> None:

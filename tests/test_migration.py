@@ -49,7 +49,9 @@ def test_a_version_1_database_is_migrated_with_a_backup(tmp_path: Path) -> None:
         f"{SCHEMA_VERSION}; the version-1 database is kept as {backup}")
     assert "40" in result.stdout
     assert version(db) == SCHEMA_VERSION and "observations_tag" in indexes(db)
-    assert rows(db) == before
+    # Version 3 gives every row the domain it was recorded for; older rows have none.
+    assert "observations_domain" in indexes(db)
+    assert rows(db) == [(*row, None, None) for row in before]
     assert version(backup) == 1 and rows(backup) == before
     assert "observations_tag" not in indexes(backup)
     with sqlite3.connect(db) as con:
