@@ -35,6 +35,9 @@ def summarize_experience(problem: Problem, experience: Experience) -> dict[str, 
     return {
         "schema": "selfassess.experience-summary/1",
         "experience": experience.description,
+        "domain": experience.domain.to_json() if experience.domain else None,
+        # What the source holds for other domains: kept, not learned from here.
+        "other_domains": [{"domain": d, "observations": n} for d, n in experience.elsewhere],
         "observations": len(experience.observations),
         "ignored": ignored,
         "sources": dict(Counter(o.source for o in experience.observations)),
