@@ -3,8 +3,10 @@
 "What are your expected performance measures for task fetch a large gear?" and the
 introduction's three questions: how likely the robot is to complete a task, which actions
 are most likely to fail, and how long it will take. The task is written either as a call,
-``fetch(robot, largegear, caddy)``, or in words naming a script or action and its objects;
-parameters nobody named are filled with the one object of their type.
+``fetch(robot, largegear, caddy)``, or in words naming a script or action and its objects
+by the names the domain and the problem give them ("How long will fetching the gearbox top
+take?"); parameters nobody named are filled with the one object of their type. Every answer
+says which task it understood.
 """
 
 from __future__ import annotations
@@ -14,12 +16,32 @@ from dataclasses import dataclass
 
 from selfassess.assess.report import Assessment
 from selfassess.domains.errors import Position, TaskError, choices
-from selfassess.domains.model import Problem
+from selfassess.domains.model import Param, Problem
 from selfassess.domains.tasks import Task, ground_call, objects_of, parse_task
 
 _CALL = re.compile(r"[A-Za-z][\w-]*\s*\([^()]*\)")
-_STOP = {"a", "an", "the", "task", "to", "for", "me", "please", "of", "your", "you", "my",
-         "and", "it", "is", "will", "would", "in", "from", "into"}
+_WORD = re.compile(r"[A-Za-z0-9][\w-]*")
+SOURCE = "<question>"
+# The words of a question that carry no part of the task: its framing ("how likely am I to
+# succeed at"), articles, pronouns, auxiliaries, prepositions and contractions' tails. A word
+# after the task's verb that is none of these, nor an object or a type, cannot be placed.
+FILLER = frozenset("""
+a an the this that these those some any one its it i me my mine we us our you your yours
+am is are was were be been being will would shall should can could may might must do does
+did done doing have has had get gets getting go going gonna let please
+to of for in into on onto at from by with without about over under up down off out when
+while if then than and or so as after before during until
+what which who where why how much many long likely likelihood likeliness chance chances
+odds probability probable probably possible success successful successfully succeed
+succeeds succeeding fail fails failing failure failures fault faults wrong break breaks
+complete completes completing completed completion finish finishes finished finishing
+done take takes taking took last lasts time times duration seconds minutes expected
+expect expectation expectations estimate estimated performance measure measures most
+least first step steps action actions task tasks job thing things there here
+m s ll re ve d t
+""".split())  # noqa: SIM905 (200 quoted words would read worse)
+SUFFIXES = (("ing", ("", "e")), ("ment", ("",)), ("ed", ("", "e")), ("es", ("", "e")),
+            ("s", ("",)), ("y", ("", "e")), ("ion", ("e", "")))
 
 
 @dataclass(frozen=True)
@@ -28,6 +50,26 @@ class Question:
 
     kind: str  # "all", "success", "failures" or "duration"
     task: Task
+
+
+@dataclass(frozen=True)
+class _Word:
+    text: str  # lower case
+    col: int  # 1-based column in the question
+
+
+@dataclass(frozen=True)
+class _Mention:
+    """A run of words that names an object, or a type (any object of it)."""
+
+    index: int
+    words: tuple[_Word, ...]
+    obj: str | None
+    typ: str | None
+
+    @property
+    def text(self) -> str:
+        return " ".join(w.text for w in self.words)
 
 
 def question_kind(text: str) -> str:
@@ -45,56 +87,182 @@ def question_kind(text: str) -> str:
 
 
 def parse_question(text: str, problem: Problem) -> Question:
-    """Find the task a question is about."""
+    """Find the task a question is about: a call, ``fetch(robot, largegear, caddy)``, or
+    words naming a script or action and its objects (see :func:`task_in_words`)."""
     kind = question_kind(text)
     m = _CALL.search(text)
-    if m:
-        return Question(kind, parse_task(m.group(0), problem, source="<question>"))
-    return Question(kind, _task_in_words(text, problem))
+    if m is None:
+        return Question(kind, task_in_words(text, problem))
+    try:
+        return Question(kind, parse_task(m.group(0), problem, source=SOURCE))
+    except TaskError as exc:  # its column counts from the call: count from the question
+        col = (exc.position.col if exc.position else 1) + m.start()
+        raise TaskError(exc.message, Position(SOURCE, 1, col)) from exc
 
 
-def _task_in_words(text: str, problem: Problem) -> Task:
+def task_in_words(text: str, problem: Problem) -> Task:
+    """The task a question names in words, by the names the domain and problem have.
+
+    The verb is the first word that is a script's or an action's name, or an inflection of
+    one ("fetching", "to fetch", "assembling"; "pick up" for ``pickup``). Objects are runs
+    of words whose letters make an object's name ("small gear", "gearbox top"); a name
+    without its number ("screw") stands for the first of the objects that differ only by
+    it, which are interchangeable; a type's name ("a gear") for its one object, else an
+    error lists them. Parameters nobody named are filled with the one object of their type.
+    Every word after the verb must be placed; the error points at the first that is not.
+    """
+    words = [_Word(m.group(0).lower(), m.start() + 1) for m in _WORD.finditer(text)]
     domain = problem.domain
-    words = re.findall(r"[a-z0-9][\w-]*", text.lower())
-    names = [*domain.scripts, *domain.actions]
-    verb_at = next(((i, w) for i, w in enumerate(words) if w in names), None)
-    if verb_at is None:
-        raise TaskError(f"no task named in the question; name one of: {choices(names)} "
-                        "(e.g. 'fetch a large gear' or fetch(robot, largegear, caddy))",
-                        Position("<question>", 1, 1))
-    i, verb = verb_at
-    rest = [w for w in words[i + 1:] if w not in _STOP]
-    mentioned = _objects_in(rest, problem)
+    found = _verb(words, [*domain.scripts, *domain.actions])
+    mentions = _mentions(words, problem, skip=found[:2] if found else None)
+    if found is None:
+        raise _no_verb(words, mentions, domain.callables(), domain.name)
+    start, length, verb = found
     target = domain.scripts.get(verb) or domain.actions[verb]
+    after = start + length
+    _check_placed(words[after:], [m for m in mentions if m.index >= after], problem, verb)
     args: list[str] = []
+    used: set[int] = set()
     for param in target.params:
-        fits = [o for o in mentioned if domain.is_subtype(problem.objects[o], param.type)
-                and o not in args]
-        pool = fits or [o for o in objects_of(problem, param.type) if o not in args]
-        if len(pool) == 1 or fits:
-            args.append(pool[0])
-            continue
-        raise TaskError(f"which {param.type} for {param.name} of '{verb}'? name one of: "
-                        f"{choices(pool)}", Position("<question>", 1, 1))
-    return ground_call(verb, args, problem, Position("<question>", 1, 1))
+        fits = [m for m in mentions if m.index not in used and _fits(m, param.type, args,
+                                                                      problem)]
+        if fits:
+            used.add(fits[0].index)
+        args.append(_choose(fits[0] if fits else None, param, args, problem, verb,
+                            words[start].col))
+    for m in mentions:
+        if m.index >= after and m.index not in used:
+            raise TaskError(f"'{m.text}' has no place in {verb}({', '.join(args)})",
+                            Position(SOURCE, 1, m.words[0].col))
+    return ground_call(verb, args, problem, Position(SOURCE, 1, words[start].col))
 
 
-def _objects_in(words: list[str], problem: Problem) -> list[str]:
-    """Objects named by runs of words: 'large gear' is largegear, 'screw' the first screw."""
-    found: list[str] = []
+def _stems(word: str) -> list[str]:
+    """The word and the words it may inflect: fetching → fetch, assembling → assemble."""
+    out = [word]
+    for suffix, endings in SUFFIXES:
+        if word.endswith(suffix) and len(word) > len(suffix) + 1:
+            base = word[:-len(suffix)]
+            out += [base + e for e in endings]
+            if suffix == "ing" and len(base) > 2 and base[-1] == base[-2]:
+                out.append(base[:-1])  # dropping → drop
+    return out
+
+
+def _verb(words: list[_Word], names: list[str]) -> tuple[int, int, str] | None:
+    """(index, number of words, name) of the first callable named, longest name first."""
+    known = set(names)
+    for i in range(len(words)):
+        for n in (3, 2, 1):
+            rest = [w.text for w in words[i + 1:i + n]]
+            if len(rest) != n - 1:
+                continue
+            for stem in _stems(words[i].text):
+                for sep in ("", "-"):
+                    name = sep.join([stem, *rest])
+                    if name in known:
+                        return i, n, name
+    return None
+
+
+def _key(name: str) -> str:
+    return re.sub(r"[^a-z0-9]", "", name.lower())
+
+
+def _mentions(words: list[_Word], problem: Problem, skip: tuple[int, int] | None
+              ) -> list[_Mention]:
+    """Objects and types named by runs of up to four words, longest run first."""
+    objects = sorted(problem.objects)
+    exact = {_key(o): o for o in objects}
+    base: dict[str, str] = {}
+    for o in objects:  # screw1, screw2: "screw" names the first
+        base.setdefault(re.sub(r"\d+$", "", _key(o)), o)
+    types = {_key(t): t for t in problem.domain.types}
+    out: list[_Mention] = []
     i = 0
     while i < len(words):
-        for n in (3, 2, 1):
-            joined = "".join(words[i:i + n])
-            hits = sorted(o for o in problem.objects
-                          if o == joined or re.sub(r"\d+$", "", o) == joined)
-            if hits:
-                found.extend(h for h in hits[:1] if h not in found)
+        if skip and skip[0] <= i < skip[0] + skip[1]:
+            i += 1
+            continue
+        for n in (4, 3, 2, 1):
+            run = tuple(words[i:i + n])
+            if len(run) != n or (skip and i < skip[0] < i + n):
+                continue
+            key = "".join(_key(w.text) for w in run)
+            obj = exact.get(key) or base.get(key)
+            typ = None if obj else types.get(key)
+            if obj or typ:
+                out.append(_Mention(i, run, obj, typ))
                 i += n
                 break
         else:
             i += 1
-    return found
+    return out
+
+
+def _fits(m: _Mention, typ: str, args: list[str], problem: Problem) -> bool:
+    if m.obj is not None:
+        return m.obj not in args and problem.domain.is_subtype(problem.objects[m.obj], typ)
+    return bool(_of_both(m, typ, args, problem))
+
+
+def _of_both(m: _Mention, typ: str, args: list[str], problem: Problem) -> list[str]:
+    """Objects of the mentioned type that may stand where ``typ`` is asked, not yet used."""
+    assert m.typ is not None
+    return [o for o in objects_of(problem, m.typ) if o not in args
+            and problem.domain.is_subtype(problem.objects[o], typ)]
+
+
+def _choose(m: _Mention | None, param: Param, args: list[str], problem: Problem, verb: str,
+            verb_col: int) -> str:
+    """The object for one parameter: the one mentioned, else the only one there is."""
+    if m is not None and m.obj is not None:
+        return m.obj
+    pool = _of_both(m, param.type, args, problem) if m is not None else \
+        [o for o in objects_of(problem, param.type) if o not in args]
+    if len(pool) == 1:
+        return pool[0]
+    if m is not None:
+        raise TaskError(f"which {m.typ} for {param.name} of '{verb}'? '{m.text}' could be "
+                        f"any of: {choices(pool)}", Position(SOURCE, 1, m.words[0].col))
+    raise TaskError(f"which {param.type} for {param.name} of '{verb}'? name one of: "
+                    f"{choices(pool)}", Position(SOURCE, 1, verb_col))
+
+
+def _check_placed(words: list[_Word], mentions: list[_Mention], problem: Problem,
+                  verb: str) -> None:
+    placed = {w.col for m in mentions for w in m.words}
+    for w in words:
+        if w.col in placed or w.text in FILLER:
+            continue
+        target = problem.domain.scripts.get(verb) or problem.domain.actions[verb]
+        valid = sorted({o for p in target.params for o in objects_of(problem, p.type)})
+        hint = _close(w.text, [*valid, *problem.domain.types])
+        raise TaskError(f"cannot place '{w.text}' in a question about '{verb}' "
+                        f"({', '.join(p.name + ' - ' + p.type for p in target.params)}){hint};"
+                        f" objects: {choices(valid)}", Position(SOURCE, 1, w.col))
+
+
+def _no_verb(words: list[_Word], mentions: list[_Mention], callables: list[str],
+             domain: str) -> TaskError:
+    placed = {w.col for m in mentions for w in m.words}
+    unknown = next((w for w in words if w.col not in placed and w.text not in FILLER), None)
+    example = "(e.g. 'fetch a large gear' or fetch(robot, largegear, caddy))"
+    if unknown is None:
+        return TaskError(f"no task named in the question; name one of: {choices(callables)} "
+                         + example, Position(SOURCE, 1, 1))
+    return TaskError(f"no task named in the question: '{unknown.text}' is no action or "
+                     f"script of domain '{domain}'{_close(unknown.text, callables)}; name "
+                     f"one of: {choices(callables)}", Position(SOURCE, 1, unknown.col))
+
+
+def _close(word: str, names: list[str]) -> str:
+    import difflib
+
+    near = difflib.get_close_matches(word, names, n=1)
+    if not near:
+        near = [n for stem in _stems(word)[1:] for n in difflib.get_close_matches(stem, names, 1)]
+    return f" (did you mean '{near[0]}'?)" if near else ""
 
 
 def answer(q: Question, a: Assessment) -> str:
@@ -109,16 +277,21 @@ def answer(q: Question, a: Assessment) -> str:
         success += (f" How sure my experience makes me of that: 95% between {plo:.2f} and "
                     f"{phi:.2f}{given}.")
     d, ds = a.duration, a.duration_success
+    # Each answer names the task it understood: "It" follows the success sentence, which does.
     duration = ""
     if d is not None:
-        duration = (f"It should take {d.mean:.0f} s on average (± {d.std:.0f} s; 90% of runs "
-                    f"between {d.quantiles[5]:.0f} and {d.quantiles[95]:.0f} s)")
+        duration = (f"{task if q.kind == 'duration' else 'It'} should take {d.mean:.0f} s "
+                    f"on average (± {d.std:.0f} s; 90% of runs between {d.quantiles[5]:.0f} "
+                    f"and {d.quantiles[95]:.0f} s)")
         duration += f", {ds.mean:.0f} s when it succeeds." if ds else "."
+    elif q.kind == "duration":
+        duration = f"No simulated run of {task} has a duration."
     mlf = a.most_likely_failure
     if mlf is None:
-        failure = "None of the simulated runs failed."
+        failure = f"None of the simulated runs of {task} failed."
     else:
-        failure = (f"I am most likely to fail at {mlf.step} (probability "
+        who = f"In {task}, I" if q.kind == "failures" else "I"
+        failure = (f"{who} am most likely to fail at {mlf.step} (probability "
                    f"{mlf.probability:.2f}, at {mlf.path}): {mlf.reason}.")
     parts = {"success": [success], "duration": [duration], "failures": [failure]}
     if q.kind == "failures" and len(a.failure_locations) > 1:

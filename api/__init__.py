@@ -1,0 +1,279 @@
+"""selfassess: a robot's self-assessment of expected task performance, from Python.
+
+The few calls a robot's code needs (docs/api.md):
+
+- :func:`load_domain`, :func:`load_problem`: a domain (PDDL and its companion) and a
+  problem of it, from files; :func:`problem_from_up`: from a unified-planning ``Problem``.
+- :func:`open_store`, :func:`record`: the experience database, and one observation of an
+  executed action into it; :func:`load_experience`: what an assessment learns from.
+- :func:`assess_task`, :func:`assess_plan`: how likely the robot is to succeed, where it will
+  most likely fail and why, and how long it will take, as an :class:`Assessment`; a plan may
+  be a plan file, a :class:`Plan` or a unified-planning ``SequentialPlan``.
+- :func:`plan_candidates`, :func:`rank_candidates`: k candidate plans for the problem's goal
+  through unified-planning's planners, and their ranking by the assessor.
+
+Mistakes in the input raise :class:`SelfAssessError` (its subclasses say which kind), with
+the file, line and column where there is one. ``import selfassess`` is cheap: the modules
+that simulate and plan are imported when first used.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Iterable, Sequence
+from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING, Any, Literal, TypeAlias
+
+from selfassess.domains.errors import (
+    DomainError,
+    ExperienceError,
+    ModelError,
+    PlanningError,
+    SelfAssessError,
+    TaskError,
+)
+from selfassess.domains.model import Atom, Domain, Problem
+from selfassess.domains.tasks import Task
+from selfassess.planner.planfile import Plan
+
+if TYPE_CHECKING:
+    from selfassess.assess.experience import Experience, ExperienceStore, Observation
+    from selfassess.assess.report import Assessment
+    from selfassess.planner.candidates import Candidate, Candidates
+    from selfassess.planner.rank import Ranking
+
+try:
+    __version__ = version("selfassess")
+except PackageNotFoundError:  # run from a source tree that was never installed
+    __version__ = "0+unknown"
+
+__all__ = [
+    "Assessment", "Atom", "Candidate", "Candidates", "Domain", "DomainError", "Experience",
+    "ExperienceError", "ExperienceStore", "ModelError", "Observation", "Plan", "PlanningError",
+    "Problem", "Ranking", "SelfAssessError", "Task", "TaskError", "__version__",
+    "assess_plan", "assess_task", "load_domain", "load_experience", "load_problem",
+    "open_store", "plan_candidates", "problem_from_up", "rank_candidates", "record",
+]
+
+# The result types live beside the numpy code that makes them: imported on first use.
+_LAZY = {
+    "Assessment": "selfassess.assess.report",
+    "Experience": "selfassess.assess.experience",
+    "ExperienceStore": "selfassess.assess.experience",
+    "Observation": "selfassess.assess.experience",
+    "Candidate": "selfassess.planner.candidates",
+    "Candidates": "selfassess.planner.candidates",
+    "Ranking": "selfassess.planner.rank",
+}
+
+Path: TypeAlias = str | os.PathLike[str]
+Mode: TypeAlias = Literal["strict", "monitor"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'selfassess' has no attribute '{name}'")
+    return getattr(importlib.import_module(module), name)
+
+
+# --- domains and problems ---------------------------------------------------------------------
+
+def load_domain(path: Path | None = None) -> Domain:
+    """Read a domain: a directory holding ``domain.pddl`` (and its companion
+    ``domain.assess``), or a ``.pddl`` file; by default the bundled FetchIt! domain."""
+    from selfassess import domains
+
+    return domains.load_domain(os.fspath(path) if path is not None
+                               else domains.bundled_domain_dir())
+
+
+def load_problem(domain: Domain, path: Path | None = None) -> Problem:
+    """Read a PDDL problem of ``domain``; by default the one its companion names."""
+    from selfassess import domains
+
+    chosen = os.fspath(path) if path is not None else domain.default_problem
+    if chosen is None:
+        raise DomainError(f"domain '{domain.name}' names no default problem: give a path")
+    return domains.load_problem(domain, chosen)
+
+
+def problem_from_up(up_problem: Any, domain: Domain | None = None, *,
+                    directory: Path | None = None) -> Problem:
+    """A unified-planning ``Problem`` as a :class:`Problem`; with ``domain``, as a problem of
+    that domain, so that its companion applies (see :func:`selfassess.up.problem_from_up`)."""
+    from selfassess.up import problem_from_up as convert
+
+    return convert(up_problem, domain, directory=directory)
+
+
+# --- experience -------------------------------------------------------------------------------
+
+def open_store(path: Path, *, create: bool = True) -> ExperienceStore:
+    """Open (or create) an experience database; use it as a context manager."""
+    from selfassess.assess.experience import ExperienceStore
+
+    return ExperienceStore(os.fspath(path), create=create)
+
+
+def record(store: ExperienceStore, domain: Domain, action: str, args: Sequence[str], *,
+           before: Iterable[str | Atom], after: Iterable[str | Atom], duration: float,
+           source: str = "api", path: str = "", episode: str | None = None,
+           tag: str = "train", time: str | None = None) -> Observation:
+    """Record one execution of a primitive action and commit it before returning.
+
+    ``before`` and ``after`` are the atoms that were true (``"at(robot, caddy)"``; closed
+    world), ``duration`` its seconds, ``path`` where in a script it ran (``"fetch(robot,
+    largegear, caddy) / 5:pickup(robot, largegear)"``). The observation is checked against
+    ``domain`` (action, arity, predicates) first; ``time`` defaults to now. Returns what was
+    stored (an observation already stored is stored once).
+    """
+    from selfassess.assess.experience import Observation, check_against_domain, now_iso
+
+    obs = Observation(action.lower(), tuple(a.lower() for a in args), _atoms(before),
+                      _atoms(after), float(duration), time or now_iso(), source, path,
+                      episode, tag).with_uid()
+    check_against_domain(obs, domain, None)
+    store.add(obs)
+    return obs
+
+
+def _atoms(atoms: Iterable[str | Atom]) -> frozenset[Atom]:
+    from selfassess.assess.experience import parse_atom
+
+    return frozenset(a if isinstance(a, Atom) else parse_atom(a) for a in atoms)
+
+
+def load_experience(db: Path | None, domain: Domain, *, tag: str | None = "train"
+                    ) -> Experience:
+    """The experience an assessment of ``domain`` learns from: a database file, an embedded
+    experience by name (``"default"``, ``"arena"``, ``"standin"``), or None for the default
+    (``$SELFASSESS_DB``, else the user data directory's database, else the embedded
+    training). Only observations with ``tag`` (all with None)."""
+    from selfassess.assess import experience
+
+    # Every call of the API that learns reads its experience here, for its domain.
+    return experience.load_experience(os.fspath(db) if db is not None else None, tag=tag)
+
+
+def _experience(source: Experience | Path | None, domain: Domain) -> Experience:
+    from selfassess.assess.experience import Experience
+
+    return source if isinstance(source, Experience) else load_experience(source, domain)
+
+
+# --- assessments ------------------------------------------------------------------------------
+
+def assess_task(problem: Problem, task: str | Task, *,
+                experience: Experience | Path | None = None, runs: int = 1000,
+                seed: int = 0, mode: Mode = "strict", engine: str = "vector",
+                posterior_draws: int = 0, exact: bool = False) -> Assessment:
+    """Assess a task, ``"fetch(robot, largegear, caddy)"`` (an action or a script, checked
+    against the problem), from the problem's initial state: ``runs`` Monte-Carlo runs,
+    seeded (same seed, same numbers), under the ``strict`` or ``monitor`` semantics.
+    ``posterior_draws`` > 0 adds the interval the experience allows; ``exact`` adds the
+    exact evaluator's figures."""
+    from selfassess.domains.tasks import parse_task
+
+    parsed = parse_task(task, problem) if isinstance(task, str) else task
+    return _assess(problem, parsed, None, experience, runs=runs, seed=seed, mode=mode,
+                   engine=engine, posterior_draws=posterior_draws, exact=exact)
+
+
+def assess_plan(problem: Problem, plan: Path | Plan | Any, *,
+                experience: Experience | Path | None = None, runs: int = 1000,
+                seed: int = 0, mode: Mode = "strict", engine: str = "vector",
+                posterior_draws: int = 0, exact: bool = False) -> Assessment:
+    """Assess a plan from the problem's initial state, as :func:`assess_task` does a task.
+
+    ``plan`` is a plan file (one ``(action arg ...)`` a line), a :class:`Plan`, or a
+    unified-planning ``SequentialPlan``. Each step must apply in the deterministic model
+    and the plan must reach the problem's goal, which its success also requires.
+    """
+    from selfassess.domains.model import Call
+    from selfassess.planner import check_plan, plan_script, read_plan
+    from selfassess.up import plan_from_up
+
+    if isinstance(plan, str | os.PathLike):
+        plan = read_plan(os.fspath(plan), problem)
+    elif not isinstance(plan, Plan):
+        plan = plan_from_up(plan, problem)
+    check_plan(plan, problem)
+    script = plan_script(plan, problem)
+    task = Task(Call(script.name, (), script.pos), script)
+    return _assess(problem, task, f"plan {plan.source} ({len(plan.steps)} steps)", experience,
+                   runs=runs, seed=seed, mode=mode, engine=engine,
+                   posterior_draws=posterior_draws, exact=exact)
+
+
+def _assess(problem: Problem, task: Task, label: str | None,
+            experience: Experience | Path | None, *, runs: int, seed: int, mode: Mode,
+            engine: str, posterior_draws: int, exact: bool) -> Assessment:
+    from selfassess.assess import assess
+
+    scored = assess(problem, task.target, task.call.args,
+                    _experience(experience, problem.domain), runs=runs, seed=seed,
+                    mode=mode, exact=exact, label=label, engine=engine,
+                    posterior_draws=posterior_draws)
+    return scored.assessment
+
+
+# --- planning ---------------------------------------------------------------------------------
+
+def plan_candidates(problem: Problem, *, k: int = 5, planner: str = "pyperplan",
+                    method: str = "eliminate", optimize: str = "none",
+                    timeout: float = 60.0, without: Iterable[str] = (),
+                    experience: Experience | Path | None = None) -> Candidates:
+    """Up to ``k`` candidate plans for the problem's goal that differ in what the robot does
+    (docs/planning.md), through a unified-planning engine (``pyperplan``,
+    ``fast-downward``, ``symk``, ...). ``without``: domain actions the robot cannot do.
+    ``optimize`` (``reliability`` or ``time``) plans with costs learned from ``experience``.
+    The result's ``status`` says why there are fewer than ``k`` plans (or none)."""
+    from selfassess.domains.errors import choices
+    from selfassess.planner.candidates import candidates
+    from selfassess.planner.engines import engine_spec, prepare
+
+    names = frozenset(w.lower() for w in without)
+    unknown = sorted(names - set(problem.domain.actions))
+    if unknown:
+        raise PlanningError(f"unknown action '{unknown[0]}' to plan without; actions: "
+                            f"{choices(problem.domain.actions)}")
+    spec = engine_spec(planner, costs=optimize != "none", topk=method == "topk")
+    prepared = prepare(problem, spec, split_disjuncts=optimize != "none")
+    if names:
+        prepared = prepared.without_actions(names)
+    costs = None
+    if optimize != "none":
+        from selfassess.assess.learning import LearnedModel
+        from selfassess.planner.costs import action_costs
+
+        observed = _experience(experience, problem.domain).observations
+        model = LearnedModel(problem.domain, observed, problem.objects)
+        costs = action_costs(prepared, model, optimize).costs
+    return candidates(problem, spec, prepared, k=k, method=method, timeout=timeout,
+                      costs=costs)
+
+
+def rank_candidates(problem: Problem, candidates: Candidates | Sequence[Candidate], *,
+                    experience: Experience | Path | None = None, by: str = "success",
+                    deadline: float | None = None, reward: float = 100.0,
+                    time_cost: float = 0.1, runs: int = 1000, seed: int = 0,
+                    mode: Mode = "strict", engine: str = "vector") -> Ranking:
+    """Assess every candidate from the same initial state, with paired random numbers, and
+    rank them by ``success``, ``time``, ``deadline`` (P(success within ``deadline`` s)) or
+    ``reward`` (``reward`` × P(success) − ``time_cost`` × E[duration]); the ranking's
+    ``reason`` says why the winner wins."""
+    from selfassess.planner.candidates import Candidates
+    from selfassess.planner.rank import Options, rank
+
+    plans = list(candidates.plans if isinstance(candidates, Candidates) else candidates)
+    info: dict[str, Any] = {}
+    if isinstance(candidates, Candidates):
+        info = {"status": candidates.status, "searches": candidates.searches,
+                "seconds": round(candidates.seconds, 3),
+                "duplicates_dropped": candidates.duplicates}
+    return rank(problem, plans, _experience(experience, problem.domain),
+                opts=Options(by, deadline, reward, time_cost), runs=runs, seed=seed,
+                mode=mode, task=f"the goal of {os.path.basename(problem.path)}",
+                planner=info, engine=engine)
