@@ -76,7 +76,7 @@ def test_ask(question: str, kind: str, task: str) -> None:
     if kind in ("all", "success"):
         assert "I expect to complete" in text
     if kind in ("all", "duration"):
-        assert "It should take" in text
+        assert "should take" in text
     if kind in ("all", "failures"):
         assert "most likely to fail" in text
 

@@ -11,6 +11,8 @@ from pathlib import Path
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 NEEDED = [
+    "selfassess/__init__.py",
+    "selfassess/py.typed",
     "selfassess/assess/data/arena_experience.jsonl.gz",
     "selfassess/assess/data/arena_experience.json",
     "selfassess/assess/data/standin_experience.jsonl.gz",
