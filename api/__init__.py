@@ -126,14 +126,15 @@ def record(store: ExperienceStore, domain: Domain, action: str, args: Sequence[s
     ``before`` and ``after`` are the atoms that were true (``"at(robot, caddy)"``; closed
     world), ``duration`` its seconds, ``path`` where in a script it ran (``"fetch(robot,
     largegear, caddy) / 5:pickup(robot, largegear)"``). The observation is checked against
-    ``domain`` (action, arity, predicates) first; ``time`` defaults to now. Returns what was
-    stored (an observation already stored is stored once).
+    ``domain`` (action, arity, predicates) first and stored as that domain's; ``time``
+    defaults to now. Returns what was stored (an observation already stored is stored once).
     """
     from selfassess.assess.experience import Observation, check_against_domain, now_iso
+    from selfassess.domains.identity import domain_tag
 
     obs = Observation(action.lower(), tuple(a.lower() for a in args), _atoms(before),
                       _atoms(after), float(duration), time or now_iso(), source, path,
-                      episode, tag).with_uid()
+                      episode, tag, domain=domain_tag(domain)).with_uid()
     check_against_domain(obs, domain, None)
     store.add(obs)
     return obs
@@ -150,11 +151,13 @@ def load_experience(db: Path | None, domain: Domain, *, tag: str | None = "train
     """The experience an assessment of ``domain`` learns from: a database file, an embedded
     experience by name (``"default"``, ``"arena"``, ``"standin"``), or None for the default
     (``$SELFASSESS_DB``, else the user data directory's database, else the embedded
-    training). Only observations with ``tag`` (all with None)."""
+    training). Only observations with ``tag`` (all with None), and only those recorded for
+    ``domain`` (docs/experience.md: experience belongs to a domain)."""
     from selfassess.assess import experience
 
     # Every call of the API that learns reads its experience here, for its domain.
-    return experience.load_experience(os.fspath(db) if db is not None else None, tag=tag)
+    return experience.load_experience(os.fspath(db) if db is not None else None, domain,
+                                      tag=tag)
 
 
 def _experience(source: Experience | Path | None, domain: Domain) -> Experience:
