@@ -98,8 +98,10 @@ def test_a_up_problem_with_its_own_domain(fetchit: Domain) -> None:
     assert set(problem.domain.actions) == set(fetchit.actions)
     # No companion: an action's one success group is all its effects.
     assert [g.name for g in problem.domain.actions["pickup"].groups] == ["success"]
-    a = selfassess.assess_plan(problem, _up_plan(up), experience="standin", runs=300)
-    assert 0.0 < a.success_probability < 1.0
+    # Another domain (its own name, no failure modes): the FetchIt! experience is not its.
+    with pytest.raises(selfassess.ModelError, match=r"no experience of 7 action\(s\) .*"
+                       r"nothing of domain fetch-largegear-domain \("):
+        selfassess.assess_plan(problem, _up_plan(up), experience="standin", runs=300)
 
 
 def test_a_numeric_up_problem_is_refused_by_name(fetchit: Domain, tmp_path: Path) -> None:
