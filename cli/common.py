@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -89,8 +90,27 @@ def progress(total: int, label: str, enabled: bool = True,
         yield step
 
 
+def finite(data: Any) -> Any:
+    """``data`` with every NaN and infinity replaced by None: JSON has no such numbers, and
+    where one arises the value is undefined (a race's mean over no rollouts); each schema
+    says which fields may be null for that."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: finite(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [finite(v) for v in data]
+    return data
+
+
+def json_text(data: Any) -> str:
+    """The JSON text of a document, indented; never NaN or Infinity (see :func:`finite`)."""
+    return json.dumps(finite(data), indent=2, sort_keys=False, allow_nan=False)
+
+
 def emit_json(data: Any) -> None:
-    """Print JSON to standard output."""
-    click.echo(json.dumps(data, indent=2, sort_keys=False))
+    """Print a JSON document to standard output (docs/json.md; its schema in
+    ``selfassess.schemas``)."""
+    click.echo(json_text(data))
 
 

@@ -24,6 +24,7 @@ from selfassess.cli.common import domain_options, emit_json, engine_option, load
 from selfassess.cli.execute import Episodes, task_or_plan
 
 EVAL_TAG = "eval"
+SCHEMA = "selfassess.evaluation/1"
 
 
 def _slug(text: str) -> str:
@@ -93,7 +94,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     tmp = os.path.join(out_dir, f"expected.jsonl.tmp-{os.getpid()}")
     with open(tmp, "w", encoding="utf-8") as f:
         for one in expected:
-            f.write(json.dumps(one.to_json()) + "\n")
+            f.write(json.dumps(one.to_json(), allow_nan=False) + "\n")
     os.replace(tmp, os.path.join(out_dir, "expected.jsonl"))
 
     runs_path = os.path.join(out_dir, "actual.jsonl")
@@ -115,7 +116,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
             rec = {**RunRecord.of(label, run).to_json(), "episode": episode,
                    "wall_seconds": wall}
             with open(runs_path, "a", encoding="utf-8") as f:
-                f.write(json.dumps(rec) + "\n")
+                f.write(json.dumps(rec, allow_nan=False) + "\n")
                 f.flush()
                 os.fsync(f.fileno())
             done[episode] = rec
@@ -127,6 +128,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     actual_runs = [RunRecord(label, r["success"], float(r["duration"]), r["failure_location"],
                              r["root_cause"]) for r in mine]
     result = compare(expected, actual_runs)
+    result["schema"] = SCHEMA
     result["task"] = label
     result["experience"] = experience.description
     post = scored.assessment.posterior

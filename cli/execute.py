@@ -145,7 +145,7 @@ class Episodes:
 def _append_run(path: str, record: dict[str, Any]) -> None:
     # One line a run, on disk before the next episode starts.
     with open(path, "a", encoding="utf-8") as f:
-        f.write(json.dumps(record) + "\n")
+        f.write(json.dumps(record, allow_nan=False) + "\n")
         f.flush()
         os.fsync(f.fileno())
 

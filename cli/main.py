@@ -106,7 +106,7 @@ def _save_runs(path: str, task: str, scored: Any) -> None:
     tmp = f"{path}.tmp-{os.getpid()}"
     with open(tmp, "w", encoding="utf-8") as f:
         for record in scored.simulation.records(task):
-            f.write(json.dumps(record.to_json()) + "\n")
+            f.write(json.dumps(record.to_json(), allow_nan=False) + "\n")
     os.replace(tmp, path)
 
 
@@ -168,7 +168,8 @@ def ask(question: str, domain_path: str | None, problem_path: str | None, db: st
     scored = _assess(problem, q.task, db, runs, seed, mode, exact, engine, posterior_draws)
     text = answer(q, scored.assessment)
     if as_json:
-        emit_json({"question": question, "kind": q.kind, "task": str(q.task), "answer": text,
+        emit_json({"schema": "selfassess.answer/1", "question": question, "kind": q.kind,
+                   "task": str(q.task), "answer": text,
                    "assessment": scored.assessment.to_json()})
     else:
         click.echo(text)
@@ -178,7 +179,7 @@ def ask(question: str, domain_path: str | None, problem_path: str | None, db: st
 @domain_options
 @db_option
 @sim_options
-@click.option("--json", "as_json", is_flag=True, help="Print JSON: a list of assessments.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def report(domain_path: str | None, problem_path: str | None, db: str | None, runs: int,
            seed: int, mode: str, exact: bool, engine: str, posterior_draws: int,
            as_json: bool) -> None:
@@ -190,7 +191,8 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
                          engine, posterior_draws)
         results.append(scored.assessment)
     if as_json:
-        emit_json([a.to_json() for a in results])
+        emit_json({"schema": "selfassess.report/1",
+                   "assessments": [a.to_json() for a in results]})
         return
     click.echo(("\n\n" + "=" * 78 + "\n\n").join(assessment_text(a) for a in results))
 
@@ -242,20 +244,43 @@ def _store_path(db: str | None) -> str:
 
 
 @experience.command("import")
-@click.argument("file", type=click.Path(dir_okay=False))
+@click.argument("file", type=click.Path(dir_okay=False, allow_dash=True))
 @db_option
 @click.option("--domain", "domain_path", type=click.Path(),
               help="Check records against this domain (default: the bundled FetchIt!).")
-def experience_import(file: str, db: str | None, domain_path: str | None) -> None:
-    """Import FILE (JSON Lines, docs/experience.md): all records or none."""
-    from selfassess.assess.experience import ExperienceStore, read_jsonl
+@click.option("--format", "fmt", type=click.Choice(["jsonl", "csv"]),
+              help="The records' format (default: csv for a .csv or .csv.gz file, else JSON "
+              "Lines).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+def experience_import(file: str, db: str | None, domain_path: str | None, fmt: str | None,
+                      as_json: bool) -> None:
+    """Import FILE (JSON Lines or CSV, docs/experience.md; '-' for standard input): all
+    records or none."""
+    from selfassess.assess.experience import (
+        ExperienceStore,
+        decode_text,
+        experience_format,
+        parse_experience,
+        read_text,
+    )
 
     domain = load_domain(domain_path or bundled_domain_dir())
-    records = read_jsonl(file, domain)
+    if file == "-":
+        name = "<stdin>"
+        text = decode_text(sys.stdin.buffer.read(), name, "standard input")
+    else:
+        name, text = file, read_text(file, "experience file")
+    fmt = fmt or experience_format(file)
+    records = parse_experience(text, name, fmt, domain)
     path = _store_path(db)
     with ExperienceStore(path) as store:
         inserted, dup = store.add_many(records)
         total = store.count()
+    if as_json:
+        emit_json({"schema": "selfassess.import/1", "file": name, "format": fmt,
+                   "database": path, "records": len(records), "imported": inserted,
+                   "already_present": dup, "observations": total})
+        return
     click.echo(f"imported {inserted} observation(s) into {path}"
                + (f" ({dup} already there)" if dup else "") + f"; {total} in all")
 
@@ -265,13 +290,22 @@ def experience_import(file: str, db: str | None, domain_path: str | None) -> Non
 @click.option("--out", type=click.Path(dir_okay=False),
               help="Write to this file (.jsonl or .jsonl.gz) instead of standard output.")
 @click.option("--tag", help="Only observations with this tag.")
-def experience_export(db: str | None, out: str | None, tag: str | None) -> None:
+@click.option("--json", "as_json", is_flag=True,
+              help="With --out: print what was written as JSON (docs/json.md).")
+def experience_export(db: str | None, out: str | None, tag: str | None,
+                      as_json: bool) -> None:
     """Export observations as JSON Lines."""
     from selfassess.assess.experience import load_experience, write_jsonl
 
+    if as_json and not out:
+        raise click.UsageError("--json needs --out FILE: without it the records themselves "
+                               "go to standard output")
     exp = load_experience(db, tag=tag)
     n = write_jsonl(exp.observations, out)
-    if out:
+    if as_json:
+        emit_json({"schema": "selfassess.export/1", "experience": exp.description,
+                   "tag": tag, "file": out, "observations": n})
+    elif out:
         click.echo(f"exported {n} observation(s) to {out}")
 
 
@@ -322,8 +356,9 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
 @click.option("--db", type=click.Path(dir_okay=False), required=True,
               help="Experience database to record into (resumes what is there).")
 @domain_options
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str, seed: int,
-          db: str, domain_path: str | None, problem_path: str | None) -> None:
+          db: str, domain_path: str | None, problem_path: str | None, as_json: bool) -> None:
     """Execute a training protocol and record every observation as it finishes.
 
     Interrupted, it resumes where it stopped when run again with the same options.
@@ -369,6 +404,12 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
         ran = run_training(problem, episodes, store, make_world, seed=seed,
                            source=f"{backend}", progress=tick)
         total = store.count()
+    if as_json:
+        emit_json({"schema": "selfassess.training/1", "backend": backend,
+                   "protocol": protocol, "seed": seed, "database": db,
+                   "episodes": len(episodes), "ran": ran,
+                   "already_recorded": len(episodes) - ran, "observations": total})
+        return
     click.echo(f"ran {ran} episode(s) ({len(episodes) - ran} already recorded); "
                f"{total} observation(s) in {db}")
 
@@ -377,11 +418,17 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
 
 @cli.command("check")
 @domain_options
-def check(domain_path: str | None, problem_path: str | None) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+def check(domain_path: str | None, problem_path: str | None, as_json: bool) -> None:
     """Check a domain (and a problem) and show what was read: DNF pre-conditions, scripts."""
     from selfassess.domains.model import dnf_str
 
     domain, problem = load(domain_path, problem_path)
+    if as_json:
+        from selfassess.cli.domain_json import check_json
+
+        emit_json(check_json(domain, problem))
+        return
     click.echo(f"domain {domain.name}: {len(domain.actions)} actions, "
                f"{len(domain.scripts)} scripts; problem {problem.name}: "
                f"{len(problem.objects)} objects")

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from typing import Any, cast
 
 import click
 
-from selfassess.cli.common import db_option, domain_options, emit_json, engine_option, load
+from selfassess.cli.common import (
+    db_option,
+    domain_options,
+    emit_json,
+    engine_option,
+    json_text,
+    load,
+)
 from selfassess.domains.model import Problem
 
 
@@ -171,7 +177,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
                      mode=cast(Mode, mode), task=goal, planner=info, engine=engine)
     fmt = "json" if as_json else fmt
     if fmt == "json":
-        text = json.dumps(to_json(result), indent=2)
+        text = json_text(to_json(result))
     elif fmt == "markdown":
         text = render.markdown(result)
     elif fmt == "html":

@@ -15,7 +15,6 @@ training, so the first run already knows what the training taught.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from typing import Any, cast
@@ -23,7 +22,14 @@ from typing import Any, cast
 import click
 import numpy as np
 
-from selfassess.cli.common import domain_options, emit_json, engine_option, load, progress
+from selfassess.cli.common import (
+    domain_options,
+    emit_json,
+    engine_option,
+    json_text,
+    load,
+    progress,
+)
 
 SCHEMA = "selfassess.run-report/1"
 
@@ -204,7 +210,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                        "success_probability_before": p0, "success_probability_after": p1},
             "comparison": cmp,
         }
-        _atomic(os.path.join(out_dir, "report.json"), json.dumps(report, indent=2))
+        _atomic(os.path.join(out_dir, "report.json"), json_text(report))
         if as_json:
             emit_json(report)
         else:

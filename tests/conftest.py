@@ -4,15 +4,25 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
+from typing import Any
 
 import pytest
 
+from selfassess import schemas
 from selfassess.assess.experience import Experience, Observation, embedded
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.model import Atom, Domain, Problem, apply, binding_of, ground_conj
 
 HERE = os.path.dirname(__file__)
 SHUTTLE = os.path.join(HERE, "domains", "shuttle")
+
+
+def document(text: str) -> Any:
+    """A JSON output of selfassess, checked: JSON as JSON is written (no NaN, no Infinity)
+    that fits the schema its ``"schema"`` key names."""
+    data = schemas.loads(text)
+    schemas.validate_document(data)
+    return data
 
 
 @pytest.fixture(scope="session")

@@ -4,7 +4,6 @@ observed as one, the registry checked both ways, the command line."""
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sqlite3
@@ -26,6 +25,8 @@ from selfassess.domains.tasks import parse_task
 from selfassess.drake_arena.executors import REGISTRY, TABLE_I, check_registry
 from selfassess.drake_arena.motion import P_GQ
 from selfassess.drake_arena.world import Arenas
+
+from conftest import document
 
 pytestmark = pytest.mark.drake
 
@@ -197,7 +198,7 @@ def test_execute_command_records_and_writes_a_replay(tmp_path: Path) -> None:
     result = CliRunner().invoke(cli, ["execute", "fetch(robot, screw1, caddy)", "--seed", "2",
                                       "--db", db, "--record", html, "--json"])
     assert result.exit_code == 0, result.output
-    data = json.loads(result.stdout)
+    data = document(result.stdout)
     assert data["schema"] == "selfassess.execution/1" and data["backend"] == "drake"
     assert len(data["observations"]) >= 1 and data["recorded_into"] == db
     with ExperienceStore(db, create=False) as store:
@@ -246,7 +247,7 @@ def test_execute_a_plan_in_monitor_mode(tmp_path: Path) -> None:
     result = CliRunner().invoke(cli, ["execute", "--plan", str(plan), "--problem", str(problem),
                                       "--seed", "1", "--mode", "monitor", "--json"])
     assert result.exit_code == 0, result.output
-    data = json.loads(result.stdout)
+    data = document(result.stdout)
     assert data["mode"] == "monitor" and data["recorded_into"] is None
     steps = [o["action"] for o in data["observations"]]
     # pickup grasps by itself here (its third pre-condition): no grasp step was planned.
@@ -263,7 +264,7 @@ def test_evaluate_compares_and_resumes(tmp_path: Path) -> None:
             "--out", str(out), "--json"]
     first = CliRunner().invoke(cli, args)
     assert first.exit_code == 0, first.output
-    data = json.loads(first.stdout)
+    data = document(first.stdout)
     assert data["actual"]["runs"] == 2 and data["expected"]["runs"] == 200
     assert data["experience"].startswith("embedded arena training")
     # Besides the Monte-Carlo interval, the interval the experience allows, and whether
@@ -281,7 +282,7 @@ def test_evaluate_compares_and_resumes(tmp_path: Path) -> None:
         n = store.count()
         assert n >= 2 and not list(store.observations(tag="train"))  # kept out of learning
     again = CliRunner().invoke(cli, args)
-    assert json.loads(again.stdout) == data  # resumed: nothing ran twice
+    assert document(again.stdout) == data  # resumed: nothing ran twice
     assert (out / "actual.jsonl").read_text().splitlines() == lines
     with ExperienceStore(str(out / "eval.db"), create=False) as store:
         assert store.count() == n

@@ -12,6 +12,8 @@ from click.testing import CliRunner
 from selfassess.assess.experience import ExperienceStore, embedded
 from selfassess.cli.main import cli
 
+from conftest import document
+
 TASK = "fetch(robot, largegear, caddy)"
 
 
@@ -22,7 +24,7 @@ def invoke(*args: str) -> str:
 
 
 def test_assess_json_has_the_documented_fields() -> None:
-    data = json.loads(invoke("assess", TASK, "--runs", "300", "--seed", "1", "--json",
+    data = document(invoke("assess", TASK, "--runs", "300", "--seed", "1", "--json",
                              "--db", "standin"))
     for key in ("success_probability", "success_interval", "duration", "failure_locations",
                 "most_likely_failure", "failure_states", "backed_off", "root_causes"):
@@ -70,7 +72,7 @@ def test_monitor_reports_root_causes() -> None:
     ("How long will it take to fetch a screw?", "duration", "fetch(robot, screw1, caddy)"),
 ])
 def test_ask(question: str, kind: str, task: str) -> None:
-    data = json.loads(invoke("ask", question, "--runs", "200", "--json", "--db", "standin"))
+    data = document(invoke("ask", question, "--runs", "200", "--json", "--db", "standin"))
     assert data["kind"] == kind and data["task"] == task
     text = data["answer"]
     if kind in ("all", "success"):
@@ -96,7 +98,7 @@ def test_experience_import_export_summary(tmp_path: Path) -> None:
     assert msg.startswith(f"imported {n} observation(s)")
     again = invoke("experience", "import", str(out), "--db", str(db))
     assert "imported 0 observation(s)" in again and f"{n} already there" in again
-    summary = json.loads(invoke("experience", "summary", "--db", str(db), "--json"))
+    summary = document(invoke("experience", "summary", "--db", str(db), "--json"))
     assert summary["observations"] == n
     rows = {(r["call"], r["pre"]): r for r in summary["actions"]}
     assert rows[("pickup(robot, largegear)", "Π_1")]["n"] > 25
@@ -111,7 +113,7 @@ def test_train_resumes(tmp_path: Path) -> None:
     assert first.startswith("ran 7 episode(s) (0 already recorded)")
     second = invoke(*args)
     assert second.startswith("ran 0 episode(s) (7 already recorded)")
-    data = json.loads(invoke("assess", TASK, "--db", db, "--runs", "100", "--json"))
+    data = document(invoke("assess", TASK, "--db", db, "--runs", "100", "--json"))
     assert data["experience"].startswith(f"database {db}")
     assert data["backed_off"]  # one fetch of each part leaves much to back off
 
@@ -122,7 +124,7 @@ def test_compare_expected_with_actual(tmp_path: Path) -> None:
            str(exp))
     invoke("assess", TASK, "--runs", "400", "--seed", "2", "--db", "standin", "--save-runs",
            str(act))
-    data = json.loads(invoke("compare", str(exp), str(act), "--json"))
+    data = document(invoke("compare", str(exp), str(act), "--json"))
     assert data["expected"]["runs"] == 400 and data["actual"]["runs"] == 400
     assert isinstance(data["expected_inside_actual_interval"], bool)
     # Same model, different seeds: the two success rates differ by sampling noise alone,
@@ -143,7 +145,7 @@ def test_plan_file(tmp_path: Path) -> None:
     plan.write_text("(goto robot largegear caddy)\n(find robot largegear)\n"
                     "(opengripper robot)\n(pickup robot largegear)\n"
                     "(carry robot largegear caddy)\n(place robot largegear caddy)\n")
-    data = json.loads(invoke("assess", "--plan", str(plan), "--problem",
+    data = document(invoke("assess", "--plan", str(plan), "--problem",
                              _problem("fetch-largegear.pddl"), "--runs", "300", "--json",
                              "--db", "standin"))
     assert data["task"].startswith("plan ")
@@ -159,8 +161,8 @@ def _problem(name: str) -> str:
 def test_check_and_report() -> None:
     out = invoke("check")
     assert "action pickup(?a, ?p)" in out and "Π_2" in out
-    rep = json.loads(invoke("report", "--runs", "100", "--json", "--db", "standin"))
-    assert [r["task"] for r in rep] == ["fetch(robot, largegear, caddy)",
+    rep = document(invoke("report", "--runs", "100", "--json", "--db", "standin"))
+    assert [r["task"] for r in rep["assessments"]] == ["fetch(robot, largegear, caddy)",
                                         "assemble(robot, caddy)"]
 
 
@@ -180,8 +182,8 @@ def test_execute_episodes_save_runs_for_compare(tmp_path: Path) -> None:
     assert out.splitlines()[0].startswith("episode 1/20: ")
     assert " of 20 succeeded: " in out.splitlines()[-1]
     lines = Path(act).read_text().splitlines()
-    assert len(lines) == 20 and json.loads(lines[0])["schema"] == "selfassess.run/1"
-    data = json.loads(invoke("compare", exp, act, "--json"))
+    assert len(lines) == 20 and document(lines[0])["schema"] == "selfassess.run/1"
+    data = document(invoke("compare", exp, act, "--json"))
     assert data["actual"]["runs"] == 20 and data["expected"]["runs"] == 200
     # Evaluation runs are tagged: they stay out of the experience assessments learn from.
     with ExperienceStore(db, create=False) as store:
@@ -189,7 +191,7 @@ def test_execute_episodes_save_runs_for_compare(tmp_path: Path) -> None:
         assert not list(store.observations(tag="train"))
     again = invoke("execute", TASK, "--backend", "standin", "--episodes", "20", "--seed", "4",
                    "--json")
-    episodes = json.loads(again)["episodes"]
+    episodes = document(again)["episodes"]
     same = [json.loads(line)["duration"] for line in lines]
     assert [e["duration"] for e in episodes] == same  # same seed, same episodes
 
@@ -216,7 +218,7 @@ def test_train_completes_an_episode_cut_short(tmp_path: Path) -> None:
 
 
 def test_assess_with_the_arena_training() -> None:
-    data = json.loads(invoke("assess", TASK, "--runs", "300", "--db", "arena", "--json"))
+    data = document(invoke("assess", TASK, "--runs", "300", "--db", "arena", "--json"))
     assert data["experience"].startswith("embedded arena training: the Drake FetchIt! arena")
     assert data["standin_experience"] is False
     # Every step of fetch was trained: its outcomes come from its own observations; only the

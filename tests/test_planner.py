@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -24,7 +23,7 @@ from selfassess.planner.engines import ENGINES, EngineSpec, engine_spec, prepare
 from selfassess.planner.isolate import WorkerTimeout, run_isolated
 from selfassess.planner.rank import Options, rank
 
-from conftest import HERE, observe
+from conftest import HERE, document, observe
 
 ROUTES = os.path.join(HERE, "domains", "routes")
 FETCH_LARGEGEAR = "fetch-largegear.pddl"
@@ -242,7 +241,7 @@ def test_rank_json_and_plan_files(tmp_path: Path) -> None:
                                       "3", "--runs", "100", "--json", "--by", "time",
                                       "--db", "default"])
     assert result.exit_code == 0, result.stderr
-    data = json.loads(result.stdout)
+    data = document(result.stdout)
     assert data["criterion"] == "time" and data["schema"] == "selfassess.ranking/1"
     scores = [p["score"] for p in data["plans"]]
     assert scores == sorted(scores)  # expected time: lower first
@@ -275,7 +274,7 @@ def test_rank_race_cli() -> None:
             "place-onboard", "--without", "deliver-onboard"]
     result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
-    data = json.loads(result.stdout)
+    data = document(result.stdout)
     assert data["schema"] == "selfassess.race/1" and len(data["plans"]) == 4
     left = [p for p in data["plans"] if p["dropped_after"] is None]
     assert left and data["rollouts"] == sum(p["rollouts"] for p in data["plans"])
@@ -284,6 +283,6 @@ def test_rank_race_cli() -> None:
             mean, se = p["behind"]
             assert mean > data["z"] * se  # the stopping rule, as documented
     again = CliRunner().invoke(cli, args)
-    assert json.loads(again.stdout) == data  # seeded
+    assert document(again.stdout) == data  # seeded
     bad = CliRunner().invoke(cli, ["rank", "--race", "--mode", "monitor"])
     assert bad.exit_code == 2 and "strict" in bad.stderr

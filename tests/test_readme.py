@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import shlex
 import sqlite3
 import subprocess
 import sys
+
+from conftest import document
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -50,7 +51,7 @@ def test_main_job_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
         assert f"[{step}/5] " in out
     assert "stand-in" not in out
     run_dir = tmp_path / "selfassess-run"
-    report = json.loads((run_dir / "report.json").read_text(encoding="utf-8"))
+    report = document((run_dir / "report.json").read_text(encoding="utf-8"))
     assert report["schema"] == "selfassess.run-report/1"
     assert len(report["ranking"]["plans"]) == 2
     # The chosen plan is the best ranked one, and only actions the arena executes.
