@@ -9,10 +9,8 @@ exchange format (``docs/experience.md``); an import takes the whole file or noth
 from __future__ import annotations
 
 import contextlib
-import csv
 import gzip
 import hashlib
-import io
 import json
 import math
 import os
@@ -190,19 +188,6 @@ def read_text(path: str, what: str) -> str:
         raise ExperienceError(f"{what} is not UTF-8 text", Position(path, 1, 1)) from exc
 
 
-def decode_text(data: bytes, name: str, what: str) -> str:
-    """Bytes read from a stream (standard input) as text: gunzipped when they are gzip's,
-    then UTF-8; errors at ``name:1:1``."""
-    try:
-        if data[:2] == b"\x1f\x8b":
-            data = gzip.decompress(data)
-        return data.decode("utf-8")
-    except (OSError, EOFError) as exc:
-        raise ExperienceError(f"cannot read {what}: {exc}", Position(name, 1, 1)) from exc
-    except UnicodeDecodeError as exc:
-        raise ExperienceError(f"{what} is not UTF-8 text", Position(name, 1, 1)) from exc
-
-
 def json_lines(path: str, what: str) -> Iterator[tuple[Position, Any]]:
     """The records of a JSON Lines file (``.gz`` too) with their positions; blank lines are
     skipped, and a line that is not JSON is an error at its ``file:line:col``."""
@@ -225,86 +210,6 @@ def parse_json_lines(text: str, name: str) -> Iterator[tuple[Position, Any]]:
             raise ExperienceError(f"not valid JSON: {msg}{hint}",
                                   Position(name, i, exc.colno)) from None
         yield Position(name, i, 1), record
-
-
-# CSV: one record a row under a header naming its columns; the list fields hold their
-# items separated by ';' (atoms have commas of their own), an empty cell is an empty list.
-CSV_COLUMNS = (*REQUIRED, "time", "source", "path", "episode", "tag", "uid")
-CSV_LISTS = ("args", "before", "after")
-FORMATS = ("jsonl", "csv")
-_NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
-
-
-def experience_format(name: str) -> str:
-    """The format a file's name says: ``csv`` for ``.csv`` (``.csv.gz``), else ``jsonl``."""
-    return "csv" if name.lower().removesuffix(".gz").endswith(".csv") else "jsonl"
-
-
-def _csv_header(row: list[str], pos: Position) -> list[str]:
-    header = [c.strip() for c in row]
-    header[0] = header[0].removeprefix("\ufeff")  # the byte-order mark spreadsheets write
-    unknown = [c for c in header if c not in CSV_COLUMNS]
-    twice = sorted({c for c in header if header.count(c) > 1})
-    missing = [c for c in REQUIRED if c not in header]
-    if unknown or twice or missing:
-        what = (f"unknown column(s) {', '.join(repr(c) for c in unknown)}" if unknown else
-                f"column(s) {', '.join(twice)} given twice" if twice else
-                f"missing column(s) {', '.join(missing)}")
-        raise ExperienceError(f"{what}; columns: {', '.join(CSV_COLUMNS)} (the first "
-                              f"{len(REQUIRED)} required)", pos)
-    return header
-
-
-def csv_record(header: list[str], row: list[str]) -> dict[str, Any]:
-    """The JSON record of a CSV row: list cells split at ';', a number cell for
-    ``duration`` read as a number, other empty cells left out (a missing optional field)."""
-    record: dict[str, Any] = {}
-    for column, raw in zip(header, row, strict=True):
-        cell = raw.strip()
-        if column in CSV_LISTS:
-            record[column] = [item.strip() for item in cell.split(";")] if cell else []
-        elif column == "duration" and _NUMBER.match(cell):
-            record[column] = float(cell)
-        elif cell:
-            record[column] = cell
-    return record
-
-
-def parse_csv(text: str, name: str) -> Iterator[tuple[Position, dict[str, Any]]]:
-    """The records of CSV text read from ``name`` (docs/experience.md), each with the
-    position of its row; blank rows are skipped."""
-    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
-    header: list[str] | None = None
-    line = 1
-    try:
-        for row in reader:
-            pos, line = Position(name, line, 1), reader.line_num + 1
-            if not any(c.strip() for c in row):
-                continue
-            if header is None:
-                header = _csv_header(row, pos)
-                continue
-            if len(row) != len(header):
-                last = reader.line_num > text.rstrip("\r\n").count("\n")
-                hint = " (the last line is cut short: was the file truncated?)" \
-                    if last and len(row) < len(header) else ""
-                raise ExperienceError(f"the row has {len(row)} cell(s), the header "
-                                      f"{len(header)} column(s){hint}", pos)
-            yield pos, csv_record(header, row)
-    except csv.Error as exc:
-        raise ExperienceError(f"not valid CSV: {exc}", Position(name, reader.line_num, 1)) \
-            from None
-
-
-def parse_experience(text: str, name: str, fmt: str,
-                     domain: Domain | None) -> list[Observation]:
-    """Check every record of an experience text in format ``fmt`` (``jsonl`` or ``csv``)
-    and build its observations; the first bad record is an error at its position."""
-    if fmt not in FORMATS:
-        raise ExperienceError(f"unknown format '{fmt}'; formats: {', '.join(FORMATS)}",
-                              Position(name, 1, 1))
-    records = parse_csv(text, name) if fmt == "csv" else parse_json_lines(text, name)
-    return [observation_from_json(record, domain, pos) for pos, record in records]
 
 
 def read_jsonl(path: str, domain: Domain | None) -> list[Observation]:

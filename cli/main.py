@@ -256,13 +256,8 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
                       as_json: bool) -> None:
     """Import FILE (JSON Lines or CSV, docs/experience.md; '-' for standard input): all
     records or none."""
-    from selfassess.assess.experience import (
-        ExperienceStore,
-        decode_text,
-        experience_format,
-        parse_experience,
-        read_text,
-    )
+    from selfassess.assess.experience import ExperienceStore, read_text
+    from selfassess.assess.records import decode_text, experience_format, parse_experience
 
     domain = load_domain(domain_path or bundled_domain_dir())
     if file == "-":

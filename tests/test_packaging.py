@@ -21,6 +21,10 @@ NEEDED = [
     "selfassess/domains/fetchit/problems/fetch-largegear.pddl",
     "selfassess/cli/main.py",
     "selfassess/planner/planfile.py",
+    "selfassess/schemas/__init__.py",
+    "selfassess/schemas/common.schema.json",
+    "selfassess/schemas/assessment-v1.schema.json",
+    "selfassess/schemas/experience-record-v1.schema.json",
 ]
 
 

@@ -183,14 +183,14 @@ def test_export_json_needs_a_file() -> None:
     assert "--json needs --out FILE" in result.stderr and not result.stdout
 
 
-def test_a_record_with_a_domain_fits(assessment: dict[str, Any]) -> None:
+def test_a_record_with_a_domain_fits() -> None:
     record = {"action": "find", "args": ["robot", "screw1"], "before": [], "after": [],
               "duration": 1.0, "domain": {"name": "fetchit", "fingerprint": "ab12"}}
     schemas.validate(schemas.EXPERIENCE_RECORD, record)
     schemas.validate(schemas.EXPERIENCE_RECORD, {**record, "domain": None})
     with pytest.raises(schemas.SchemaError, match="'fingerprint' is a required"):
         schemas.validate(schemas.EXPERIENCE_RECORD, {**record, "domain": {"name": "x"}})
-    with pytest.raises(schemas.SchemaError, match="-1.0 is less than the minimum of 0"):
+    with pytest.raises(schemas.SchemaError, match=r"-1\.0 is less than the minimum of 0"):
         schemas.validate(schemas.EXPERIENCE_RECORD, {**record, "duration": -1.0})
 
 
