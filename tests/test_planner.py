@@ -226,7 +226,7 @@ def test_searches_die_with_a_killed_parent() -> None:
 
 
 @pytest.mark.parametrize("fmt,marker", [("text", "Choice: plan"), ("markdown", "| rank |"),
-                                        ("html", "<svg")])
+                                        ("html", "<svg"), ("json", "selfassess.ranking/1")])
 def test_rank_formats(fmt: str, marker: str, tmp_path: Path) -> None:
     out = tmp_path / f"r.{fmt}"
     result = CliRunner().invoke(cli, ["rank", "--problem", _fetchit(FETCH_LARGEGEAR), "-k",
@@ -234,6 +234,8 @@ def test_rank_formats(fmt: str, marker: str, tmp_path: Path) -> None:
                                       "--db", "default"])
     assert result.exit_code == 0, result.output + result.stderr
     assert marker in out.read_text()
+    if fmt == "json":
+        document(out.read_text())
 
 
 def test_rank_json_and_plan_files(tmp_path: Path) -> None:
