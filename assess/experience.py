@@ -96,6 +96,14 @@ def content_uid(obs: Observation) -> str:
     return hashlib.sha256(body.encode()).hexdigest()[:32]
 
 
+def stamped(obs: Observation, domain: DomainTag) -> Observation:
+    """``obs`` as a record of ``domain``. A uid that was the hash of its content becomes the
+    hash of its content with the domain, so the same record reaches the same uid whether it
+    came with its domain or was given one; a uid assigned otherwise is kept."""
+    derived = not obs.uid or obs.uid == content_uid(obs)
+    return replace(obs, domain=domain, uid="" if derived else obs.uid).with_uid()
+
+
 def now_iso() -> str:
     """The current time, UTC, ISO 8601."""
     return datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
@@ -200,16 +208,26 @@ def _open_text(path: str) -> Any:
     return open(path, encoding="utf-8")
 
 
-def json_lines(path: str, what: str) -> Iterator[tuple[Position, Any]]:
-    """The records of a JSON Lines file (``.gz`` too) with their positions; blank lines are
-    skipped, and a line that is not JSON is an error at its ``file:line:col``."""
+def read_text(path: str, what: str) -> str:
+    """The text of a file (``.gz`` too); an unreadable or non-UTF-8 file is an error at
+    ``path:1:1``."""
     try:
         with _open_text(path) as f:
-            text = f.read()
+            return str(f.read())
     except (OSError, EOFError) as exc:
         raise ExperienceError(f"cannot read {what}: {exc}", Position(path, 1, 1)) from exc
     except UnicodeDecodeError as exc:
         raise ExperienceError(f"{what} is not UTF-8 text", Position(path, 1, 1)) from exc
+
+
+def json_lines(path: str, what: str) -> Iterator[tuple[Position, Any]]:
+    """The records of a JSON Lines file (``.gz`` too) with their positions; blank lines are
+    skipped, and a line that is not JSON is an error at its ``file:line:col``."""
+    return parse_json_lines(read_text(path, what), path)
+
+
+def parse_json_lines(text: str, name: str) -> Iterator[tuple[Position, Any]]:
+    """The records of JSON Lines text read from ``name``, as :func:`json_lines` gives."""
     lines = text.split("\n")
     for i, line in enumerate(lines, start=1):
         if not line.strip():
@@ -222,8 +240,8 @@ def json_lines(path: str, what: str) -> Iterator[tuple[Position, Any]]:
             # json's messages end "... at" (the position, which the error gives itself).
             msg = re.sub(r"\s+(starting\s+)?at$", "", exc.msg)
             raise ExperienceError(f"not valid JSON: {msg}{hint}",
-                                  Position(path, i, exc.colno)) from None
-        yield Position(path, i, 1), record
+                                  Position(name, i, exc.colno)) from None
+        yield Position(name, i, 1), record
 
 
 def read_jsonl(path: str, domain: Domain | None) -> list[Observation]:
@@ -488,11 +506,7 @@ class ExperienceStore:
         return inserted, len(rows) - inserted
 
     def _stamped(self, obs: Observation) -> Observation:
-        if obs.domain is None and self.domain is not None:
-            # The uid is the content's with its domain: an unstamped uid would not be.
-            return replace(obs, domain=self.domain, uid="" if not obs.uid or
-                           obs.uid == content_uid(obs) else obs.uid)
-        return obs
+        return stamped(obs, self.domain) if obs.domain is None and self.domain else obs
 
     def observations(self, *, tag: str | None = None,
                      domain: DomainTag | None = None) -> list[Observation]:
@@ -633,7 +647,7 @@ def embedded(name: str = "default", domain: Domain | None = None) -> Experience:
     with resources.as_file(data / f"{stem}.jsonl.gz") as path:
         obs = read_jsonl(str(path), None)
     if recorded is not None:
-        obs = [replace(o, domain=recorded) for o in obs]
+        obs = [stamped(o, recorded) for o in obs]
     return Experience(tuple(obs), label, prov, recorded)
 
 

@@ -25,6 +25,7 @@ from selfassess.cli.execute import Episodes, task_or_plan
 from selfassess.domains.identity import domain_tag
 
 EVAL_TAG = "eval"
+SCHEMA = "selfassess.evaluation/1"
 
 
 def _slug(text: str) -> str:
@@ -94,7 +95,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     tmp = os.path.join(out_dir, f"expected.jsonl.tmp-{os.getpid()}")
     with open(tmp, "w", encoding="utf-8") as f:
         for one in expected:
-            f.write(json.dumps(one.to_json()) + "\n")
+            f.write(json.dumps(one.to_json(), allow_nan=False) + "\n")
     os.replace(tmp, os.path.join(out_dir, "expected.jsonl"))
 
     runs_path = os.path.join(out_dir, "actual.jsonl")
@@ -116,7 +117,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
             rec = {**RunRecord.of(label, run).to_json(), "episode": episode,
                    "wall_seconds": wall}
             with open(runs_path, "a", encoding="utf-8") as f:
-                f.write(json.dumps(rec) + "\n")
+                f.write(json.dumps(rec, allow_nan=False) + "\n")
                 f.flush()
                 os.fsync(f.fileno())
             done[episode] = rec
@@ -128,6 +129,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     actual_runs = [RunRecord(label, r["success"], float(r["duration"]), r["failure_location"],
                              r["root_cause"]) for r in mine]
     result = compare(expected, actual_runs)
+    result["schema"] = SCHEMA
     result["task"] = label
     result["experience"] = experience.description
     post = scored.assessment.posterior

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from conftest import document
 
 from selfassess.assess.experience import (
     ExperienceStore,
@@ -112,12 +113,13 @@ def test_the_leak_is_closed_and_init_makes_it_assessable(gripper: tuple[Path, Pa
                           "opengripper (experience: embedded default: nothing of domain "
                           "gripper1")
     assert f"selfassess init {domain} writes one" in err and len(err.splitlines()) == 1
-    code, _, err = run(["init", str(domain)])
+    code, out, err = run(["init", str(domain), "--json"])
     assert code == 0, err
+    assert document(out)["placeholder_priors"] == ["lift", "opengripper"]
     assert (domain.parent / "domain.assess").read_text().count("PLACEHOLDER") == 3
     code, out, err = run([*args, "--json", "--runs", "4000"], env)
     assert code == 0, err
-    report = json.loads(out)
+    report = document(out)
     # The placeholder prior is success 0.5: within 4.5 standard errors at 4,000 runs.
     assert abs(report["success_probability"] - 0.5) < 4.5 * math.sqrt(0.25 / 4000)
     assert report["backed_off"] == ["opengripper(robot) [Π] outcomes: backed off to the prior "
@@ -153,6 +155,14 @@ def test_a_store_serves_each_domain_its_own(gripper: tuple[Path, Path],
                               frozenset(), 1.0))
     exp = load_experience(db, other)
     assert len(exp.observations) == 6
+    code, out, err = run(["experience", "summary", "--db", db, "--domain", str(gripper[0]),
+                          "--problem", str(gripper[1]), "--json"])
+    assert code == 0, err
+    summary = document(out)
+    assert summary["domain"] == domain_tag(other).to_json()
+    assert summary["other_domains"] == [{"domain": str(domain_tag(twin)), "observations": 3},
+                                        {"domain": "no domain recorded, not this domain's "
+                                         "actions", "observations": 1}]
     assert {o.domain for o in exp.observations} == {domain_tag(other), None}
     assert exp.elsewhere == ((str(domain_tag(twin)), 3),
                              ("no domain recorded, not this domain's actions", 1))
