@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from conftest import document
 
 from selfassess.assess.experience import (
     ExperienceStore,
@@ -23,6 +22,8 @@ from selfassess.cli.main import cli
 from selfassess.domains import load_domain, load_problem
 from selfassess.domains.identity import DomainTag, domain_tag, fingerprint
 from selfassess.domains.model import Atom, Domain
+
+from conftest import document
 
 GRIPPER = """(define (domain gripper1)
   (:requirements :strips :typing :negative-preconditions)
