@@ -10,6 +10,7 @@ declares, and every back-off is reported; with nothing left, a :class:`ModelErro
 
 from __future__ import annotations
 
+import copy
 import itertools
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping
@@ -198,6 +199,16 @@ class LearnedModel:
                     counts.modes[gi][cls.modes[gi]] += 1
             counts.durations[label].append(obs.duration)
             counts.all_durations.append(obs.duration)
+
+    def for_domain(self, domain: Domain) -> LearnedModel:
+        """This model, sharing everything it learned, for a domain with the same actions and
+        more scripts (a task's continuation scripts, :mod:`selfassess.assess.continuation`)."""
+        if domain.actions is not self.domain.actions and \
+                dict(domain.actions) != dict(self.domain.actions):
+            raise ValueError("for_domain needs the same actions")
+        view = copy.copy(self)
+        view.domain = domain
+        return view
 
     def lacking(self, target: Action | Script) -> list[str]:
         """The primitive actions ``target`` may run (itself, or every action its script
