@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from selfassess.domains.errors import DomainError, choices
-from selfassess.domains.model import Atom, Conj, Dnf, Literal, Param
+from selfassess.domains.model import EQUALITY, Atom, Conj, Dnf, Literal, Param
 from selfassess.domains.sexp import SExp, SList, Sym, describe
 
 CONNECTIVES = ("and", "or", "not", "imply")
@@ -58,8 +58,9 @@ Formula = FAtom | FOp
 
 
 def parse_typed_list(node: SList, *, variables: bool, types: Mapping[str, str | None],
-                     what: str) -> list[tuple[Sym, str]]:
-    """Read ``a b - t c`` (or ``?a ?b - t``) into (name, type) pairs; untyped is ``object``."""
+                     what: str, unique: bool = True) -> list[tuple[Sym, str]]:
+    """Read ``a b - t c`` (or ``?a ?b - t``) into (name, type) pairs; untyped is ``object``.
+    ``unique``: a name listed twice is an error."""
     out: list[tuple[Sym, str]] = []
     pending: list[Sym] = []
     items = list(node.items)
@@ -91,7 +92,7 @@ def parse_typed_list(node: SList, *, variables: bool, types: Mapping[str, str | 
         i += 1
     out.extend((s, "object") for s in pending)
     seen: set[str] = set()
-    for sym, _ in out:
+    for sym, _ in out if unique else ():
         if sym.lower in seen:
             raise DomainError(f"'{sym.text}' is declared twice in {what}", sym.pos)
         seen.add(sym.lower)
@@ -123,20 +124,7 @@ def read_atom(node: SList, scope: Mapping[str, str], sig: Signature) -> Atom:
             raise DomainError(f"argument of '{pred}' must be a name, found {describe(arg)}",
                               arg.pos)
         name = arg.lower
-        if name.startswith("?"):
-            if name not in scope:
-                raise DomainError(
-                    f"unknown variable '{arg.text}'; variables in scope: {choices(scope)}",
-                    arg.pos,
-                )
-            typ = scope[name]
-        else:
-            if name not in sig.objects:
-                raise DomainError(
-                    f"unknown object '{arg.text}'; valid objects: {choices(sig.objects)}",
-                    arg.pos,
-                )
-            typ = sig.objects[name]
+        typ = _term_type(arg, scope, sig)
         if not sig.is_subtype(typ, param.type):
             raise DomainError(
                 f"type mismatch: '{arg.text}' is a {typ}, but argument {param.name} of "
@@ -145,6 +133,40 @@ def read_atom(node: SList, scope: Mapping[str, str], sig: Signature) -> Atom:
             )
         out.append(name)
     return Atom(pred, tuple(out))
+
+
+def read_equality(node: SList, scope: Mapping[str, str], sig: Signature) -> Atom:
+    """Check ``(= a b)`` (PDDL's ``:equality``): two variables in scope or objects."""
+    head = node.items[0]
+    args = node.items[1:]
+    if len(args) != 2:
+        raise DomainError(f"'=' takes 2 arguments, given {len(args)}", head.pos)
+    out: list[str] = []
+    for arg in args:
+        if not isinstance(arg, Sym):
+            raise DomainError(f"argument of '=' must be a name, found {describe(arg)}",
+                              arg.pos)
+        _term_type(arg, scope, sig)
+        out.append(arg.lower)
+    return Atom(EQUALITY, tuple(out))
+
+
+def _term_type(arg: Sym, scope: Mapping[str, str], sig: Signature) -> str:
+    """The type of a variable in scope or of an object; an error names the valid ones."""
+    name = arg.lower
+    if name.startswith("?"):
+        if name not in scope:
+            raise DomainError(
+                f"unknown variable '{arg.text}'; variables in scope: {choices(scope)}",
+                arg.pos,
+            )
+        return scope[name]
+    if name not in sig.objects:
+        raise DomainError(
+            f"unknown object '{arg.text}'; valid objects: {choices(sig.objects)}",
+            arg.pos,
+        )
+    return sig.objects[name]
 
 
 def read_formula(node: SExp, scope: Mapping[str, str], sig: Signature) -> Formula:
@@ -169,7 +191,9 @@ def read_formula(node: SExp, scope: Mapping[str, str], sig: Signature) -> Formul
             raise DomainError(f"'{op}' takes {want} formula(s), given {len(node.items) - 1}",
                               head.pos)
         return FOp(op, tuple(read_formula(a, scope, sig) for a in node.items[1:]))
-    if op in ("exists", "forall", "when", "=", "increase", "decrease", "assign"):
+    if op == "=":
+        return FAtom(Literal(read_equality(node, scope, sig)))
+    if op in ("exists", "forall", "when", "increase", "decrease", "assign"):
         raise DomainError(
             f"'{head.text}' is not supported here; valid connectives: "
             + ", ".join(CONNECTIVES),
@@ -183,6 +207,8 @@ def read_conjunction(node: SExp, scope: Mapping[str, str], sig: Signature, *,
     """Read a formula that must be a conjunction of literals (effects, failure modes)."""
     tree = read_formula(node, scope, sig)
     lits = _literals(tree)
+    if lits is not None and any(lit.atom.pred == EQUALITY for lit in lits):
+        raise DomainError(f"{what} cannot be an equality: '=' is a condition", node.pos)
     if lits is None:
         raise DomainError(f"{what} must be a conjunction of literals ('and', 'not' and atoms)",
                           node.pos)
@@ -214,10 +240,10 @@ def to_up(tree: Formula, problem: Any, params: Mapping[str, Any]) -> Any:
     em = problem.environment.expression_manager
     if isinstance(tree, FAtom):
         lit = tree.literal
-        fluent = problem.fluent(lit.atom.pred)
         args = [em.ParameterExp(params[a]) if a.startswith("?") else
                 em.ObjectExp(problem.object(a)) for a in lit.atom.args]
-        exp = fluent(*args)
+        exp = em.Equals(*args) if lit.atom.pred == EQUALITY else \
+            problem.fluent(lit.atom.pred)(*args)
         return exp if lit.positive else em.Not(exp)
     args = [to_up(a, problem, params) for a in tree.args]
     if tree.op == "and":
@@ -266,14 +292,18 @@ def _conj_of_up(exp: Any) -> Conj | None:
             continue
         positive = not p.is_not()
         fl = p if positive else p.arg(0)
-        atom = Atom(fl.fluent().name.lower(), tuple(_arg_name(a) for a in fl.args))
+        pred = EQUALITY if fl.is_equals() else fl.fluent().name.lower()
+        atom = Atom(pred, tuple(arg_name(a) for a in fl.args))
         if lits.get(atom, positive) != positive:
             return None
         lits[atom] = positive
     return tuple(Literal(a, v) for a, v in lits.items())
 
 
-def _arg_name(exp: Any) -> str:
+def arg_name(exp: Any) -> str:
+    """The name of a unified-planning argument: ``?x`` for a parameter, else the object."""
     if exp.is_parameter_exp():
         return "?" + str(exp.parameter().name).lower()
+    if exp.is_variable_exp():
+        return "?" + str(exp.variable().name).lower()
     return str(exp.object().name).lower()

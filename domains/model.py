@@ -85,9 +85,33 @@ def dnf_holds(dnf: Dnf, state: frozenset[Atom] | set[Atom]) -> bool:
     return any(conj_holds(c, state) for c in dnf)
 
 
+EQUALITY = "="  # the predicate of PDDL's (= a b); no state ever holds an atom of it
+
+
 def ground_conj(conj: Conj, binding: Mapping[str, str]) -> Conj:
-    """Ground every literal of a conjunction."""
-    return tuple(lit.ground(binding) for lit in conj)
+    """Ground every literal of a conjunction.
+
+    An equality of two objects is decided here: one that holds is left out, one that does
+    not becomes the positive literal ``=(a, b)`` with a ≠ b, or ``=(a, a)`` for a negated
+    one, which no state holds (states hold predicates' atoms only), so the conjunction is
+    false in every state and keeps its place in its DNF.
+    """
+    out = tuple(lit.ground(binding) for lit in conj)
+    if not any(lit.atom.pred == EQUALITY for lit in out):
+        return out
+    return tuple(_decided(out))
+
+
+def _decided(conj: Conj) -> list[Literal]:
+    out: list[Literal] = []
+    for lit in conj:
+        if lit.atom.pred != EQUALITY or any(a.startswith("?") for a in lit.atom.args):
+            out.append(lit)
+            continue
+        a, b = lit.atom.args
+        if (a == b) != lit.positive:
+            out.append(Literal(Atom(EQUALITY, (a, b)), True))
+    return out
 
 
 def ground_dnf(dnf: Dnf, binding: Mapping[str, str]) -> Dnf:
@@ -275,7 +299,7 @@ def action_atoms(action: Action, binding: Mapping[str, str]) -> frozenset[Atom]:
         lits.extend(lit for c in dnf for lit in c)
     lits.extend(action.effects)
     lits.extend(lit for f in action.failures for lit in f.literals)
-    return frozenset(lit.atom.ground(binding) for lit in lits)
+    return frozenset(lit.atom.ground(binding) for lit in lits if lit.atom.pred != EQUALITY)
 
 
 class Grounded:

@@ -1,33 +1,34 @@
 """Reading PDDL domain and problem files.
 
-unified-planning's ``PDDLReader`` is the reader of record; before it runs, the file is checked
-here token by token so that a mistake is reported at its ``file:line:col`` with the valid
-choices (unified-planning reports neither for most semantic errors).
+unified-planning's ``PDDLReader`` is the reader of record: what it reads is read, and the
+domain's signature, effects, initial state and goal are taken from its reading. When it
+refuses a file, the file is checked here token by token (:mod:`selfassess.domains.pddl_check`)
+so that the mistake is reported at its ``file:line:col`` with the valid choices; when that
+check finds nothing, unified-planning's own message is reported at the file.
+
+What unified-planning reads but the assessor cannot take (quantified or numeric conditions,
+conditional effects) is refused with the position of the construct. Numeric effects such as
+``(increase (total-cost) 1)`` are not STRIPS literals: the assessor leaves them out, and the
+planners see them in unified-planning's problem (its ``:metric``).
 """
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 from selfassess.domains.errors import DomainError, Position
-from selfassess.domains.formulas import (
-    Signature,
-    dnf_of,
-    parse_typed_list,
-    read_atom,
-    read_conjunction,
-    read_formula,
-)
-from selfassess.domains.model import Atom, Conj, Param
-from selfassess.domains.sexp import SExp, SList, Sym, describe, keyword_sections, parse_file
-
-REQUIREMENTS = (":strips", ":typing", ":negative-preconditions", ":disjunctive-preconditions")
+from selfassess.domains.formulas import Signature, dnf_of
+from selfassess.domains.model import Atom, Conj, Literal, Param
+from selfassess.domains.pddl_check import check_domain, check_problem, first_symbol
+from selfassess.domains.sexp import SExp, SList, Sym, parse_file
 
 
 @dataclass(frozen=True)
 class PddlAction:
-    """An action as checked in the file: its parameters, effects and where it stands."""
+    """An action as read: its parameters, its STRIPS effects and where it stands."""
 
     name: str
     params: tuple[Param, ...]
@@ -37,165 +38,19 @@ class PddlAction:
 
 @dataclass(frozen=True)
 class PddlDomain:
-    """What the domain file declares, checked, plus unified-planning's reading of it."""
+    """What the domain file declares, as unified-planning read it."""
 
     name: str
     signature: Signature
     actions: dict[str, PddlAction]
     preconditions: dict[str, Any]
     up_problem: Any
-
-
-def _define(nodes: list[SExp], path: str, kind: str) -> tuple[str, SList]:
-    """Find ``(define (KIND name) ...)`` and return the name and the define list."""
-    if len(nodes) != 1 or not isinstance(nodes[0], SList) or nodes[0].head() != "define":
-        pos = nodes[0].pos if nodes else Position(path, 1, 1)
-        raise DomainError(f"expected one '(define ({kind} NAME) ...)'", pos)
-    node = nodes[0]
-    if len(node.items) < 2 or not isinstance(node.items[1], SList) \
-            or node.items[1].head() != kind or len(node.items[1].items) != 2 \
-            or not isinstance(node.items[1].items[1], Sym):
-        raise DomainError(f"expected '({kind} NAME)' after 'define'", node.pos)
-    name = node.items[1].items[1]
-    assert isinstance(name, Sym)
-    return name.lower, node
-
-
-def _sections(node: SList, allowed: tuple[str, ...]) -> list[tuple[str, SList]]:
-    out: list[tuple[str, SList]] = []
-    for item in node.items[2:]:
-        head = item.head() if isinstance(item, SList) else None
-        if head not in allowed:
-            raise DomainError(
-                f"unexpected {describe(item)}; valid sections: {', '.join(allowed)}", item.pos
-            )
-        assert isinstance(item, SList) and head is not None
-        out.append((head, item))
-    return out
-
-
-def _sub(node: SList) -> SList:
-    return SList(node.items[1:], node.pos, node.end)
-
-
-def read_domain_file(path: str) -> PddlDomain:
-    """Check a PDDL domain file and read it with unified-planning."""
-    name, node = _define(parse_file(path), path, "domain")
-    types: dict[str, str | None] = {}
-    constants: dict[str, str] = {}
-    predicates: dict[str, tuple[Param, ...]] = {}
-    action_nodes: list[SList] = []
-    allowed = (":requirements", ":types", ":constants", ":predicates", ":action")
-    for head, sec in _sections(node, allowed):
-        if head == ":requirements":
-            _check_requirements(sec)
-        elif head == ":types":
-            types = _read_types(sec)
-        elif head == ":constants":
-            constants = {s.lower: t for s, t in
-                         parse_typed_list(_sub(sec), variables=False, types=types,
-                                          what="':constants'")}
-        elif head == ":predicates":
-            predicates = _read_predicates(sec, types)
-        else:
-            action_nodes.append(sec)
-    sig = Signature(types, predicates, constants)
-    actions: dict[str, PddlAction] = {}
-    for sec in action_nodes:
-        act = _read_action(sec, sig)
-        if act.name in actions:
-            raise DomainError(f"action '{act.name}' is defined twice", act.pos)
-        actions[act.name] = act
-    up_problem = _up_read(path, None)
-    pre = {a.name.lower(): _and(up_problem, a.preconditions) for a in up_problem.actions}
-    return PddlDomain(name, sig, actions, pre, up_problem)
-
-
-def _up_read(domain_path: str, problem_path: str | None) -> Any:
-    from unified_planning.io import PDDLReader
-
-    try:
-        return PDDLReader().parse_problem(domain_path, problem_path)
-    except Exception as exc:  # unified-planning raises many unrelated types; keep the message
-        where = problem_path or domain_path
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise DomainError(f"unified-planning could not read this file: {msg}",
-                          Position(where, 1, 1)) from exc
-
-
-def _and(up_problem: Any, exps: list[Any]) -> Any:
-    return up_problem.environment.expression_manager.And(exps)
-
-
-def _check_requirements(sec: SList) -> None:
-    for item in sec.items[1:]:
-        if not isinstance(item, Sym) or item.lower not in REQUIREMENTS:
-            raise DomainError(
-                f"unsupported requirement {describe(item)}; supported: "
-                + ", ".join(REQUIREMENTS),
-                item.pos,
-            )
-
-
-def _read_types(sec: SList) -> dict[str, str | None]:
-    # Types may name their parent before the parent is listed, so collect names first.
-    names: set[str] = set()
-    for item in sec.items[1:]:
-        if isinstance(item, Sym) and item.text != "-":
-            names.add(item.lower)
-    pairs = parse_typed_list(_sub(sec), variables=False, types=dict.fromkeys(names),
-                             what="':types'")
-    types: dict[str, str | None] = {}
-    for sym, parent in pairs:
-        if sym.lower == parent:
-            raise DomainError(f"type '{sym.text}' is declared as its own parent", sym.pos)
-        types[sym.lower] = None if parent == "object" else parent
-    return types
-
-
-def _read_predicates(sec: SList, types: dict[str, str | None]) -> dict[str, tuple[Param, ...]]:
-    out: dict[str, tuple[Param, ...]] = {}
-    for item in sec.items[1:]:
-        if not isinstance(item, SList) or not item.items or not isinstance(item.items[0], Sym):
-            raise DomainError(f"expected a predicate declaration '(name ?x - type ...)', "
-                              f"found {describe(item)}", item.pos)
-        head = item.items[0]
-        assert isinstance(head, Sym)
-        if head.lower in out:
-            raise DomainError(f"predicate '{head.text}' is declared twice", head.pos)
-        pairs = parse_typed_list(_sub(item), variables=True, types=types,
-                                 what=f"predicate '{head.text}'")
-        out[head.lower] = tuple(Param(s.lower, t) for s, t in pairs)
-    return out
-
-
-def _read_action(sec: SList, sig: Signature) -> PddlAction:
-    if len(sec.items) < 2 or not isinstance(sec.items[1], Sym):
-        raise DomainError("expected '(:action NAME ...)'", sec.pos)
-    name_sym = sec.items[1]
-    assert isinstance(name_sym, Sym)
-    keys = keyword_sections(sec, 2, {":parameters": "", ":precondition": "", ":effect": ""})
-    params: tuple[Param, ...] = ()
-    if ":parameters" in keys:
-        plist = keys[":parameters"][1]
-        if not isinstance(plist, SList):
-            raise DomainError("':parameters' takes a list such as (?a - agent)", plist.pos)
-        params = tuple(Param(s.lower, t) for s, t in
-                       parse_typed_list(plist, variables=True, types=sig.types,
-                                        what=f"the parameters of '{name_sym.text}'"))
-    scope = {p.name: p.type for p in params}
-    if ":precondition" in keys:
-        read_formula(keys[":precondition"][1], scope, sig)
-    effects: Conj = ()
-    if ":effect" in keys:
-        effects = read_conjunction(keys[":effect"][1], scope, sig,
-                                   what=f"the effect of '{name_sym.text}'")
-    return PddlAction(name_sym.lower, params, effects, name_sym.pos)
+    functions: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class PddlProblem:
-    """What a problem file declares, checked, plus unified-planning's reading of it."""
+    """What a problem file declares, as unified-planning read it."""
 
     name: str
     objects: dict[str, str]
@@ -204,47 +59,198 @@ class PddlProblem:
     up_problem: Any
 
 
+def up_environment() -> Any:
+    """unified-planning's environment, set up once for reading PDDL: no credits banner, and
+    names shared by a type and an object allowed (PDDL keeps them in separate name spaces;
+    IPC's tidybot has a type and an object both called ``cart``)."""
+    from unified_planning.shortcuts import get_environment
+
+    env = get_environment()
+    env.credits_stream = None
+    env.error_used_name = False
+    return env
+
+
+def _up_read(domain_path: str, problem_path: str | None) -> Any:
+    """unified-planning's reading, or the exception it raised."""
+    from unified_planning.io import PDDLReader
+
+    env = up_environment()
+    with warnings.catch_warnings():
+        # With error_used_name off, unified-planning warns instead of raising for a shared
+        # name: PDDL allows it, so the warning says nothing to act on.
+        warnings.filterwarnings("ignore", message="Name .* already defined")
+        return PDDLReader(env).parse_problem(domain_path, problem_path)
+
+
+def _refused(exc: Exception, where: str) -> DomainError:
+    msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return DomainError(f"unified-planning could not read this file: {msg}",
+                       Position(where, 1, 1))
+
+
+def _define_name(nodes: list[SExp], kind: str) -> str | None:
+    """The NAME of ``(define (KIND NAME) ...)``, when the file has that shape."""
+    if len(nodes) == 1 and isinstance(nodes[0], SList) and len(nodes[0].items) > 1:
+        head = nodes[0].items[1]
+        if isinstance(head, SList) and head.head() == kind and len(head.items) == 2 \
+                and isinstance(head.items[1], Sym):
+            return head.items[1].lower
+    return None
+
+
+def _action_nodes(nodes: list[SExp]) -> dict[str, SList]:
+    """Each ``(:action NAME ...)`` of the domain file, by lower-case name."""
+    out: dict[str, SList] = {}
+    if nodes and isinstance(nodes[0], SList):
+        for item in nodes[0].items[2:]:
+            if isinstance(item, SList) and item.head() == ":action" and len(item.items) > 1 \
+                    and isinstance(item.items[1], Sym):
+                out.setdefault(item.items[1].lower, item)
+    return out
+
+
+def read_domain_file(path: str) -> PddlDomain:
+    """Read a PDDL domain file with unified-planning; point at the mistake if it refuses."""
+    nodes = parse_file(path)
+    try:
+        up_problem = _up_read(path, None)
+    except Exception as exc:  # unified-planning raises many unrelated types
+        check_domain(nodes, path)
+        raise _refused(exc, path) from exc
+    name = _define_name(nodes, "domain") or str(up_problem.name).lower()
+    sig = Signature(_types(up_problem), _predicates(up_problem), _objects(up_problem))
+    where = _action_nodes(nodes)
+    actions: dict[str, PddlAction] = {}
+    pre: dict[str, Any] = {}
+    for a in up_problem.actions:
+        aname = a.name.lower()
+        node = where.get(aname)
+        pos = node.items[1].pos if node is not None else Position(path, 1, 1)
+        params = tuple(Param("?" + p.name.lower(), p.type.name.lower()) for p in a.parameters)
+        actions[aname] = PddlAction(aname, params, _effects(a, node, pos), pos)
+        pre[aname] = _and(up_problem, a.preconditions)
+        _check_condition(pre[aname], node, pos, f"the pre-condition of '{aname}'")
+    functions = tuple(sorted(f.name.lower() for f in up_problem.fluents
+                             if not f.type.is_bool_type()))
+    return PddlDomain(name, sig, actions, pre, up_problem, functions)
+
+
+def _types(up_problem: Any) -> dict[str, str | None]:
+    types: dict[str, str | None] = {}
+    for t in up_problem.user_types:
+        if t.name.lower() == "object":  # the root, named in PDDL only to be a parent
+            continue
+        father = t.father.name.lower() if t.father is not None else None
+        types[t.name.lower()] = None if father == "object" else father
+    return types
+
+
+def _predicates(up_problem: Any) -> dict[str, tuple[Param, ...]]:
+    return {f.name.lower(): tuple(Param("?" + p.name.lower(), _type_name(p.type))
+                                  for p in f.signature)
+            for f in up_problem.fluents if f.type.is_bool_type()}
+
+
+def _type_name(t: Any) -> str:
+    return str(t.name).lower() if t.is_user_type() else str(t)
+
+
+def _objects(up_problem: Any) -> dict[str, str]:
+    return {o.name.lower(): _type_name(o.type) for o in up_problem.all_objects}
+
+
+def _unsupported(node: SList | None, pos: Position, words: tuple[str, ...],
+                 message: str) -> DomainError:
+    """An error at the first of ``words`` in ``node`` (else at ``pos``)."""
+    sym = first_symbol(node, words) if node is not None else None
+    if sym is not None:
+        return DomainError(message.format(word=sym.text), sym.pos)
+    return DomainError(message.format(word=words[0]), pos)
+
+
+QUANTIFIED = "'{word}' is not supported here; valid connectives: and, or, not, imply"
+
+
+def _effects(action: Any, node: SList | None, pos: Position) -> Conj:
+    """The STRIPS literals among an action's effects; numeric effects (action costs) are
+    left to the planners."""
+    out: list[Literal] = []
+    for e in action.effects:
+        if e.is_conditional() or e.is_forall():
+            raise _unsupported(node, pos, ("when", "forall"),
+                               f"'{{word}}' in the effect of '{action.name}': the assessor "
+                               "takes STRIPS effects (conjunctions of literals)")
+        fl = e.fluent
+        if not fl.type.is_bool_type():
+            continue
+        if not e.value.is_bool_constant():
+            raise DomainError(f"an effect of '{action.name}' assigns '{fl}' a value that is "
+                              "not true or false", pos)
+        atom = Atom(fl.fluent().name.lower(), tuple(arg_name(x) for x in fl.args))
+        out.append(Literal(atom, e.value.bool_constant_value()))
+    return tuple(out)
+
+
+def _walk(exp: Any) -> Iterator[Any]:
+    yield exp
+    for a in exp.args:
+        yield from _walk(a)
+
+
+def _check_condition(exp: Any, node: SList | None, pos: Position, what: str) -> None:
+    """Refuse what the assessor's DNF cannot hold: quantifiers and numeric comparisons."""
+    for sub in _walk(exp):
+        if sub.is_exists() or sub.is_forall():
+            raise _unsupported(node, pos, ("exists", "forall"), QUANTIFIED)
+        if sub.is_lt() or sub.is_le() or (sub.is_equals() and
+                                          not sub.arg(0).type.is_user_type()):
+            raise _unsupported(node, pos, ("<", "<=", ">", ">=", "="),
+                               f"'{{word}}' in {what}: numeric comparisons are not "
+                               "supported by the assessor (literals and equality of objects)")
+
+
+def arg_name(exp: Any) -> str:
+    """The name of a unified-planning argument: ``?x`` for a parameter, else the object."""
+    if exp.is_parameter_exp():
+        return "?" + str(exp.parameter().name).lower()
+    if exp.is_variable_exp():
+        return "?" + str(exp.variable().name).lower()
+    return str(exp.object().name).lower()
+
+
+def _and(up_problem: Any, exps: list[Any]) -> Any:
+    return up_problem.environment.expression_manager.And(exps)
+
+
 def read_problem_file(path: str, domain_path: str, domain_name: str,
                       sig: Signature) -> PddlProblem:
-    """Check a PDDL problem file against its domain's signature and read it."""
-    name, node = _define(parse_file(path), path, "problem")
-    objects = dict(sig.objects)
-    init_nodes: list[SExp] = []
-    goal_node: SExp | None = None
-    allowed = (":domain", ":requirements", ":objects", ":init", ":goal")
-    for head, sec in _sections(node, allowed):
-        if head == ":domain":
-            dsym = sec.items[1] if len(sec.items) == 2 else None
-            if not isinstance(dsym, Sym) or dsym.lower != domain_name:
-                raise DomainError(f"problem is for domain {describe(dsym or sec)}, but the "
-                                  f"domain read is '{domain_name}'", (dsym or sec).pos)
-        elif head == ":objects":
-            for sym, typ in parse_typed_list(_sub(sec), variables=False, types=sig.types,
-                                             what="':objects'"):
-                if sym.lower in objects:
-                    raise DomainError(f"object '{sym.text}' is already declared "
-                                      "(objects and domain constants share one namespace)",
-                                      sym.pos)
-                objects[sym.lower] = typ
-        elif head == ":init":
-            init_nodes = list(sec.items[1:])
-        elif head == ":goal":
-            if len(sec.items) != 2:
-                raise DomainError("':goal' takes one formula", sec.pos)
-            goal_node = sec.items[1]
-    psig = Signature(sig.types, sig.predicates, objects)
-    init: set[Atom] = set()
-    for item in init_nodes:
-        if not isinstance(item, SList) or item.head() in (None, "not", "and", "="):
-            raise DomainError(f"':init' lists ground atoms '(pred obj ...)', found "
-                              f"{describe(item)}", item.pos)
-        init.add(read_atom(item, {}, psig))
-    if goal_node is None:
-        raise DomainError("problem has no ':goal'", node.pos)
-    read_formula(goal_node, {}, psig)
-    up_problem = _up_read(domain_path, path)
-    goal = dnf_of(_and(up_problem, list(up_problem.goals)), up_problem.environment)
-    return PddlProblem(name, objects, frozenset(init), goal, up_problem)
+    """Read a PDDL problem of a domain with unified-planning; point at the mistake if it
+    refuses."""
+    nodes = parse_file(path)
+    try:
+        up_problem = _up_read(domain_path, path)
+    except Exception as exc:  # unified-planning raises many unrelated types
+        check_problem(nodes, path, domain_name, sig)
+        raise _refused(exc, path) from exc
+    name = _define_name(nodes, "problem") or str(up_problem.name).lower()
+    init = frozenset(
+        Atom(f.fluent().name.lower(), tuple(arg_name(x) for x in f.args))
+        for f, v in up_problem.explicit_initial_values.items()
+        if f.type.is_bool_type() and v.is_true())
+    goal_exp = _and(up_problem, list(up_problem.goals))
+    goal_node = _goal_node(nodes)
+    _check_condition(goal_exp, goal_node, Position(path, 1, 1), "the goal")
+    goal = dnf_of(goal_exp, up_problem.environment)
+    return PddlProblem(name, _objects(up_problem), init, goal, up_problem)
+
+
+def _goal_node(nodes: list[SExp]) -> SList | None:
+    if nodes and isinstance(nodes[0], SList):
+        for item in nodes[0].items:
+            if isinstance(item, SList) and item.head() == ":goal":
+                return item
+    return None
 
 
 def precondition_dnf(pddl: PddlDomain, action: str) -> Any:

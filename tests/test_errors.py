@@ -54,9 +54,14 @@ CASES = [
     Case("unbalanced", "domain.pddl", "(define (domain shuttle)", "(define (domain shuttle",
          "unbalanced '(': this list is never closed", "(define"),
     Case("unknown-requirement", "domain.pddl", ":disjunctive-preconditions)",
-         ":disjunctive-preconditions :fluents)",
-         "unsupported requirement ':fluents'; supported: :strips, :typing, "
-         ":negative-preconditions, :disjunctive-preconditions", ":fluents"),
+         ":disjunctive-preconditions :fluentz)",
+         "unsupported requirement ':fluentz'; supported: :strips, :typing, "
+         ":negative-preconditions, :disjunctive-preconditions, :equality, "
+         ":existential-preconditions, :universal-preconditions, :quantified-preconditions, "
+         ":conditional-effects, :fluents, :numeric-fluents, :adl, :durative-actions, "
+         ":duration-inequalities, :timed-initial-literals, :timed-initial-effects, "
+         ":action-costs, :hierarchy, :method-preconditions, :constraints, :contingent, "
+         ":preferences, :time, :continuous-effects", ":fluentz"),
     Case("companion-unknown-action", "domain.assess", "(:action look", "(:action lok",
          "unknown action 'lok'; actions of the domain: look, move-to, pick-up, put-down",
          "lok"),
@@ -102,8 +107,9 @@ CASES = [
     Case("problem-unknown-object", "problem.pddl", "(reachable bot caddy))",
          "(reachable bot cady))",
          "unknown object 'cady'; valid objects: assembly, bot, caddy, desk", "cady"),
-    Case("problem-wrong-domain", "problem.pddl", "(:domain shuttle)", "(:domain shuttl)",
-         "problem is for domain 'shuttl', but the domain read is 'shuttle'", "shuttl"),
+    Case("problem-unknown-predicate", "problem.pddl", "(reachable bot caddy))",
+         "(reachabl bot caddy))", "unknown predicate 'reachabl'; valid predicates: arm-up, "
+         "at, hand-empty, holding, looked, near-desk, on, reachable", "reachabl"),
 ]
 
 
