@@ -45,7 +45,8 @@ class Group(click.Group):
             return super().main(*args, **kwargs)
         except SelfAssessError as exc:
             click.echo(f"selfassess: {exc}", err=True)
-            sys.exit(2)
+            # 2: bad input; a planner's NoPlan says 3 (unsolvable), LimitReached 4.
+            sys.exit(getattr(exc, "exit_code", 2))
         except click.exceptions.Exit as exc:
             sys.exit(exc.exit_code)
         except click.Abort:
@@ -378,13 +379,18 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
 @cli.command("check")
 @domain_options
 def check(domain_path: str | None, problem_path: str | None) -> None:
-    """Check a domain (and a problem) and show what was read: DNF pre-conditions, scripts."""
+    """Check a domain (and a problem, when given or the domain names one) and show what was
+    read: DNF pre-conditions, effects, scripts, the problem's objects, initial state, goal."""
+    from selfassess.domains import load_problem
     from selfassess.domains.model import dnf_str
 
-    domain, problem = load(domain_path, problem_path)
+    domain = load_domain(domain_path or bundled_domain_dir())
+    path = problem_path or domain.default_problem
+    problem = load_problem(domain, path) if path else None
     click.echo(f"domain {domain.name}: {len(domain.actions)} actions, "
-               f"{len(domain.scripts)} scripts; problem {problem.name}: "
-               f"{len(problem.objects)} objects")
+               f"{len(domain.scripts)} scripts"
+               + (f"; problem {problem.name}: {len(problem.objects)} objects"
+                  if problem else ""))
     for a in domain.actions.values():
         params = ", ".join(p.name for p in a.params)
         click.echo(f"  action {a.name}({params})")
@@ -400,3 +406,6 @@ def check(domain_path: str | None, problem_path: str | None) -> None:
         params = ", ".join(p.name for p in s.params)
         click.echo(f"  script {s.name}({params}): {len(s.body)} steps, at most "
                    f"{s.max_steps} per run")
+    if problem is not None:
+        click.echo(f"  problem {problem.name}: {len(problem.init)} initial atoms; goal "
+                   f"{dnf_str(problem.goal)}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, cast
 
 import click
@@ -14,7 +15,18 @@ from selfassess.domains.model import Problem
 
 
 def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """-k, --planner, --method, --optimize, --timeout, --without."""
+    """-k, --planner, --planner-option, --grounder, --method, --optimize, --timeout,
+    --without."""
+    f = click.option("--grounder", type=click.Choice(["auto", "up_grounder",
+                                                      "fast-downward-grounder", "engine"]),
+                     default="auto", show_default=True,
+                     help="How the problem is grounded: auto tries unified-planning's "
+                     "up_grounder, then fast-downward-grounder, then leaves it to the engine "
+                     "(docs/planning.md).")(f)
+    f = click.option("--planner-option", "planner_options", multiple=True,
+                     metavar="KEY=VALUE",
+                     help="A parameter for the engine (repeatable), e.g. "
+                     "--planner-option heuristic=hadd for pyperplan.")(f)
     f = click.option("--without", "without", multiple=True, metavar="ACTION",
                      help="Plan without this domain action (repeatable), e.g. for a robot "
                      "that cannot do it.")(f)
@@ -29,8 +41,8 @@ def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      default="eliminate", show_default=True,
                      help="How the k plans are found (docs/planning.md).")(f)
     f = click.option("--planner", default="pyperplan", show_default=True,
-                     help="unified-planning engine: pyperplan, fast-downward, "
-                     "fast-downward-opt, symk, symk-opt.")(f)
+                     help="Any installed unified-planning OneshotPlanner engine, e.g. "
+                     "pyperplan, fast-downward, fast-downward-opt, symk, symk-opt.")(f)
     f = click.option("-k", "k", type=click.IntRange(min=1), default=5, show_default=True,
                      help="How many candidate plans.")(f)
     return f
@@ -49,38 +61,57 @@ def excluded(problem: Problem, without: tuple[str, ...]) -> frozenset[str]:
     return names
 
 
-def candidates_for(problem: Problem, db: str | None, k: int, planner: str, method: str,
-                   optimize: str, timeout: float, without: frozenset[str] = frozenset()
-                   ) -> tuple[Any, dict[str, Any], Any]:
+@dataclass(frozen=True)
+class PlannerChoice:
+    """What the user chose of the planner: the engine, its options, the grounder."""
+
+    name: str = "pyperplan"
+    options: tuple[str, ...] = ()
+    grounder: str = "auto"
+
+
+def candidates_for(problem: Problem, db: str | None, k: int, planner: str | PlannerChoice,
+                   method: str, optimize: str, timeout: float,
+                   without: frozenset[str] = frozenset()) -> tuple[Any, dict[str, Any], Any]:
     """k candidate plans for the problem's goal, the planner's account, and the experience
-    (for costs) they were planned with."""
+    (for costs) they were planned with. What was done differently from the usual (a grounder
+    that failed) is said on standard error and in the account's ``notes``."""
     from selfassess.assess import load_experience
     from selfassess.assess.learning import LearnedModel
     from selfassess.domains.errors import PlanningError
     from selfassess.planner.candidates import candidates
     from selfassess.planner.costs import action_costs
-    from selfassess.planner.engines import engine_spec, prepare
+    from selfassess.planner.engines import engine_spec, no_plan, parse_options, prepare
 
-    spec = engine_spec(planner, costs=optimize != "none", topk=method == "topk")
+    choice = planner if isinstance(planner, PlannerChoice) else PlannerChoice(planner)
+    spec = engine_spec(choice.name, costs=optimize != "none", topk=method == "topk",
+                       options=parse_options(choice.options))
     experience = load_experience(db)
-    prepared = prepare(problem, spec, split_disjuncts=optimize != "none")
+    prepared = prepare(problem, spec, split_disjuncts=optimize != "none",
+                       grounder=choice.grounder)
+    for note in prepared.notes:
+        click.echo(f"selfassess: {note}", err=True)
     if without:
         prepared = prepared.without_actions(without)
     costs = None
     unestimated: tuple[str, ...] = ()
     if optimize != "none":
+        if prepared.lifted is not None:
+            raise PlanningError("risk-aware costs (--optimize) belong to ground actions: give "
+                                "a --grounder that grounds the problem")
         model = LearnedModel(problem.domain, experience.observations, problem.objects)
         c = action_costs(prepared, model, optimize)
         costs, unestimated = c.costs, c.unestimated
     found = candidates(problem, spec, prepared, k=k, method=method, timeout=timeout,
                        costs=costs)
-    info = {"engine": planner, "method": method, "optimize": optimize, "status": found.status,
-            "searches": found.searches, "seconds": round(found.seconds, 3),
-            "duplicates_dropped": found.duplicates, "unestimated_costs": list(unestimated),
-            "without": sorted(without)}
+    info = {"engine": choice.name, "method": method, "optimize": optimize,
+            "status": found.status, "searches": found.searches,
+            "seconds": round(found.seconds, 3), "duplicates_dropped": found.duplicates,
+            "unestimated_costs": list(unestimated), "without": sorted(without),
+            "notes": list(prepared.notes)}
     if not found.plans:
-        raise PlanningError(f"planner '{planner}' found no plan for {problem.path}: "
-                            f"unified-planning status {found.status}")
+        raise no_plan(f"planner '{choice.name}' found no plan for {problem.path}: "
+                      f"unified-planning status {found.status}", found.status)
     return found, info, experience
 
 
@@ -92,20 +123,23 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str, metho
               help="Write each plan to DIR/plan-N.plan (the common plan format).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: int,
-         planner: str, method: str, optimize: str, timeout: float, without: tuple[str, ...],
-         out_dir: str | None, as_json: bool) -> None:
+         planner: str, planner_options: tuple[str, ...], grounder: str, method: str,
+         optimize: str, timeout: float, without: tuple[str, ...], out_dir: str | None,
+         as_json: bool) -> None:
     """Find k candidate plans for the problem's goal that differ in what the robot does."""
     from selfassess.cli.ranking import plans_json
     from selfassess.planner import write_plan
     from selfassess.planner.engines import to_plan
 
     _, problem = load(domain_path, problem_path)
-    found, info, _ = candidates_for(problem, db, k, planner, method, optimize, timeout,
-                                    excluded(problem, without))
+    found, info, _ = candidates_for(problem, db, k,
+                                    PlannerChoice(planner, planner_options, grounder), method,
+                                    optimize, timeout, excluded(problem, without))
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
-        for i, c in enumerate(found.plans, start=1):
-            write_plan(to_plan(c.steps, planner), os.path.join(out_dir, f"plan-{i}.plan"))
+        for i, (c, cost) in enumerate(zip(found.plans, found.costs, strict=True), start=1):
+            write_plan(to_plan(c.steps, planner), os.path.join(out_dir, f"plan-{i}.plan"),
+                       cost=cost)
     if as_json:
         emit_json(plans_json(info, list(found.plans)))
         return
@@ -144,7 +178,8 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 @click.option("--json", "as_json", is_flag=True, help="Same as --format json.")
 @click.option("--out", type=click.Path(dir_okay=False), help="Write the report to a file.")
 def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: int,
-         planner: str, method: str, optimize: str, timeout: float,
+         planner: str, planner_options: tuple[str, ...], grounder: str, method: str,
+         optimize: str, timeout: float,
          without: tuple[str, ...], by: str,
          deadline: float | None, reward: float, time_cost: float, runs: int, seed: int,
          mode: str, engine: str, do_race: bool, fmt: str, as_json: bool,
@@ -159,8 +194,9 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     if by == "deadline" and deadline is None:
         raise click.UsageError("--by deadline needs --deadline SECONDS")
     _, problem = load(domain_path, problem_path)
-    found, info, experience = candidates_for(problem, db, k, planner, method, optimize,
-                                             timeout, excluded(problem, without))
+    found, info, experience = candidates_for(
+        problem, db, k, PlannerChoice(planner, planner_options, grounder), method, optimize,
+        timeout, excluded(problem, without))
     goal = f"the goal of {os.path.basename(problem.path)}"
     if do_race:
         _race(problem, list(found.plans), experience, Options(by, deadline, reward, time_cost),

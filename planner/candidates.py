@@ -57,6 +57,7 @@ class Candidates:
     searches: int
     seconds: float
     duplicates: int
+    costs: tuple[int | None, ...] = ()  # each plan's cost under the domain's own costs
 
 
 def trace(steps: Sequence[Step], problem: Problem) -> list[frozenset[int]] | None:
@@ -174,29 +175,37 @@ def _eliminate(spec: EngineSpec, prepared: Prepared, problem: Problem, k: int,
     tried: set[frozenset[str]] = set()
     status = "UNSOLVABLE_INCOMPLETELY"
     searches = 0
+    known: dict[str, Step] = dict(prepared.original)  # grows for a lifted problem
     while queue and not pool.full and searches < budget:
         forbidden = queue.pop(0)
         if forbidden in tried:
             continue
         tried.add(forbidden)
-        q = prepared.without_compiled(forbidden) if forbidden else prepared
-        res = solve_here(spec, q, timeout, costs, 1)
+        if forbidden:
+            try:  # a lifted problem forbids by equality, which some engines refuse
+                res = solve_here(spec, prepared.without_compiled(forbidden), timeout, costs,
+                                 1)
+            except Exception:
+                searches += 1
+                continue
+        else:
+            res = solve_here(spec, prepared, timeout, costs, 1)
         searches += 1
         if not forbidden:
             status = res.status
         if not res.compiled:
             continue
+        known.update(res.original)
         names = res.compiled[0]
         what = "first plan" if not forbidden else \
-            "avoiding " + ", ".join(sorted(_show(prepared, n) for n in forbidden))
+            "avoiding " + ", ".join(sorted(_show(prepared, known[n], n) for n in forbidden))
         pool.offer(res.plans[0], what)
         for name in dict.fromkeys(names):
             queue.append(forbidden | {name})
     return pool.plans, status, searches, pool.duplicates
 
 
-def _show(prepared: Prepared, name: str) -> str:
-    step = prepared.original[name]
+def _show(prepared: Prepared, step: Step, name: str) -> str:
     text = f"{step[0]}({', '.join(step[1])})"
     i = prepared.disjunct.get(name)
     several = len(prepared.problem_pre(step[0])) > 1
@@ -280,4 +289,12 @@ def candidates(problem: Problem, spec: EngineSpec, prepared: Prepared, *, k: int
             timeout=limit)
     except WorkerTimeout:
         plans, status, searches, dups = [], "TIMEOUT", 0, 0
-    return Candidates(tuple(plans), status, searches, time.perf_counter() - t0, dups)
+    except MemoryError:
+        plans, status, searches, dups = [], "MEMOUT", 0, 0
+    except PlanningError:
+        raise
+    except Exception as exc:  # an engine's own failure: say which and what it said
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise PlanningError(f"planner '{spec.name}' failed: {msg}") from exc
+    return Candidates(tuple(plans), status, searches, time.perf_counter() - t0, dups,
+                      tuple(prepared.step_cost(c.steps) for c in plans))

@@ -1,25 +1,32 @@
-"""Planning engines through unified-planning, and the problem prepared for them.
+"""Planning engines through unified-planning.
 
-Engines are chosen by name from :data:`ENGINES`; each is a unified-planning engine provided
-by a package of its own (pyperplan, the default, by ``up-pyperplan``). A problem is prepared
-once per command: grounded with unified-planning's grounder and, where the engine cannot take
-them, with disjunctive and negative pre-conditions compiled away (always so when action costs
-are set, since a cost belongs to one disjunct of an action's pre-condition). Every compiled
-ground action is mapped back to the domain's action and arguments, so the user never sees a
-compiled name. Calls run in an isolated worker (:mod:`selfassess.planner.isolate`).
+Any installed unified-planning ``OneshotPlanner`` engine is used by its name (the factory's
+``engines``); :data:`ENGINES` holds what is known of some (the parameters used by default,
+whether they honour action costs, enumerate top-k plans, take a timeout). Options given by
+the user (``--planner-option KEY=VALUE``) go to the engine as its parameters. The problem is
+prepared for the engine by :mod:`selfassess.planner.grounding`; every compiled action is
+mapped back to the domain's action and arguments, so the user never sees a compiled name.
+Calls run in an isolated worker (:mod:`selfassess.planner.isolate`).
+
+A search that finds no plan ends in :class:`NoPlan` (exit status 3) or, when a limit was
+reached (time, memory), :class:`LimitReached` (exit status 4).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from selfassess.domains.errors import PlanningError, Position, choices
-from selfassess.domains.model import Call, Problem
+from selfassess.domains.model import Call
+from selfassess.planner.grounding import Prepared, instance_key, prepare, up_factory
 from selfassess.planner.isolate import WorkerTimeout, run_isolated
 from selfassess.planner.planfile import Plan
+
+__all__ = ["ENGINES", "EngineSpec", "LimitReached", "NoPlan", "Prepared", "Solved",
+           "engine_spec", "installed_engines", "no_plan", "prepare", "solve", "to_plan"]
 
 Step = tuple[str, tuple[str, ...]]
 
@@ -57,133 +64,95 @@ DEFAULT_ENGINE = "pyperplan"
 
 
 def _factory() -> Any:
-    from unified_planning.shortcuts import get_environment
-
-    env = get_environment()
-    env.credits_stream = None  # engines' banners would clutter reports
-    return env.factory
+    return up_factory()
 
 
 def installed_engines() -> list[str]:
-    """Names of the engines whose packages are installed."""
-    available = set(_factory().engines)
-    return [name for name, spec in ENGINES.items() if spec.up_name in available]
+    """Names of the installed unified-planning engines that plan in one shot."""
+    factory = _factory()
+    return sorted(n for n in factory.engines if factory.engine(n).is_oneshot_planner())
 
 
-def engine_spec(name: str, *, costs: bool = False, topk: bool = False) -> EngineSpec:
-    """The engine called ``name``, checked to be installed and to do what is asked."""
+def engine_spec(name: str, *, costs: bool = False, topk: bool = False,
+                options: Mapping[str, Any] | None = None) -> EngineSpec:
+    """The engine called ``name``, checked to be installed and to do what is asked;
+    ``options`` are passed to it as parameters, over the defaults of :data:`ENGINES`."""
+    installed = installed_engines()
     spec = ENGINES.get(name)
+    if name not in installed:
+        if spec is not None:
+            raise PlanningError(f"planner '{name}' is not installed (pip install "
+                                f"{spec.package}); installed: {choices(installed)}")
+        raise PlanningError(f"unknown planner '{name}'; installed: {choices(installed)}")
     if spec is None:
-        raise PlanningError(f"unknown planner '{name}'; valid: {choices(ENGINES)}")
-    if spec.up_name not in _factory().engines:
-        raise PlanningError(f"planner '{name}' is not installed (pip install {spec.package}); "
-                            f"installed: {choices(installed_engines())}")
+        spec = EngineSpec(name, name, "", costs=_honours_costs(name),
+                          about="a unified-planning engine")
     if costs and not spec.costs:
-        able = [n for n in installed_engines() if ENGINES[n].costs]
+        able = [n for n in installed if n in ENGINES and ENGINES[n].costs]
         raise PlanningError(f"planner '{name}' ignores action costs ({spec.about}); for "
                             f"risk-aware planning use one of: {choices(able)}")
     if topk and not spec.topk:
-        able = [n for n in installed_engines() if ENGINES[n].topk]
+        able = [n for n in installed if n in ENGINES and ENGINES[n].topk]
         raise PlanningError(f"planner '{name}' cannot enumerate the k best plans; use one of: "
                             f"{choices(able)}")
+    if options:
+        spec = replace(spec, params=tuple({**dict(spec.params), **options}.items()))
     return spec
 
 
-@dataclass
-class Prepared:
-    """A problem grounded and compiled for an engine, with the way back to the domain."""
+def _honours_costs(name: str) -> bool:
+    from unified_planning.model import ProblemKind
 
-    up_problem: Any
-    original: Mapping[str, Step]  # compiled action name -> (domain action, arguments)
-    disjunct: Mapping[str, int] = field(default_factory=dict)  # compiled name -> Π_i index
-    source: str = ""
-    disjuncts: Mapping[str, int] = field(default_factory=dict)  # domain action -> how many Π_i
-
-    def problem_pre(self, action: str) -> range:
-        """The indices of a domain action's pre-condition disjuncts."""
-        return range(self.disjuncts.get(action, 1))
-
-    def without_compiled(self, forbidden: frozenset[str]) -> Prepared:
-        """The same problem without some compiled actions (by their names)."""
-        q = self.up_problem.clone()
-        keep = [a for a in q.actions if a.name not in forbidden]
-        q.clear_actions()
-        q.add_actions(keep)
-        return Prepared(q, self.original, self.disjunct, self.source, self.disjuncts)
-
-    def without_actions(self, actions: frozenset[str]) -> Prepared:
-        """The same problem without any ground instance of some domain actions (by name):
-        plans for a robot that cannot do them."""
-        return self.without_compiled(frozenset(
-            a.name for a in self.up_problem.actions
-            if a.name in self.original and self.original[a.name][0] in actions))
+    kind = ProblemKind({"ACTION_BASED", "ACTIONS_COST", "INT_NUMBERS_IN_ACTIONS_COST"})
+    return bool(_factory().engine(name).supports(kind))
 
 
-def prepare(problem: Problem, spec: EngineSpec, *, split_disjuncts: bool = False) -> Prepared:
-    """Ground the problem and compile away what the engine cannot take."""
-    from unified_planning.engines import CompilationKind
-    from unified_planning.plans import ActionInstance
-    from unified_planning.shortcuts import Compiler
-
-    _factory()
-    p = problem.up_problem
-    steps: list[tuple[Any, str | None]] = [(CompilationKind.GROUNDING, "up_grounder")]
-    engine_cls = _factory().engine(spec.up_name)
-    needs_removal = split_disjuncts or not engine_cls.supports(p.kind)
-    if needs_removal:
-        steps.append((CompilationKind.DISJUNCTIVE_CONDITIONS_REMOVING, None))
-    results: list[Any] = []
-    negative_at = -1  # index of the negative-condition remover's result, if it ran
-    try:
-        for kind, name in steps:
-            with (Compiler(name=name) if name else
-                  Compiler(problem_kind=p.kind, compilation_kind=kind)) as c:
-                res = c.compile(p, kind)
-            results.append(res)
-            p = res.problem
-        if not engine_cls.supports(p.kind):
-            with Compiler(problem_kind=p.kind,
-                          compilation_kind=CompilationKind.NEGATIVE_CONDITIONS_REMOVING) as c:
-                res = c.compile(p, CompilationKind.NEGATIVE_CONDITIONS_REMOVING)
-            negative_at = len(results)
-            results.append(res)
-            p = res.problem
-    except Exception as exc:  # unified-planning's compilers raise many types
-        raise PlanningError(f"unified-planning could not compile the problem for "
-                            f"'{spec.name}': {exc}") from exc
-    original: dict[str, Step] = {}
-    disjunct: dict[str, int] = {}
-    for a in p.actions:
-        inst = ActionInstance(a)
-        split = a  # the action as the disjunctive remover made it, negations intact
-        for i in range(len(results) - 1, -1, -1):
-            inst = results[i].map_back_action_instance(inst)
-            if i == negative_at:
-                split = inst.action
-        name = inst.action.name.lower()
-        original[a.name] = (name, tuple(str(x).lower() for x in inst.actual_parameters))
-        if needs_removal:
-            disjunct[a.name] = _disjunct_of(problem, name, original[a.name][1], split)
-    counts = {name: len(a.pre) for name, a in problem.domain.actions.items()}
-    return Prepared(p, original, disjunct, problem.path, counts)
+def parse_options(pairs: tuple[str, ...]) -> dict[str, Any]:
+    """``KEY=VALUE`` texts as engine parameters: whole numbers, decimals, true and false
+    become numbers and booleans, anything else stays text."""
+    out: dict[str, Any] = {}
+    for text in pairs:
+        key, sep, value = text.partition("=")
+        if not sep or not key.strip():
+            raise PlanningError(f"a planner option is KEY=VALUE, found '{text}'")
+        out[key.strip()] = _value(value.strip())
+    return out
 
 
-def _disjunct_of(problem: Problem, name: str, args: tuple[str, ...], compiled: Any) -> int:
-    """Which Π_i of the domain action a compiled action stands for (by its pre-condition)."""
-    from selfassess.domains.formulas import dnf_of
-    from selfassess.domains.model import binding_of, ground_conj
+def _value(text: str) -> Any:
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
-    action = problem.domain.actions[name]
-    if len(action.pre) <= 1:
-        return 0
-    env = compiled.environment
-    mine = dnf_of(env.expression_manager.And(compiled.preconditions), env)
-    want = {str(lit) for lit in (mine[0] if mine else ())}
-    b = binding_of(action.params, args)
-    for i, conj in enumerate(action.pre):
-        if {str(lit) for lit in ground_conj(conj, b)} <= want:
-            return i
-    return 0
+
+class NoPlan(PlanningError):
+    """The planner found no plan: the goal cannot be reached (exit status 3)."""
+
+    exit_code = 3
+
+
+class LimitReached(PlanningError):
+    """The planner stopped at a limit (time, memory) before finding a plan (exit status 4)."""
+
+    exit_code = 4
+
+
+LIMITS = ("TIMEOUT", "MEMOUT")
+UNSOLVABLE = ("UNSOLVABLE_PROVEN", "UNSOLVABLE_INCOMPLETELY")
+
+
+def no_plan(message: str, status: str) -> PlanningError:
+    """The error for a search that ended with unified-planning's ``status`` and no plan."""
+    if status in LIMITS:
+        return LimitReached(message)
+    if status in UNSOLVABLE:
+        return NoPlan(message)
+    return PlanningError(message)
 
 
 @dataclass(frozen=True)
@@ -194,6 +163,7 @@ class Solved:
     plans: tuple[tuple[Step, ...], ...]
     seconds: float
     compiled: tuple[tuple[str, ...], ...] = ()  # the same plans as compiled action names
+    original: Mapping[str, Step] = field(default_factory=dict)  # compiled name -> step
 
 
 POSITIVE = ("SOLVED_SATISFICING", "SOLVED_OPTIMALLY", "INTERMEDIATE")
@@ -201,36 +171,52 @@ POSITIVE = ("SOLVED_SATISFICING", "SOLVED_OPTIMALLY", "INTERMEDIATE")
 
 def solve_here(spec: EngineSpec, prepared: Prepared, timeout: float | None,
                costs: Mapping[str, int] | None, k: int) -> Solved:
-    """Run the engine in this process (callers run it in an isolated worker)."""
-    import unified_planning.model.metrics as metrics
-    from unified_planning.shortcuts import AnytimePlanner, Int, OneshotPlanner
+    """Run the engine in this process (callers run it in an isolated worker); ``costs``
+    (learned) take the place of the domain's own."""
+    from unified_planning.shortcuts import AnytimePlanner, OneshotPlanner
+
+    from selfassess.planner.grounding import with_costs
 
     _factory()
-    q = prepared.up_problem
-    if costs is not None:
-        q = q.clone()
-        q.add_quality_metric(metrics.MinimizeActionCosts(
-            {a: Int(costs.get(a.name, 1)) for a in q.actions}))
+    q = prepared.up_problem if costs is None else with_costs(prepared.up_problem, costs)
     t0 = time.perf_counter()
-    plans: list[tuple[str, ...]] = []
+    found: list[Any] = []
     status = "UNSOLVABLE_INCOMPLETELY"
     if k > 1:
-        params = {"number_of_plans": k, "loopless": True}
+        params = {"number_of_plans": k, "loopless": True, **dict(spec.params)}
         with AnytimePlanner(name=spec.up_name, params=params) as planner:
             for res in planner.get_solutions(q, timeout=timeout):
                 status = res.status.name
                 if res.plan is not None:
-                    plans.append(tuple(a.action.name for a in res.plan.actions))
+                    found.append(res.plan)
     else:
         with OneshotPlanner(name=spec.up_name, params=dict(spec.params)) as planner:
             res = planner.solve(q, timeout=timeout if spec.timeout else None)
         status = res.status.name
         if res.plan is not None:
-            plans.append(tuple(a.action.name for a in res.plan.actions))
-    if plans and status not in POSITIVE:
+            found.append(res.plan)
+    if found and status not in POSITIVE:
         status = "SOLVED_SATISFICING"
-    steps = tuple(tuple(prepared.original[n] for n in plan) for plan in plans)
-    return Solved(status, steps, time.perf_counter() - t0, tuple(plans))
+    names = tuple(tuple(_name(prepared, a) for a in plan.actions) for plan in found)
+    back = dict(prepared.original)
+    for plan in found:
+        for a in plan.actions:
+            if _name(prepared, a) not in back:
+                back[_name(prepared, a)] = _step_of(prepared, a)
+    steps = tuple(tuple(back[n] for n in plan) for plan in names)
+    return Solved(status, steps, time.perf_counter() - t0, names, back)
+
+
+def _name(prepared: Prepared, inst: Any) -> str:
+    """A compiled action's name; for a lifted problem, the ground instance's."""
+    return instance_key(inst) if prepared.lifted is not None else str(inst.action.name)
+
+
+def _step_of(prepared: Prepared, inst: Any) -> Step:
+    """The domain action and arguments of an action instance of a lifted problem."""
+    for res in reversed(prepared.lifted or ()):
+        inst = res.map_back_action_instance(inst)
+    return (inst.action.name.lower(), tuple(str(x).lower() for x in inst.actual_parameters))
 
 
 def solve(spec: EngineSpec, prepared: Prepared, *, timeout: float | None = 60.0,

@@ -1,6 +1,8 @@
 """The plan file format of the IPC planners and validators: one ``(action arg ...)`` a line.
 
-Lines starting with ``;`` are comments (planners write their cost there). A plan becomes an
+Lines starting with ``;`` are comments (planners write their cost there: ``; cost = 7``).
+Steps may be numbered, ``0: (pick a b)``, as unified-planning's and the IPC validators'
+plans are; the numbers are read over. A plan becomes an
 anonymous script whose success also requires the problem's goal at its end, so the assessor
 treats plans and scripts alike.
 """
@@ -8,6 +10,7 @@ treats plans and scripts alike.
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 
 from selfassess.domains.errors import Position, TaskError
@@ -24,6 +27,8 @@ from selfassess.domains.model import (
     ground_dnf,
 )
 from selfassess.domains.tasks import ground_call
+
+NUMBERED = re.compile(r"^\s*\d+(\.\d+)?\s*:")  # a step number: "0: (pick a b)"
 
 
 @dataclass(frozen=True)
@@ -43,14 +48,13 @@ def read_plan(path: str, problem: Problem) -> Plan:
         raise TaskError(f"cannot read plan file: {exc.strerror}", Position(path, 1, 1)) from exc
     steps: list[Call] = []
     for i, raw in enumerate(lines, start=1):
-        text = raw.split(";", 1)[0].strip()
+        text = NUMBERED.sub("", raw.split(";", 1)[0]).strip()
         if not text:
             continue
-        col = raw.index(text[0]) + 1
+        col = raw.index(text) + 1
         pos = Position(path, i, col)
         if not (text.startswith("(") and text.endswith(")")):
             raise TaskError(f"a plan step is '(action arg ...)', found '{text}'", pos)
-        # Some planners number their steps ("0: (pick a b)"), the format here is bare.
         parts = text[1:-1].split()
         if not parts:
             raise TaskError("empty plan step '()'", pos)
@@ -64,12 +68,16 @@ def read_plan(path: str, problem: Problem) -> Plan:
     return Plan(tuple(steps), path)
 
 
-def write_plan(plan: Plan, path: str) -> None:
-    """Write a plan in the common format, atomically (no half-written file on a crash)."""
+def write_plan(plan: Plan, path: str, *, cost: int | None = None) -> None:
+    """Write a plan in the common format with its ``; cost = N`` line (``cost``: under the
+    domain's own action costs; None: unit cost, the number of steps), atomically (no
+    half-written file on a crash)."""
     tmp = f"{path}.tmp-{os.getpid()}"
     with open(tmp, "w", encoding="utf-8") as f:
         for step in plan.steps:
             f.write(f"({' '.join((step.name, *step.args))})\n")
+        f.write(f"; cost = {len(plan.steps)} (unit cost)\n" if cost is None else
+                f"; cost = {cost}\n")
     os.replace(tmp, path)
 
 
