@@ -16,8 +16,8 @@ PLANNERS = ("pyperplan", "fast-downward")
 
 def run(args: list[str]) -> tuple[float, int, str]:
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-c", "from selfassess.cli.main import main; main()", *args],
-                       capture_output=True, text=True, timeout=900)
+    command = [sys.executable, "-c", "from selfassess.cli.main import main; main()", *args]
+    r = subprocess.run(command, capture_output=True, text=True, timeout=900)
     return time.perf_counter() - t0, r.returncode, r.stdout + r.stderr
 
 

@@ -161,14 +161,13 @@ def _compile(p: Any, spec: EngineSpec, grounder: str, split: bool) -> _Compiled:
         out.results.append(res)
         out.problem = res.problem
 
+    # Decided on the lifted problem, as it was read: what the engine takes of it.
+    out.split = split or not engine_cls.supports(_strips(p).kind)
     if grounder != "engine":
         run(CompilationKind.GROUNDING, grounder)
-    if split or (out.problem.kind.has_disjunctive_conditions()
-                 and not engine_cls.supports(out.problem.kind)):
+    if out.split:
         run(CompilationKind.DISJUNCTIVE_CONDITIONS_REMOVING)
-        out.split = True
-    if out.problem.kind.has_negative_conditions() and \
-            not engine_cls.supports(_strips(out.problem).kind):
+    if not engine_cls.supports(_strips(out.problem).kind):
         out.negative_at = len(out.results)
         run(CompilationKind.NEGATIVE_CONDITIONS_REMOVING)
     return out

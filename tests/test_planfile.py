@@ -22,7 +22,23 @@ def test_roundtrip_and_check(tmp_path: Path, fetchit_problem: Problem) -> None:
     assert [s.name for s in plan.steps][:2] == ["goto", "find"]
     out = tmp_path / "b.plan"
     write_plan(plan, str(out))
-    assert out.read_text().splitlines() == FETCH
+    assert out.read_text().splitlines() == [*FETCH, "; cost = 7 (unit cost)"]
+    write_plan(plan, str(out), cost=42)  # under the domain's own action costs
+    assert out.read_text().splitlines()[-1] == "; cost = 42"
+    assert [(s.name, s.args) for s in read_plan(str(out), fetchit_problem).steps] == \
+        [(s.name, s.args) for s in plan.steps]
+
+
+def test_numbered_plans_are_read(tmp_path: Path, fetchit_problem: Problem) -> None:
+    """unified-planning's and the IPC validators' plans number their steps."""
+    f = tmp_path / "numbered.plan"
+    f.write_text("".join(f"{i}: {step}\n" for i, step in enumerate(FETCH)) + "; cost = 7\n")
+    plan = read_plan(str(f), fetchit_problem)
+    assert [f"({' '.join((s.name, *s.args))})" for s in plan.steps] == FETCH
+    assert plan.steps[3].pos.line == 4 and plan.steps[3].pos.col == 4  # after "3: "
+    f.write_text("0.000: (goto robot largegear caddy)\n1: fly\n")
+    with pytest.raises(TaskError, match=r"a plan step is '\(action arg ...\)', found 'fly'"):
+        read_plan(str(f), fetchit_problem)
 
 
 def test_first_inapplicable_step_is_named(tmp_path: Path, fetchit_problem: Problem) -> None:

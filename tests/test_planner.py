@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import signal
@@ -9,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -20,13 +22,23 @@ from selfassess.domains import load_domain, load_problem
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Atom, Domain, Problem
 from selfassess.planner.candidates import candidates, canonical, reduce
-from selfassess.planner.engines import ENGINES, EngineSpec, engine_spec, prepare
+from selfassess.planner.engines import (
+    ENGINES,
+    EngineSpec,
+    engine_spec,
+    installed_engines,
+    parse_options,
+    prepare,
+    solve_here,
+)
 from selfassess.planner.isolate import WorkerTimeout, run_isolated
 from selfassess.planner.rank import Options, rank
 
 from conftest import HERE, observe
 
 ROUTES = os.path.join(HERE, "domains", "routes")
+TWICE = os.path.join(HERE, "domains", "twice")
+TIDYBOT = os.path.join(HERE, "data", "ipc", "tidybot-opt11-strips")
 FETCH_LARGEGEAR = "fetch-largegear.pddl"
 
 
@@ -167,19 +179,26 @@ def test_engines_that_ignore_costs_are_refused() -> None:
 
 
 def test_unknown_and_missing_engines(monkeypatch: pytest.MonkeyPatch) -> None:
-    with pytest.raises(PlanningError, match=r"unknown planner 'lama'; valid: fast-downward, "):
+    installed = installed_engines()
+    assert "pyperplan" in installed and "up_grounder" not in installed  # planners only
+    with pytest.raises(PlanningError, match=r"unknown planner 'lama'; installed: "
+                       + ", ".join(installed)):
         engine_spec("lama")
+    result = CliRunner().invoke(cli, ["plan", "--planner", "lama", "--db", "default"])
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [
+        f"selfassess: unknown planner 'lama'; installed: {', '.join(installed)}"]
     monkeypatch.setitem(ENGINES, "ghost", EngineSpec("ghost", "no-such-engine", "up-ghost"))
     with pytest.raises(PlanningError, match=r"planner 'ghost' is not installed \(pip install "
                        r"up-ghost\); installed: "):
         engine_spec("ghost")
 
 
-def test_unsolvable_goal_is_one_line() -> None:
+def test_unsolvable_goal_is_one_line_and_exit_status_3() -> None:
     result = CliRunner().invoke(cli, ["plan", "--domain", ROUTES, "--problem",
                                       os.path.join(ROUTES, "unsolvable.pddl"), "--db",
                                       "default"])
-    assert result.exit_code == 2
+    assert result.exit_code == 3
     line = result.stderr.strip()
     assert "\n" not in line
     assert "found no plan" in line and "unified-planning status UNSOLVABLE" in line
@@ -287,3 +306,67 @@ def test_rank_race_cli() -> None:
     assert json.loads(again.stdout) == data  # seeded
     bad = CliRunner().invoke(cli, ["rank", "--race", "--mode", "monitor"])
     assert bad.exit_code == 2 and "strict" in bad.stderr
+
+
+def test_a_time_limit_is_exit_status_4() -> None:
+    """Fast Downward takes the timeout itself; its translator alone needs longer than 0.1 s
+    on tidybot, so the search ends at the limit, not with a plan or a proof."""
+    pytest.importorskip("up_fast_downward")
+    result = CliRunner().invoke(cli, [
+        "plan", "--domain", os.path.join(TIDYBOT, "domain.pddl"), "--problem",
+        os.path.join(TIDYBOT, "p01.pddl"), "--planner", "fast-downward", "--grounder",
+        "engine", "--timeout", "0.1", "-k", "1", "--db", "default"])
+    assert result.exit_code == 4, result.stderr
+    assert "unified-planning status TIMEOUT" in result.stderr
+
+
+def test_planner_options_reach_the_engine(routes: tuple[Domain, Problem]) -> None:
+    assert parse_options(("search=astar", "weight=2", "x=0.5", "loud=true")) == \
+        {"search": "astar", "weight": 2, "x": 0.5, "loud": True}
+    spec = engine_spec("pyperplan", options={"heuristic": "hadd"})
+    assert dict(spec.params) == {"search": "gbf", "heuristic": "hadd"}
+    _, problem = routes
+    assert solve_here(spec, prepare(problem, spec), 30, None, 1).plans
+    bad = replace(spec, params=(("heuristic", "no-such-heuristic"),))
+    with pytest.raises(Exception, match="no-such-heuristic"):
+        solve_here(bad, prepare(problem, bad), 30, None, 1)
+    args = ["plan", "--domain", ROUTES, "--problem", os.path.join(ROUTES, "problem.pddl"),
+            "--db", "default", "-k", "1"]
+    ok = CliRunner().invoke(cli, [*args, "--planner-option", "heuristic=hadd"])
+    assert ok.exit_code == 0, ok.stderr
+    for option, message in (("heuristic", "a planner option is KEY=VALUE, found 'heuristic'"),
+                            ("heuristic=nonsense", "planner 'pyperplan' failed: ")):
+        res = CliRunner().invoke(cli, [*args, "--planner-option", option])
+        assert res.exit_code == 2
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0], res.stderr
+
+
+def test_up_grounder_bug_falls_back_to_another_grounder(tmp_path: Path) -> None:
+    """tests/domains/twice: a parameter in two static pre-conditions (docs/planning.md)."""
+    from unified_planning.engines import CompilationKind
+    from unified_planning.shortcuts import Compiler
+
+    d = load_domain(os.path.join(TWICE, "domain.pddl"))
+    problem = load_problem(d, os.path.join(TWICE, "problem.pddl"))
+    with Compiler(name="up_grounder") as c, pytest.raises(ValueError, match="x not in list"):
+        c.compile(problem.up_problem, CompilationKind.GROUNDING)  # still broken upstream?
+    spec = engine_spec("pyperplan")
+    fallbacks = [("auto", "up_grounder failed (list.remove(x): x not in list): grounded "
+                          "with fast-downward-grounder"),
+                 ("engine", None)]
+    if importlib.util.find_spec("up_fast_downward") is None:
+        fallbacks = fallbacks[1:]
+    for grounder, note in fallbacks:
+        prepared = prepare(problem, spec, grounder=grounder)
+        assert prepared.notes == ((note,) if note else ())
+        assert (prepared.lifted is not None) == (grounder == "engine")
+        found = candidates(problem, spec, prepared, k=1, timeout=30)
+        assert [c.steps for c in found.plans] == [(("act", ("o1",)),)]
+    result = CliRunner().invoke(cli, ["plan", "--domain", os.path.join(TWICE, "domain.pddl"),
+                                      "--problem", os.path.join(TWICE, "problem.pddl"),
+                                      "--db", "default", "--out-dir", str(tmp_path)])
+    assert result.exit_code == 0, result.stderr
+    if len(fallbacks) == 2:
+        assert result.stderr.strip() == f"selfassess: {fallbacks[0][1]}"
+    assert (tmp_path / "plan-1.plan").read_text() == "(act o1)\n; cost = 1 (unit cost)\n"

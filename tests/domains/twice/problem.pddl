@@ -1,0 +1,5 @@
+(define (problem twice-1)
+  (:domain twice)
+  (:objects o1 o2)
+  (:init (a o1) (b o1))
+  (:goal (done o1)))
