@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -181,8 +182,8 @@ def test_engines_that_ignore_costs_are_refused() -> None:
 def test_unknown_and_missing_engines(monkeypatch: pytest.MonkeyPatch) -> None:
     installed = installed_engines()
     assert "pyperplan" in installed and "up_grounder" not in installed  # planners only
-    with pytest.raises(PlanningError, match=r"unknown planner 'lama'; installed: "
-                       + ", ".join(installed)):
+    with pytest.raises(PlanningError, match=re.escape(
+            f"unknown planner 'lama'; installed: {', '.join(installed)}")):
         engine_spec("lama")
     result = CliRunner().invoke(cli, ["plan", "--planner", "lama", "--db", "default"])
     assert result.exit_code == 2
