@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Action, Domain, Param, Problem, Script, dnf_str
 
 SCHEMA = "selfassess.check/1"
@@ -29,12 +30,13 @@ def _script(s: Script) -> dict[str, Any]:
             "max_steps": s.max_steps}
 
 
-def check_json(domain: Domain, problem: Problem) -> dict[str, Any]:
+def check_json(domain: Domain, problem: Problem | None) -> dict[str, Any]:
     """What ``selfassess check`` shows, as data: the same conditions, in the same words."""
     return {"schema": SCHEMA,
             "domain": {"name": domain.name, "path": domain.domain_path,
-                       "companion": domain.companion_path},
-            "problem": {"name": problem.name, "path": problem.path,
-                        "objects": len(problem.objects)},
+                       "companion": domain.companion_path,
+                       "fingerprint": domain_tag(domain).fingerprint},
+            "problem": None if problem is None else {
+                "name": problem.name, "path": problem.path, "objects": len(problem.objects)},
             "actions": [_action(a) for a in domain.actions.values()],
             "scripts": [_script(s) for s in domain.scripts.values()]}
