@@ -12,7 +12,17 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass
 
-from selfassess.assess.interpreter import END, Mode, Path, Target, call_label, location, unmet
+from selfassess.assess.interpreter import (
+    END,
+    Mode,
+    Path,
+    Target,
+    call_label,
+    location,
+    loop_atoms,
+    step_label,
+    unmet,
+)
 from selfassess.assess.learning import LearnedModel
 from selfassess.domains.model import (
     Action,
@@ -153,49 +163,59 @@ class ExactEvaluator:
             return out
         b = self.ground.binding(script, args)
         inner = [*stack, script.name]
-        # Running configurations: (pc, steps, state, culprits, last failure).
-        Run = tuple[int, int, frozenset[Atom], Culprits, _Fail | None]
-        frontier: dict[Run, tuple[float, float]] = {(0, 0, state, culprits, None): (1.0, 0.0)}
+        tested = loop_atoms(script, b)
+        # Running configurations: (pc, steps, executions of each body entry so far, state,
+        # culprits, last failure).
+        Run = tuple[int, int, tuple[int, ...], frozenset[Atom], Culprits, _Fail | None]
+        frontier: dict[Run, tuple[float, float]] = {
+            (0, 0, (0,) * len(script.body), state, culprits, None): (1.0, 0.0)}
         while frontier:
             nxt: dict[Run, tuple[float, float]] = {}
-            for (pc, steps, s, c, last), (p, d) in frontier.items():
+            for (pc, steps, tries, s, c, last), (p, d) in frontier.items():
                 if pc >= len(script.body):
                     self._finish(script, args, path, s, c, last, p, d, out)
                     continue
                 if steps + 1 > script.max_steps:
-                    _add(out, (s, c, _Fail(path, path, True, True)), p, d)
+                    # The loop went on because of a failure never healed: the earliest
+                    # culprit of what its GOTOs test, else the last failure, else the script.
+                    fallback = last.root if last else path
+                    root = next((r for lit, r in c if lit.atom in tested), fallback)
+                    _add(out, (s, c, _Fail(path, root, True, True)), p, d)
                     continue
                 step = script.body[pc]
                 if isinstance(step, Goto):
                     jump = dnf_holds(self.ground.goto(script, args, pc), s)
-                    _merge(nxt, (step.target - 1 if jump else pc + 1, steps + 1, s, c, last),
-                           p, d)
+                    _merge(nxt, (step.target - 1 if jump else pc + 1, steps + 1, tries, s, c,
+                                 last), p, d)
                     continue
-                for (s2, c2, fail), (q, e) in self._step(step, b, path, pc, inner, s,
-                                                         c).items():
+                tries2 = (*tries[:pc], tries[pc] + 1, *tries[pc + 1:])
+                for (s2, c2, fail), (q, e) in self._step(step, b, path, pc, tries2[pc], inner,
+                                                         s, c).items():
                     if fail is None:
-                        _merge(nxt, (pc + 1, steps + 1, s2, c2, last), p * q, d + e)
+                        _merge(nxt, (pc + 1, steps + 1, tries2, s2, c2, last), p * q, d + e)
                     elif self.mode == "strict" or fail.fatal or not fail.started:
-                        # This script did start: to its caller it failed while running.
-                        _add(out, (s2, c2, _Fail(fail.stop, fail.root, True, fail.fatal)),
+                        # This script did start: to its caller it failed while running. A
+                        # step that could not start ends the whole run: fatal from here up.
+                        _add(out, (s2, c2, _Fail(fail.stop, fail.root, True,
+                                                 fail.fatal or not fail.started)),
                              p * q, d + e)
                     else:
-                        _merge(nxt, (pc + 1, steps + 1, s2, c2, fail), p * q, d + e)
+                        _merge(nxt, (pc + 1, steps + 1, tries2, s2, c2, fail), p * q, d + e)
             frontier = nxt
         return out
 
-    def _step(self, step: Call, b: dict[str, str], path: Path, pc: int, stack: list[str],
-              state: frozenset[Atom], culprits: Culprits) -> Dist:
+    def _step(self, step: Call, b: dict[str, str], path: Path, pc: int, attempt: int,
+              stack: list[str], state: frozenset[Atom], culprits: Culprits) -> Dist:
         args = tuple(b.get(a, a) for a in step.args)
         target: Target = self.domain.actions.get(step.name) or self.domain.scripts[step.name]
-        child = (*path, f"{pc + 1}:{call_label(step.name, args)}")
+        child = (*path, step_label(pc, call_label(step.name, args), attempt))
         dist = self._call(target, args, child, stack, state, culprits)
         if not isinstance(target, Script):
             return dist
         effect = self.ground.effect(target, args)
         out: Dist = {}
         for (s, c, fail), (p, d) in dist.items():
-            if fail is not None and fail.started:
+            if fail is not None and fail.started and not fail.fatal:
                 c = _blame(s, c, effect, fail.root)
             _add(out, (s, c, fail), p, d)
         return out

@@ -12,7 +12,13 @@ the executable specification: every other engine must agree with it.
   stopped and the root cause, the earlier step whose unmet success literal was needed.
 
 A location is a path of trace labels, ``fetch(robot, screw1, caddy) / 5:pickup(robot,
-screw1)``, so that two calls of the same script in one body are different locations.
+screw1)``, so that two calls of the same script in one body are different locations; a body
+entry executed again in the same activation of its script (a GOTO loop) is told apart by its
+attempt, ``4:grasp(robot, screw1)#2``.
+
+In both semantics a step whose Π or Ω does not hold ends the whole run at that step, however
+deep: no later step of any caller runs. A run that reaches a step bound stops at the looping
+script; its root cause is the step whose failure kept the loop going (:func:`loop_atoms`).
 """
 
 from __future__ import annotations
@@ -121,6 +127,21 @@ Target = Action | Script
 def call_label(name: str, args: tuple[str, ...]) -> str:
     """``name(a, b)``: how the paper writes a call."""
     return f"{name}({', '.join(args)})"
+
+
+def step_label(pc: int, call: str, attempt: int = 1) -> str:
+    """The trace label of body entry ``pc`` (0-based) calling ``call``, executed for the
+    ``attempt``-th time in its script's activation: ``4:grasp(robot, screw1)``, and from the
+    second time on ``4:grasp(robot, screw1)#2``."""
+    return f"{pc + 1}:{call}" if attempt == 1 else f"{pc + 1}:{call}#{attempt}"
+
+
+def loop_atoms(script: Script, binding: dict[str, str]) -> frozenset[Atom]:
+    """The ground atoms the script's ``IF φ GOTO n`` conditions test. When a run reaches the
+    step bound, its root cause is the earliest-blamed unmet literal on one of these atoms:
+    the failure, never healed, that kept the loop going."""
+    return frozenset(lit.atom for step in script.body if isinstance(step, Goto)
+                     for conj in ground_dnf(step.condition, binding) for lit in conj)
 
 
 def failure_text(action: Action, ok: tuple[bool, ...],
@@ -250,36 +271,52 @@ class Interpreter:
         b = binding_of(script.params, args)
         inner = [*stack, script.name]
         pc = steps = 0
+        tries: dict[int, int] = {}  # executions of each body entry in this activation
         last: _Fail | None = None
         while pc < len(script.body):
             steps += 1
             if steps > script.max_steps:
-                return _Fail(path, path, f"step bound ({script.max_steps}) reached",
-                             started=True, fatal=True)
+                return _Fail(path, self._loop_root(script, b, last, path),
+                             f"step bound ({script.max_steps}) reached", started=True,
+                             fatal=True)
             step = script.body[pc]
             if isinstance(step, Goto):
                 jump = dnf_holds(ground_dnf(step.condition, b), self._state)
                 pc = step.target - 1 if jump else pc + 1
                 continue
-            fail = self._step(step, b, path, pc, node, inner)
+            tries[pc] = tries.get(pc, 0) + 1
+            fail = self._step(step, b, path, pc, tries[pc], node, inner)
             pc += 1
             if fail is None:
                 continue
             last = fail
             if self.mode == "strict" or fail.fatal or not fail.started:
-                # This script did start: to its caller it failed while running.
-                return _Fail(fail.stop, fail.root, fail.reason, True, fail.fatal)
+                # This script did start: to its caller it failed while running. A step that
+                # could not start ends the whole run, in both semantics: fatal from here up.
+                return _Fail(fail.stop, fail.root, fail.reason, True,
+                             fail.fatal or not fail.started)
         return self._finish(script, b, path, last)
 
-    def _step(self, step: Call, b: dict[str, str], path: Path, pc: int, node: Node,
-              stack: list[str]) -> _Fail | None:
+    def _loop_root(self, script: Script, b: dict[str, str], last: _Fail | None,
+                   here: Path) -> Path:
+        # The earliest-blamed unmet literal the loop's GOTOs test; else the last failed step
+        # of this activation; else, with nothing failed, the looping script itself.
+        tested = loop_atoms(script, b)
+        for lit, root in self._culprit.items():
+            if lit.atom in tested:
+                return root
+        return last.root if last else here
+
+    def _step(self, step: Call, b: dict[str, str], path: Path, pc: int, attempt: int,
+              node: Node, stack: list[str]) -> _Fail | None:
         args = tuple(b.get(a, a) for a in step.args)
         target: Target = self.domain.actions.get(step.name) or self.domain.scripts[step.name]
-        child = Node(f"{pc + 1}:{call_label(step.name, args)}")
+        child = Node(step_label(pc, call_label(step.name, args), attempt))
         node.children.append(child)
         fail = self._call(target, args, (*path, child.label), child, stack)
         node.duration += child.duration
-        if fail is not None and isinstance(target, Script) and fail.started:
+        if fail is not None and isinstance(target, Script) and fail.started \
+                and not fail.fatal:
             self._blame(ground_conj(target.effect, binding_of(target.params, args)), fail.root)
         return fail
 

@@ -8,6 +8,7 @@ estimates were backed off. ``docs/json.md`` documents the JSON.
 
 from __future__ import annotations
 
+import re
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -23,6 +24,7 @@ from selfassess.assess.uncertainty import Posterior
 from selfassess.domains.model import Atom, Script, conj_holds, ground_conj
 
 SCHEMA = "selfassess.assessment/1"
+_ATTEMPT = re.compile(r"#\d+$")  # a step's attempt in a GOTO loop: ``4:grasp(robot, screw1)#2``
 
 
 @dataclass(frozen=True)
@@ -38,9 +40,11 @@ class Location:
 
     @property
     def step(self) -> str:
-        """The last element of the path without its step index: ``pickup(robot, largegear)``."""
+        """The last element of the path without its step index and attempt: ``pickup(robot,
+        largegear)`` for ``... / 5:pickup(robot, largegear)#2``."""
         last = self.path.split(" / ")[-1]
-        return last.split(":", 1)[1] if ":" in last else last
+        call = last.split(":", 1)[1] if ":" in last else last
+        return _ATTEMPT.sub("", call)
 
     def to_json(self) -> dict[str, Any]:
         """JSON form."""

@@ -38,7 +38,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from selfassess.assess.interpreter import END, Mode, Target, call_label, failure_text, unmet
+from selfassess.assess.interpreter import (
+    END,
+    Mode,
+    Target,
+    call_label,
+    failure_text,
+    loop_atoms,
+    step_label,
+    unmet,
+)
 from selfassess.assess.learning import (
     ActionModel,
     Backoff,
@@ -132,6 +141,15 @@ class _Plan:
 
 
 @dataclass
+class _FrameArrays:
+    """What a script's body updates, per rollout of the script, as its steps end."""
+
+    last_root: np.ndarray
+    active: np.ndarray
+    fails: _Fails
+
+
+@dataclass
 class _Fails:
     """How a call ended for each of its rollouts (aligned with its rows)."""
 
@@ -162,6 +180,8 @@ class _Fails:
 _Fail = tuple[int, int, int, bool, bool]
 # The interpreter's culprit table: (literal id, who was blamed), in the order blamed.
 _Culprits = tuple[tuple[int, int], ...]
+# A script frame's place in the program (see VectorEngine._cx).
+_Frame = tuple[int, int, int, int, tuple[int, ...]]
 
 
 @dataclass(eq=False, slots=True)
@@ -284,9 +304,10 @@ class VectorEngine:
         self._shapes: dict[tuple[object, ...], tuple[
             np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
             tuple[int, ...], list[str]]] = {}
-        # Context ids: 0 is the top; the rest are (outer, pc, steps, last) of _cx.
-        self._frames: list[tuple[int, int, int, int]] = [(0, 0, 0, NONE)]
-        self._frame_id: dict[tuple[int, int, int, int], int] = {}
+        # Context ids: 0 is the top; the rest are (outer, pc, steps, last, tries) of _cx.
+        self._frames: list[_Frame] = [(0, 0, 0, NONE, ())]
+        self._frame_id: dict[_Frame, int] = {}
+        self._tested: dict[tuple[str, tuple[str, ...]], frozenset[Atom]] = {}
         self._blame_memo: dict[tuple[object, ...], _Culprits] = {}
         self._to_memo: dict[tuple[object, ...],
                             tuple[frozenset[Atom], _Culprits, _Fail | None]] = {}
@@ -709,11 +730,12 @@ class VectorEngine:
             return [(g, f) for g in groups]
         inner = [*stack, script.name]
         body = script.body
-        counted = len(body) > script.max_steps or any(isinstance(s, Goto) for s in body)
+        looping = any(isinstance(s, Goto) for s in body)
+        counted = len(body) > script.max_steps or looping
         frames = self._frames
         # The groups waiting at each program counter, by configuration: a group arriving
         # where one like it waits joins it. A frame's part of a group's context is (the
-        # caller's context, pc, steps, last root).
+        # caller's context, pc, steps, last root, executions of each body entry).
         pending: dict[int, dict[tuple[int, frozenset[Atom], _Culprits], _Group]] = {}
 
         def put(g: _Group, pc: int) -> None:
@@ -722,8 +744,10 @@ class VectorEngine:
             have = at_pc.get(k)
             at_pc[k] = g if have is None else _Group.join([have, g])
 
+        # Without a GOTO every entry runs once: no executions to count, nothing kept apart.
+        fresh = (0,) * len(body) if looping else ()
         for g in groups:
-            g.ctx = self._cx(g.ctx, 0, 0, NONE)
+            g.ctx = self._cx(g.ctx, 0, 0, NONE, fresh)
             put(g, 0)
         while pending:
             p = min(pending)
@@ -733,17 +757,19 @@ class VectorEngine:
                 continue
             at = []
             for g in waiting:
-                outer, _, steps, last = frames[g.ctx]
+                outer, _, steps, last, tries = frames[g.ctx]
                 if steps + 1 > script.max_steps:
                     g.ctx = outer
-                    out.append((g, (here, here,
+                    out.append((g, (here, self._g_loop_root(script, args, g.cul, last, here),
                                     self._rid(f"step bound ({script.max_steps}) reached"),
                                     True, True)))
                     continue
+                if looping and isinstance(body[p], Call):
+                    tries = (*tries[:p], tries[p] + 1, *tries[p + 1:])
                 # Without a GOTO a body runs each step once, so when it fits in the step
                 # bound the count cannot matter: kept at 0, it does not keep apart
                 # groups that are otherwise alike.
-                g.ctx = self._cx(outer, p, steps + 1 if counted else 0, last)
+                g.ctx = self._cx(outer, p, steps + 1 if counted else 0, last, tries)
                 at.append(g)
             if not at:
                 continue
@@ -751,37 +777,75 @@ class VectorEngine:
             if isinstance(step, Goto):
                 cond = self.ground.goto(script, args, p)
                 for g in at:
-                    outer, _, steps, last = frames[g.ctx]
+                    outer, _, steps, last, tries = frames[g.ctx]
                     to = step.target - 1 if self._holds(cond, g.state) else p + 1
-                    g.ctx = self._cx(outer, to, steps, last)
+                    g.ctx = self._cx(outer, to, steps, last, tries)
                     put(g, to)
                 continue
-            sub_args = tuple(b.get(a, a) for a in step.args)
-            target: Target = self.domain.actions.get(step.name) or \
-                self.domain.scripts[step.name]
-            child = (*path, f"{p + 1}:{call_label(step.name, sub_args)}")
-            for g, fl in self._g_call(target, sub_args, child, at, inner):
-                outer, _, steps, last = frames[g.ctx]
-                if fl is None:
-                    g.ctx = self._cx(outer, p + 1, steps, last)
-                    put(g, p + 1)
-                    continue
-                if isinstance(target, Script) and fl[3]:
-                    g.cul = self._g_blame(g.cul, self.ground.effect(target, sub_args), g.state,
-                                          fl[1])
-                if self.mode == "strict" or fl[4] or not fl[3]:
-                    # This script did start: to its caller it failed while running.
-                    g.ctx = outer
-                    out.append((g, (fl[0], fl[1], fl[2], True, fl[4])))
-                    continue
-                g.ctx = self._cx(outer, p + 1, steps, fl[1])
-                put(g, p + 1)
+            by_try: dict[int, list[_Group]] = {}
+            for g in at:
+                by_try.setdefault(frames[g.ctx][4][p] if looping else 1, []).append(g)
+            for attempt, gs in by_try.items():
+                for g, f in self._g_step(step, b, path, p, attempt, gs, inner):
+                    if f is None:
+                        put(g, p + 1)
+                    else:
+                        out.append((g, f))
         return out
 
-    def _cx(self, outer: int, pc: int, steps: int, last: int) -> int:
+    def _g_step(self, step: Call, b: dict[str, str], path: tuple[str, ...], p: int,
+                attempt: int, groups: list[_Group], inner: list[str]
+                ) -> list[tuple[_Group, _Fail | None]]:
+        """Body entry ``p`` (a call, its ``attempt``-th execution) for ``groups``: each
+        group with its failure if it leaves the script (its context then the caller's),
+        else None (its context at ``p + 1``)."""
+        frames = self._frames
+        sub_args = tuple(b.get(a, a) for a in step.args)
+        target: Target = self.domain.actions.get(step.name) or self.domain.scripts[step.name]
+        child = (*path, step_label(p, call_label(step.name, sub_args), attempt))
+        out: list[tuple[_Group, _Fail | None]] = []
+        for g, fl in self._g_call(target, sub_args, child, groups, inner):
+            outer, _, steps, last, tries = frames[g.ctx]
+            if fl is None:
+                g.ctx = self._cx(outer, p + 1, steps, last, tries)
+                out.append((g, None))
+                continue
+            if self.mode == "strict" or fl[4] or not fl[3]:
+                # This script did start: to its caller it failed while running. A step that
+                # could not start ends the whole run, in both semantics: fatal from here up.
+                g.ctx = outer
+                out.append((g, (fl[0], fl[1], fl[2], True, fl[4] or not fl[3])))
+                continue
+            if isinstance(target, Script):
+                g.cul = self._g_blame(g.cul, self.ground.effect(target, sub_args), g.state,
+                                      fl[1])
+            g.ctx = self._cx(outer, p + 1, steps, fl[1], tries)
+            out.append((g, None))
+        return out
+
+    def _g_loop_root(self, script: Script, args: tuple[str, ...], cul: _Culprits, last: int,
+                     here: int) -> int:
+        """The root cause of a run that reached the step bound: the earliest-blamed unmet
+        literal the script's GOTOs test (interpreter._loop_root), else the last failure,
+        else the script."""
+        tested = self._tested_atoms(script, args)
+        for lit, root in cul:
+            if self._lit_of[lit].atom in tested:
+                return root
+        return last if last != NONE else here
+
+    def _tested_atoms(self, script: Script, args: tuple[str, ...]) -> frozenset[Atom]:
+        key = (script.name, args)
+        t = self._tested.get(key)
+        if t is None:
+            t = self._tested[key] = loop_atoms(script, self.ground.binding(script, args))
+        return t
+
+    def _cx(self, outer: int, pc: int, steps: int, last: int, tries: tuple[int, ...]) -> int:
         """The id of a script frame's context: the caller's context id, the program
-        counter, the steps taken and the last failure's root cause (an id, or NONE)."""
-        k = (outer, pc, steps, last)
+        counter, the steps taken, the last failure's root cause (an id, or NONE) and how
+        often each body entry ran (empty for a body without GOTO)."""
+        k = (outer, pc, steps, last, tries)
         i = self._frame_id.get(k)
         if i is None:
             i = self._frame_id[k] = len(self._frames)
@@ -793,7 +857,7 @@ class VectorEngine:
         end = self._pid((*path, END))
         out: list[tuple[_Group, _Fail | None]] = []
         for g in groups:
-            outer, _, _, last = self._frames[g.ctx]
+            outer, _, _, last, _ = self._frames[g.ctx]
             k = (end, g.state, g.cul, last)
             t = self._end_memo.get(k)
             if t is None:
@@ -1097,6 +1161,9 @@ class VectorEngine:
         last_root = np.full(n, NONE, dtype=np.int64)
         active = np.ones(n, dtype=bool)
         body = script.body
+        # Executions of each body entry per rollout: only a GOTO makes an entry run again.
+        tries = np.zeros((n, len(body)), dtype=np.int64) \
+            if any(isinstance(s, Goto) for s in body) else None
         while True:
             live = np.flatnonzero(active & (pc < len(body)))
             if not len(live):
@@ -1111,7 +1178,10 @@ class VectorEngine:
                 if len(over):
                     mask = np.zeros(n, dtype=bool)
                     mask[over] = True
-                    fails.set(mask, started=True, stop=here, root=here,
+                    root = np.full(n, NONE, dtype=np.int64)
+                    root[over] = self._loop_root(script, args, rows[over], last_root[over],
+                                                 here)
+                    fails.set(mask, started=True, stop=here, root=root,
                               reason=self._rid(f"step bound ({script.max_steps}) reached"),
                               fatal=True)
                     active[over] = False
@@ -1123,45 +1193,69 @@ class VectorEngine:
                     jump = self._cond(ground_dnf(step.condition, b)).holds(self.S, rows[at])
                     pc[at] = np.where(jump, step.target - 1, p + 1)
                     continue
-                sub_args = tuple(b.get(a, a) for a in step.args)
-                target: Target = self.domain.actions.get(step.name) or \
-                    self.domain.scripts[step.name]
-                child = (*path, f"{p + 1}:{call_label(step.name, sub_args)}")
-                f = self._call(target, sub_args, child, rows[at], inner)
                 pc[at] = p + 1
-                if not f.failed.any():
-                    continue
-                fi = np.flatnonzero(f.failed)
-                fr = at[fi]
-                if isinstance(target, Script):
-                    st = f.started[fi]
-                    if st.any():
-                        self._blame(rows[fr[st]], ground_conj(target.effect,
-                                                              binding_of(target.params,
-                                                                         sub_args)),
-                                    f.root[fi][st])
-                last_root[fr] = f.root[fi]
-                end_now = np.ones(len(fi), dtype=bool) if self.mode == "strict" else \
-                    f.fatal[fi] | ~f.started[fi]
-                if end_now.any():
-                    e = fr[end_now]
-                    mask = np.zeros(n, dtype=bool)
-                    mask[e] = True
-                    full = {k: np.full(n, NONE, dtype=np.int64) for k in ("stop", "root",
-                                                                          "reason")}
-                    full["stop"][e] = f.stop[fi][end_now]
-                    full["root"][e] = f.root[fi][end_now]
-                    full["reason"][e] = f.reason[fi][end_now]
-                    fatal = np.zeros(n, dtype=bool)
-                    fatal[e] = f.fatal[fi][end_now]
-                    fails.set(mask, started=True, stop=full["stop"], root=full["root"],
-                              reason=full["reason"])
-                    fails.fatal[e] = fatal[e]
-                    active[e] = False
+                if tries is None:
+                    by_try = [(1, at)]
+                else:
+                    tries[at, p] += 1
+                    k_at = tries[at, p]
+                    by_try = [(k, at[k_at == k]) for k in np.unique(k_at).tolist()]
+                for attempt, sub in by_try:
+                    self._step(step, b, path, p, attempt, rows, sub, inner,
+                               _FrameArrays(last_root, active, fails))
         done = np.flatnonzero(active)
         if len(done):
             self._finish(script, b, path, rows, done, last_root, fails)
         return fails
+
+    def _step(self, step: Call, b: dict[str, str], path: tuple[str, ...], p: int,
+              attempt: int, rows: Rows, at: np.ndarray, inner: list[str],
+              frame: _FrameArrays) -> None:
+        """Body entry ``p`` (a call, its ``attempt``-th execution) for the rollouts ``at``
+        of the script's ``rows``: the failed ones recorded in ``frame``, those whose
+        failure leaves the script made inactive."""
+        sub_args = tuple(b.get(a, a) for a in step.args)
+        target: Target = self.domain.actions.get(step.name) or self.domain.scripts[step.name]
+        child = (*path, step_label(p, call_label(step.name, sub_args), attempt))
+        f = self._call(target, sub_args, child, rows[at], inner)
+        if not f.failed.any():
+            return
+        fi = np.flatnonzero(f.failed)
+        fr = at[fi]
+        frame.last_root[fr] = f.root[fi]
+        # A step that could not start ends the whole run, in both semantics: fatal from
+        # here up, as a bound is.
+        fatal = f.fatal[fi] | ~f.started[fi]
+        end_now = np.ones(len(fi), dtype=bool) if self.mode == "strict" else fatal
+        if isinstance(target, Script) and not end_now.all():
+            go = ~end_now
+            self._blame(rows[fr[go]], ground_conj(target.effect,
+                                                  binding_of(target.params, sub_args)),
+                        f.root[fi][go])
+        if not end_now.any():
+            return
+        n = len(rows)
+        e = fr[end_now]
+        mask = np.zeros(n, dtype=bool)
+        mask[e] = True
+        full = {k: np.full(n, NONE, dtype=np.int64) for k in ("stop", "root", "reason")}
+        full["stop"][e] = f.stop[fi][end_now]
+        full["root"][e] = f.root[fi][end_now]
+        full["reason"][e] = f.reason[fi][end_now]
+        frame.fails.set(mask, started=True, stop=full["stop"], root=full["root"],
+                        reason=full["reason"])
+        frame.fails.fatal[e] = fatal[end_now]
+        frame.active[e] = False
+
+    def _loop_root(self, script: Script, args: tuple[str, ...], rows: Rows,
+                   last: np.ndarray, here: int) -> np.ndarray:
+        """Per rollout that reached the step bound: the earliest-blamed unmet literal the
+        script's GOTOs test (interpreter._loop_root), else its last failure, else the
+        script."""
+        fallback = np.where(last != NONE, last, here)
+        tested = sorted(self._tested_atoms(script, args), key=str)
+        conj = tuple(Literal(a, pol) for a in tested for pol in (True, False))
+        return self._root_of(rows, [conj], np.zeros(len(rows), dtype=np.int64), fallback)
 
     def _finish(self, script: Script, b: dict[str, str], path: tuple[str, ...], rows: Rows,
                 done: np.ndarray, last_root: np.ndarray, fails: _Fails) -> None:

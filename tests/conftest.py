@@ -79,3 +79,37 @@ def shuttle_experience(domain: Domain, problem: Problem) -> Experience:
         obs.append(observe(domain, "put-down", ("bot", "caddy", "assembly"), held,
                            {"success": i != 0}, duration=3.0 + 0.5 * i))
     return Experience(tuple(o.with_uid() for o in obs), "shuttle test experience")
+
+
+STOW = os.path.join(HERE, "domains", "stow")
+
+
+@pytest.fixture(scope="session")
+def stow() -> Domain:
+    return load_domain(STOW)
+
+
+@pytest.fixture(scope="session")
+def stow_problem(stow: Domain) -> Problem:
+    return load_problem(stow, os.path.join(STOW, "problem.pddl"))
+
+
+def stow_experience(domain: Domain, problem: Problem) -> Experience:
+    """Known statistics for the stow domain (tests/test_locations.py derives from them).
+
+    grasp: 12 runs, 6 held (2 s each), 4 missed, 2 knocked the part off: P = 7/14 = 1/2 held,
+    and of the failures 4/6 missed, 2/6 knocked off. open-box: 8 runs, 6 open (1 s): 7/10.
+    stow: 8 runs, 7 stowed (4 s): 8/10. tidy: 3 runs, all tidied (5 s): 4/5.
+    """
+    s0 = problem.init
+    bot, part, box = ("bot",), ("bot", "part"), ("bot", "part", "box")
+    obs = [observe(domain, "grasp", part, s0, {"success": i < 6},
+                   {"success": "missed" if i < 10 else "knocked-off"}, duration=2.0)
+           for i in range(12)]
+    obs += [observe(domain, "open-box", ("bot", "box"), s0, {"success": i < 6}, duration=1.0)
+            for i in range(8)]
+    held = frozenset({Atom("holding", part), Atom("open", ("box",)), Atom("reachable", ("part",))})
+    obs += [observe(domain, "stow", box, held, {"success": i < 7}, duration=4.0)
+            for i in range(8)]
+    obs += [observe(domain, "tidy", bot, s0, {"success": True}, duration=5.0) for _ in range(3)]
+    return Experience(tuple(o.with_uid() for o in obs), "stow test experience")

@@ -92,15 +92,24 @@ def test_goto_loop_retries_until_held(shuttle: Domain, shuttle_problem: Problem)
     fails = {0: {"grip": "slipped"}, 1: {"grip": "slipped"}}
     r = run(shuttle, shuttle_problem, "shuttle-retry", ARGS, "monitor", fails)
     assert r.success and r.duration == 5.0
+    # The same body entry again in one activation: told apart by its attempt.
     labels = [c.label for c in r.trace.children]
-    assert labels == ["1:pick-up(bot, caddy)"] * 3 + ["3:move-to(bot, assembly)",
-                                                      "4:put-down(bot, caddy, assembly)"]
+    assert labels == ["1:pick-up(bot, caddy)", "1:pick-up(bot, caddy)#2",
+                      "1:pick-up(bot, caddy)#3", "3:move-to(bot, assembly)",
+                      "4:put-down(bot, caddy, assembly)"]
+    assert [c.status for c in r.trace.children] == ["failure", "failure"] + ["success"] * 3
 
 
 def test_step_bound_ends_an_endless_loop(shuttle: Domain, shuttle_problem: Problem) -> None:
     fails = {i: {"grip": "slipped"} for i in range(100)}
     r = run(shuttle, shuttle_problem, "shuttle-retry", ARGS, "monitor", fails)
     assert not r.success and r.reason == "step bound (8) reached"
+    # It stops at the looping script; the root cause is the pick-up whose failure (the
+    # caddy not held) no attempt healed: the first, blamed for it.
+    assert location(r.stop) == "shuttle-retry(bot, caddy, assembly)"
+    assert location(r.root) == "shuttle-retry(bot, caddy, assembly) / 1:pick-up(bot, caddy)"
+    assert [c.label for c in r.trace.children][-1] == "1:pick-up(bot, caddy)#4"
+    assert r.duration == 4.0  # four attempts ran, eight entries with the tests
 
 
 def test_depth_bound_ends_recursion(shuttle: Domain, shuttle_problem: Problem) -> None:
@@ -143,16 +152,20 @@ def test_strict_applies_the_script_effect(fetchit: Domain, fetchit_problem: Prob
     assert len(r.trace.children) == 7
 
 
-def test_monitor_assemble_fails_at_its_end(fetchit: Domain, fetchit_problem: Problem) -> None:
+def test_monitor_stops_the_whole_run_where_a_step_cannot_start(
+        fetchit: Domain, fetchit_problem: Problem) -> None:
     # The first screw is dropped on the way (carry is the 6th primitive): place cannot start,
-    # the kit goes on, and assemble fails at its end, blaming the carry.
+    # and that ends the whole run there, two levels down, blaming the carry; no later fetch
+    # runs or adds time.
     r = Interpreter(fetchit, Scripted({5: {"keep": "dropped"}}), mode="monitor").run(
         fetchit.scripts["assemble"], ("robot", "caddy"), fetchit_problem.init)
     assert not r.success
-    assert location(r.stop) == "assemble(robot, caddy) / end"
-    assert location(r.root) == ("assemble(robot, caddy) / 1:fetch(robot, screw1, caddy) / "
-                                "6:carry(robot, screw1, caddy)")
-    assert r.reason == "success condition not met at the end: in(screw1, caddy)"
+    fetch = "assemble(robot, caddy) / 1:fetch(robot, screw1, caddy)"
+    assert location(r.stop) == f"{fetch} / 7:place(robot, screw1, caddy)"
+    assert location(r.root) == f"{fetch} / 6:carry(robot, screw1, caddy)"
+    assert r.reason == "pre-condition not met: holding(robot, screw1)"
+    assert [c.label for c in r.trace.children] == ["1:fetch(robot, screw1, caddy)"]
+    assert r.duration == 6.0
 
 
 def test_observations_are_recorded(fetchit: Domain, fetchit_problem: Problem) -> None:

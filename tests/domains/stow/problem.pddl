@@ -1,0 +1,5 @@
+(define (problem one-part)
+  (:domain stow)
+  (:objects bot - robot part - item box - container)
+  (:init (hand-empty bot) (reachable part))
+  (:goal (and (in part box) (tidied bot))))
