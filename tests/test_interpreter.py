@@ -181,3 +181,45 @@ def test_observations_are_recorded(fetchit: Domain, fetchit_problem: Problem) ->
     # Only relevant atoms: pickup's conditions do not mention the caddy station.
     assert Atom("at", ("robot", "caddy")) not in pickup.before
     assert all(o.episode == "e1" and o.source == "test" for o in seen)
+
+
+KIT = ("bot", "part", "box")
+
+
+def test_a_step_that_cannot_start_deep_down_ends_the_run_there(stow: Domain,
+                                                               stow_problem: Problem) -> None:
+    """The first grasp knocks the part off (execution 1, after open-box): under monitor the
+    retry cannot start, and the run ends there, three scripts down; under strict the first
+    grasp's failure ends it."""
+    fails = {1: {"success": "knocked-off"}}
+    grab = "kit(bot, part, box) / 2:stow-one(bot, part, box) / 1:grab(bot, part)"
+    r = run(stow, stow_problem, "kit", KIT, "monitor", fails)
+    assert location(r.stop) == location(r.root) == f"{grab} / 1:grasp(bot, part)#2"
+    assert r.reason == "pre-condition not met: reachable(part)"
+    assert r.duration == 2.0  # open-box and the first grasp; nothing after the stop
+    # The trace: no later step of any caller is in it, and every caller failed.
+    assert [c.label for c in r.trace.children] == ["1:open-box(bot, box)",
+                                                   "2:stow-one(bot, part, box)"]
+    stow_one = r.trace.children[1]
+    assert [c.label for c in stow_one.children] == ["1:grab(bot, part)"]
+    attempts = stow_one.children[0].children
+    assert [(c.label, c.status, c.duration) for c in attempts] == [
+        ("1:grasp(bot, part)", "failure", 1.0), ("1:grasp(bot, part)#2", "failure", 0.0)]
+    assert attempts[1].outcome is None and attempts[1].reason == r.reason
+    assert (r.trace.status, stow_one.status, stow_one.children[0].status) == \
+        ("failure",) * 3
+    strict = run(stow, stow_problem, "kit", KIT, "strict", fails)
+    assert location(strict.stop) == f"{grab} / 1:grasp(bot, part)"
+    assert strict.duration == 2.0
+
+
+def test_a_box_not_opened_stops_the_stow_not_the_kit_end(stow: Domain,
+                                                         stow_problem: Problem) -> None:
+    # Under monitor the failed open-box does not stop the run; the stow cannot start, and
+    # that ends it, blamed on the open-box; the tidy never runs.
+    r = run(stow, stow_problem, "kit", KIT, "monitor", {0: {"success": None}})
+    assert location(r.stop) == \
+        "kit(bot, part, box) / 2:stow-one(bot, part, box) / 2:stow(bot, part, box)"
+    assert location(r.root) == "kit(bot, part, box) / 1:open-box(bot, box)"
+    assert r.duration == 2.0
+    assert "3:tidy(bot)" not in [c.label for c in r.trace.children]

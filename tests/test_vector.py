@@ -39,9 +39,10 @@ def bound(q: float, n: int) -> float:
 
 
 def against_exact(model: LearnedModel, problem: Problem, task: str, mode: str,
-                  runs: int) -> None:
+                  runs: int, *, grouped: bool = True) -> None:
     t = parse_task(task, problem)
-    v = VectorEngine(model, t.target, t.call.args, problem.init, mode).run(runs, seed=3)  # type: ignore[arg-type]
+    v = VectorEngine(model, t.target, t.call.args, problem.init, mode,  # type: ignore[arg-type]
+                     grouped=grouped).run(runs, seed=3)
     ex = ExactEvaluator(model, mode).evaluate(t.target, t.call.args, problem.init)  # type: ignore[arg-type]
     n = len(v)
     p = ex.success_probability
@@ -82,13 +83,26 @@ def test_fetchit_standin_model_against_exact(standin_model: LearnedModel,
     against_exact(standin_model, fetchit_problem, task, mode, 40_000)
 
 
+@pytest.mark.parametrize("grouped", [True, False])
 @pytest.mark.parametrize("mode", ["strict", "monitor"])
 @pytest.mark.parametrize("task", SHUTTLE_TASKS)
 def test_shuttle_against_exact(shuttle: Domain, shuttle_problem: Problem, task: str,
-                               mode: str) -> None:
+                               mode: str, grouped: bool) -> None:
+    """Both layouts: the retry loop's attempts (``#2``) and step bound, the recursion's
+    depth bound, the same call twice."""
     exp = shuttle_experience(shuttle, shuttle_problem)
     model = LearnedModel(shuttle, exp.observations, shuttle_problem.objects)
-    against_exact(model, shuttle_problem, task, mode, 40_000)
+    against_exact(model, shuttle_problem, task, mode, 40_000, grouped=grouped)
+
+
+@pytest.mark.parametrize("mode", ["strict", "monitor"])
+@pytest.mark.parametrize("task", ["fetch-retry(robot, screw1, caddy)", "assemble(robot, caddy)"])
+def test_fetchit_per_rollout_layout_against_exact(standin_model: LearnedModel,
+                                                  fetchit_problem: Problem, task: str,
+                                                  mode: str) -> None:
+    """The per-rollout matrix on a GOTO loop with attempts and on nested scripts that stop
+    inside."""
+    against_exact(standin_model, fetchit_problem, task, mode, 40_000, grouped=False)
 
 
 @pytest.mark.parametrize("mode", ["strict", "monitor"])
