@@ -786,11 +786,11 @@ class VectorEngine:
             for g in at:
                 by_try.setdefault(frames[g.ctx][4][p] if looping else 1, []).append(g)
             for attempt, gs in by_try.items():
-                for g, f in self._g_step(step, b, path, p, attempt, gs, inner):
-                    if f is None:
+                for g, fl in self._g_step(step, b, path, p, attempt, gs, inner):
+                    if fl is None:
                         put(g, p + 1)
                     else:
-                        out.append((g, f))
+                        out.append((g, fl))
         return out
 
     def _g_step(self, step: Call, b: dict[str, str], path: tuple[str, ...], p: int,
@@ -1201,7 +1201,7 @@ class VectorEngine:
                     k_at = tries[at, p]
                     by_try = [(k, at[k_at == k]) for k in np.unique(k_at).tolist()]
                 for attempt, sub in by_try:
-                    self._step(step, b, path, p, attempt, rows, sub, inner,
+                    self._step(step, b, path, int(p), attempt, rows, sub, inner,
                                _FrameArrays(last_root, active, fails))
         done = np.flatnonzero(active)
         if len(done):
