@@ -112,7 +112,8 @@ def location(path: Path | None) -> str:
 
 @dataclass
 class _Fail:
-    """Why a call failed; ``started`` is False when its Π or Ω did not hold."""
+    """Why a call failed; ``started`` is False when its Π or Ω did not hold; ``fatal``
+    when the whole run ends (a bound reached, or a step below that could not start)."""
 
     stop: Path
     root: Path
