@@ -92,15 +92,24 @@ def test_goto_loop_retries_until_held(shuttle: Domain, shuttle_problem: Problem)
     fails = {0: {"grip": "slipped"}, 1: {"grip": "slipped"}}
     r = run(shuttle, shuttle_problem, "shuttle-retry", ARGS, "monitor", fails)
     assert r.success and r.duration == 5.0
+    # The same body entry again in one activation: told apart by its attempt.
     labels = [c.label for c in r.trace.children]
-    assert labels == ["1:pick-up(bot, caddy)"] * 3 + ["3:move-to(bot, assembly)",
-                                                      "4:put-down(bot, caddy, assembly)"]
+    assert labels == ["1:pick-up(bot, caddy)", "1:pick-up(bot, caddy)#2",
+                      "1:pick-up(bot, caddy)#3", "3:move-to(bot, assembly)",
+                      "4:put-down(bot, caddy, assembly)"]
+    assert [c.status for c in r.trace.children] == ["failure", "failure"] + ["success"] * 3
 
 
 def test_step_bound_ends_an_endless_loop(shuttle: Domain, shuttle_problem: Problem) -> None:
     fails = {i: {"grip": "slipped"} for i in range(100)}
     r = run(shuttle, shuttle_problem, "shuttle-retry", ARGS, "monitor", fails)
     assert not r.success and r.reason == "step bound (8) reached"
+    # It stops at the looping script; the root cause is the pick-up whose failure (the
+    # caddy not held) no attempt healed: the first, blamed for it.
+    assert location(r.stop) == "shuttle-retry(bot, caddy, assembly)"
+    assert location(r.root) == "shuttle-retry(bot, caddy, assembly) / 1:pick-up(bot, caddy)"
+    assert [c.label for c in r.trace.children][-1] == "1:pick-up(bot, caddy)#4"
+    assert r.duration == 4.0  # four attempts ran, eight entries with the tests
 
 
 def test_depth_bound_ends_recursion(shuttle: Domain, shuttle_problem: Problem) -> None:
@@ -143,16 +152,20 @@ def test_strict_applies_the_script_effect(fetchit: Domain, fetchit_problem: Prob
     assert len(r.trace.children) == 7
 
 
-def test_monitor_assemble_fails_at_its_end(fetchit: Domain, fetchit_problem: Problem) -> None:
+def test_monitor_stops_the_whole_run_where_a_step_cannot_start(
+        fetchit: Domain, fetchit_problem: Problem) -> None:
     # The first screw is dropped on the way (carry is the 6th primitive): place cannot start,
-    # the kit goes on, and assemble fails at its end, blaming the carry.
+    # and that ends the whole run there, two levels down, blaming the carry; no later fetch
+    # runs or adds time.
     r = Interpreter(fetchit, Scripted({5: {"keep": "dropped"}}), mode="monitor").run(
         fetchit.scripts["assemble"], ("robot", "caddy"), fetchit_problem.init)
     assert not r.success
-    assert location(r.stop) == "assemble(robot, caddy) / end"
-    assert location(r.root) == ("assemble(robot, caddy) / 1:fetch(robot, screw1, caddy) / "
-                                "6:carry(robot, screw1, caddy)")
-    assert r.reason == "success condition not met at the end: in(screw1, caddy)"
+    fetch = "assemble(robot, caddy) / 1:fetch(robot, screw1, caddy)"
+    assert location(r.stop) == f"{fetch} / 7:place(robot, screw1, caddy)"
+    assert location(r.root) == f"{fetch} / 6:carry(robot, screw1, caddy)"
+    assert r.reason == "pre-condition not met: holding(robot, screw1)"
+    assert [c.label for c in r.trace.children] == ["1:fetch(robot, screw1, caddy)"]
+    assert r.duration == 6.0
 
 
 def test_observations_are_recorded(fetchit: Domain, fetchit_problem: Problem) -> None:
@@ -168,3 +181,45 @@ def test_observations_are_recorded(fetchit: Domain, fetchit_problem: Problem) ->
     # Only relevant atoms: pickup's conditions do not mention the caddy station.
     assert Atom("at", ("robot", "caddy")) not in pickup.before
     assert all(o.episode == "e1" and o.source == "test" for o in seen)
+
+
+KIT = ("bot", "part", "box")
+
+
+def test_a_step_that_cannot_start_deep_down_ends_the_run_there(stow: Domain,
+                                                               stow_problem: Problem) -> None:
+    """The first grasp knocks the part off (execution 1, after open-box): under monitor the
+    retry cannot start, and the run ends there, three scripts down; under strict the first
+    grasp's failure ends it."""
+    fails = {1: {"success": "knocked-off"}}
+    grab = "kit(bot, part, box) / 2:stow-one(bot, part, box) / 1:grab(bot, part)"
+    r = run(stow, stow_problem, "kit", KIT, "monitor", fails)
+    assert location(r.stop) == location(r.root) == f"{grab} / 1:grasp(bot, part)#2"
+    assert r.reason == "pre-condition not met: reachable(part)"
+    assert r.duration == 2.0  # open-box and the first grasp; nothing after the stop
+    # The trace: no later step of any caller is in it, and every caller failed.
+    assert [c.label for c in r.trace.children] == ["1:open-box(bot, box)",
+                                                   "2:stow-one(bot, part, box)"]
+    stow_one = r.trace.children[1]
+    assert [c.label for c in stow_one.children] == ["1:grab(bot, part)"]
+    attempts = stow_one.children[0].children
+    assert [(c.label, c.status, c.duration) for c in attempts] == [
+        ("1:grasp(bot, part)", "failure", 1.0), ("1:grasp(bot, part)#2", "failure", 0.0)]
+    assert attempts[1].outcome is None and attempts[1].reason == r.reason
+    assert (r.trace.status, stow_one.status, stow_one.children[0].status) == \
+        ("failure",) * 3
+    strict = run(stow, stow_problem, "kit", KIT, "strict", fails)
+    assert location(strict.stop) == f"{grab} / 1:grasp(bot, part)"
+    assert strict.duration == 2.0
+
+
+def test_a_box_not_opened_stops_the_stow_not_the_kit_end(stow: Domain,
+                                                         stow_problem: Problem) -> None:
+    # Under monitor the failed open-box does not stop the run; the stow cannot start, and
+    # that ends it, blamed on the open-box; the tidy never runs.
+    r = run(stow, stow_problem, "kit", KIT, "monitor", {0: {"success": None}})
+    assert location(r.stop) == \
+        "kit(bot, part, box) / 2:stow-one(bot, part, box) / 2:stow(bot, part, box)"
+    assert location(r.root) == "kit(bot, part, box) / 1:open-box(bot, box)"
+    assert r.duration == 2.0
+    assert "3:tidy(bot)" not in [c.label for c in r.trace.children]
