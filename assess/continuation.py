@@ -28,22 +28,32 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, replace
 
+from selfassess.assess.interpreter import step_label
 from selfassess.domains.model import TRUE, Call, Domain, Goto, Script, Step
 
 PREFIX = "rest-of-"
-_LABEL = re.compile(r"^(\d+):(.*)$")
+_LABEL = re.compile(r"^(\d+):(.*?)(?:#(\d+))?$")
 
 
 @dataclass(frozen=True)
 class Frame:
     """A script activation in progress: ``pc`` is the 0-based body entry that was just
     executed (for an outer frame, the call in progress), ``steps`` the body entries executed
-    so far, that one included."""
+    so far, that one included, and ``tries`` how often each entry (0-based) was executed in
+    this activation so far (a GOTO loop's attempts; an entry left out ran once, or not)."""
 
     script: Script
     args: tuple[str, ...]
     pc: int
     steps: int
+    tries: tuple[tuple[int, int], ...] = ()
+
+    def attempts(self, entry: int) -> int:
+        """How often ``entry`` ran in this activation before the continuation (0 or more)."""
+        given = dict(self.tries)
+        if entry in given:
+            return given[entry]
+        return 1 if entry == self.pc else 0
 
 
 @dataclass(frozen=True)
@@ -120,7 +130,9 @@ def original_path(cont: Continuation, path: tuple[str, ...]) -> tuple[str, ...]:
         index, text = int(m.group(1)), m.group(2)
         if depth < len(cont.frames) - 1 and index == 1:
             continue  # the call in progress: its frame's label follows from the frames
-        out.append(f"{index - shift}:{text}")
+        entry = index - shift - 1
+        attempt = int(m.group(3) or 1) + cont.frames[depth].attempts(entry)
+        out.append(step_label(entry, text, attempt))
         return _with_frames(cont, depth, out + rest)
     return _with_frames(cont, len(cont.frames) - 1, out)
 
@@ -132,8 +144,7 @@ def _with_frames(cont: Continuation, depth: int, tail: list[str]) -> tuple[str, 
     labels = [root.script.name if root.script.name.startswith("plan:") else
               f"{root.script.name}({', '.join(root.args)})"]
     for k in range(depth):
-        call = frames[k].script.body[frames[k].pc]
-        assert isinstance(call, Call)
-        labels.append(f"{frames[k].pc + 1}:{frames[k + 1].script.name}"
-                      f"({', '.join(frames[k + 1].args)})")
+        f, inner = frames[k], frames[k + 1]
+        labels.append(step_label(f.pc, f"{inner.script.name}({', '.join(inner.args)})",
+                                 f.attempts(f.pc)))
     return (*labels, *tail)

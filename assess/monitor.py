@@ -139,7 +139,10 @@ class Monitor:
         self.elapsed = 0.0
         self.steps = 0
         self.failed = False
-        self._seen: dict[tuple[str, ...], int] = {}
+        # Per script activation (the path above it): the steps observed, and how often each
+        # body entry ran (its attempts), read off the observations' paths.
+        self._steps: dict[tuple[str, ...], int] = {}
+        self._tries: dict[tuple[str, ...], dict[int, int]] = {}
         self.history: list[Reassessment] = []
         start = self._simulate(target, args, model, None)
         self.history.append(Reassessment(0, None, None, 0.0, start, ()))
@@ -192,17 +195,18 @@ class Monitor:
             m = _SEGMENT.match(seg)
             if m is None:
                 raise ValueError(f"cannot read the step '{seg}' of path '{path}'")
-            pc = int(m.group(1)) - 1
+            pc, attempt = int(m.group(1)) - 1, int(m.group(3) or 1)
             step = script.body[pc]
             if not isinstance(step, Call):
                 raise ValueError(f"entry {pc + 1} of '{script.name}' is no call: '{path}'")
             prefix = tuple(segs[:depth])
-            key = (*prefix, seg)
-            if key not in self._seen:
+            tries = self._tries.setdefault(prefix, {})
+            if tries.get(pc, 0) < attempt:
                 # A new entry of this activation: one more step of the frame's budget.
-                self._seen[key] = 1
-                self._seen[prefix] = self._seen.get(prefix, 0) + 1
-            frames.append(Frame(script, args, pc, self._seen[prefix]))
+                tries[pc] = attempt
+                self._steps[prefix] = self._steps.get(prefix, 0) + 1
+            frames.append(Frame(script, args, pc, self._steps[prefix],
+                                tuple(sorted(tries.items()))))
             b = binding_of(script.params, args)
             inner = tuple(b.get(a, a) for a in step.args)
             sub = self.problem.domain.scripts.get(step.name)

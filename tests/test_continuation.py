@@ -13,7 +13,7 @@ import pytest
 from selfassess.assess.continuation import Frame, continuation, original_path
 from selfassess.assess.exact import ExactEvaluator
 from selfassess.assess.experience import Experience
-from selfassess.assess.interpreter import Mode, location
+from selfassess.assess.interpreter import Mode, call_label, location
 from selfassess.assess.learning import LearnedModel
 from selfassess.domains.model import Action, Atom, Call, Domain, Problem, Script, apply
 
@@ -107,3 +107,17 @@ def test_a_frame_must_be_inside_its_body(shuttle: Domain) -> None:
     script = shuttle.scripts["shuttle"]
     with pytest.raises(ValueError, match="frame of 'shuttle' at entry 4 of 3"):
         continuation(shuttle, (Frame(script, ("bot", "caddy", "assembly"), 3, 4),))
+
+
+def test_attempts_go_on_counting(shuttle: Domain) -> None:
+    # The second pick-up of shuttle-retry just ran (pick-up, the GOTO, pick-up again): the
+    # next one the continuation runs is the third attempt, and 5 of its 8 entries are left.
+    script = shuttle.scripts["shuttle-retry"]
+    args = ("bot", "caddy", "assembly")
+    cont = continuation(shuttle, (Frame(script, args, 0, 3, ((0, 2),)),))
+    assert cont.script.max_steps == 5 + 1  # and the jump to the entry after the pick-up
+    again = (call_label(cont.script.name, args), "2:pick-up(bot, caddy)")
+    assert original_path(cont, again) == ("shuttle-retry(bot, caddy, assembly)",
+                                          "1:pick-up(bot, caddy)#3")
+    later = (again[0], "4:move-to(bot, assembly)")
+    assert original_path(cont, later)[1] == "3:move-to(bot, assembly)"
