@@ -11,6 +11,9 @@ The few calls a robot's code needs (docs/api.md):
   be a plan file, a :class:`Plan` or a unified-planning ``SequentialPlan``.
 - :func:`plan_candidates`, :func:`rank_candidates`: k candidate plans for the problem's goal
   through unified-planning's planners, and their ranking by the assessor.
+- :func:`what_if`: a problem with its starting state changed (atoms set or unset, objects
+  taken away), which :func:`assess_task` and :func:`assess_plan` take in place of the
+  problem.
 
 Mistakes in the input raise :class:`SelfAssessError` (its subclasses say which kind), with
 the file, line and column where there is one. ``import selfassess`` is cheap: the modules
@@ -35,6 +38,7 @@ from selfassess.domains.errors import (
 )
 from selfassess.domains.model import Atom, Domain, Problem
 from selfassess.domains.tasks import Task
+from selfassess.domains.whatif import WhatIf
 from selfassess.planner.planfile import Plan
 
 if TYPE_CHECKING:
@@ -51,9 +55,10 @@ except PackageNotFoundError:  # run from a source tree that was never installed
 __all__ = [
     "Assessment", "Atom", "Candidate", "Candidates", "Domain", "DomainError", "Experience",
     "ExperienceError", "ExperienceStore", "ModelError", "Observation", "Plan", "PlanningError",
-    "Problem", "Ranking", "SelfAssessError", "Task", "TaskError", "__version__",
+    "Problem", "Ranking", "SelfAssessError", "Task", "TaskError", "WhatIf", "__version__",
     "assess_plan", "assess_task", "load_domain", "load_experience", "load_problem",
     "open_store", "plan_candidates", "problem_from_up", "rank_candidates", "record",
+    "what_if",
 ]
 
 # The result types live beside the numpy code that makes them: imported on first use.
@@ -106,6 +111,19 @@ def problem_from_up(up_problem: Any, domain: Domain | None = None, *,
     from selfassess.up import problem_from_up as convert
 
     return convert(up_problem, domain, directory=directory)
+
+
+def what_if(problem: Problem, *, set: Iterable[str | Atom] = (),
+            unset: Iterable[str | Atom] = (), without: Iterable[str] = ()) -> WhatIf:
+    """``problem`` as if its starting state were changed: the objects in ``without`` (or
+    every object of a type named there) taken away with every atom that mentions them, the
+    atoms in ``unset`` false and those in ``set`` true (``"gripper-open(robot)"`` or
+    ``"(gripper-open robot)"``), each checked against the domain and the problem. Give the
+    result to :func:`assess_task` or :func:`assess_plan` in place of the problem; its
+    ``changes`` say what was changed, as the assessment's ``what_if`` does."""
+    from selfassess.domains.whatif import what_if as change
+
+    return change(problem, set=set, unset=unset, without=without)
 
 
 # --- experience -------------------------------------------------------------------------------
@@ -168,7 +186,7 @@ def _experience(source: Experience | Path | None, domain: Domain) -> Experience:
 
 # --- assessments ------------------------------------------------------------------------------
 
-def assess_task(problem: Problem, task: str | Task, *,
+def assess_task(problem: Problem | WhatIf, task: str | Task, *,
                 experience: Experience | Path | None = None, runs: int = 1000,
                 seed: int = 0, mode: Mode = "strict", engine: str = "vector",
                 posterior_draws: int = 0, exact: bool = False) -> Assessment:
@@ -176,15 +194,17 @@ def assess_task(problem: Problem, task: str | Task, *,
     against the problem), from the problem's initial state: ``runs`` Monte-Carlo runs,
     seeded (same seed, same numbers), under the ``strict`` or ``monitor`` semantics.
     ``posterior_draws`` > 0 adds the interval the experience allows; ``exact`` adds the
-    exact evaluator's figures."""
+    exact evaluator's figures. ``problem`` may be a :func:`what_if` of a problem: the task
+    is read in the problem it was made from and assessed in the changed one."""
     from selfassess.domains.tasks import parse_task
 
-    parsed = parse_task(task, problem) if isinstance(task, str) else task
+    base = problem.base if isinstance(problem, WhatIf) else problem
+    parsed = parse_task(task, base) if isinstance(task, str) else task
     return _assess(problem, parsed, None, experience, runs=runs, seed=seed, mode=mode,
                    engine=engine, posterior_draws=posterior_draws, exact=exact)
 
 
-def assess_plan(problem: Problem, plan: Path | Plan | Any, *,
+def assess_plan(problem: Problem | WhatIf, plan: Path | Plan | Any, *,
                 experience: Experience | Path | None = None, runs: int = 1000,
                 seed: int = 0, mode: Mode = "strict", engine: str = "vector",
                 posterior_draws: int = 0, exact: bool = False) -> Assessment:
@@ -192,34 +212,50 @@ def assess_plan(problem: Problem, plan: Path | Plan | Any, *,
 
     ``plan`` is a plan file (one ``(action arg ...)`` a line), a :class:`Plan`, or a
     unified-planning ``SequentialPlan``. Each step must apply in the deterministic model
-    and the plan must reach the problem's goal, which its success also requires.
+    and the plan must reach the problem's goal, which its success also requires. With a
+    :func:`what_if`, the plan is checked in the problem it was made from and assessed in
+    the changed one (whose goal has no literal of an object taken away).
     """
     from selfassess.domains.model import Call
     from selfassess.planner import check_plan, plan_script, read_plan
     from selfassess.up import plan_from_up
 
+    base = problem.base if isinstance(problem, WhatIf) else problem
     if isinstance(plan, str | os.PathLike):
-        plan = read_plan(os.fspath(plan), problem)
+        plan = read_plan(os.fspath(plan), base)
     elif not isinstance(plan, Plan):
-        plan = plan_from_up(plan, problem)
-    check_plan(plan, problem)
-    script = plan_script(plan, problem)
+        plan = plan_from_up(plan, base)
+    check_plan(plan, base)
+    script = plan_script(plan, problem.problem if isinstance(problem, WhatIf) else problem)
     task = Task(Call(script.name, (), script.pos), script)
     return _assess(problem, task, f"plan {plan.source} ({len(plan.steps)} steps)", experience,
                    runs=runs, seed=seed, mode=mode, engine=engine,
                    posterior_draws=posterior_draws, exact=exact)
 
 
-def _assess(problem: Problem, task: Task, label: str | None,
+def _assess(problem: Problem | WhatIf, task: Task, label: str | None,
             experience: Experience | Path | None, *, runs: int, seed: int, mode: Mode,
             engine: str, posterior_draws: int, exact: bool) -> Assessment:
-    from selfassess.assess import assess
+    from dataclasses import replace
 
-    scored = assess(problem, task.target, task.call.args,
-                    _experience(experience, problem.domain), runs=runs, seed=seed,
-                    mode=mode, exact=exact, label=label, engine=engine,
-                    posterior_draws=posterior_draws)
-    return scored.assessment
+    from selfassess.assess import LearnedModel, assess
+    from selfassess.domains.whatif import check_uses
+
+    changed = problem if isinstance(problem, WhatIf) else None
+    base = changed.base if changed else problem
+    assert isinstance(base, Problem)
+    exp = _experience(experience, base.domain)
+    model = None
+    if changed is not None:
+        check_uses(changed, task.target, task.call.args, label or str(task))
+        # Learned with the types the experience was gathered with (docs/semantics.md).
+        model = LearnedModel(base.domain, exp.observations, changed.types)
+    scored = assess(changed.problem if changed else base, task.target, task.call.args, exp,
+                    runs=runs, seed=seed, mode=mode, exact=exact, label=label, engine=engine,
+                    posterior_draws=posterior_draws, model=model)
+    if changed is None:
+        return scored.assessment
+    return replace(scored.assessment, what_if=changed.changes)
 
 
 # --- planning ---------------------------------------------------------------------------------

@@ -89,6 +89,7 @@ class Assessment:
     durations: tuple[float, ...] = field(default=(), repr=False)
     engine: str = "reference"
     posterior: Posterior | None = None
+    what_if: tuple[str, ...] = ()  # how the starting state was changed (domains/whatif.py)
 
     @property
     def most_likely_failure(self) -> Location | None:
@@ -121,6 +122,8 @@ class Assessment:
             "posterior": self.posterior.to_json() if self.posterior else None,
             "backed_off": list(self.backed_off),
         }
+        if self.what_if:
+            out["what_if"] = list(self.what_if)
         if self.exact is not None:
             out["exact"] = {
                 "success_probability": self.exact.success_probability,

@@ -16,11 +16,19 @@ from dataclasses import dataclass
 
 from selfassess.assess.report import Assessment
 from selfassess.domains.errors import Position, TaskError, choices
-from selfassess.domains.model import Param, Problem
+from selfassess.domains.model import Atom, Param, Problem
 from selfassess.domains.tasks import Task, ground_call, objects_of, parse_task
+from selfassess.domains.whatif import check_atom, read_atom
 
 _CALL = re.compile(r"[A-Za-z][\w-]*\s*\([^()]*\)")
 _WORD = re.compile(r"[A-Za-z0-9][\w-]*")
+_WHAT_IF = re.compile(r"\s*(what\s+if|suppose)\b", re.IGNORECASE)
+# In a what-if condition: the words that make it false, or take an object away ("there
+# were no small gear", "the gripper were not open"), and the words that only frame it.
+NEGATION = frozenset(["not", "no", "never", "false", "t", "none", "without", "missing", "gone",
+                      "absent", "removed"])
+FRAMING = frozenset(["true", "hold", "held", "holds", "isn", "wasn", "weren", "didn", "doesn",
+                     "nothing"])
 SOURCE = "<question>"
 # The words of a question that carry no part of the task: its framing ("how likely am I to
 # succeed at"), articles, pronouns, auxiliaries, prepositions and contractions' tails. A word
@@ -46,10 +54,14 @@ SUFFIXES = (("ing", ("", "e")), ("ment", ("",)), ("ed", ("", "e")), ("es", ("", 
 
 @dataclass(frozen=True)
 class Question:
-    """What was asked: which measures, about which task."""
+    """What was asked: which measures, about which task, and in what changed state
+    ("what if ...": atoms made true or false, objects taken away)."""
 
     kind: str  # "all", "success", "failures" or "duration"
     task: Task
+    set_atoms: tuple[Atom, ...] = ()
+    unset_atoms: tuple[Atom, ...] = ()
+    without: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -88,7 +100,10 @@ def question_kind(text: str) -> str:
 
 def parse_question(text: str, problem: Problem) -> Question:
     """Find the task a question is about: a call, ``fetch(robot, largegear, caddy)``, or
-    words naming a script or action and its objects (see :func:`task_in_words`)."""
+    words naming a script or action and its objects (see :func:`task_in_words`); after
+    "What if CONDITION," the changed state it is asked in (see :func:`what_if_question`)."""
+    if _WHAT_IF.match(text):
+        return what_if_question(text, problem)
     kind = question_kind(text)
     m = _CALL.search(text)
     if m is None:
@@ -265,6 +280,150 @@ def _close(word: str, names: list[str]) -> str:
     return f" (did you mean '{near[0]}'?)" if near else ""
 
 
+def what_if_question(text: str, problem: Problem) -> Question:
+    """A question asked in a changed state: "What if CONDITION [and CONDITION], QUESTION".
+
+    A condition names an atom, as a call ("holding(robot, largegear)") or by its
+    predicate's words and its objects ("the gripper were open", "the robot were at the
+    caddy"), made false by a negation ("the hand were not empty"); or it takes objects
+    away: "there were no small gear", "without the screws" (a type: all its objects).
+    Arguments nobody named are filled with the one object of their type. After the comma
+    comes an ordinary question, about the task; a what-if without one is an error.
+    """
+    m = _WHAT_IF.match(text)
+    start = m.end() if m else 0
+    comma = _comma(text, start)
+    rest = text[comma + 1:] if comma >= 0 else ""
+    if comma < 0 or not _WORD.search(rest):
+        raise TaskError("a what-if needs a question about a task after a comma, e.g. 'What "
+                        "if the gripper were open, how likely am I to fetch the large gear?'",
+                        Position(SOURCE, 1, len(text.rstrip()) + 1))
+    sets: list[Atom] = []
+    unsets: list[Atom] = []
+    without: list[str] = []
+    for lo, hi in _clauses(text, start, comma):
+        kind, value = _condition(text, lo, hi, problem)
+        if kind == "without":
+            without.append(str(value))
+        else:
+            (unsets if kind == "unset" else sets).append(value)  # type: ignore[arg-type]
+    # The question with its condition blanked out: its columns stay the question's.
+    q = parse_question(" " * (comma + 1) + rest, problem)
+    return Question(q.kind, q.task, tuple(sets), tuple(unsets), tuple(without))
+
+
+def _comma(text: str, start: int) -> int:
+    """The first comma after ``start`` outside parentheses (a call's commas are its own)."""
+    depth = 0
+    for i in range(start, len(text)):
+        depth += {"(": 1, ")": -1}.get(text[i], 0)
+        if text[i] == "," and depth <= 0:
+            return i
+    return -1
+
+
+def _clauses(text: str, start: int, stop: int) -> list[tuple[int, int]]:
+    """The spans of the conditions between ``start`` and ``stop``, split at "and"."""
+    cuts = [(m.start(), m.end()) for m in re.finditer(r"\band\b", text[start:stop], re.I)]
+    spans, lo = [], start
+    for a, b in cuts:
+        spans.append((lo, start + a))
+        lo = start + b
+    return [*spans, (lo, stop)]
+
+
+def _condition(text: str, lo: int, hi: int, problem: Problem) -> tuple[str, Atom | str]:
+    """One what-if condition: ("set" or "unset", atom) or ("without", object or type)."""
+    span = text[lo:hi]
+    words = [_Word(w.group(0).lower(), lo + w.start() + 1) for w in _WORD.finditer(span)]
+    if not words:
+        raise TaskError("an empty what-if condition", Position(SOURCE, 1, lo + 1))
+    verb = "unset" if any(w.text in NEGATION for w in words) else "set"
+    call = _CALL.search(span)
+    if call is not None:
+        where = Position(SOURCE, 1, lo + call.start() + 1)
+        try:
+            atom = read_atom(call.group(0))
+            check_atom(atom, problem, verb)
+        except TaskError as exc:
+            raise TaskError(exc.message, where) from exc
+        return verb, atom
+    words = _singular(words, problem)
+    # The predicate's words may stand apart ("the gripper were open"): look for them among
+    # the words that carry meaning, and for the objects among the rest.
+    preds = list(problem.domain.predicates)
+    parts = {p for name in preds for p in name.split("-")}
+    content = [w for w in words if w.text in parts or w.text not in FILLER | NEGATION | FRAMING]
+    found = _verb(content, preds)
+    skip = {w.col for w in content[found[0]:found[0] + found[1]]} if found else set()
+    mentions = _mentions([w for w in words if w.col not in skip], problem, skip=None)
+    _check_condition(words, mentions, skip, problem, found is not None or verb == "unset")
+    if found is None:
+        if verb == "unset" and mentions:
+            if len(mentions) > 1:
+                extra = mentions[1].words[0]
+                raise TaskError("take one object away a condition (join conditions with "
+                                f"'and'): '{mentions[1].text}'", Position(SOURCE, 1, extra.col))
+            return "without", _taken(mentions[0], problem)
+        raise _unreadable(words, problem)
+    return verb, _atom_of(found[2], content[found[0]].col, mentions, problem)
+
+
+def _singular(words: list[_Word], problem: Problem) -> list[_Word]:
+    """Plurals of names made singular ("small gears", "screws"), so that they name."""
+    known = {_key(n) for n in [*problem.objects, *problem.domain.types,
+                               *problem.domain.predicates]}
+    known |= {re.sub(r"\d+$", "", k) for k in known}
+    return [_Word(w.text[:-1], w.col) if w.text.endswith("s") and _key(w.text) not in known
+            and _key(w.text[:-1]) in known else w for w in words]
+
+
+def _taken(m: _Mention, problem: Problem) -> str:
+    """What "no X" takes away: the type X names (all its objects), else the object."""
+    types = {_key(t): t for t in problem.domain.types}
+    return types.get("".join(_key(w.text) for w in m.words)) or m.obj or str(m.typ)
+
+
+def _atom_of(pred: str, col: int, mentions: list[_Mention], problem: Problem) -> Atom:
+    """The atom of ``pred`` over the objects mentioned, in order of its parameters."""
+    args: list[str] = []
+    used: set[int] = set()
+    for param in problem.domain.predicates[pred]:
+        fits = [m for m in mentions if m.index not in used and _fits(m, param.type, args,
+                                                                      problem)]
+        if fits:
+            used.add(fits[0].index)
+        args.append(_choose(fits[0] if fits else None, param, args, problem, pred, col))
+    for m in mentions:
+        if m.index not in used:
+            raise TaskError(f"'{m.text}' has no place in {pred}({', '.join(args)})",
+                            Position(SOURCE, 1, m.words[0].col))
+    return Atom(pred, tuple(args))
+
+
+def _check_condition(words: list[_Word], mentions: list[_Mention], skip: set[int],
+                     problem: Problem, readable: bool) -> None:
+    placed = skip | {w.col for m in mentions for w in m.words}
+    for w in words:
+        if w.col in placed or w.text in FILLER or w.text in NEGATION or w.text in FRAMING:
+            continue
+        if not readable:
+            raise _unreadable(words, problem)
+        hint = _close(w.text, [*problem.objects, *problem.domain.predicates])
+        raise TaskError(f"cannot place '{w.text}' in a what-if condition{hint}; objects: "
+                        f"{choices(problem.objects)}", Position(SOURCE, 1, w.col))
+
+
+def _unreadable(words: list[_Word], problem: Problem) -> TaskError:
+    preds = list(problem.domain.predicates)
+    unknown = next((w for w in words if w.text not in FILLER | NEGATION | FRAMING), words[0])
+    return TaskError(f"cannot read the what-if condition at '{unknown.text}'"
+                     f"{_close(unknown.text, preds)}: name a predicate and its objects "
+                     "('the gripper were open'), an atom ('gripper-open(robot)'), or what "
+                     f"is not there ('there were no small gear'); predicates: "
+                     f"{choices(preds)}", Position(SOURCE, 1, unknown.col))
+
+
 def answer(q: Question, a: Assessment) -> str:
     """Sentences that answer the question from an assessment."""
     lo, hi = a.success_interval
@@ -300,6 +459,8 @@ def answer(q: Question, a: Assessment) -> str:
         parts["failures"].append(f"The steps most likely to fail are {top}.")
     text = " ".join(parts[q.kind]) if q.kind in parts else " ".join([success, duration,
                                                                       failure])
+    if a.what_if:
+        text = f"What if: {'; '.join(a.what_if)}. {text}"
     if a.standin:
         text += " (These figures come from stand-in experience, not from real executions.)"
     return text

@@ -16,7 +16,7 @@ from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Node, Run, location
 from selfassess.cli.common import domain_options, emit_json, load
 from selfassess.domains.identity import domain_tag
-from selfassess.domains.model import Call, Domain, Problem
+from selfassess.domains.model import Atom, Call, Domain, Problem, Script
 from selfassess.domains.tasks import Task, parse_task
 
 BACKENDS = ("drake", "standin")
@@ -107,6 +107,7 @@ class Episodes:
         self.backend, self.mode, self.tag = backend, mode, tag
         self.replay = replay
         self.arenas: Any = None
+        self.start: frozenset[Atom] = problem.init  # the state the last episode started in
         if backend == "drake":
             from selfassess.drake_arena.world import Arenas
 
@@ -132,6 +133,7 @@ class Episodes:
 
             world = StandinWorld(self.domain, rng)
             state, source = self.problem.init, "standin"
+        self.start = state
         interp = Interpreter(self.domain, world, mode=self.mode, record=record, source=source,
                              episode=episode, tag=self.tag)
         run = interp.run(self.parsed.target, self.parsed.call.args, state)
@@ -141,6 +143,29 @@ class Episodes:
                 self.replay.write(ep.world.arena.station, replay_path)
             notes = list(ep.world.errors)
         return run, wall, notes
+
+
+def plan_of(parsed: Task) -> dict[str, Any] | None:
+    """The plan a task stands for, its script's name and steps, so that a record of its run
+    can rebuild it (None for a task)."""
+    if not isinstance(parsed.target, Script) or not parsed.target.name.startswith("plan:"):
+        return None
+    return {"name": parsed.target.name,
+            "steps": [str(s) for s in parsed.target.body if isinstance(s, Call)]}
+
+
+def run_line(label: str, parsed: Task, run: Run, runner: Episodes, observations:
+             list[Observation], *, seed: int, episode: str) -> dict[str, Any]:
+    """A runs-file line for an executed run (docs/json.md): what ``compare`` reads, and what
+    ``explain`` needs to score each step: the episode, the state it started in, the plan,
+    and every step's observation."""
+    from selfassess.assess.compare import RunRecord
+
+    return {**RunRecord.of(label, run).to_json(), "reason": run.reason, "mode": runner.mode,
+            "backend": runner.backend, "seed": seed, "episode": episode,
+            "problem": os.path.abspath(runner.problem.path), "plan": plan_of(parsed),
+            "initial_state": sorted(map(str, runner.start)),
+            "observations": [o.to_json() for o in observations]}
 
 
 def _append_run(path: str, record: dict[str, Any]) -> None:
@@ -187,8 +212,6 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     Episode i of a run with --seed S is seeded by (S, i): the same options give the same
     episodes.
     """
-    from selfassess.assess.compare import RunRecord
-
     domain, problem = load(domain_path, problem_path)
     parsed = task_or_plan(task, plan_path, problem)
     if replay_path and episodes > 1:
@@ -216,7 +239,8 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
             run, wall, notes = runner.run(np.random.default_rng([seed, i]), record=record,
                                           episode=episode, replay_path=replay_path)
             if save_runs:
-                _append_run(save_runs, RunRecord.of(label, run).to_json())
+                _append_run(save_runs, run_line(label, parsed, run, runner, seen, seed=seed,
+                                                episode=episode))
             doc = execution_json(label, backend, seed, mode, run, wall, seen, db, replay_path,
                                  notes)
             doc["episode"] = episode

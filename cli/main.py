@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import click
@@ -25,6 +26,7 @@ from selfassess.cli.common import (
 )
 from selfassess.cli.evaluate import evaluate
 from selfassess.cli.execute import execute
+from selfassess.cli.explain import explain
 from selfassess.cli.init import init
 from selfassess.cli.planning import plan, rank
 from selfassess.cli.render import assessment_text, comparison_text
@@ -32,8 +34,9 @@ from selfassess.cli.run import run as run_command
 from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
 from selfassess.domains.identity import domain_tag
-from selfassess.domains.model import Problem
+from selfassess.domains.model import Atom, Problem
 from selfassess.domains.tasks import Task, parse_task
+from selfassess.domains.whatif import WhatIf, check_uses, what_if
 
 PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
 
@@ -85,6 +88,7 @@ cli.add_command(execute)
 cli.add_command(evaluate)
 cli.add_command(run_command)
 cli.add_command(init)
+cli.add_command(explain)
 
 
 def main() -> None:
@@ -93,15 +97,51 @@ def main() -> None:
 
 
 def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, mode: str,
-            exact: bool, engine: str, posterior_draws: int, label: str | None = None) -> Any:
-    from selfassess.assess import Mode, assess, load_experience
+            exact: bool, engine: str, posterior_draws: int, label: str | None = None,
+            changed: WhatIf | None = None) -> Any:
+    """Assess ``task``; with ``changed``, in the what-if's problem (``problem`` is then the
+    one it was made from), and the assessment says what was changed."""
+    from dataclasses import replace
+
+    from selfassess.assess import LearnedModel, Mode, assess, load_experience
 
     experience = load_experience(db, problem.domain)
+    model = None
+    if changed is not None:
+        check_uses(changed, task.target, task.call.args, label or str(task))
+        # The experience is learned with the types it was gathered with (docs/semantics.md).
+        model = LearnedModel(problem.domain, experience.observations, changed.types)
+        problem = changed.problem
     with progress(runs, f"simulating {label or task}",
                   minimum=200 if engine == "reference" else 200_000) as step:
-        return assess(problem, task.target, task.call.args, experience, runs=runs, seed=seed,
-                      mode=cast(Mode, mode), exact=exact, label=label, progress=step,
-                      engine=engine, posterior_draws=posterior_draws)
+        scored = assess(problem, task.target, task.call.args, experience, runs=runs,
+                        seed=seed, mode=cast(Mode, mode), exact=exact, label=label,
+                        progress=step, engine=engine, posterior_draws=posterior_draws,
+                        model=model)
+    if changed is None:
+        return scored
+    return replace(scored, assessment=replace(scored.assessment, what_if=changed.changes))
+
+
+def what_if_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """--set, --unset, --without: what-if changes of the starting state."""
+    f = click.option("--without", multiple=True, metavar="OBJECT",
+                     help="As if OBJECT (or every object of a type) were not there, nor any "
+                     "atom that mentions it (repeatable).")(f)
+    f = click.option("--unset", multiple=True, metavar="ATOM",
+                     help="As if ATOM were false at the start, e.g. 'hand-empty(robot)' "
+                     "(repeatable).")(f)
+    f = click.option("--set", "set_atoms", multiple=True, metavar="ATOM",
+                     help="As if ATOM were true at the start, e.g. 'gripper-open(robot)' or "
+                     "'(gripper-open robot)' (repeatable).")(f)
+    return f
+
+
+def _changed(problem: Problem, set_atoms: Sequence[str | Atom], unset: Sequence[str | Atom],
+             without: Sequence[str]) -> WhatIf | None:
+    if not (set_atoms or unset or without):
+        return None
+    return what_if(problem, set=set_atoms, unset=unset, without=without)
 
 
 def _save_runs(path: str, task: str, scored: Any) -> None:
@@ -122,31 +162,35 @@ def _save_runs(path: str, task: str, scored: Any) -> None:
 @domain_options
 @db_option
 @sim_options
+@what_if_options
 @click.option("--save-runs", type=click.Path(dir_okay=False),
               help="Write every simulated run (JSON Lines) for 'selfassess compare'.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def assess(task: str | None, plan_path: str | None, domain_path: str | None,
            problem_path: str | None, db: str | None, runs: int, seed: int, mode: str,
-           exact: bool, engine: str, posterior_draws: int, save_runs: str | None,
+           exact: bool, engine: str, posterior_draws: int, set_atoms: tuple[str, ...],
+           unset: tuple[str, ...], without: tuple[str, ...], save_runs: str | None,
            as_json: bool) -> None:
-    """Assess TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file."""
+    """Assess TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file; with --set,
+    --unset or --without, as if the starting state were so changed."""
     from selfassess.domains.model import Call
     from selfassess.planner import check_plan, plan_script, read_plan
 
     if (task is None) == (plan_path is None):
         raise click.UsageError("give either a TASK or --plan FILE")
     _, problem = load(domain_path, problem_path)
+    changed = _changed(problem, set_atoms, unset, without)
     label = None
     if plan_path is not None:
         plan = read_plan(plan_path, problem)
-        check_plan(plan, problem)
-        script = plan_script(plan, problem)
+        check_plan(plan, problem)  # a plan for the problem, assessed in the what-if's
+        script = plan_script(plan, changed.problem if changed else problem)
         parsed = Task(Call(script.name, (), script.pos), script)
         label = f"plan {plan_path} ({len(plan.steps)} steps)"
     else:
         parsed = parse_task(task or "", problem)
     scored = _assess(problem, parsed, db, runs, seed, mode, exact, engine, posterior_draws,
-                     label)
+                     label, changed)
     if save_runs:
         _save_runs(save_runs, scored.assessment.task, scored)
     if as_json:
@@ -160,18 +204,25 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
 @domain_options
 @db_option
 @sim_options
+@what_if_options
 @click.option("--json", "as_json", is_flag=True, help="Print the answer and the assessment.")
 def ask(question: str, domain_path: str | None, problem_path: str | None, db: str | None,
         runs: int, seed: int, mode: str, exact: bool, engine: str, posterior_draws: int,
+        set_atoms: tuple[str, ...], unset: tuple[str, ...], without: tuple[str, ...],
         as_json: bool) -> None:
     """Answer a QUESTION in the paper's words, e.g.
-    "What are your expected performance measures for task fetch a large gear?"."""
+    "What are your expected performance measures for task fetch a large gear?", or a
+    what-if: "What if there were no small gear, how likely am I to fetch the large gear?"."""
     _, problem = load(domain_path, problem_path)
     q = parse_question(question, problem)
-    scored = _assess(problem, q.task, db, runs, seed, mode, exact, engine, posterior_draws)
+    changed = _changed(problem, (*q.set_atoms, *set_atoms), (*q.unset_atoms, *unset),
+                       (*q.without, *without))
+    scored = _assess(problem, q.task, db, runs, seed, mode, exact, engine, posterior_draws,
+                     changed=changed)
     text = answer(q, scored.assessment)
     if as_json:
         emit_json({"question": question, "kind": q.kind, "task": str(q.task), "answer": text,
+                   "what_if": list(changed.changes) if changed else [],
                    "assessment": scored.assessment.to_json()})
     else:
         click.echo(text)

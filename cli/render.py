@@ -38,6 +38,7 @@ def assessment_text(a: Assessment, *, limit: int = 8) -> str:
         f"Task            {a.task}",
         f"Semantics       {a.mode}      runs {a.runs}      seed {a.seed}",
         f"Experience      {a.experience}",
+        *([f"What if         {'; '.join(a.what_if)}"] if a.what_if else []),
     ]
     if a.standin:
         out.append(f"                {STANDIN_WARNING}")

@@ -89,7 +89,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
     from selfassess.assess.compare import RunRecord, one_run
     from selfassess.assess.experience import EMBEDDED, Observation, default_db_path
     from selfassess.cli import ranking as render
-    from selfassess.cli.execute import Episodes, Replay, trace_lines
+    from selfassess.cli.execute import Episodes, Replay, plan_of, trace_lines
     from selfassess.cli.planning import candidates_for
     from selfassess.domains.model import Call
     from selfassess.domains.tasks import Task
@@ -195,13 +195,18 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
             for line in _one_run_lines(cmp):
                 echo(f"      {line}")
         report = {
-            "schema": SCHEMA, "goal": goal, "database": path, "seeded": seeded,
+            "schema": SCHEMA, "goal": goal, "problem": os.path.abspath(problem.path),
+            "database": path, "seeded": seeded,
             "ranking": ranking_json(ranking), "chosen": chosen.number,
             "plan_file": plan_path, "episode": episode, "replay": replay_path,
             "execution": {"success": done.success, "duration": done.duration,
                           "wall_seconds": wall, "failure_location": actual.failure_location,
                           "reason": done.reason, "observations": len(seen),
-                          "skill_errors": [{"location": a, "message": b} for a, b in notes]},
+                          "skill_errors": [{"location": a, "message": b} for a, b in notes],
+                          # What 'selfassess explain' scores the run's steps with.
+                          "mode": mode, "plan": plan_of(parsed),
+                          "initial_state": sorted(map(str, runner.start)),
+                          "steps": [o.to_json() for o in seen]},
             "update": {"observations_before": before_n,
                        "observations_after": len(after.observations),
                        "success_probability_before": p0, "success_probability_after": p1},
