@@ -408,15 +408,18 @@ def _check_condition(words: list[_Word], mentions: list[_Mention], skip: set[int
         if w.col in placed or w.text in FILLER or w.text in NEGATION or w.text in FRAMING:
             continue
         if not readable:
-            raise _unreadable(words, problem)
+            raise _unreadable(words, problem, frozenset(placed))
         hint = _close(w.text, [*problem.objects, *problem.domain.predicates])
         raise TaskError(f"cannot place '{w.text}' in a what-if condition{hint}; objects: "
                         f"{choices(problem.objects)}", Position(SOURCE, 1, w.col))
 
 
-def _unreadable(words: list[_Word], problem: Problem) -> TaskError:
+def _unreadable(words: list[_Word], problem: Problem, placed: frozenset[int] = frozenset()
+                ) -> TaskError:
+    """The condition names no predicate: point at its first word that names nothing."""
     preds = list(problem.domain.predicates)
-    unknown = next((w for w in words if w.text not in FILLER | NEGATION | FRAMING), words[0])
+    unknown = next((w for w in words if w.col not in placed
+                    and w.text not in FILLER | NEGATION | FRAMING), words[0])
     return TaskError(f"cannot read the what-if condition at '{unknown.text}'"
                      f"{_close(unknown.text, preds)}: name a predicate and its objects "
                      "('the gripper were open'), an atom ('gripper-open(robot)'), or what "
