@@ -61,7 +61,8 @@ class StepScore:
     group's result and failure mode); ``duration_percentile`` (0–100) places the duration
     among the model's durations of that outcome, None when the model has no such outcome.
     ``level`` and ``observations`` say what the estimate rests on (``ground``, ``typed``
-    or ``prior``, and how many observations).
+    or ``prior``, and how many observations); ``durations_from`` what the durations were:
+    ``observed`` (of this key and outcome), or where the model backed off to.
     """
 
     call: str
@@ -73,6 +74,7 @@ class StepScore:
     probability: float
     duration: float
     duration_percentile: float | None
+    durations_from: str | None
     deviations: tuple[Deviation, ...]
 
     @property
@@ -87,6 +89,7 @@ class StepScore:
                 "observations": self.observations, "outcome": self.outcome,
                 "probability": self.probability, "duration": self.duration,
                 "duration_percentile": self.duration_percentile,
+                "durations_from": self.durations_from,
                 "deviations": [{"kind": d.kind, "reason": d.reason} for d in self.deviations]}
 
 
@@ -123,6 +126,9 @@ def score_step(model: LearnedModel, obs: Observation,
     p = outcome_probability(m, seen.groups_ok, seen.modes)
     durations = m.durations.get(label)
     pct = duration_percentile(durations, obs.duration) if durations is not None else None
+    basis = None if durations is None else next(
+        (b.level for b in m.backoffs if b.what == f"duration of outcome '{label}'"),
+        "observed" if m.level != "prior" else "the prior declared in the domain")
     found: list[Deviation] = []
     if p < thresholds.surprise:
         found.append(Deviation("outcome", f"{m.call} ended '{label}', which the model gave "
@@ -131,7 +137,7 @@ def score_step(model: LearnedModel, obs: Observation,
         found.append(Deviation("duration", _late(m.call, obs.duration, label, pct, durations,
                                                  thresholds.duration_percentile)))
     return StepScore(m.call, obs.path, m.pre, m.level, m.n, label, p, obs.duration, pct,
-                     tuple(found))
+                     basis, tuple(found))
 
 
 def _late(call: str, seconds: float, label: str, pct: float, d: Durations,

@@ -13,8 +13,10 @@ It reads a runs file written by ``selfassess execute --save-runs`` (one run a li
 
 from __future__ import annotations
 
+import functools
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -31,7 +33,7 @@ from selfassess.domains.tasks import Task, parse_task
 from selfassess.domains.whatif import read_atom
 
 if TYPE_CHECKING:
-    from selfassess.assess import Scored
+    from selfassess.assess import Experience, Scored
 
 SCHEMA = "selfassess.explain/1"
 REPORT_SCHEMA = "selfassess.run-report/1"
@@ -112,14 +114,15 @@ def _executed(record: RunRecord, rec: dict[str, Any], steps: Any, pos: Position)
                     tuple(state) if isinstance(state, list) else None, tuple(steps), pos)
 
 
-def _problem(run: Executed, domain: Domain, problem_path: str | None) -> Problem:
+def _problem(run: Executed, domain: Domain, problem_path: str | None,
+             read: Callable[[str], Problem]) -> Problem:
     """The problem the run was of (``--problem``, else the one it recorded, else the
     domain's default), starting in the state the run started in."""
     path = problem_path or run.problem or domain.default_problem
     if path is None:
         raise click.UsageError("the run names no problem and the domain no default: give "
                                "--problem FILE")
-    problem = load_problem(domain, path)
+    problem = read(path)
     if run.initial_state is None:
         return problem
     try:
@@ -142,20 +145,20 @@ def _task(run: Executed, problem: Problem) -> Task:
     return Task(Call(script.name, (), script.pos), script)
 
 
-def explain_run(run: Executed, domain: Domain, problem_path: str | None, db: str | None, *,
+def explain_run(run: Executed, domain: Domain, experience: Experience, *,
+                problem_path: str | None, read: Callable[[str], Problem],
                 thresholds: Thresholds, runs: int, seed: int, engine: str
                 ) -> tuple[dict[str, Any], list[StepScore]]:
     """The explanation of one executed run, as its JSON ``runs`` entry (docs/json.md), and
-    the scores of its steps."""
-    from selfassess.assess import MODES, assess, load_experience
+    the scores of its steps. ``read`` reads a problem file of the domain."""
+    from selfassess.assess import MODES, assess
     from selfassess.assess.learning import LearnedModel
 
     if run.mode not in MODES:
         raise ExperienceError(f"unknown mode '{run.mode}'; valid: {', '.join(MODES)}", run.pos)
-    problem = _problem(run, domain, problem_path)
+    problem = _problem(run, domain, problem_path, read)
     task = _task(run, problem)
     observed = [observation_from_json(o, domain, run.pos) for o in run.observations]
-    experience = load_experience(db, domain)
     before = tuple(o for o in experience.observations
                    if run.episode is None or o.episode != run.episode)
     model = LearnedModel(domain, before, problem.objects)
@@ -232,9 +235,14 @@ def explain(runs_file: str, domain_path: str | None, problem_path: str | None,
             raise click.BadParameter(f"the file holds {len(executed)} run(s), not {which}",
                                      param_hint="'--run'")
         executed = [executed[which - 1]]
+    from selfassess.assess import load_experience
+
     thresholds = Thresholds(surprise, duration_percentile)
-    explained = [explain_run(r, domain, problem_path, db, thresholds=thresholds, runs=runs,
-                             seed=seed, engine=engine) for r in executed]
+    experience = load_experience(db, domain)
+    read = functools.cache(functools.partial(load_problem, domain))  # runs share a problem
+    explained = [explain_run(r, domain, experience, problem_path=problem_path, read=read,
+                             thresholds=thresholds, runs=runs, seed=seed, engine=engine)
+                 for r in executed]
     done = [d for d, _ in explained]
     if as_json:
         emit_json({"schema": SCHEMA, "source": os.path.abspath(runs_file),
