@@ -310,3 +310,21 @@ def test_the_runs_own_observations_are_left_out(fetchit: Domain, runs_file: Path
     alone = _explain(runs_file, "--run", "1")["runs"][0]  # the same episode, recorded nowhere
     assert run["left_out"] == len(line["observations"]) == 7
     assert run["steps"] == alone["steps"]
+
+
+@pytest.mark.drake
+def test_a_run_in_the_drake_arena(tmp_path: Path) -> None:
+    """The arena records the state it observed at the start; explain simulates from it,
+    with the arena's training (the default experience)."""
+    pytest.importorskip("pydrake")
+    path = tmp_path / "arena.jsonl"
+    code, _, err = _run("execute", FETCH, "--save-runs", str(path))
+    assert (code, err) == (0, "")
+    line = json.loads(path.read_text())
+    assert line["backend"] == "drake" and "at(robot, caddy)" in line["initial_state"]
+    code, out, err = _run("explain", str(path), "--runs", "200", "--json")
+    assert (code, err) == (0, "")
+    [run] = json.loads(out)["runs"]
+    assert len(run["steps"]) == len(line["observations"])
+    assert all(0 < s["probability"] <= 1 for s in run["steps"])
+    assert run["success"] == line["success"]
