@@ -201,6 +201,11 @@ def test_a_plan_without_what_it_needs(fetchit: Domain, tmp_path: Path) -> None:
     a, b = json.loads(plain), json.loads(changed)
     assert b.pop("what_if") == ["without screw (screw1, screw2) (removed 0 atoms)"]
     assert a == b
+    # The API says the same.
+    gear = load_problem(fetchit, problem)
+    changed_api = selfassess.assess_plan(selfassess.what_if(gear, without=["screw"]), str(plan),
+                                         experience=None, runs=500)
+    assert changed_api.to_json() == json.loads(changed)
     code, _, err = _run(*base, "--without", "largegear")
     assert code == 2
     assert err == (f"selfassess: plan {plan} (7 steps) needs largegear, which 'without "
