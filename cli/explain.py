@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from selfassess.assess.compare import RunRecord
+from selfassess.assess.compare import RunRecord, read_runs
 from selfassess.assess.deviation import StepScore, Thresholds, first_deviation, score_steps
 from selfassess.assess.experience import json_lines, observation_from_json
 from selfassess.cli.common import db_option, emit_json, engine_option
@@ -58,15 +58,17 @@ class Executed:
 
 
 def read_executed(path: str) -> list[Executed]:
-    """The executed runs of a runs file or of a ``report.json``; a file without the steps'
-    observations is an error that says where it came from."""
+    """The executed runs of a runs file or of a ``report.json``, every field checked; a
+    file without the steps' observations is an error that says where it came from."""
     report = _whole_json(path)
     if report is not None:
         return [_from_report(report, path)]
-    out = [_from_line(rec, pos) for pos, rec in json_lines(path, "runs file")]
-    if not out:
-        raise ExperienceError("the runs file holds no runs", Position(path, 1, 1))
-    return out
+    lines = list(json_lines(path, "runs file"))
+    for pos, rec in lines:  # first: is this a file explain can read at all?
+        if isinstance(rec, dict) and "observations" not in rec:
+            raise ExperienceError(f"this run has no step observations: {OLD}", pos)
+    return [_executed(record, rec, rec["observations"], pos)
+            for record, (pos, rec) in zip(read_runs(path), lines, strict=True)]
 
 
 def _whole_json(path: str) -> dict[str, Any] | None:
@@ -79,39 +81,49 @@ def _whole_json(path: str) -> dict[str, Any] | None:
     return doc if isinstance(doc, dict) and doc.get("schema") == REPORT_SCHEMA else None
 
 
-def _from_line(rec: Any, pos: Position) -> Executed:
-    if not isinstance(rec, dict):
-        raise ExperienceError("a run is a JSON object", pos)
-    if "observations" not in rec:
-        raise ExperienceError(f"this run has no step observations: {OLD}", pos)
-    record = RunRecord(str(rec.get("task", "")), bool(rec.get("success")),
-                       float(rec.get("duration", 0.0)),
-                       str(rec.get("failure_location") or "success"),
-                       str(rec.get("root_cause") or rec.get("failure_location") or "success"))
-    return _executed(record, rec, rec["observations"], pos)
-
-
 def _from_report(doc: dict[str, Any], path: str) -> Executed:
     pos = Position(path, 1, 1)
     ex = doc.get("execution")
     if not isinstance(ex, dict) or "steps" not in ex:
         raise ExperienceError(f"this report has no step observations: {OLD}", pos)
+    duration = ex.get("duration")
+    if not isinstance(ex.get("success"), bool) or isinstance(duration, bool) or \
+            not isinstance(duration, int | float):
+        raise ExperienceError("the report's execution has no boolean 'success' and numeric "
+                              "'duration'", pos)
     actual = (doc.get("comparison") or {}).get("actual") or {}
-    stop = ex.get("failure_location") or "success"
-    record = RunRecord(str(actual.get("task", f"plan {doc.get('chosen')}")),
-                       bool(ex.get("success")), float(ex.get("duration", 0.0)), str(stop),
-                       str(actual.get("root_cause") or stop))
+    stop = str(ex.get("failure_location") or "success")
+    record = RunRecord(str(actual.get("task", f"plan {doc.get('chosen')}")), ex["success"],
+                       float(duration), stop, str(actual.get("root_cause") or stop))
     return _executed(record, {**ex, "episode": doc.get("episode"),
                               "problem": doc.get("problem")}, ex["steps"], pos)
 
 
 def _executed(record: RunRecord, rec: dict[str, Any], steps: Any, pos: Position) -> Executed:
-    if not isinstance(steps, list):
-        raise ExperienceError("the run's step observations are not a list", pos)
+    for key in ("reason", "mode", "episode", "problem"):
+        if rec.get(key) is not None and not isinstance(rec[key], str):
+            raise ExperienceError(f"field '{key}' must be a string or null", pos)
+    if not isinstance(steps, list) or not all(isinstance(o, dict) for o in steps):
+        raise ExperienceError("the run's step observations must be a list of objects", pos)
     state = rec.get("initial_state")
+    if state is not None and not _strings(state):
+        raise ExperienceError("field 'initial_state' must be a list of atoms", pos)
     return Executed(record, rec.get("reason"), str(rec.get("mode") or "strict"),
-                    rec.get("episode"), rec.get("problem"), rec.get("plan"),
-                    tuple(state) if isinstance(state, list) else None, tuple(steps), pos)
+                    rec.get("episode"), rec.get("problem"), _plan(rec.get("plan"), pos),
+                    tuple(state) if state is not None else None, tuple(steps), pos)
+
+
+def _strings(value: Any) -> bool:
+    return isinstance(value, list) and all(isinstance(v, str) for v in value)
+
+
+def _plan(plan: Any, pos: Position) -> dict[str, Any] | None:
+    """A run's ``plan``: null, or ``{name, steps}`` with its steps as calls."""
+    if plan is not None and not (isinstance(plan, dict) and isinstance(plan.get("name"), str)
+                                 and _strings(plan.get("steps")) and plan["steps"]):
+        raise ExperienceError("field 'plan' must be null or {name, steps} with its steps as a "
+                              "list of calls", pos)
+    return plan
 
 
 def _problem(run: Executed, domain: Domain, problem_path: str | None,

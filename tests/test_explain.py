@@ -267,6 +267,27 @@ def test_a_runs_file_without_steps(tmp_path: Path) -> None:
                    "'selfassess run'\n")
 
 
+BAD_LINES = [
+    ({"success": True, "duration": "x", "observations": []},
+     "field 'duration' is missing or not a number"),
+    ({"success": True, "duration": 3, "observations": [], "plan": {"name": "plan:p"}},
+     "field 'plan' must be null or {name, steps} with its steps as a list of calls"),
+    ({"success": True, "duration": 3, "observations": [3]},
+     "the run's step observations must be a list of objects"),
+    ({"success": True, "duration": 3, "observations": [], "initial_state": "at(robot, caddy)"},
+     "field 'initial_state' must be a list of atoms"),
+]
+
+
+@pytest.mark.parametrize("line,message", BAD_LINES, ids=[m for _, m in BAD_LINES])
+def test_bad_runs_files_are_one_line(line: dict[str, Any], message: str, tmp_path: Path
+                                     ) -> None:
+    path = tmp_path / "bad.jsonl"
+    path.write_text(json.dumps(line) + "\n")
+    code, out, err = _run("explain", str(path), "--db", "standin")
+    assert (code, out, err) == (2, "", f"selfassess: {path}:1:1: {message}\n")
+
+
 def test_compare_still_reads_runs_files(runs_file: Path, tmp_path: Path) -> None:
     expected = tmp_path / "expected.jsonl"
     assert _run("assess", FETCH, "--db", "standin", "--runs", "50", "--posterior", "0",
