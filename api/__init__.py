@@ -11,6 +11,8 @@ The few calls a robot's code needs (docs/api.md):
   be a plan file, a :class:`Plan` or a unified-planning ``SequentialPlan``.
 - :func:`plan_candidates`, :func:`rank_candidates`: k candidate plans for the problem's goal
   through unified-planning's planners, and their ranking by the assessor.
+- :func:`monitor`: a :class:`Monitor` the robot's executive holds while the task runs:
+  ``monitor.observe(observation)`` re-assesses the rest of the task and flags deviations.
 - :func:`what_if`: a problem with its starting state changed (atoms set or unset, objects
   taken away), which :func:`assess_task` and :func:`assess_plan` take in place of the
   problem.
@@ -43,6 +45,7 @@ from selfassess.planner.planfile import Plan
 
 if TYPE_CHECKING:
     from selfassess.assess.experience import Experience, ExperienceStore, Observation
+    from selfassess.assess.monitor import Alerts, Monitor, Reassessment
     from selfassess.assess.report import Assessment
     from selfassess.planner.candidates import Candidate, Candidates
     from selfassess.planner.rank import Ranking
@@ -53,16 +56,19 @@ except PackageNotFoundError:  # run from a source tree that was never installed
     __version__ = "0+unknown"
 
 __all__ = [
-    "Assessment", "Atom", "Candidate", "Candidates", "Domain", "DomainError", "Experience",
-    "ExperienceError", "ExperienceStore", "ModelError", "Observation", "Plan", "PlanningError",
-    "Problem", "Ranking", "SelfAssessError", "Task", "TaskError", "WhatIf", "__version__",
-    "assess_plan", "assess_task", "load_domain", "load_experience", "load_problem",
-    "open_store", "plan_candidates", "problem_from_up", "rank_candidates", "record",
-    "what_if",
+    "Alerts", "Assessment", "Atom", "Candidate", "Candidates", "Domain", "DomainError",
+    "Experience", "ExperienceError", "ExperienceStore", "ModelError", "Monitor", "Observation",
+    "Plan", "PlanningError", "Problem", "Ranking", "Reassessment", "SelfAssessError", "Task",
+    "TaskError", "WhatIf", "__version__", "assess_plan", "assess_task", "load_domain",
+    "load_experience", "load_problem", "monitor", "open_store", "plan_candidates",
+    "problem_from_up", "rank_candidates", "record", "what_if",
 ]
 
 # The result types live beside the numpy code that makes them: imported on first use.
 _LAZY = {
+    "Alerts": "selfassess.assess.monitor",
+    "Monitor": "selfassess.assess.monitor",
+    "Reassessment": "selfassess.assess.monitor",
     "Assessment": "selfassess.assess.report",
     "Experience": "selfassess.assess.experience",
     "ExperienceStore": "selfassess.assess.experience",
@@ -256,6 +262,26 @@ def _assess(problem: Problem | WhatIf, task: Task, label: str | None,
     if changed is None:
         return scored.assessment
     return replace(scored.assessment, what_if=changed.changes)
+
+
+def monitor(problem: Problem, task: str | Task, *,
+            experience: Experience | Path | None = None, runs: int = 10_000, seed: int = 0,
+            mode: Mode = "strict", alerts: Alerts | None = None) -> Monitor:
+    """A :class:`Monitor` of ``task`` (a task such as ``"fetch(robot, largegear, caddy)"``,
+    or a :class:`Task`, e.g. a plan's) from the problem's initial state: its ``start`` is
+    the assessment before anything runs, and each ``observe(observation)`` re-assesses the
+    rest of the task from where the robot now is (``runs`` Monte-Carlo runs by the
+    vectorized engine, seeded) and returns a :class:`Reassessment` with its deviations."""
+    from selfassess.assess import LearnedModel, require_estimates
+    from selfassess.assess.monitor import Monitor
+    from selfassess.domains.tasks import parse_task
+
+    parsed = parse_task(task, problem) if isinstance(task, str) else task
+    exp = _experience(experience, problem.domain)
+    model = LearnedModel(problem.domain, exp.observations, problem.objects)
+    require_estimates(model, parsed.target, exp)
+    return Monitor(problem, parsed.target, parsed.call.args, model, mode=mode, runs=runs,
+                   seed=seed, alerts=alerts)
 
 
 # --- planning ---------------------------------------------------------------------------------

@@ -25,7 +25,7 @@ from selfassess.domains.errors import ModelError
 from selfassess.domains.model import Atom, Problem, Script, binding_of
 
 __all__ = ["ENGINES", "MODES", "Assessment", "Experience", "LearnedModel", "Mode",
-           "Scored", "assess", "load_experience"]
+           "Scored", "assess", "load_experience", "require_estimates"]
 
 
 @dataclass(frozen=True)

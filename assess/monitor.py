@@ -93,6 +93,7 @@ class Reassessment:
     elapsed: float
     outlook: Outlook
     deviations: tuple[Deviation, ...]
+    episode: str | None = None
 
     @property
     def expected_finish(self) -> float:
@@ -112,7 +113,7 @@ class Reassessment:
 
     def to_json(self) -> dict[str, Any]:
         """One event (``selfassess.event/1``, docs/json.md)."""
-        return {"schema": "selfassess.event/1", "step": self.step,
+        return {"schema": "selfassess.event/1", "step": self.step, "episode": self.episode,
                 "observation": self.observation.to_json() if self.observation else None,
                 "score": self.score.to_json() if self.score else None,
                 "elapsed": self.elapsed, "expected_finish": self.expected_finish,
@@ -122,11 +123,13 @@ class Reassessment:
 
 class Monitor:
     """Re-assesses a task as it runs. ``model`` is the learned model (kept warm: it is
-    learned once); ``runs`` the Monte-Carlo runs of each re-assessment."""
+    learned once); ``runs`` the Monte-Carlo runs of each re-assessment; ``start`` the state
+    the task starts in (default: the problem's initial state)."""
 
     def __init__(self, problem: Problem, target: Target, args: tuple[str, ...],
                  model: LearnedModel, *, mode: Mode = "strict", runs: int = 10_000,
-                 seed: int = 0, alerts: Alerts | None = None) -> None:
+                 seed: int = 0, alerts: Alerts | None = None, episode: str | None = None,
+                 start: frozenset[Atom] | None = None) -> None:
         self.problem = problem
         self.target = target
         self.args = args
@@ -135,7 +138,8 @@ class Monitor:
         self.runs = runs
         self.seed = seed
         self.alerts = alerts or Alerts()
-        self.state = problem.init
+        self.episode = episode
+        self.state = problem.init if start is None else start
         self.elapsed = 0.0
         self.steps = 0
         self.failed = False
@@ -144,8 +148,8 @@ class Monitor:
         self._steps: dict[tuple[str, ...], int] = {}
         self._tries: dict[tuple[str, ...], dict[int, int]] = {}
         self.history: list[Reassessment] = []
-        start = self._simulate(target, args, model, None)
-        self.history.append(Reassessment(0, None, None, 0.0, start, ()))
+        outlook = self._simulate(target, args, model, None)
+        self.history.append(Reassessment(0, None, None, 0.0, outlook, (), episode))
 
     @property
     def start(self) -> Reassessment:
@@ -175,7 +179,8 @@ class Monitor:
         outlook = self._rest(frames)
         found = [Deviation(d.kind, d.reason) for d in score.deviations]
         found.extend(self._run_alerts(outlook))
-        r = Reassessment(self.steps, obs, score, self.elapsed, outlook, tuple(found))
+        r = Reassessment(self.steps, obs, score, self.elapsed, outlook, tuple(found),
+                         self.episode)
         self.history.append(r)
         return r
 

@@ -4,8 +4,10 @@ optionally write a replay of the episode."""
 
 from __future__ import annotations
 
+import builtins
 import json
 import os
+import sys
 import time
 from typing import Any
 
@@ -14,7 +16,7 @@ import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Node, Run, location
-from selfassess.cli.common import domain_options, emit_json, load
+from selfassess.cli.common import domain_options, emit_json, finite, load
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Call, Domain, Problem, Script
 from selfassess.domains.tasks import Task, parse_task
@@ -168,6 +170,94 @@ def run_line(label: str, parsed: Task, run: Run, runner: Episodes, observations:
             "observations": [o.to_json() for o in observations]}
 
 
+def monitor_options(f: Any) -> Any:
+    """--events, and the thresholds of the alerts a re-assessment raises."""
+    for opt in reversed([
+        click.option("--events", "events_path", type=click.Path(dir_okay=False,
+                                                                allow_dash=True),
+                     help="Re-assess the rest of the task after every action and write one "
+                     "JSON Lines event per action to FILE ('-': standard output; schema "
+                     "selfassess.event/1, docs/json.md); a live line on standard error."),
+        click.option("--experience", "experience_db", type=click.Path(dir_okay=False),
+                     help="Experience the re-assessments learn from (default: --db, else "
+                     "the default experience; 'standin' and 'default' name the embedded "
+                     "ones)."),
+        click.option("--monitor-runs", type=click.IntRange(min=100), default=10_000,
+                     show_default=True, help="Monte-Carlo runs of each re-assessment."),
+        click.option("--surprise", type=click.FloatRange(0, 1), default=0.01,
+                     show_default=True,
+                     help="Alert on an outcome the model gave a probability under this."),
+        click.option("--duration-percentile", type=click.FloatRange(0, 100), default=99.0,
+                     show_default=True,
+                     help="Alert on a duration beyond this percentile of its outcome's."),
+        click.option("--alert-below", type=click.FloatRange(0, 1),
+                     help="Alert when P(success from here) falls below this."),
+        click.option("--alert-drop", type=click.FloatRange(0, 1), default=0.2,
+                     show_default=True,
+                     help="Alert when P(success from here) falls by more than this since "
+                     "the start."),
+        click.option("--deadline", type=click.FloatRange(min=0),
+                     help="Alert when the expected finish passes this many seconds."),
+    ]):
+        f = opt(f)
+    return f
+
+
+class Events:
+    """Re-assessment during execution: a :class:`~selfassess.assess.monitor.Monitor` per
+    episode, its events written as JSON Lines (each on disk before the next action) and a
+    live line on standard error."""
+
+    def __init__(self, path: str, problem: Problem, parsed: Task, db: str | None, *,
+                 mode: str, runs: int, seed: int, alerts: Any, live: bool = True) -> None:
+        from selfassess.assess import LearnedModel, load_experience, require_estimates
+
+        experience = load_experience(db, problem.domain)
+        self.model = LearnedModel(problem.domain, experience.observations, problem.objects)
+        require_estimates(self.model, parsed.target, experience)
+        self.problem, self.parsed = problem, parsed
+        self.mode, self.runs, self.seed, self.alerts = mode, runs, seed, alerts
+        self.live = live
+        self.path = path
+        # Held open for the run: an event is written (and synced) as each action ends.
+        self._out: Any
+        if path == "-":
+            self._out = sys.stdout
+        else:
+            self._out = builtins.open(path, "a", encoding="utf-8")  # noqa: SIM115
+        self.monitor: Any = None
+        self.count = 0
+
+    def begin(self, start: frozenset[Atom], episode: str) -> None:
+        """A new episode that starts in ``start``: its assessment is event 0."""
+        from selfassess.assess.monitor import Monitor
+
+        self.monitor = Monitor(self.problem, self.parsed.target, self.parsed.call.args,
+                               self.model, mode=self.mode,  # type: ignore[arg-type]
+                               runs=self.runs, seed=self.seed, alerts=self.alerts,
+                               episode=episode, start=start)
+        self._emit(self.monitor.start)
+
+    def observe(self, obs: Observation) -> None:
+        """One executed action: re-assess, write the event, show the line."""
+        self._emit(self.monitor.observe(obs))
+
+    def _emit(self, r: Any) -> None:
+        self._out.write(json.dumps(finite(r.to_json()), allow_nan=False) + "\n")
+        self._out.flush()
+        if self.path != "-":
+            os.fsync(self._out.fileno())
+        self.count += 1
+        if self.live:
+            where = r.observation.path.rsplit(" / ", 1)[-1] if r.observation else "start"
+            click.echo(f"  [{r.step}] {where}: {r.line()}", err=True)
+
+    def close(self) -> None:
+        """Close the events file."""
+        if self.path != "-":
+            self._out.close()
+
+
 def _append_run(path: str, record: dict[str, Any]) -> None:
     # One line a run, on disk before the next episode starts.
     with open(path, "a", encoding="utf-8") as f:
@@ -201,11 +291,15 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
 @click.option("--record", "replay_path", type=click.Path(dir_okay=False),
               help="Write a self-contained Meshcat replay of the episode (HTML; one episode).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@monitor_options
 @domain_options
 def execute(task: str | None, plan_path: str | None, backend: str, seed: int, episodes: int,
             mode: str, db: str | None, tag: str, save_runs: str | None,
-            replay_path: str | None, as_json: bool, domain_path: str | None,
-            problem_path: str | None) -> None:
+            replay_path: str | None, as_json: bool, events_path: str | None,
+            experience_db: str | None, monitor_runs: int, surprise: float,
+            duration_percentile: float, alert_below: float | None, alert_drop: float,
+            deadline: float | None,
+            domain_path: str | None, problem_path: str | None) -> None:
     """Execute TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file, and record
     what happened.
 
@@ -221,9 +315,27 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
 
         Arenas.check(domain, parsed.target, parsed.call.args)
     label = f"plan {plan_path}" if plan_path else str(parsed)
+    if events_path == "-" and as_json:
+        raise click.UsageError("--events - and --json both write to standard output: give "
+                               "--events FILE")
+    events = None
+    if events_path is not None:
+        from selfassess.assess.deviation import Thresholds
+        from selfassess.assess.monitor import Alerts
+
+        alerts = Alerts(Thresholds(surprise, duration_percentile), alert_below, alert_drop,
+                        deadline)
+        events = Events(events_path, problem, parsed, experience_db or db, mode=mode,
+                        runs=monitor_runs,
+                        seed=seed, alerts=alerts)
     stamp = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
     runner = Episodes(domain, problem, parsed, backend=backend, mode=mode,  # type: ignore[arg-type]
                       tag=tag, replay=Replay() if replay_path else None)
+    from selfassess.assess.experience import EMBEDDED
+
+    if db in EMBEDDED:
+        raise click.BadParameter(f"the embedded experience '{db}' is read-only: give a file "
+                                 "to record into", param_hint="'--db'")
     store = ExperienceStore(db, domain=domain_tag(domain)) if db else None
     docs: list[dict[str, Any]] = []
     try:
@@ -231,13 +343,20 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
             episode = f"execute-{backend}-{seed}-{i}-{stamp}"
             seen: list[Observation] = []
 
-            def record(obs: Observation, seen: list[Observation] = seen) -> None:
+            def record(obs: Observation, seen: list[Observation] = seen,
+                       episode: str = episode) -> None:
                 if store is not None:
                     store.add(obs)  # committed before the next action starts
+                if events is not None:
+                    if not seen:  # the episode's start state is known once it runs
+                        events.begin(runner.start, episode)
+                    events.observe(obs)
                 seen.append(obs)
 
             run, wall, notes = runner.run(np.random.default_rng([seed, i]), record=record,
                                           episode=episode, replay_path=replay_path)
+            if events is not None and not seen:  # nothing ran: the start is all there is
+                events.begin(runner.start, episode)
             if save_runs:
                 _append_run(save_runs, run_line(label, parsed, run, runner, seen, seed=seed,
                                                 episode=episode))
@@ -250,6 +369,8 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     finally:
         if store is not None:
             store.close()
+        if events is not None:
+            events.close()
     if as_json:
         emit_json(docs[0] if episodes == 1 else {"schema": SET_SCHEMA, "episodes": docs})
     elif episodes > 1:
