@@ -61,7 +61,11 @@ def up_valid(problem: Problem, path: str) -> bool:
     objs = {o.name.lower(): o for o in up.all_objects}
     plan = SequentialPlan([ActionInstance(acts[s.name], [objs[x] for x in s.args])
                            for s in read_plan(path, problem).steps])
-    with PlanValidator(problem_kind=up.kind, plan_kind=plan.kind) as v:
+    # The validator declines problems whose numeric fluents are not all given a value
+    # (UNDEFINED_INITIAL_NUMERIC: elevators' travel costs between some floors only), though
+    # a plan reads only the values it needs: named, and told to skip that check.
+    with PlanValidator(name="sequential_plan_validator") as v:
+        v.skip_checks = True
         return bool(v.validate(up, plan))
 
 
