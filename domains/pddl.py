@@ -63,7 +63,8 @@ def up_environment() -> Any:
     """unified-planning's environment, set up once for reading PDDL: no credits banner, and
     names shared by a type and an object allowed (PDDL keeps them in separate name spaces;
     IPC's tidybot has a type and an object both called ``cart``)."""
-    from unified_planning.shortcuts import get_environment
+    # Not unified_planning.shortcuts: it imports every engine's package (seconds).
+    from unified_planning.environment import get_environment
 
     env = get_environment()
     env.credits_stream = None
