@@ -58,9 +58,8 @@ Formula = FAtom | FOp
 
 
 def parse_typed_list(node: SList, *, variables: bool, types: Mapping[str, str | None],
-                     what: str, unique: bool = True) -> list[tuple[Sym, str]]:
-    """Read ``a b - t c`` (or ``?a ?b - t``) into (name, type) pairs; untyped is ``object``.
-    ``unique``: a name listed twice is an error."""
+                     what: str) -> list[tuple[Sym, str]]:
+    """Read ``a b - t c`` (or ``?a ?b - t``) into (name, type) pairs; untyped is ``object``."""
     out: list[tuple[Sym, str]] = []
     pending: list[Sym] = []
     items = list(node.items)
@@ -92,7 +91,7 @@ def parse_typed_list(node: SList, *, variables: bool, types: Mapping[str, str | 
         i += 1
     out.extend((s, "object") for s in pending)
     seen: set[str] = set()
-    for sym, _ in out if unique else ():
+    for sym, _ in out:
         if sym.lower in seen:
             raise DomainError(f"'{sym.text}' is declared twice in {what}", sym.pos)
         seen.add(sym.lower)

@@ -4,7 +4,7 @@ unified-planning reports most semantic mistakes without a position ("Undefined p
 type: robto."); these checks walk the s-expressions with their positions and raise the first
 mistake found at its ``file:line:col``, naming the valid choices. They accept everything
 unified-planning's reader does (equality, constants, functions and numeric effects,
-quantifiers, conditional effects, types listed twice), so that the mistake they find is the
+quantifiers, conditional effects, ``object`` listed as a type), so that the mistake they find is the
 one that made it refuse; when they find none, the caller reports unified-planning's message.
 """
 
@@ -120,16 +120,16 @@ def _check_requirements(sec: SList) -> None:
 
 def _read_types(sec: SList) -> dict[str, str | None]:
     # Types may name their parent before the parent is listed, so collect names first. A
-    # type may be listed twice (unified-planning reads both as one): its first parent counts.
+    # type listed twice is refused by unified-planning 1.3 ("Type t is declared more than
+    # once"): the error points at the second.
     names = {item.lower for item in sec.items[1:] if isinstance(item, Sym) and item.text != "-"}
     pairs = parse_typed_list(_sub(sec), variables=False, types=dict.fromkeys(names),
-                             what="':types'", unique=False)
+                             what="':types'")
     types: dict[str, str | None] = {}
     for sym, parent in pairs:
         if sym.lower == parent:
             raise DomainError(f"type '{sym.text}' is declared as its own parent", sym.pos)
-        if types.get(sym.lower) is None:
-            types[sym.lower] = None if parent == "object" else parent
+        types[sym.lower] = None if parent == "object" else parent
     return types
 
 

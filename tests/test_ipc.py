@@ -13,7 +13,7 @@ from click.testing import CliRunner
 
 from selfassess.cli.main import cli
 from selfassess.domains import load_domain, load_problem
-from selfassess.domains.model import Problem
+from selfassess.domains.model import Atom, Problem
 from selfassess.planner import read_plan
 
 from conftest import HERE
@@ -89,3 +89,55 @@ def test_plan_three_valid_plans(domain: str, problem: str, planner: str,
     if p.up_problem.quality_metrics:  # the domain's own costs, not the number of steps
         assert "(unit cost)" not in files[0].read_text()
     assert os.path.basename(problem) in result.stdout
+
+
+EQUALITY_DOMAIN = """(define (domain hops)
+  (:requirements :strips :typing :equality :action-costs)
+  (:types place - object)
+  (:constants home - place)
+  (:predicates (at ?p - place) (visited ?p - place))
+  (:functions (total-cost) - number)
+  (:action hop
+    :parameters (?from ?to - place)
+    :precondition (and (at ?from) (not (= ?from ?to)))
+    :effect (and (not (at ?from)) (at ?to) (visited ?to) (increase (total-cost) 2))))
+"""
+EQUALITY_PROBLEM = """(define (problem hops-1) (:domain hops)
+  (:objects shop park - place)
+  (:init (at home) (= (total-cost) 0))
+  (:goal (and (visited shop) (visited park) (at home)))
+  (:metric minimize (total-cost)))
+"""
+
+
+def test_equality_constants_and_costs(tmp_path: Path) -> None:
+    """:equality in a pre-condition, a domain constant, action costs; a type listed twice,
+    which unified-planning 1.3 refuses, is an error at the second."""
+    from selfassess.domains.model import EQUALITY, Literal, dnf_holds, ground_dnf
+
+    (tmp_path / "domain.pddl").write_text(EQUALITY_DOMAIN.replace("place - object)",
+                                                                  "place place - object)"))
+    bad = CliRunner().invoke(cli, ["check", "--domain", str(tmp_path / "domain.pddl")])
+    assert bad.exit_code == 2
+    assert bad.stderr.strip() == (f"selfassess: {tmp_path / 'domain.pddl'}:3:17: 'place' is "
+                                  "declared twice in ':types'")
+    (tmp_path / "domain.pddl").write_text(EQUALITY_DOMAIN)
+    (tmp_path / "p.pddl").write_text(EQUALITY_PROBLEM)
+    d = load_domain(str(tmp_path / "domain.pddl"))
+    hop = d.actions["hop"]
+    assert Literal(Atom(EQUALITY, ("?from", "?to")), False) in hop.pre[0]
+    assert d.constants == {"home": "place"} and [lit.atom.pred for lit in hop.effects] == \
+        ["at", "at", "visited"]  # the cost is no STRIPS literal
+    p = load_problem(d, str(tmp_path / "p.pddl"))
+    state = p.init
+    assert not dnf_holds(ground_dnf(hop.pre, {"?from": "home", "?to": "home"}), state)
+    assert dnf_holds(ground_dnf(hop.pre, {"?from": "home", "?to": "shop"}), state)
+    out = tmp_path / "plans"
+    result = CliRunner().invoke(cli, ["plan", "--domain", str(tmp_path / "domain.pddl"),
+                                      "--problem", str(tmp_path / "p.pddl"), "-k", "2",
+                                      "--db", "default", "--out-dir", str(out)])
+    assert result.exit_code == 0, result.stderr
+    for f in sorted(out.glob("plan-*.plan")):
+        assert up_valid(p, str(f))
+        steps = len(read_plan(str(f), p).steps)
+        assert f.read_text().splitlines()[-1] == f"; cost = {2 * steps}"
