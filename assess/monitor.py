@@ -148,6 +148,7 @@ class Monitor:
         self._steps: dict[tuple[str, ...], int] = {}
         self._tries: dict[tuple[str, ...], dict[int, int]] = {}
         self.history: list[Reassessment] = []
+        self.last_frames: tuple[Frame, ...] = ()  # where the last observation left the task
         outlook = self._simulate(target, args, model, None)
         self.history.append(Reassessment(0, None, None, 0.0, outlook, (), episode))
 
@@ -176,6 +177,7 @@ class Monitor:
         if not ok and (self.mode == "strict" or not isinstance(self.target, Script)):
             self.failed = True  # Algorithm 1: a failed step fails the task at once
         frames = frames if frames is not None else self._frames(obs.path)
+        self.last_frames = frames
         outlook = self._rest(frames)
         found = [Deviation(d.kind, d.reason) for d in score.deviations]
         found.extend(self._run_alerts(outlook))
