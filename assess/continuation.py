@@ -25,6 +25,7 @@ from the continuation; a retry's attempt number restarts.
 
 from __future__ import annotations
 
+import hashlib
 import re
 from dataclasses import dataclass, replace
 
@@ -70,7 +71,7 @@ def _shifted(body: tuple[Step, ...], by: int) -> list[Step]:
     return [replace(s, target=s.target + by) if isinstance(s, Goto) else s for s in body]
 
 
-def _rest(frame: Frame, inner: Script | None, depth: int) -> Script:
+def _rest(frame: Frame, inner: Script | None) -> Script:
     """The continuation of one frame: ``inner`` is the continuation of the frame inside it
     (None for the innermost)."""
     s = frame.script
@@ -93,8 +94,11 @@ def _rest(frame: Frame, inner: Script | None, depth: int) -> Script:
     # The entries of the head run first and are not the original's: the budget left after
     # them is what the frame had left.
     budget = s.max_steps - frame.steps + len(head)
-    return replace(s, name=f"{PREFIX}{depth}-{s.name}", pre=TRUE, operating=TRUE, body=body,
-                   max_steps=max(budget, 1), max_depth=None)
+    # The name says all the body depends on (where the frame is, its budget, the call in
+    # progress), so an evaluator's caches, keyed by name, hold across continuations.
+    tag = hashlib.sha256(f"{frame.pc}/{frame.steps}/{inner.name if inner else ''}".encode())
+    return replace(s, name=f"{PREFIX}{s.name}-{tag.hexdigest()[:10]}", pre=TRUE,
+                   operating=TRUE, body=body, max_steps=max(budget, 1), max_depth=None)
 
 
 def continuation(domain: Domain, frames: tuple[Frame, ...]) -> Continuation:
@@ -105,7 +109,7 @@ def continuation(domain: Domain, frames: tuple[Frame, ...]) -> Continuation:
     scripts = dict(domain.scripts)
     inner: Script | None = None
     for depth in range(len(frames) - 1, -1, -1):
-        inner = _rest(frames[depth], inner, depth)
+        inner = _rest(frames[depth], inner)
         scripts[inner.name] = inner
     assert inner is not None
     return Continuation(inner, frames[0].args, replace(domain, scripts=scripts), frames)

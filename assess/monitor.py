@@ -33,7 +33,16 @@ from selfassess.assess.interpreter import Mode, Target, location
 from selfassess.assess.learning import LearnedModel
 from selfassess.assess.simulate import simulate_vector
 from selfassess.assess.stats import wilson
-from selfassess.domains.model import Action, Atom, Call, Problem, Script, action_atoms, binding_of
+from selfassess.domains.model import (
+    Action,
+    Atom,
+    Call,
+    Grounded,
+    Problem,
+    Script,
+    action_atoms,
+    binding_of,
+)
 
 _SEGMENT = re.compile(r"^(\d+):(.*?)(?:#(\d+))?$")
 
@@ -147,6 +156,7 @@ class Monitor:
         # body entry ran (its attempts), read off the observations' paths.
         self._steps: dict[tuple[str, ...], int] = {}
         self._tries: dict[tuple[str, ...], dict[int, int]] = {}
+        self._ground = Grounded()  # formulas grounded once for every re-assessment
         self.history: list[Reassessment] = []
         self.last_frames: tuple[Frame, ...] = ()  # where the last observation left the task
         outlook = self._simulate(target, args, model, None)
@@ -235,7 +245,7 @@ class Monitor:
     def _simulate(self, target: Target, args: tuple[str, ...], model: LearnedModel,
                   cont: Any) -> Outlook:
         sim = simulate_vector(model, target, args, self.state, runs=self.runs,
-                              seed=self.seed + self.steps, mode=self.mode)
+                              seed=self.seed + self.steps, mode=self.mode, ground=self._ground)
         v = sim.vector
         n = len(v.success)
         k = int(v.success.sum())

@@ -16,7 +16,7 @@ import numpy as np
 from selfassess.assess.interpreter import Interpreter, Mode, Outcome, Run, Target, location
 from selfassess.assess.learning import Backoff, LearnedModel
 from selfassess.assess.vector import VectorEngine, VectorRuns
-from selfassess.domains.model import Action, Atom, apply
+from selfassess.domains.model import Action, Atom, Grounded, apply
 
 if TYPE_CHECKING:
     from selfassess.assess.compare import RunRecord
@@ -95,12 +95,14 @@ class VectorSimulation:
 def simulate_vector(model: LearnedModel, target: Target, args: tuple[str, ...],
                     state: frozenset[Atom], *, runs: int, seed: int, mode: Mode,
                     progress: Callable[[int], None] | None = None,
-                    common_random_numbers: bool = False) -> VectorSimulation:
+                    common_random_numbers: bool = False,
+                    ground: Grounded | None = None) -> VectorSimulation:
     """Run the task ``runs`` times from ``state`` with the vectorized engine; same seed,
     same runs. ``common_random_numbers``: key the draws by ground action (strict), to pair
     the runs of plans compared with each other."""
     v = VectorEngine(model, target, args, state, mode,
-                     common_random_numbers=common_random_numbers).run(runs, seed, progress)
+                     common_random_numbers=common_random_numbers,
+                     ground=ground).run(runs, seed, progress)
     return VectorSimulation(v, v.backoffs)
 
 

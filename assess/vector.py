@@ -263,7 +263,8 @@ class VectorEngine:
 
     def __init__(self, model: LearnedModel | PosteriorModel, target: Target,
                  args: tuple[str, ...], init: frozenset[Atom], mode: Mode = "strict", *,
-                 grouped: bool = True, common_random_numbers: bool = False) -> None:
+                 grouped: bool = True, common_random_numbers: bool = False,
+                 ground: Grounded | None = None) -> None:
         if mode not in ("strict", "monitor"):
             raise ValueError(f"unknown mode {mode!r}; valid: strict, monitor")
         self.model, self.target, self.args, self.init, self.mode = model, target, args, \
@@ -281,6 +282,8 @@ class VectorEngine:
         for a in sorted(init, key=str):
             self._column(a)
         self._blameable: dict[tuple[int, bool], int] = {}
+        # Shared where the caller keeps one across engines (a monitor re-assessing often).
+        self.ground = ground if ground is not None else Grounded()
         self._walk(target, args, [], set())
         self.atoms = sorted(self.col, key=self.col.__getitem__)
         self.init_row = np.zeros(len(self.atoms), dtype=bool)
@@ -293,7 +296,6 @@ class VectorEngine:
         self._conds: dict[Dnf, _Cond] = {}
         self._models: dict[tuple[str, tuple[str, ...], frozenset[int]], ActionModel] = {}
         self._plans: dict[tuple[str, tuple[str, ...], frozenset[int]], _Plan] = {}
-        self.ground = Grounded()
         self.backoffs: set[Backoff] = set()
         self._holds_memo: dict[tuple[int, frozenset[Atom]], bool] = {}
         self._heal_memo: dict[tuple[_Culprits, frozenset[Atom]], _Culprits] = {}
@@ -350,24 +352,13 @@ class VectorEngine:
         if key in seen:
             return
         seen.add(key)
-        b = binding_of(target.params, args)
-        for dnf in (target.pre, target.operating):
-            for c in ground_dnf(dnf, b):
-                self._lits(c)
+        b = self.ground.binding(target, args)
+        # The same columns in the same order as grounding each formula here would give.
+        for atom in self.ground.touched(target, args):
+            self._column(atom)
+        self._blame_lits(self.ground.effect(target, args))
         if isinstance(target, Action):
-            for g in target.groups:
-                self._lits(ground_conj(g.literals, b))
-            for f in target.failures:
-                self._lits(ground_conj(f.literals, b))
-            self._blame_lits(ground_conj(target.effects, b))
             return
-        self._lits(ground_conj(target.effect, b))
-        self._blame_lits(ground_conj(target.effect, b))
-        for f in target.failures:
-            self._lits(ground_conj(f.literals, b))
-        if target.goal is not None:
-            for c in target.goal:
-                self._lits(c)
         for step in target.body:
             if isinstance(step, Call):
                 sub = self.domain.actions.get(step.name) or self.domain.scripts[step.name]

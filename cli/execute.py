@@ -238,9 +238,12 @@ class Events:
                                episode=episode, start=start)
         self._emit(self.monitor.start)
 
-    def observe(self, obs: Observation) -> None:
-        """One executed action: re-assess, write the event, show the line."""
-        self._emit(self.monitor.observe(obs))
+    def observe(self, obs: Observation) -> Any:
+        """One executed action: re-assess, write the event, show the line; returns the
+        :class:`~selfassess.assess.monitor.Reassessment`."""
+        r = self.monitor.observe(obs)
+        self._emit(r)
+        return r
 
     def _emit(self, r: Any) -> None:
         self._out.write(json.dumps(finite(r.to_json()), allow_nan=False) + "\n")

@@ -94,8 +94,9 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
     from selfassess.assess import Mode, assess, load_experience
     from selfassess.assess.compare import RunRecord, one_run
     from selfassess.assess.experience import EMBEDDED, Observation, default_db_path
+    from selfassess.assess.monitor import Alerts
     from selfassess.cli import ranking as render
-    from selfassess.cli.execute import Episodes, Replay, plan_of, trace_lines
+    from selfassess.cli.execute import Episodes, Events, Replay, plan_of, trace_lines
     from selfassess.cli.planning import candidates_for
     from selfassess.domains.model import Call
     from selfassess.domains.tasks import Task
@@ -163,15 +164,29 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         episode = f"run-{seed}-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
         seen: list[Observation] = []
         total = len(chosen.candidate.steps)
+        # After every action, the rest of the plan re-assessed from where the robot is.
+        events_path = os.path.join(out_dir, "events.jsonl")
+        if os.path.exists(events_path):
+            os.unlink(events_path)
+        events = Events(events_path, problem, parsed, path, mode=mode, runs=runs, seed=seed,
+                        alerts=Alerts(), live=False)
 
         def record(obs: Observation) -> None:
             store.add(obs)  # committed before the next action starts: a crash loses nothing
+            if not seen:
+                events.begin(runner.start, episode)
             seen.append(obs)
+            r = events.observe(obs)
             echo(f"      {len(seen):>3}/{total} {obs.action}({', '.join(obs.args)})  "
-                 f"{obs.duration:.1f} s")
+                 f"{obs.duration:.1f} s   {r.line()}")
 
-        done, wall, notes = runner.run(np.random.default_rng([seed, 0]), record=record,
-                                       episode=episode, replay_path=replay_path)
+        try:
+            done, wall, notes = runner.run(np.random.default_rng([seed, 0]), record=record,
+                                           episode=episode, replay_path=replay_path)
+            if not seen:
+                events.begin(runner.start, episode)
+        finally:
+            events.close()
         actual = RunRecord.of(f"plan {chosen.number}", done)
         if not as_json:
             verdict = "success" if done.success else \

@@ -312,6 +312,7 @@ class Grounded:
         self._conditions: dict[tuple[str, tuple[str, ...]], tuple[Dnf, Dnf]] = {}
         self._effects: dict[tuple[str, tuple[str, ...]], Conj] = {}
         self._gotos: dict[tuple[str, tuple[str, ...], int], Dnf] = {}
+        self._touched: dict[tuple[str, tuple[str, ...]], tuple[Atom, ...]] = {}
 
     def binding(self, target: Action | Script, args: tuple[str, ...]) -> dict[str, str]:
         """``target``'s parameters bound to ``args`` (shared: not to be changed)."""
@@ -340,6 +341,25 @@ class Grounded:
                 target.effects if isinstance(target, Action) else target.effect,
                 self.binding(target, args))
         return e
+
+    def touched(self, target: Action | Script, args: tuple[str, ...]) -> tuple[Atom, ...]:
+        """Every ground atom that ``target(args)``'s own conditions, effects or Σ, failure
+        modes and goal mention, in a fixed order (not those of the steps it calls)."""
+        key = (target.name, args)
+        t = self._touched.get(key)
+        if t is None:
+            b = self.binding(target, args)
+            pre, op = self.conditions(target, args)
+            conjs: list[Conj] = [*pre, *op]
+            if isinstance(target, Action):
+                conjs += [ground_conj(g.literals, b) for g in target.groups]
+                conjs += [ground_conj(f.literals, b) for f in target.failures]
+            else:
+                conjs.append(self.effect(target, args))
+                conjs += [ground_conj(f.literals, b) for f in target.failures]
+                conjs += list(target.goal or ())
+            t = self._touched[key] = tuple(lit.atom for c in conjs for lit in c)
+        return t
 
     def goto(self, script: Script, args: tuple[str, ...], pc: int) -> Dnf:
         """The ground condition of the ``IF φ GOTO n`` at step ``pc`` of ``script(args)``."""
