@@ -19,10 +19,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOC = os.path.join(ROOT, "docs", "api.md")
 
 
-def example() -> str:
+def example(which: int = 0) -> str:
     with open(DOC, encoding="utf-8") as f:
-        (block,) = re.findall(r"```python\n(.*?)```", f.read(), re.S)
-    return str(block)
+        blocks = re.findall(r"```python\n(.*?)```", f.read(), re.S)
+    assert len(blocks) == 2  # the assessments, and the monitor
+    return str(blocks[which])
 
 
 def test_the_documented_example_runs(capsys: pytest.CaptureFixture[str]) -> None:
@@ -32,6 +33,16 @@ def test_the_documented_example_runs(capsys: pytest.CaptureFixture[str]) -> None
     assert "most likely failure: " in out
     assert "1 observation(s) in " in out
     assert re.search(r"^plan <SequentialPlan> \(\d+ steps\): P\(success\) 0\.\d\d", out, re.M)
+
+
+def test_the_documented_monitor_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    exec(compile(example(1), DOC, "exec"), {"__name__": "__doc_example__"})
+    out = capsys.readouterr().out
+    assert re.search(r"^start: P\(success\) 0\.\d\d ", out, re.M)
+    steps = re.findall(r"^(\d+): (\w+) took", out, re.M)
+    assert [int(s) for s, _ in steps] == list(range(1, len(steps) + 1))
+    assert steps[-1][1] == "pickup"  # the episode fails there, under strict semantics
+    assert "after the last step: P(success) 0.0" in out and "'drop'" in out
 
 
 def test_every_public_name_is_there_and_documented() -> None:
@@ -118,8 +129,9 @@ def test_a_numeric_up_problem_is_refused_by_name(fetchit: Domain, tmp_path: Path
     with pytest.raises(selfassess.DomainError, match=r"^fluent 'x' of problem 'counter' is "
                                                      r"not Boolean"):
         selfassess.problem_from_up(up, fetchit)
-    with pytest.raises(selfassess.DomainError, match=r"domain\.pddl:\d+:\d+: unexpected a "
-                                                     r"list '\(:functions \.\.\.\)'"):
+    # Unified-planning reads numeric fluents; the assessor holds literals only.
+    with pytest.raises(selfassess.DomainError, match=r"problem\.pddl:\d+:\d+: '<=' in the goal: "
+                                                     r"numeric comparisons are not supported"):
         selfassess.problem_from_up(up, directory=tmp_path)
 
 
