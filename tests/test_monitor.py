@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import document
 
 from selfassess.assess import assess
 from selfassess.assess.deviation import Thresholds
@@ -22,6 +21,8 @@ from selfassess.assess.standin import StandinWorld
 from selfassess.cli.main import cli
 from selfassess.domains.model import Problem
 from selfassess.domains.tasks import parse_task
+
+from conftest import document
 
 TASK = "fetch(robot, largegear, caddy)"
 # Episodes of the stand-in world (seed S, episode 0) for that task: 0 succeeds; 1 fails
