@@ -187,6 +187,12 @@ class Interpreter:
         self._culprit: dict[Literal, Path] = {}
         self._state: frozenset[Atom] = frozenset()
 
+    @property
+    def state(self) -> frozenset[Atom]:
+        """The state the last primitive left the world in (read-only): where a run that was
+        interrupted from its ``record`` callback stands."""
+        return self._state
+
     def run(self, target: Target, args: tuple[str, ...], state: frozenset[Atom]) -> Run:
         """Execute ``target(args)`` from ``state``."""
         self._culprit = {}

@@ -9,6 +9,8 @@ import json
 import os
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import Any
 
 import click
@@ -20,6 +22,7 @@ from selfassess.cli.common import domain_options, emit_json, finite, load
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Call, Domain, Problem, Script
 from selfassess.domains.tasks import Task, parse_task
+from selfassess.planner.replan import Choice, Replanner, best_from
 
 BACKENDS = ("drake", "standin")
 SCHEMA = "selfassess.execution/1"
@@ -100,16 +103,73 @@ def execution_json(task: str, backend: str, seed: int, mode: str, run: Run, wall
     }
 
 
+@dataclass(frozen=True)
+class Recovery:
+    """``--recover replan``: plan again from the observed state (with ``how``) when a step
+    fails or, with ``below``, when P(success from here) falls under it; at most
+    ``max_replans`` times an episode."""
+
+    how: Replanner
+    below: float | None = None
+    max_replans: int = 3
+
+
+@dataclass(frozen=True)
+class Switch:
+    """One replan: why, after which step (``elapsed`` seconds in), and the plan chosen from
+    there (``choice.status`` ``"none"``: there was none, and the run ends)."""
+
+    number: int
+    why: str
+    step: int
+    elapsed: float
+    choice: Choice
+    episode: str
+    state: frozenset[Atom]  # the observed state it planned from
+    task: Task | None = None  # the chosen plan as the task to run next
+
+    def line(self) -> str:
+        """The account a terminal shows."""
+        if self.choice.status != "found":
+            return f"switch {self.number} after step {self.step}: {self.why}; no plan from " \
+                   f"here ({self.choice.reason})"
+        return (f"switch {self.number} after step {self.step}: {self.why}; replanned: "
+                f"{len(self.choice.steps)} steps, P(success) "
+                f"{self.choice.success_probability:.2f} (best of {self.choice.candidates})")
+
+    def to_json(self) -> dict[str, Any]:
+        """The events file's ``"switch"`` entry (``selfassess.switch/1``, docs/json.md)."""
+        c = self.choice
+        return {"schema": "selfassess.switch/1", "switch": self.number, "episode": self.episode,
+                "why": self.why, "step": self.step, "elapsed": self.elapsed,
+                "status": c.status, "plan": self.task.target.name if self.task else None,
+                "steps": [f"({' '.join((n, *a))})" for n, a in c.steps],
+                "success_probability": c.success_probability if c.steps else None,
+                "candidates": c.candidates, "reason": c.reason}
+
+
+class _Interrupt(Exception):
+    """Raised from ``record`` to stop a plan whose rest fell below ``--replan-below``."""
+
+    def __init__(self, why: str) -> None:
+        super().__init__(why)
+        self.why = why
+
+
 class Episodes:
-    """Executes episodes of one task in one world, reusing the arena's stations."""
+    """Executes episodes of one task in one world, reusing the arena's stations; with a
+    :class:`Recovery`, an episode replans from where it stands (the same world) and goes on."""
 
     def __init__(self, domain: Domain, problem: Problem, parsed: Task, *, backend: str,
-                 mode: Mode, tag: str, replay: Replay | None = None) -> None:
+                 mode: Mode, tag: str, replay: Replay | None = None,
+                 recovery: Recovery | None = None) -> None:
         self.domain, self.problem, self.parsed = domain, problem, parsed
         self.backend, self.mode, self.tag = backend, mode, tag
         self.replay = replay
+        self.recovery = recovery
         self.arenas: Any = None
         self.start: frozenset[Atom] = problem.init  # the state the last episode started in
+        self.switches: list[Switch] = []  # the last episode's
         if backend == "drake":
             from selfassess.drake_arena.world import Arenas
 
@@ -118,33 +178,127 @@ class Episodes:
             raise click.UsageError("--record needs --backend drake (the stand-in model has "
                                    "nothing to show)")
 
-    def run(self, rng: np.random.Generator, *, record: Any, episode: str,
-            replay_path: str | None = None) -> tuple[Run, float, list[tuple[str, str]]]:
-        """Run one episode; ``record`` receives each observation as it finishes."""
+    def run(self, rng: np.random.Generator, *, record: Callable[[Observation], Any],
+            episode: str, replay_path: str | None = None,
+            switched: Callable[[Switch], None] | None = None,
+            ) -> tuple[Run, float, list[tuple[str, str]]]:
+        """Run one episode; ``record`` receives each observation as it finishes (and may
+        return its re-assessment, which ``--replan-below`` reads); ``switched`` each switch
+        to another plan, before that plan's first step."""
         t0 = time.perf_counter()
-        notes: list[tuple[str, str]] = []
-        world: Any
-        if self.arenas is not None:
-            ep = self.arenas.episode(self.parsed.target, self.parsed.call.args,
-                                     self.problem.init, rng)
-            world, state, source = ep.world, ep.state, "drake"
-            if self.replay is not None:
-                self.replay.start(ep.world.arena.station)
-        else:
-            from selfassess.assess.standin import StandinWorld
-
-            world = StandinWorld(self.domain, rng)
-            state, source = self.problem.init, "standin"
-        self.start = state
-        interp = Interpreter(self.domain, world, mode=self.mode, record=record, source=source,
-                             episode=episode, tag=self.tag)
-        run = interp.run(self.parsed.target, self.parsed.call.args, state)
+        world, state, ep = self._world(rng)
+        self.start, self.switches = state, []
+        parsed, runs, steps = self.parsed, [], 0
+        while True:
+            run, why, n = self._attempt(world, parsed, state, record, episode)
+            runs.append(run)
+            steps += n
+            if why is None or self.recovery is None:
+                break
+            if len(self.switches) >= self.recovery.max_replans:
+                runs.append(_ended(run, f"{why}; the {self.recovery.max_replans} replan(s) "
+                                        "are used up"))
+                break
+            sw = self._replan(why, run.state, steps, sum(r.duration for r in runs), episode)
+            if switched is not None:
+                switched(sw)
+            if sw.task is None:
+                runs.append(_ended(run, f"{why}; no plan from the observed state: "
+                                        f"{sw.choice.reason}"))
+                break
+            parsed, state = sw.task, run.state
         wall = time.perf_counter() - t0
-        if self.arenas is not None:
+        notes: list[tuple[str, str]] = []
+        if ep is not None:
             if self.replay is not None and replay_path:
                 self.replay.write(ep.world.arena.station, replay_path)
             notes = list(ep.world.errors)
-        return run, wall, notes
+        return _combined(runs), wall, notes
+
+    def _world(self, rng: np.random.Generator) -> tuple[Any, frozenset[Atom], Any]:
+        if self.arenas is None:
+            from selfassess.assess.standin import StandinWorld
+
+            return StandinWorld(self.domain, rng), self.problem.init, None
+        ep = self.arenas.episode(self.parsed.target, self.parsed.call.args, self.problem.init,
+                                 rng)
+        if self.replay is not None:
+            self.replay.start(ep.world.arena.station)
+        return ep.world, ep.state, ep
+
+    def _attempt(self, world: Any, parsed: Task, state: frozenset[Atom],
+                 record: Callable[[Observation], Any], episode: str
+                 ) -> tuple[Run, str | None, int]:
+        """One plan from ``state``: its run, why to replan (None: do not), its steps."""
+        below = self.recovery.below if self.recovery is not None else None
+        done: list[tuple[Observation, str]] = []
+
+        def watch(obs: Observation) -> None:
+            r = record(obs)
+            ok = r is None or r.score is None or r.score.outcome == "success"
+            done.append((obs, r.score.outcome if r is not None and r.score else "observed"))
+            if below is not None and ok and r is not None \
+                    and r.outlook.success_probability < below:
+                raise _Interrupt(f"P(success from here) {r.outlook.success_probability:.2f} "
+                                 f"is below {below:g}")
+
+        interp = Interpreter(self.domain, world, mode=self.mode, record=watch,
+                             source="drake" if self.arenas is not None else "standin",
+                             episode=episode, tag=self.tag)
+        try:
+            run = interp.run(parsed.target, parsed.call.args, state)
+        except _Interrupt as stop:
+            return _interrupted(parsed, interp.state, done, stop.why), stop.why, len(done)
+        why = None if run.success else f"{location(run.stop)} failed: {run.reason}"
+        return run, why, len(done)
+
+    def _replan(self, why: str, state: frozenset[Atom], step: int, elapsed: float,
+                episode: str) -> Switch:
+        if self.recovery is None:
+            raise ValueError("no recovery to replan with")
+        number = len(self.switches) + 1
+        how = replace(self.recovery.how, seed=self.recovery.how.seed + number)
+        choice = best_from(self.problem, state, how, label=f"replan {number}")
+        task = None
+        if choice.status == "found":
+            from selfassess.planner.engines import to_plan
+            from selfassess.planner.planfile import plan_script
+
+            script = plan_script(to_plan(choice.steps, f"replan {number}"), self.problem)
+            task = Task(Call(script.name, (), script.pos), script)
+        sw = Switch(number, why, step, elapsed, choice, episode, state, task)
+        self.switches.append(sw)
+        return sw
+
+
+def _interrupted(parsed: Task, state: frozenset[Atom], done: list[tuple[Observation, str]],
+                 why: str) -> Run:
+    """The run of a plan stopped after its last observation to replan: its trace rebuilt
+    from the observations (the interpreter's was cut short)."""
+    children = [Node(o.path.rsplit(" / ", 1)[-1], duration=o.duration, outcome=outcome)
+                for o, outcome in done]
+    duration = sum(o.duration for o, _ in done)
+    trace = Node(parsed.target.name, "interrupted", why, duration, None, children)
+    path = (parsed.target.name,)
+    return Run(False, duration, state, trace, path, path, f"interrupted: {why}")
+
+
+def _ended(run: Run, reason: str) -> Run:
+    """A zero-length last run that says why the episode ended there."""
+    return Run(False, 0.0, run.state, Node("recovery", "failure", reason), run.stop, run.root,
+               reason)
+
+
+def _combined(runs: list[Run]) -> Run:
+    """One run of the episode: the only one, or every plan's in turn; it succeeds when the
+    last plan does (a plan's success requires the goal), and lasts every plan's steps."""
+    if len(runs) == 1:
+        return runs[0]
+    last = runs[-1]
+    duration = sum(r.duration for r in runs)
+    trace = Node("recovery", "success" if last.success else "failure", last.reason, duration,
+                 None, [r.trace for r in runs])
+    return Run(last.success, duration, last.state, trace, last.stop, last.root, last.reason)
 
 
 def plan_of(parsed: Task) -> dict[str, Any] | None:
@@ -228,11 +382,13 @@ class Events:
         self.monitor: Any = None
         self.count = 0
 
-    def begin(self, start: frozenset[Atom], episode: str) -> None:
-        """A new episode that starts in ``start``: its assessment is event 0."""
+    def begin(self, start: frozenset[Atom], episode: str, parsed: Task | None = None) -> None:
+        """A new episode that starts in ``start`` (or, with ``parsed``, the plan a switch
+        continues it with): its assessment is event 0."""
         from selfassess.assess.monitor import Monitor
 
-        self.monitor = Monitor(self.problem, self.parsed.target, self.parsed.call.args,
+        task = parsed or self.parsed
+        self.monitor = Monitor(self.problem, task.target, task.call.args,
                                self.model, mode=self.mode,  # type: ignore[arg-type]
                                runs=self.runs, seed=self.seed, alerts=self.alerts,
                                episode=episode, start=start)
@@ -245,11 +401,23 @@ class Events:
         self._emit(r)
         return r
 
-    def _emit(self, r: Any) -> None:
-        self._out.write(json.dumps(finite(r.to_json()), allow_nan=False) + "\n")
+    def switch(self, sw: Switch) -> None:
+        """A switch to another plan: its ``"switch"`` entry, then (when there
+        is a plan) the new plan's assessment from there, monitored from now on."""
+        self._write(sw.to_json())
+        if self.live:
+            click.echo(f"  {sw.line()}", err=True)
+        if sw.task is not None:
+            self.begin(sw.state, sw.episode, sw.task)
+
+    def _write(self, doc: dict[str, Any]) -> None:
+        self._out.write(json.dumps(finite(doc), allow_nan=False) + "\n")
         self._out.flush()
         if self.path != "-":
             os.fsync(self._out.fileno())
+
+    def _emit(self, r: Any) -> None:
+        self._write(r.to_json())
         self.count += 1
         if self.live:
             where = r.observation.path.rsplit(" / ", 1)[-1] if r.observation else "start"
@@ -259,6 +427,34 @@ class Events:
         """Close the events file."""
         if self.path != "-":
             self._out.close()
+
+
+def recover_options(f: Any) -> Any:
+    """--recover, --replan-below, --max-replans."""
+    for opt in reversed([
+        click.option("--recover", type=click.Choice(["none", "replan"]), default="none",
+                     show_default=True,
+                     help="replan: when a step fails (or, with --replan-below, the rest "
+                     "looks too unlikely), plan from the observed state to the problem's "
+                     "goal, rank the candidates from there, and go on with the best."),
+        click.option("--replan-below", type=click.FloatRange(0, 1),
+                     help="With --recover replan: also replan when P(success from here) "
+                     "falls below this after an action."),
+        click.option("--max-replans", type=click.IntRange(min=0), default=3,
+                     show_default=True, help="At most this many replans an episode."),
+    ]):
+        f = opt(f)
+    return f
+
+
+def recovery_of(recover: str, below: float | None, max_replans: int, how: Replanner
+                ) -> Recovery | None:
+    """The :class:`Recovery` the options ask for (None: --recover none)."""
+    if recover == "none":
+        if below is not None:
+            raise click.UsageError("--replan-below needs --recover replan")
+        return None
+    return Recovery(how, below, max_replans)
 
 
 def _append_run(path: str, record: dict[str, Any]) -> None:
@@ -295,14 +491,15 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
               help="Write a self-contained Meshcat replay of the episode (HTML; one episode).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 @monitor_options
+@recover_options
 @domain_options
 def execute(task: str | None, plan_path: str | None, backend: str, seed: int, episodes: int,
             mode: str, db: str | None, tag: str, save_runs: str | None,
             replay_path: str | None, as_json: bool, events_path: str | None,
             experience_db: str | None, monitor_runs: int, surprise: float,
             duration_percentile: float, alert_below: float | None, alert_drop: float,
-            deadline: float | None,
-            domain_path: str | None, problem_path: str | None) -> None:
+            deadline: float | None, recover: str, replan_below: float | None,
+            max_replans: int, domain_path: str | None, problem_path: str | None) -> None:
     """Execute TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file, and record
     what happened.
 
@@ -321,6 +518,16 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     if events_path == "-" and as_json:
         raise click.UsageError("--events - and --json both write to standard output: give "
                                "--events FILE")
+    cannot: frozenset[str] = frozenset()
+    if backend == "drake":
+        from selfassess.drake_arena.executors import REGISTRY
+
+        cannot = frozenset(a for a in domain.actions if a not in REGISTRY)
+    recovery = recovery_of(recover, replan_below, max_replans,
+                           Replanner(experience_db or db, without=cannot, runs=monitor_runs,
+                                     seed=seed, mode=mode))
+    if replan_below is not None and events_path is None:
+        events_path = os.devnull  # the re-assessments are needed, not their file
     events = None
     if events_path is not None:
         from selfassess.assess.deviation import Thresholds
@@ -330,10 +537,10 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
                         deadline)
         events = Events(events_path, problem, parsed, experience_db or db, mode=mode,
                         runs=monitor_runs,
-                        seed=seed, alerts=alerts)
+                        seed=seed, alerts=alerts, live=events_path != os.devnull)
     stamp = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
     runner = Episodes(domain, problem, parsed, backend=backend, mode=mode,  # type: ignore[arg-type]
-                      tag=tag, replay=Replay() if replay_path else None)
+                      tag=tag, replay=Replay() if replay_path else None, recovery=recovery)
     from selfassess.assess.experience import EMBEDDED
 
     if db in EMBEDDED:
@@ -347,17 +554,29 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
             seen: list[Observation] = []
 
             def record(obs: Observation, seen: list[Observation] = seen,
-                       episode: str = episode) -> None:
+                       episode: str = episode) -> Any:
                 if store is not None:
                     store.add(obs)  # committed before the next action starts
+                r = None
                 if events is not None:
                     if not seen:  # the episode's start state is known once it runs
                         events.begin(runner.start, episode)
-                    events.observe(obs)
+                    r = events.observe(obs)
                 seen.append(obs)
+                return r
+
+            def switched(sw: Switch, seen: list[Observation] = seen,
+                         episode: str = episode) -> None:
+                if events is not None:
+                    if not seen:
+                        events.begin(runner.start, episode)
+                    events.switch(sw)
+                if not as_json and (events is None or not events.live):
+                    click.echo(f"  {sw.line()}")  # else the live line said it
 
             run, wall, notes = runner.run(np.random.default_rng([seed, i]), record=record,
-                                          episode=episode, replay_path=replay_path)
+                                          episode=episode, replay_path=replay_path,
+                                          switched=switched)
             if events is not None and not seen:  # nothing ran: the start is all there is
                 events.begin(runner.start, episode)
             if save_runs:
@@ -366,6 +585,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
             doc = execution_json(label, backend, seed, mode, run, wall, seen, db, replay_path,
                                  notes)
             doc["episode"] = episode
+            doc["switches"] = [sw.to_json() for sw in runner.switches]
             docs.append(doc)
             if not as_json:
                 _print_episode(doc, run, label, backend, i, episodes, tag)

@@ -30,6 +30,7 @@ from selfassess.cli.common import (
     load,
     progress,
 )
+from selfassess.cli.execute import recover_options
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Domain
 
@@ -85,9 +86,11 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
 @engine_option
 @click.option("--json", "as_json", is_flag=True,
               help="Print the report as JSON (docs/json.md) instead of text.")
+@recover_options
 @domain_options
 def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, seed: int,
-        mode: str, no_replay: bool, engine: str, as_json: bool, domain_path: str | None,
+        mode: str, no_replay: bool, engine: str, as_json: bool, recover: str,
+        replan_below: float | None, max_replans: int, domain_path: str | None,
         problem_path: str | None) -> None:
     """The main job: plan, rank, execute the chosen plan in the Drake arena, learn from it,
     and compare what happened with what was expected."""
@@ -96,7 +99,15 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
     from selfassess.assess.experience import EMBEDDED, Observation, default_db_path
     from selfassess.assess.monitor import Alerts
     from selfassess.cli import ranking as render
-    from selfassess.cli.execute import Episodes, Events, Replay, plan_of, trace_lines
+    from selfassess.cli.execute import (
+        Episodes,
+        Events,
+        Replay,
+        Switch,
+        plan_of,
+        recovery_of,
+        trace_lines,
+    )
     from selfassess.cli.planning import candidates_for
     from selfassess.domains.model import Call
     from selfassess.domains.tasks import Task
@@ -107,6 +118,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
     from selfassess.planner.rank import Options
     from selfassess.planner.rank import rank as do_rank
     from selfassess.planner.rank import to_json as ranking_json
+    from selfassess.planner.replan import Replanner
 
     echo = (lambda _text: None) if as_json else click.echo
     domain, problem = load(domain_path, problem_path)
@@ -159,8 +171,12 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         if not as_json:
             _say(3, f"executing plan {chosen.number} ({len(chosen.candidate.steps)} steps, "
                  f"written to {plan_path}) in the Drake arena, seed {seed}")
+        # Replans plan as step 1 did, and rank from the experience as it grows.
+        recovery = recovery_of(recover, replan_below, max_replans,
+                               Replanner(path, planner, k, cannot, runs, seed, mode))
         runner = Episodes(domain, problem, parsed, backend="drake", mode=cast(Mode, mode),
-                          tag="train", replay=None if no_replay else Replay())
+                          tag="train", replay=None if no_replay else Replay(),
+                          recovery=recovery)
         episode = f"run-{seed}-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
         seen: list[Observation] = []
         total = len(chosen.candidate.steps)
@@ -171,7 +187,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         events = Events(events_path, problem, parsed, path, mode=mode, runs=runs, seed=seed,
                         alerts=Alerts(), live=False)
 
-        def record(obs: Observation) -> None:
+        def record(obs: Observation) -> Any:
             store.add(obs)  # committed before the next action starts: a crash loses nothing
             if not seen:
                 events.begin(runner.start, episode)
@@ -179,10 +195,20 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
             r = events.observe(obs)
             echo(f"      {len(seen):>3}/{total} {obs.action}({', '.join(obs.args)})  "
                  f"{obs.duration:.1f} s   {r.line()}")
+            return r
+
+        def switched(sw: Switch) -> None:
+            nonlocal total
+            if not seen:
+                events.begin(runner.start, episode)
+            events.switch(sw)
+            total = len(seen) + len(sw.choice.steps)
+            echo(f"      {sw.line()}")
 
         try:
             done, wall, notes = runner.run(np.random.default_rng([seed, 0]), record=record,
-                                           episode=episode, replay_path=replay_path)
+                                           episode=episode, replay_path=replay_path,
+                                           switched=switched)
             if not seen:
                 events.begin(runner.start, episode)
         finally:
@@ -227,7 +253,8 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                           # What 'selfassess explain' scores the run's steps with.
                           "mode": mode, "plan": plan_of(parsed),
                           "initial_state": sorted(map(str, runner.start)),
-                          "steps": [o.to_json() for o in seen]},
+                          "steps": [o.to_json() for o in seen],
+                          "switches": [sw.to_json() for sw in runner.switches]},
             "update": {"observations_before": before_n,
                        "observations_after": len(after.observations),
                        "success_probability_before": p0, "success_probability_after": p1},
