@@ -86,6 +86,7 @@ def run_seeds(out: str, seeds: range) -> None:
                                       episode=f"bench-recovery-{seed}-{arm}")
             line = {"seed": seed, "arm": arm, "success": run.success, "duration": run.duration,
                     "wall_seconds": wall, "reason": run.reason,
+                    "stop": " / ".join(run.stop) if run.stop else None,
                     "switches": [sw.to_json() for sw in runner.switches],
                     "process_seconds": time.perf_counter() - t0}
             with open(results, "a", encoding="utf-8") as f:

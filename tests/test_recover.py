@@ -155,3 +155,10 @@ def test_no_plan_from_the_observed_state_ends_the_run_there(problem: Problem,
     assert not run.success and len(seen) == 9
     assert run.reason is not None and "no plan from the observed state" in run.reason
     assert [sw.choice.status for sw in runner.switches] == ["none"]
+
+
+def test_replan_below_without_recovery_is_a_usage_error(plan_file: str) -> None:
+    result = CliRunner().invoke(cli, ["execute", "--plan", plan_file, "--backend", "standin",
+                                      "--replan-below", "0.5"])
+    assert result.exit_code == 2 and "--replan-below needs --recover replan" in result.output
+    assert "Traceback" not in result.output
