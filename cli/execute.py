@@ -360,9 +360,10 @@ def monitor_options(f: Any) -> Any:
 class Events:
     """Re-assessment during execution: a :class:`~selfassess.assess.monitor.Monitor` per
     episode, its events written as JSON Lines (each on disk before the next action) and a
-    live line on standard error."""
+    live line on standard error; ``path`` None: re-assessed (for ``--replan-below``), not
+    written."""
 
-    def __init__(self, path: str, problem: Problem, parsed: Task, db: str | None, *,
+    def __init__(self, path: str | None, problem: Problem, parsed: Task, db: str | None, *,
                  mode: str, runs: int, seed: int, alerts: Any, live: bool = True) -> None:
         from selfassess.assess import LearnedModel, load_experience, require_estimates
 
@@ -374,10 +375,10 @@ class Events:
         self.live = live
         self.path = path
         # Held open for the run: an event is written (and synced) as each action ends.
-        self._out: Any
+        self._out: Any = None
         if path == "-":
             self._out = sys.stdout
-        else:
+        elif path is not None:
             self._out = builtins.open(path, "a", encoding="utf-8")  # noqa: SIM115
         self.monitor: Any = None
         self.count = 0
@@ -411,6 +412,8 @@ class Events:
             self.begin(sw.state, sw.episode, sw.task)
 
     def _write(self, doc: dict[str, Any]) -> None:
+        if self._out is None:
+            return
         self._out.write(json.dumps(finite(doc), allow_nan=False) + "\n")
         self._out.flush()
         if self.path != "-":
@@ -425,7 +428,7 @@ class Events:
 
     def close(self) -> None:
         """Close the events file."""
-        if self.path != "-":
+        if self._out is not None and self.path != "-":
             self._out.close()
 
 
@@ -526,10 +529,8 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     recovery = recovery_of(recover, replan_below, max_replans,
                            Replanner(experience_db or db, without=cannot, runs=monitor_runs,
                                      seed=seed, mode=mode))
-    if replan_below is not None and events_path is None:
-        events_path = os.devnull  # the re-assessments are needed, not their file
     events = None
-    if events_path is not None:
+    if events_path is not None or replan_below is not None:
         from selfassess.assess.deviation import Thresholds
         from selfassess.assess.monitor import Alerts
 
@@ -537,7 +538,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
                         deadline)
         events = Events(events_path, problem, parsed, experience_db or db, mode=mode,
                         runs=monitor_runs,
-                        seed=seed, alerts=alerts, live=events_path != os.devnull)
+                        seed=seed, alerts=alerts, live=events_path is not None)
     stamp = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
     runner = Episodes(domain, problem, parsed, backend=backend, mode=mode,  # type: ignore[arg-type]
                       tag=tag, replay=Replay() if replay_path else None, recovery=recovery)

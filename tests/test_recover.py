@@ -129,10 +129,15 @@ def test_a_failed_step_is_recovered_by_another_plan(tmp_path: Path, problem: Pro
     assert doc["duration"] == pytest.approx(sum(o["duration"] for o in doc["observations"]))
 
 
-def test_replan_below_one_switches_after_the_first_action(tmp_path: Path,
-                                                          plan_file: str) -> None:
-    doc, events = execute(tmp_path, plan_file, "--replan-below", "1.0", "--max-replans", "1")
-    switches = [e for e in events if e["schema"] == "selfassess.switch/1"]
+def test_replan_below_one_switches_after_the_first_action(plan_file: str) -> None:
+    # No --events: the re-assessments are made for --replan-below, and not written.
+    result = CliRunner().invoke(cli, ["execute", "--plan", plan_file, "--backend", "standin",
+                                      "--seed", str(FAILS), "--experience", "standin",
+                                      "--recover", "replan", "--monitor-runs", RUNS,
+                                      "--replan-below", "1.0", "--max-replans", "1", "--json"])
+    assert result.exit_code == 0, result.output
+    doc = document(result.stdout)
+    switches = doc["switches"]
     assert len(switches) == 1
     assert switches[0]["step"] == 1 and "below 1" in switches[0]["why"]
     assert not doc["success"] and "the 1 replan(s) are used up" in doc["reason"]
