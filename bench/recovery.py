@@ -111,18 +111,20 @@ def summary(out: str) -> dict[str, Any]:
         rs = [by[(s, arm)] for s in seeds]
         wins = sum(r["success"] for r in rs)
         dur = np.array([r["duration"] for r in rs]) if rs else np.zeros(1)
-        won = np.array([r["duration"] for r in rs if r["success"]] or [np.nan])
+        won = [r["duration"] for r in rs if r["success"]]
         doc[arm] = {"successes": wins, "rate": wins / len(rs) if rs else None,
                     "wilson95": list(wilson(wins, len(rs))) if rs else None,
                     "duration_mean": float(dur.mean()),
-                    "success_duration_mean": float(np.nanmean(won)),
+                    "success_duration_mean": float(np.mean(won)) if won else None,
                     "switches": sum(len(r["switches"]) for r in rs)}
     doc["rescued"] = [s for s in seeds if by[(s, "replan")]["success"]
                       and not by[(s, "none")]["success"]]
     doc["lost"] = [s for s in seeds if by[(s, "none")]["success"]
                    and not by[(s, "replan")]["success"]]
-    doc["failures_with_recovery"] = {s: by[(s, "replan")]["reason"] for s in seeds
-                                     if not by[(s, "replan")]["success"]}
+    # What each recovery started from (the first failure) and where it ended.
+    doc["recoveries"] = {s: {"first": by[(s, "replan")]["switches"][0]["why"],
+                             "end": by[(s, "replan")]["reason"]}
+                         for s in seeds if by[(s, "replan")]["switches"]}
     return doc
 
 
