@@ -35,6 +35,8 @@ from selfassess.domains.model import (
     ground_conj,
 )
 
+from conftest import document
+
 FETCH = "fetch(robot, largegear, caddy)"
 
 
@@ -46,14 +48,14 @@ def _run(*args: str) -> tuple[int, str, str]:
 def _execute(path: Path, *extra: str) -> list[dict[str, Any]]:
     code, _, err = _run("execute", *extra, "--backend", "standin", "--save-runs", str(path))
     assert (code, err) == (0, "")
-    return [json.loads(line) for line in path.read_text().splitlines()]
+    return [document(line) for line in path.read_text().splitlines()]
 
 
 def _explain(path: Path, *extra: str) -> dict[str, Any]:
     code, out, err = _run("explain", str(path), "--db", "standin", "--runs", "500", "--json",
                           *extra)
     assert (code, err) == (0, "")
-    data: dict[str, Any] = json.loads(out)
+    data: dict[str, Any] = document(out)
     assert data["schema"] == "selfassess.explain/1"
     return data
 
@@ -144,7 +146,7 @@ class ByHand:
 
 def test_each_step_against_the_statistics(runs_file: Path, fetchit: Domain,
                                           fetchit_problem: Problem) -> None:
-    lines = [json.loads(line) for line in runs_file.read_text().splitlines()]
+    lines = [document(line) for line in runs_file.read_text().splitlines()]
     data = _explain(runs_file)
     experience = embedded("standin", fetchit).observations
     assert len(data["runs"]) == len(lines) == 4
@@ -168,7 +170,7 @@ def test_the_failure_foreseen_or_not(runs_file: Path) -> None:
     code, out, _ = _run("assess", FETCH, "--db", "standin", "--runs", "500", "--json",
                         "--posterior", "0")
     assert code == 0
-    simulated = [loc["path"] for loc in json.loads(out)["failure_locations"]]
+    simulated = [loc["path"] for loc in document(out)["failure_locations"]]
     for run in data["runs"]:
         e = run["expected"]
         assert (e["runs"], e["seed"]) == (500, 0)
@@ -199,7 +201,7 @@ def test_text(runs_file: Path) -> None:
 # --- deviations ----------------------------------------------------------------------------------
 
 def test_first_deviation_on_a_crafted_run(runs_file: Path, tmp_path: Path) -> None:
-    line = json.loads(runs_file.read_text().splitlines()[0])  # a success, seven steps
+    line = document(runs_file.read_text().splitlines()[0])  # a success, seven steps
     steps = line["observations"]
     assert len(steps) == 7
     steps[3]["duration"] = 10_000.0  # step 4 took far longer than ever seen
@@ -229,7 +231,7 @@ def test_first_deviation_on_a_crafted_run(runs_file: Path, tmp_path: Path) -> No
 
 def test_a_report_json(runs_file: Path, tmp_path: Path) -> None:
     """The report.json of 'selfassess run' holds the same run under other keys."""
-    line = json.loads(runs_file.read_text().splitlines()[1])
+    line = document(runs_file.read_text().splitlines()[1])
     report = {"schema": "selfassess.run-report/1", "problem": line["problem"],
               "episode": line["episode"], "chosen": 1,
               "execution": {"success": line["success"], "duration": line["duration"],
@@ -294,7 +296,7 @@ def test_compare_still_reads_runs_files(runs_file: Path, tmp_path: Path) -> None
                 "--save-runs", str(expected))[0] == 0
     code, out, err = _run("compare", str(expected), str(runs_file), "--json")
     assert (code, err) == (0, "")
-    assert json.loads(out)["actual"]["runs"] == 4
+    assert document(out)["actual"]["runs"] == 4
 
 
 def test_a_plan(fetchit: Domain, tmp_path: Path) -> None:
@@ -327,7 +329,7 @@ def test_the_runs_own_observations_are_left_out(fetchit: Domain, runs_file: Path
     [line] = _execute(path, FETCH, "--seed", "3", "--db", str(db))
     code, out, err = _run("explain", str(path), "--db", str(db), "--runs", "500", "--json")
     assert (code, err) == (0, "")
-    [run] = json.loads(out)["runs"]
+    [run] = document(out)["runs"]
     alone = _explain(runs_file, "--run", "1")["runs"][0]  # the same episode, recorded nowhere
     assert run["left_out"] == len(line["observations"]) == 7
     assert run["steps"] == alone["steps"]
@@ -341,11 +343,11 @@ def test_a_run_in_the_drake_arena(tmp_path: Path) -> None:
     path = tmp_path / "arena.jsonl"
     code, _, err = _run("execute", FETCH, "--save-runs", str(path))
     assert (code, err) == (0, "")
-    line = json.loads(path.read_text())
+    line = document(path.read_text())
     assert line["backend"] == "drake" and "at(robot, caddy)" in line["initial_state"]
     code, out, err = _run("explain", str(path), "--runs", "200", "--json")
     assert (code, err) == (0, "")
-    [run] = json.loads(out)["runs"]
+    [run] = document(out)["runs"]
     assert len(run["steps"]) == len(line["observations"])
     assert all(0 < s["probability"] <= 1 for s in run["steps"])
     assert run["success"] == line["success"]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
@@ -16,12 +17,16 @@ from click.testing import CliRunner
 from jsonschema import Draft202012Validator
 
 from selfassess import schemas
+from selfassess.assess.compare import one_run, read_runs
+from selfassess.assess.experience import embedded
 from selfassess.cli.common import json_text
 from selfassess.cli.main import cli
+from selfassess.domains import bundled_domain_dir
 
 from conftest import document
 
 TASK = "fetch(robot, largegear, caddy)"
+GEAR = os.path.join(bundled_domain_dir(), "problems", "fetch-largegear.pddl")
 
 
 def invoke(*args: str) -> str:
@@ -56,9 +61,9 @@ def test_each_name_is_its_schema_and_its_documents_say_so(name: str) -> None:
 
 def test_every_documented_output_has_a_schema() -> None:
     documented = {"answer", "assessment", "check", "comparison", "evaluation", "execution",
-                  "executions", "experience-record", "experience-summary", "export",
-                  "import", "init", "plans", "race", "ranking", "report", "run", "run-report",
-                  "training"}
+                  "event", "executions", "experience-record", "experience-summary", "explain",
+                  "export", "import", "init", "plans", "race", "ranking", "report", "run",
+                  "run-report", "training"}
     assert set(schemas.names()) == {f"selfassess.{n}/1" for n in documented}
     docs = Path(__file__).parent.parent / "docs" / "json.md"
     text = docs.read_text(encoding="utf-8")
@@ -214,3 +219,107 @@ def test_an_evaluation_is_a_comparison_with_more(tmp_path: Path,
             schemas.validate_document(bad)
     with pytest.raises(schemas.SchemaError, match="'posterior' was unexpected"):
         schemas.validate_document({**comparison, "expected": evaluation["expected"]})
+
+
+def _fails(doc: dict[str, Any], mangles: list[tuple[Callable[[Any], None], str]]) -> None:
+    schemas.validate_document(doc)
+    for mangle, why in mangles:
+        bad = copy.deepcopy(doc)
+        mangle(bad)
+        with pytest.raises(schemas.SchemaError, match=why):
+            schemas.validate_document(bad)
+
+
+@pytest.fixture(scope="module")
+def ranked() -> dict[str, Any]:
+    data: dict[str, Any] = document(invoke("rank", "--problem", GEAR, "-k", "1", "--runs",
+                                           "100", "--db", "standin", "--json"))
+    return data
+
+
+@pytest.fixture(scope="module")
+def executed(ranked: dict[str, Any], tmp_path_factory: pytest.TempPathFactory
+             ) -> tuple[Path, dict[str, Any], dict[str, Any]]:
+    """The ranked plan executed in the stand-in world: its runs file, the file's line and
+    the execution document."""
+    tmp = tmp_path_factory.mktemp("executed")
+    plan, runs = tmp / "chosen.plan", tmp / "runs.jsonl"
+    plan.write_text("".join(f"({a.replace('(', ' ').replace(',', '').rstrip(')')})\n"
+                            for a in ranked["plans"][0]["actions"]))
+    execution = document(invoke("execute", "--plan", str(plan), "--problem", GEAR,
+                                "--backend", "standin", "--seed", "1", "--save-runs", str(runs),
+                                "--json"))
+    return runs, document(runs.read_text(encoding="utf-8")), execution
+
+
+def test_an_executed_run_line(executed: tuple[Path, dict[str, Any], dict[str, Any]]) -> None:
+    _, line, execution = executed
+    assert line["plan"]["name"] == "plan:chosen.plan"
+    assert line["observations"] == execution["observations"]
+    _fails(line, [
+        (_drop("plan", "steps"), r"at \$.plan: 'steps' is a required property"),
+        (_drop("observations", 0, "action"), r"at \$.observations\[0\]: 'action' is a requ"),
+        (_set(["at(robot"], "initial_state"), r"at \$.initial_state\[0\]: 'at\(robot'"),
+        (_set("arena", "backend"), r"at \$.backend: 'arena' is not one of"),
+    ])
+
+
+def test_an_explanation(executed: tuple[Path, dict[str, Any], dict[str, Any]]) -> None:
+    runs, line, _ = executed
+    doc = document(invoke("explain", str(runs), "--db", "standin", "--runs", "100",
+                          "--surprise", "1", "--json"))  # every step deviates
+    run = doc["runs"][0]
+    assert len(run["steps"]) == len(line["observations"]) and run["first_deviation"]["step"] == 1
+    _fails(doc, [
+        (_drop("runs", 0, "expected", "rank"), r"at \$.runs\[0\].expected: 'rank' is a req"),
+        (_drop("runs", 0, "steps", 0, "outcome"), r"\.steps\[0\]: 'outcome' is a required"),
+        (_drop("runs", 0, "first_deviation", "step"), r"deviation: 'step' is a required"),
+        (_set(1, "runs", 0, "steps", 0, "step"), r"\.steps\[0\]: Unevaluated properties are "),
+        (_drop("thresholds", "surprise"), r"at \$.thresholds: 'surprise' is a required"),
+    ])
+
+
+def test_an_answer_to_a_what_if() -> None:
+    doc = document(invoke("ask", "What if the gripper were open, how likely am I to fetch "
+                          "the large gear?", "--runs", "100", "--posterior", "0", "--json"))
+    assert doc["what_if"] == doc["assessment"]["what_if"] == ["set gripper-open(robot)"]
+    _fails(doc, [
+        (_drop("what_if"), "'what_if' is a required property"),
+        (_set([], "assessment", "what_if"), r"at \$.assessment.what_if: \[\] should be non-"),
+    ])
+
+
+def test_a_run_report(ranked: dict[str, Any],
+                      executed: tuple[Path, dict[str, Any], dict[str, Any]],
+                      tmp_path: Path) -> None:
+    # run itself needs the Drake arena (tests/test_readme.py checks its report.json): this
+    # report is built from a stand-in execution of the ranked plan the way cli/run.py builds
+    # it. The run was recorded nowhere, so the update leaves the experience as it was.
+    runs, line, ex = executed
+    expected = tmp_path / "expected.jsonl"
+    invoke("assess", "--plan", str(runs.parent / "chosen.plan"), "--problem", GEAR, "--runs",
+           "100", "--db", "standin", "--save-runs", str(expected))
+    n = len(embedded("standin").observations)
+    p = ranked["plans"][0]["assessment"]["success_probability"]
+    report = {
+        "schema": "selfassess.run-report/1", "goal": ranked["task"], "problem": line["problem"],
+        "database": "standin", "seeded": 0, "ranking": ranked, "chosen": 1,
+        "plan_file": str(runs.parent / "chosen.plan"), "episode": line["episode"],
+        "replay": None,
+        "execution": {"success": ex["success"], "duration": ex["duration"],
+                      "wall_seconds": ex["wall_seconds"],
+                      "failure_location": line["failure_location"], "reason": ex["reason"],
+                      "observations": len(ex["observations"]),
+                      "skill_errors": ex["skill_errors"], "mode": ex["mode"],
+                      "plan": line["plan"], "initial_state": line["initial_state"],
+                      "steps": ex["observations"]},
+        "update": {"observations_before": n, "observations_after": n,
+                   "success_probability_before": p, "success_probability_after": p},
+        "comparison": one_run(read_runs(str(expected)), read_runs(str(runs))[0]),
+    }
+    _fails(schemas.loads(json_text(report)), [  # the report as run writes it
+        (_drop("problem"), "'problem' is a required property"),
+        (_drop("execution", "steps"), r"at \$.execution: 'steps' is a required property"),
+        (_set(None, "execution", "plan"), r"at \$.execution.plan: None is not of type 'obj"),
+        (_drop("execution", "steps", 0, "after"), r"steps\[0\]: 'after' is a required"),
+    ])

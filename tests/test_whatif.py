@@ -7,7 +7,6 @@ pre-condition disjuncts that hold, not on the whole state."""
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -23,7 +22,8 @@ from selfassess.domains.errors import ModelError, TaskError
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Domain, Problem
 from selfassess.domains.whatif import what_if
-from tests.conftest import SHUTTLE, shuttle_experience
+
+from conftest import SHUTTLE, document, shuttle_experience
 
 FETCH = "fetch(robot, largegear, caddy)"
 
@@ -74,7 +74,7 @@ def test_no_small_gears_on_the_command_line() -> None:
     code, plain, _ = _run(*args)
     code2, changed, err = _run(*args, "--without", "smallgear")
     assert (code, code2, err) == (0, 0, "")
-    a, b = json.loads(plain), json.loads(changed)
+    a, b = document(plain), document(changed)
     assert b.pop("what_if") == ["without smallgear (removed 0 atoms and 1 goal literal)"]
     assert "what_if" not in a
     assert a == b
@@ -140,7 +140,7 @@ def test_set_on_the_command_line(shuttle: Domain, shuttle_problem: Problem,
                           "--db", db, "--exact", "--runs", "100", "--posterior", "0",
                           "--set", "holding(bot, caddy)", "--set", "near-desk(bot)", "--json")
     assert (code, err) == (0, "")
-    data = json.loads(out)
+    data = document(out)
     assert data["what_if"] == ["set holding(bot, caddy)", "set near-desk(bot)"]
     assert data["exact"]["success_probability"] == pytest.approx(0.75)
 
@@ -198,14 +198,14 @@ def test_a_plan_without_what_it_needs(fetchit: Domain, tmp_path: Path) -> None:
     code, plain, _ = _run(*base)
     code2, changed, _ = _run(*base, "--without", "screw")
     assert (code, code2) == (0, 0)
-    a, b = json.loads(plain), json.loads(changed)
+    a, b = document(plain), document(changed)
     assert b.pop("what_if") == ["without screw (screw1, screw2) (removed 0 atoms)"]
     assert a == b
     # The API says the same.
     gear = load_problem(fetchit, problem)
     changed_api = selfassess.assess_plan(selfassess.what_if(gear, without=["screw"]), str(plan),
                                          experience=None, runs=500)
-    assert changed_api.to_json() == json.loads(changed)
+    assert changed_api.to_json() == document(changed)
     code, _, err = _run(*base, "--without", "largegear")
     assert code == 2
     assert err == (f"selfassess: plan {plan} (7 steps) needs largegear, which 'without "
@@ -273,18 +273,18 @@ def test_ask_what_if_answers_in_the_changed_state() -> None:
     question = "What if there were no small gear, how likely am I to fetch the large gear?"
     code, out, err = _run("ask", question, "--runs", "1000", "--posterior", "0", "--json")
     assert (code, err) == (0, "")
-    data = json.loads(out)
+    data = document(out)
     assert data["what_if"] == ["without smallgear (removed 0 atoms and 1 goal literal)"]
     assert data["answer"].startswith("What if: without smallgear (removed 0 atoms and 1 goal "
                                      "literal). I expect to complete " + FETCH)
     code, plain, _ = _run("ask", "How likely am I to fetch the large gear?", "--runs",
                           "1000", "--posterior", "0", "--json")
-    same = json.loads(plain)["assessment"]
+    same = document(plain)["assessment"]
     assert {**data["assessment"], "what_if": None} == {**same, "what_if": None}
     # A question's changes and the options' add up.
     code, out, _ = _run("ask", question, "--runs", "10", "--posterior", "0", "--json",
                         "--set", "gripper-open(robot)")
-    assert json.loads(out)["what_if"] == [
+    assert document(out)["what_if"] == [
         "without smallgear (removed 0 atoms and 1 goal literal)", "set gripper-open(robot)"]
     code, _, err = _run("ask", "What if there were no large gear, how likely am I to fetch "
                         "the large gear?", "--runs", "10")
