@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from selfassess.domains.errors import DomainError, Position
-from selfassess.domains.formulas import Signature, dnf_of
+from selfassess.domains.formulas import Signature, arg_name, dnf_of
 from selfassess.domains.model import Atom, Conj, Literal, Param
 from selfassess.domains.pddl_check import check_domain, check_problem, first_symbol
 from selfassess.domains.sexp import SExp, SList, Sym, parse_file
@@ -209,15 +209,6 @@ def _check_condition(exp: Any, node: SList | None, pos: Position, what: str) -> 
             raise _unsupported(node, pos, ("<", "<=", ">", ">=", "="),
                                f"'{{word}}' in {what}: numeric comparisons are not "
                                "supported by the assessor (literals and equality of objects)")
-
-
-def arg_name(exp: Any) -> str:
-    """The name of a unified-planning argument: ``?x`` for a parameter, else the object."""
-    if exp.is_parameter_exp():
-        return "?" + str(exp.parameter().name).lower()
-    if exp.is_variable_exp():
-        return "?" + str(exp.variable().name).lower()
-    return str(exp.object().name).lower()
 
 
 def _and(up_problem: Any, exps: list[Any]) -> Any:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -15,6 +16,17 @@ from selfassess.domains.model import Atom, Domain, Problem, apply, binding_of, g
 
 HERE = os.path.dirname(__file__)
 SHUTTLE = os.path.join(HERE, "domains", "shuttle")
+
+
+def fetch_plan(fetchit: Domain, folder: Path) -> tuple[Path, str]:
+    """A plan file of fetch(robot, largegear, caddy)'s seven steps in ``folder``, and the
+    bundled problem whose goal it reaches."""
+    plan = folder / "fetch.plan"
+    plan.write_text("(goto robot largegear caddy)\n(find robot largegear)\n"
+                    "(opengripper robot)\n(grasp robot largegear)\n(pickup robot largegear)\n"
+                    "(carry robot largegear caddy)\n(place robot largegear caddy)\n")
+    return plan, os.path.join(os.path.dirname(fetchit.domain_path), "problems",
+                              "fetch-largegear.pddl")
 
 
 def document(text: str) -> Any:

@@ -8,7 +8,6 @@ the test, straight from the observations."""
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -35,7 +34,7 @@ from selfassess.domains.model import (
     ground_conj,
 )
 
-from conftest import document
+from conftest import document, fetch_plan
 
 FETCH = "fetch(robot, largegear, caddy)"
 
@@ -300,12 +299,7 @@ def test_compare_still_reads_runs_files(runs_file: Path, tmp_path: Path) -> None
 
 
 def test_a_plan(fetchit: Domain, tmp_path: Path) -> None:
-    plan = tmp_path / "fetch.plan"
-    plan.write_text("(goto robot largegear caddy)\n(find robot largegear)\n"
-                    "(opengripper robot)\n(grasp robot largegear)\n(pickup robot largegear)\n"
-                    "(carry robot largegear caddy)\n(place robot largegear caddy)\n")
-    problem = os.path.join(os.path.dirname(fetchit.domain_path), "problems",
-                           "fetch-largegear.pddl")
+    plan, problem = fetch_plan(fetchit, tmp_path)
     path = tmp_path / "plan-runs.jsonl"
     lines = _execute(path, "--plan", str(plan), "--problem", problem, "--episodes", "6",
                      "--seed", "1")

@@ -7,7 +7,6 @@ pre-condition disjuncts that hold, not on the whole state."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -23,7 +22,7 @@ from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Domain, Problem
 from selfassess.domains.whatif import what_if
 
-from conftest import SHUTTLE, document, shuttle_experience
+from conftest import SHUTTLE, document, fetch_plan, shuttle_experience
 
 FETCH = "fetch(robot, largegear, caddy)"
 
@@ -187,12 +186,7 @@ def test_bad_changes_are_one_line(args: list[str], message: str) -> None:
 
 
 def test_a_plan_without_what_it_needs(fetchit: Domain, tmp_path: Path) -> None:
-    plan = tmp_path / "fetch.plan"
-    plan.write_text("(goto robot largegear caddy)\n(find robot largegear)\n"
-                    "(opengripper robot)\n(grasp robot largegear)\n(pickup robot largegear)\n"
-                    "(carry robot largegear caddy)\n(place robot largegear caddy)\n")
-    problem = os.path.join(os.path.dirname(fetchit.domain_path), "problems",
-                           "fetch-largegear.pddl")
+    plan, problem = fetch_plan(fetchit, tmp_path)
     base = ("assess", "--plan", str(plan), "--problem", problem, "--runs", "500", "--json",
             "--posterior", "0")
     code, plain, _ = _run(*base)
