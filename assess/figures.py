@@ -265,3 +265,162 @@ def write_report(result: dict[str, Any], expected: Sequence[RunRecord],
     page = os.path.join(out_dir, "report.html")
     _atomic_write(page, report_html(result, task, figures, provenance).encode("utf-8"))
     return [*paths, page]
+
+
+# The run's timeline (run.html): what the robot thought of the rest of its task, after every
+# action, with the deviations it raised. Events are selfassess.event/1 documents.
+
+P_COLOUR, FINISH_COLOUR, DEVIATION_COLOUR = "#4C72B0", "#DD8452", "#C44E52"
+
+
+def _plain(text: str) -> str:
+    """Text for matplotlib drawn as written: a ``$`` would start mathtext."""
+    return text.replace("\\", "\\\\").replace("$", r"\$")
+
+
+def episodes(events: Sequence[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+    """The events split into episodes: each starts at its step 0 (an events file of
+    ``selfassess execute --episodes N`` holds N of them)."""
+    out: list[list[dict[str, Any]]] = []
+    for e in events:
+        if e["step"] == 0 or not out:
+            out.append([])
+        out[-1].append(e)
+    return out
+
+
+def _task_of(events: Sequence[dict[str, Any]]) -> str:
+    """The task the events are of: the root of the first observed step's path."""
+    for e in events:
+        obs = e["observation"]
+        if obs and obs.get("path"):
+            return str(obs["path"]).split(" / ")[0]
+    return "the task"
+
+
+def _series(events: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    r = [e["reassessment"] for e in events]
+    elapsed = np.array([e["elapsed"] for e in events], dtype=float)
+    return {"t": elapsed,
+            "p": np.array([x["success_probability"] for x in r]),
+            "p_lo": np.array([x["success_interval"][0] for x in r]),
+            "p_hi": np.array([x["success_interval"][1] for x in r]),
+            "finish": np.array([e["expected_finish"] for e in events], dtype=float),
+            "f_lo": elapsed + np.array([x["remaining_interval"][0] for x in r]),
+            "f_hi": elapsed + np.array([x["remaining_interval"][1] for x in r])}
+
+
+def _mark_deviations(axes: Sequence[Any], events: Sequence[dict[str, Any]],
+                     s: dict[str, Any]) -> None:
+    # A marker on both curves and the kinds beside the upper one; the reasons are in the
+    # page's table, where a sentence has room. Neighbours' labels alternate in height.
+    flagged = [i for i, e in enumerate(events) if e["deviations"]]
+    for n, i in enumerate(flagged):
+        e = events[i]
+        kinds = ", ".join(sorted({d["kind"] for d in e["deviations"]}))
+        for ax, y in zip(axes, (s["p"][i], s["finish"][i]), strict=True):
+            ax.plot([s["t"][i]], [y], marker="X", ms=9, color=DEVIATION_COLOUR, ls="none")
+        axes[0].annotate(_plain(kinds), (s["t"][i], s["p"][i]), textcoords="offset points",
+                         xytext=(4, -12 - 9 * (n % 2)), fontsize=8, color=DEVIATION_COLOUR)
+
+
+def timeline_figure(events: Sequence[dict[str, Any]], name: str = "timeline") -> Figure:
+    """One episode's events drawn over its elapsed seconds: P(success from here) with its
+    95% interval, and the expected finish with its 90% interval (elapsed plus the 5th and
+    95th percentiles of the remaining time); every deviation marked with its kind. The top
+    axis numbers the steps."""
+    plt = _pyplot()
+    s = _series(events)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 6.4), sharex=True)
+    top.fill_between(s["t"], s["p_lo"], s["p_hi"], step="post", color=P_COLOUR, alpha=0.25,
+                     label="95% interval")
+    top.step(s["t"], s["p"], where="post", color=P_COLOUR, marker="o", ms=3,
+             label="P(success from here)")
+    top.set_ylim(-0.03, 1.03)
+    top.set_ylabel("P(success from here)")
+    bottom.fill_between(s["t"], s["f_lo"], s["f_hi"], step="post", color=FINISH_COLOUR,
+                        alpha=0.25, label="90% interval")
+    bottom.step(s["t"], s["finish"], where="post", color=FINISH_COLOUR, marker="o", ms=3,
+                label="expected finish")
+    bottom.plot(s["t"], s["t"], color="#888", lw=0.8, ls=":", label="now")
+    bottom.set_ylabel("expected finish (s)")
+    bottom.set_xlabel("elapsed (s)")
+    _mark_deviations((top, bottom), events, s)
+    steps = top.secondary_xaxis("top")
+    steps.set_xticks(s["t"], [str(e["step"]) for e in events], fontsize=7)
+    steps.set_xlabel("step", fontsize=8)
+    for ax in (top, bottom):
+        ax.legend(fontsize=8, loc="best")
+    episode = events[0].get("episode")
+    title = f"The run of {_task_of(events)}" + (f" ({episode})" if episode else "")
+    fig.suptitle(_plain(title), fontsize=10)
+    fig.tight_layout()
+    return _render(fig, name, title)
+
+
+def _event_row(e: dict[str, Any]) -> str:
+    obs, score, r = e["observation"], e["score"], e["reassessment"]
+    action = f"{obs['action']}({', '.join(obs['args'])})" if obs else "start"
+    outcome = score["outcome"] if score else "–"
+    duration = f"{obs['duration']:.1f}" if obs else "–"
+    lo, hi = r["success_interval"]
+    f_lo, f_hi = (e["elapsed"] + x for x in r["remaining_interval"])
+    devs = "; ".join(f"<b>{html.escape(d['kind'])}</b>: {html.escape(d['reason'])}"
+                     for d in e["deviations"]) or "–"
+    cls = " class='deviation'" if e["deviations"] else ""
+    return (f"<tr{cls}><td>{e['step']}</td><td>{html.escape(action)}</td>"
+            f"<td>{html.escape(str(outcome))}</td><td>{duration}</td>"
+            f"<td>{r['success_probability']:.3f} ({lo:.3f}–{hi:.3f})</td>"
+            f"<td>{e['expected_finish']:.1f} ({f_lo:.1f}–{f_hi:.1f})</td><td>{devs}</td></tr>")
+
+
+def _events_table(events: Sequence[dict[str, Any]], number: int) -> str:
+    head = ("<tr><th>step</th><th>action</th><th>outcome</th><th>duration (s)</th>"
+            "<th>P(success from here) (95% interval)</th>"
+            "<th>expected finish (s) (90% interval)</th><th>deviations</th></tr>")
+    episode = events[0].get("episode") or f"episode {number}"
+    return (f"<table id='steps-{number}'><caption>The steps of {html.escape(episode)}"
+            f"</caption>{head}" + "".join(_event_row(e) for e in events) + "</table>")
+
+
+def _figure_html(f: Figure) -> str:
+    png = base64.b64encode(f.png).decode("ascii")
+    return (f"<figure id='fig-{f.name}'>{_strip_prolog(f.svg)}"
+            f"<figcaption>{html.escape(f.title)}</figcaption>"
+            f"<details><summary>the same figure as PNG</summary>"
+            f"<img alt='{html.escape(f.title)}' src='data:image/png;base64,{png}'>"
+            f"</details></figure>")
+
+
+def timeline_figures(events: Sequence[dict[str, Any]]) -> list[Figure]:
+    """One timeline figure an episode: ``timeline``, then ``timeline-2``, ..."""
+    return [timeline_figure(ep, "timeline" if i == 1 else f"timeline-{i}")
+            for i, ep in enumerate(episodes(events), start=1)]
+
+
+def run_html(events: Sequence[dict[str, Any]], figures: Sequence[Figure],
+             provenance: str) -> str:
+    """One self-contained page of a run's events: each episode's timeline figure (SVG
+    inline, PNG as a data URI) and its table of steps, one row an event."""
+    eps = episodes(events)
+    task = html.escape(_task_of(events))
+    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+             f"<title>The run of {task}</title>{_STYLE}"
+             "<style>tr.deviation td { background: #fbe9e9; }</style></head>"
+             f"<body><h1>The run of {task}</h1>"
+             f"<p class='note'>{html.escape(provenance)}</p>"]
+    for i, (ep, f) in enumerate(zip(eps, figures, strict=True), start=1):
+        parts += [_figure_html(f), _events_table(ep, i)]
+    parts.append(_SELF_CHECK + "</body></html>")
+    return "\n".join(parts)
+
+
+def write_run_page(events: Sequence[dict[str, Any]], out_dir: str,
+                   provenance: str) -> list[str]:
+    """The timeline figures (PNG and SVG) and ``run.html`` in ``out_dir``; returns the
+    paths."""
+    figures = timeline_figures(events)
+    paths = write_figures(figures, out_dir)
+    page = os.path.join(out_dir, "run.html")
+    _atomic_write(page, run_html(events, figures, provenance).encode("utf-8"))
+    return [*paths, page]

@@ -31,6 +31,7 @@ from selfassess.cli.init import init
 from selfassess.cli.planning import plan, rank
 from selfassess.cli.render import assessment_text, comparison_text
 from selfassess.cli.run import run as run_command
+from selfassess.cli.timeline import timeline
 from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
 from selfassess.domains.identity import domain_tag
@@ -90,6 +91,7 @@ cli.add_command(evaluate)
 cli.add_command(run_command)
 cli.add_command(init)
 cli.add_command(explain)
+cli.add_command(timeline)
 
 
 def main() -> None:

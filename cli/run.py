@@ -63,7 +63,8 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
 @click.command("run")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="selfassess-run",
               show_default=True,
-              help="Directory for ranking.html, plan.plan, replay.html and report.json.")
+              help="Directory for ranking.html, plan.plan, replay.html, events.jsonl, "
+              "run.html and report.json.")
 @click.option("--db", type=click.Path(dir_okay=False),
               help="Experience database the run learns from and records into (default: "
               "$SELFASSESS_DB, else the user data directory's); a new one starts from the "
@@ -98,6 +99,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
     from selfassess.cli import ranking as render
     from selfassess.cli.execute import Episodes, Events, Replay, plan_of, trace_lines
     from selfassess.cli.planning import candidates_for
+    from selfassess.cli.timeline import write_page
     from selfassess.domains.model import Call
     from selfassess.domains.tasks import Task
     from selfassess.drake_arena.executors import REGISTRY, check_registry
@@ -187,6 +189,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                 events.begin(runner.start, episode)
         finally:
             events.close()
+        run_page = write_page(events_path, out_dir)
         actual = RunRecord.of(f"plan {chosen.number}", done)
         if not as_json:
             verdict = "success" if done.success else \
@@ -196,6 +199,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                 echo(f"      {line}")
             if replay_path:
                 echo(f"      wrote {replay_path} (opens offline in a browser)")
+            echo(f"      wrote {run_page} (P(success) and the expected finish over the run)")
 
         after = load_experience(path, domain)
         again = assess(problem, script, (), after, runs=runs, seed=seed,

@@ -7,6 +7,8 @@ the stand-in world (the Drake arena's own evaluation report is made the same way
 
 from __future__ import annotations
 
+import html
+import json
 import os
 import re
 import shutil
@@ -107,3 +109,73 @@ def test_report_renders_in_a_headless_browser(report_dir: Path, tmp_path: Path) 
     blue = np.all(np.abs(img - np.array([0x4C, 0x72, 0xB0]) / 255) < 0.08, axis=-1).sum()
     orange = np.all(np.abs(img - np.array([0xDD, 0x84, 0x52]) / 255) < 0.08, axis=-1).sum()
     assert blue > 2000 and orange > 2000, (blue, orange)
+
+
+# The run's timeline page (run.html), from the events of a real re-assessed execution of the
+# stand-in model: the same page 'selfassess run' writes beside its events.jsonl.
+
+def _events(path: Path, *alerts: str) -> list[dict[str, object]]:
+    invoke("execute", TASK, "--backend", "standin", "--experience", "standin", "--events",
+           str(path), "--monitor-runs", "1000", *alerts)
+    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines()]
+
+
+@pytest.fixture(scope="module")
+def timeline_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("timeline")
+    _events(d / "events.jsonl")
+    out = invoke("timeline", str(d / "events.jsonl"), "--out", str(d))
+    assert f"wrote {d / 'run.html'}" in out
+    return d
+
+
+def test_timeline_page_is_self_contained(timeline_dir: Path) -> None:
+    page = (timeline_dir / "run.html").read_text(encoding="utf-8")
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//)""", page)
+    assert page.count("data:image/png;base64,") == 1 and page.count("<svg") == 1
+    png = (timeline_dir / "fig-timeline.png").read_bytes()
+    assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 5000
+    assert ET.parse(timeline_dir / "fig-timeline.svg").getroot().tag.endswith("svg")
+    # The same events give the same page, byte for byte.
+    invoke("timeline", str(timeline_dir / "events.jsonl"), "--out", str(timeline_dir))
+    assert (timeline_dir / "run.html").read_text(encoding="utf-8") == page
+
+
+def test_a_deviation_is_on_the_page(tmp_path: Path) -> None:
+    from selfassess.assess.figures import run_html, timeline_figures
+
+    # A deadline no run of fetch meets: every step after the start is flagged.
+    events = _events(tmp_path / "events.jsonl", "--deadline", "1")
+    flagged = [e for e in events if e["deviations"]]
+    assert flagged
+    page = run_html(events, timeline_figures(events), "test")
+    reason = flagged[0]["deviations"][0]["reason"]  # type: ignore[index]
+    assert html.escape(reason) in page
+    assert page.count("<tr class='deviation'>") == len(flagged)
+    # The kind is drawn in the figure beside its marker, not only written in the table.
+    assert "deadline" in timeline_figures(events)[0].svg
+
+
+def test_timeline_refuses_a_bad_events_file(tmp_path: Path) -> None:
+    bad = tmp_path / "events.jsonl"
+    bad.write_text('{"schema": "selfassess.event/1", "step": 0}\n', encoding="utf-8")
+    result = CliRunner().invoke(cli, ["timeline", str(bad), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    assert f"{bad}:1:1: selfassess.event/1:" in result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.skipif(CHROMIUM is None and not REQUIRED,
+                    reason="no chromium (Debian's chromium package); CI requires it")
+def test_timeline_renders_in_a_headless_browser(timeline_dir: Path, tmp_path: Path) -> None:
+    events = (timeline_dir / "events.jsonl").read_text(encoding="utf-8").splitlines()
+    dom = _chromium("--dump-dom", (timeline_dir / "run.html").as_uri(),
+                    tmp=tmp_path / "profile").stdout
+    body = re.search(r"<body[^>]*>", dom)
+    assert body is not None, dom[:500]
+    tag = body.group(0)
+    assert 'data-images="1/1"' in tag, tag
+    assert 'data-svgs="1/1"' in tag, tag
+    # One row an event, under the header row.
+    assert f'data-tables="{len(events) + 1}"' in tag, tag
+    assert "The steps of execute-standin-0-0-" in dom
