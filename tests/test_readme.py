@@ -73,6 +73,7 @@ def test_main_job_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
     replay = (run_dir / "replay.html").read_text(encoding="utf-8")
     assert "<html" in replay.lower() and 'src="http' not in replay
     assert (run_dir / "ranking.html").stat().st_size > 0
-    assert "data-tables" in (run_dir / "run.html").read_text(encoding="utf-8")
-    assert (run_dir / "plan.plan").read_text(encoding="utf-8").count("(") == \
-        len(chosen["actions"])
+    assert "dataset.tables" in (run_dir / "run.html").read_text(encoding="utf-8")  # self-check
+    steps = [line for line in (run_dir / "plan.plan").read_text(encoding="utf-8").splitlines()
+             if line.startswith("(")]  # the last line is its '; cost = N'
+    assert len(steps) == len(chosen["actions"])
