@@ -16,6 +16,7 @@ import click
 from selfassess.domains.errors import ExperienceError, Position
 
 EVENT = "selfassess.event/1"
+SWITCH = "selfassess.switch/1"
 
 
 def read_events(path: str) -> list[dict[str, Any]]:
@@ -26,6 +27,11 @@ def read_events(path: str) -> list[dict[str, Any]]:
 
     out: list[dict[str, Any]] = []
     for pos, rec in json_lines(path, "events file"):
+        if isinstance(rec, dict) and rec.get("schema") == SWITCH:
+            # A switch to another plan (--recover replan): the new plan's events follow,
+            # from its step 0, and are drawn as a section of their own.
+            schemas.validate(SWITCH, rec, pos)
+            continue
         schemas.validate(EVENT, rec, pos)
         if not out and rec["step"] != 0:
             raise ExperienceError(f"the first event is step {rec['step']}: an episode's "

@@ -62,6 +62,7 @@ def test_each_name_is_its_schema_and_its_documents_say_so(name: str) -> None:
 def test_every_documented_output_has_a_schema() -> None:
     documented = {"answer", "assessment", "check", "comparison", "evaluation", "execution",
                   "event", "executions", "experience-record", "experience-summary", "explain",
+                  "switch",
                   "export", "import", "init", "plans", "race", "ranking", "report", "run",
                   "run-report", "training"}
     assert set(schemas.names()) == {f"selfassess.{n}/1" for n in documented}
@@ -313,7 +314,7 @@ def test_a_run_report(ranked: dict[str, Any],
                       "observations": len(ex["observations"]),
                       "skill_errors": ex["skill_errors"], "mode": ex["mode"],
                       "plan": line["plan"], "initial_state": line["initial_state"],
-                      "steps": ex["observations"]},
+                      "steps": ex["observations"], "switches": []},
         "update": {"observations_before": n, "observations_after": n,
                    "success_probability_before": p, "success_probability_after": p},
         "comparison": one_run(read_runs(str(expected)), read_runs(str(runs))[0]),
