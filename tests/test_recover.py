@@ -4,7 +4,6 @@ every switch is an event; a state with no plan, and replans used up, end the run
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -99,9 +98,7 @@ def execute(tmp_path: Path, plan_file: str, *extra: str) -> tuple[dict[str, Any]
 
 
 def _event(line: str) -> Any:
-    # The switches against their schema; the re-assessments are test_monitor's.
-    data = json.loads(line)
-    return document(line) if data["schema"] == "selfassess.switch/1" else data
+    return document(line)  # a switch, or a re-assessment: each against its schema
 
 
 def test_a_failed_step_is_recovered_by_another_plan(tmp_path: Path, problem: Problem,
@@ -127,6 +124,12 @@ def test_a_failed_step_is_recovered_by_another_plan(tmp_path: Path, problem: Pro
                       for a in doc["state"])
     assert doc["success"] == dnf_holds(problem.goal, final)
     assert doc["duration"] == pytest.approx(sum(o["duration"] for o in doc["observations"]))
+    # The timeline draws each plan's re-assessments as a section of its own.
+    out = tmp_path / "timeline"
+    result = CliRunner().invoke(cli, ["timeline", str(tmp_path / "events.jsonl"), "--out",
+                                      str(out)])
+    assert result.exit_code == 0, result.output
+    assert (out / "run.html").read_text(encoding="utf-8").count("<table") == 2
 
 
 def test_replan_below_one_switches_after_the_first_action(plan_file: str) -> None:
