@@ -29,7 +29,7 @@ import hashlib
 import re
 from dataclasses import dataclass, replace
 
-from selfassess.assess.interpreter import step_label
+from selfassess.assess.interpreter import call_label, step_label, task_label
 from selfassess.domains.model import TRUE, Call, Domain, Goto, Script, Step
 
 PREFIX = "rest-of-"
@@ -145,10 +145,9 @@ def _with_frames(cont: Continuation, depth: int, tail: list[str]) -> tuple[str, 
     """The path of frames 0..depth (the task's label, then each call in progress) + tail."""
     frames = cont.frames
     root = frames[0]
-    labels = [root.script.name if root.script.name.startswith("plan:") else
-              f"{root.script.name}({', '.join(root.args)})"]
+    labels = [task_label(root.script.name, root.args)]
     for k in range(depth):
         f, inner = frames[k], frames[k + 1]
-        labels.append(step_label(f.pc, f"{inner.script.name}({', '.join(inner.args)})",
+        labels.append(step_label(f.pc, call_label(inner.script.name, inner.args),
                                  f.attempts(f.pc)))
     return (*labels, *tail)

@@ -21,6 +21,7 @@ from selfassess.assess.interpreter import (
     location,
     loop_atoms,
     step_label,
+    task_label,
     unmet,
 )
 from selfassess.assess.learning import LearnedModel
@@ -104,8 +105,7 @@ class ExactEvaluator:
     def evaluate(self, target: Target, args: tuple[str, ...],
                  state: frozenset[Atom]) -> ExactResult:
         """Evaluate ``target(args)`` from ``state``."""
-        label = call_label(target.name, args) if not target.name.startswith("plan:") \
-            else target.name
+        label = task_label(target.name, args)
         dist = self._call(target, args, (label,), [], state, ())
         p_ok = exp_d = 0.0
         stops: dict[str, float] = defaultdict(float)

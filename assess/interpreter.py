@@ -130,6 +130,11 @@ def call_label(name: str, args: tuple[str, ...]) -> str:
     return f"{name}({', '.join(args)})"
 
 
+def task_label(name: str, args: tuple[str, ...]) -> str:
+    """The root label of a task's trace: its call, or a plan's own name (``plan:FILE``)."""
+    return name if name.startswith("plan:") else call_label(name, args)
+
+
 def step_label(pc: int, call: str, attempt: int = 1) -> str:
     """The trace label of body entry ``pc`` (0-based) calling ``call``, executed for the
     ``attempt``-th time in its script's activation: ``4:grasp(robot, screw1)``, and from the
@@ -197,8 +202,7 @@ class Interpreter:
         """Execute ``target(args)`` from ``state``."""
         self._culprit = {}
         self._state = state
-        label = call_label(target.name, args) if not target.name.startswith("plan:") \
-            else target.name
+        label = task_label(target.name, args)
         node = Node(label)
         fail = self._call(target, args, (label,), node, [])
         return Run(fail is None, node.duration, self._state, node,

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from selfassess.assess.continuation import Frame, continuation, original_path
+from selfassess.assess.continuation import Continuation, Frame, continuation, original_path
 from selfassess.assess.deviation import StepScore, Thresholds, score_step
 from selfassess.assess.experience import Observation
 from selfassess.assess.interpreter import Mode, Target, location
@@ -243,7 +243,7 @@ class Monitor:
         return self._simulate(cont.script, cont.args, view, cont)
 
     def _simulate(self, target: Target, args: tuple[str, ...], model: LearnedModel,
-                  cont: Any) -> Outlook:
+                  cont: Continuation | None) -> Outlook:
         sim = simulate_vector(model, target, args, self.state, runs=self.runs,
                               seed=self.seed + self.steps, mode=self.mode, ground=self._ground)
         v = sim.vector

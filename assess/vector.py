@@ -46,6 +46,7 @@ from selfassess.assess.interpreter import (
     failure_text,
     loop_atoms,
     step_label,
+    task_label,
     unmet,
 )
 from selfassess.assess.learning import (
@@ -438,8 +439,7 @@ class VectorEngine:
         self.rng = rng
         self._n = n
         self._occ: dict[tuple[str, tuple[str, ...]], int] = {}
-        label = call_label(self.target.name, self.args) \
-            if not self.target.name.startswith("plan:") else self.target.name
+        label = task_label(self.target.name, self.args)
         start = _Group.of(np.arange(n), np.zeros(n), self.init, (), 0)
         success = np.zeros(n, dtype=bool)
         duration = np.zeros(n)
@@ -892,8 +892,7 @@ class VectorEngine:
             self._blame_of_col: dict[int, list[tuple[int, bool]]] = {}
             for (c, pol), j in self._blameable.items():
                 self._blame_of_col.setdefault(c, []).append((j, pol))
-        label = call_label(self.target.name, self.args) \
-            if not self.target.name.startswith("plan:") else self.target.name
+        label = task_label(self.target.name, self.args)
         rows = np.arange(n)
         f = self._call(self.target, self.args, (label,), rows, [])
         failed = f.failed
