@@ -105,9 +105,10 @@ def duration_percentile(d: Durations, seconds: float) -> float:
     """Where ``seconds`` falls in a duration distribution, 0–100: the mid-rank among the
     observed durations (ties count half), or the prior's gamma distribution function."""
     if d.samples is not None:
-        below = float(np.count_nonzero(d.samples < seconds))
-        equal = float(np.count_nonzero(d.samples == seconds))
-        return 100.0 * (below + 0.5 * equal) / len(d.samples)
+        w = np.full(len(d.samples), 1.0 / len(d.samples)) if d.weights is None else d.weights
+        below = float(w[d.samples < seconds].sum())
+        equal = float(w[d.samples == seconds].sum())
+        return 100.0 * (below + 0.5 * equal)
     if d.std <= 0:
         return 100.0 if seconds > d.mean else 0.0 if seconds < d.mean else 50.0
     from scipy.stats import gamma

@@ -1296,6 +1296,11 @@ def _draw(d: Durations, rng: np.random.Generator, n: int,
           log: list[tuple[str, int, float]], rows: np.ndarray | None = None) -> np.ndarray:
     """``n`` draws of :meth:`Durations.draw`, at once; with ``rows``, only those of the
     ``n`` (the stream is the same, the work on the rest is skipped where it can be)."""
+    if d.samples is not None and d.weights is not None:
+        log.append(("random", n, 0.0))
+        idx = d.pick(rng.random(n))
+        out_w: np.ndarray = np.take(d.samples, idx if rows is None else idx[rows])
+        return out_w
     if d.samples is not None:
         log.append(("integers", n, float(len(d.samples))))
         idx = rng.integers(len(d.samples), size=n)

@@ -55,10 +55,11 @@ def test_statistics_are_conditioned_on_the_disjuncts_that_held(
 
 
 def test_backoff_ground_typed_prior(fetchit: Domain, fetchit_problem: Problem) -> None:
+    # The paper's estimator (pooling "none"): ground, typed, then the declared prior.
     grasped1 = frozenset({Atom("grasping", ("robot", "screw1"))})
     obs = [observe(fetchit, "pickup", ("robot", "screw1"), grasped1, {"success": True})
            for _ in range(8)]
-    model = LearnedModel(fetchit, obs, fetchit_problem.objects)
+    model = LearnedModel(fetchit, obs, fetchit_problem.objects, pooling="none")
     pickup = fetchit.actions["pickup"]
     ground = model.model(pickup, ("robot", "screw1"), grasped1)
     typed = model.model(pickup, ("robot", "screw2"),

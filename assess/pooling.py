@@ -1,0 +1,152 @@
+"""Partial pooling: how much a ground estimate borrows from the estimate above it.
+
+The learned model keys every estimate by action, ground arguments and the pre-condition
+disjuncts that held (docs/semantics.md). Under ``pooling="partial"`` (the default) an
+estimate of a key with few observations is shrunk toward its parent's (ground toward typed,
+typed toward the action's), by as much as the data say the keys of one action differ:
+
+- a success group: each key's rate is drawn from a Beta with the parent's mean and a
+  concentration κ; κ is the marginal maximum-likelihood estimate of the Beta–Binomial over
+  every key of the action at that level (:func:`beta_binomial_kappa`), and the key's
+  estimate is the posterior mean ``(s + κ·p_parent) / (n + κ)``;
+- failure modes: the same with a Dirichlet–multinomial (:func:`dirichlet_multinomial_lambda`);
+- durations: the random-effects model of the keys' mean durations (DerSimonian–Laird's
+  between-key variance τ² against the within-key variance σ², :func:`duration_kappa`); a
+  key's durations are its own observations with weight ``n / (n + σ²/τ²)`` and its parent's
+  distribution with the rest (:func:`mixture`).
+
+Where a level has fewer than two keys with data there is nothing to estimate the spread
+from, and that level keeps the unpooled estimator. κ is searched in ``[KAPPA_MIN, KAPPA_MAX]``:
+the lower end keeps the prior's weight of pseudo-counts (so 25 successes in 25 tries never
+become "always succeeds"), the upper end is complete pooling for practical purposes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+Pooling = Literal["partial", "none"]
+POOLINGS: tuple[Pooling, ...] = ("partial", "none")
+
+KAPPA_MAX = 1e6
+
+
+@dataclass(frozen=True)
+class Borrow:
+    """How much one estimate borrowed from its parent: ``weight`` is the parent's share of
+    the estimate, κ / (n + κ)."""
+
+    call: str
+    pre: str
+    what: str
+    parent: str
+    n: int
+    kappa: float
+
+    @property
+    def weight(self) -> float:
+        """The parent's share of the estimate, in [0, 1]."""
+        return self.kappa / (self.n + self.kappa)
+
+    def __str__(self) -> str:
+        # At the search's upper end the keys differ no more than noise: complete pooling.
+        k = "∞" if self.kappa >= 0.99 * KAPPA_MAX else f"{self.kappa:.3g}"
+        return (f"{self.call} [{self.pre}] {self.what}: {100 * self.weight:.0f}% from "
+                f"{self.parent} (κ {k}, {self.n} observation(s) of its own)")
+
+
+def _search(f: object, lo: float, hi: float) -> float:
+    """The maximiser of a smooth function of log κ on [lo, hi] (bounded Brent)."""
+    from scipy.optimize import minimize_scalar
+
+    res = minimize_scalar(lambda x: -f(float(np.exp(x))),  # type: ignore[operator]
+                          bounds=(np.log(lo), np.log(hi)), method="bounded",
+                          options={"xatol": 1e-4})
+    return float(np.exp(res.x))
+
+
+def beta_binomial_kappa(successes: Sequence[int], trials: Sequence[int],
+                        means: Sequence[float], kappa_min: float) -> float | None:
+    """The concentration κ maximising the Beta–Binomial likelihood of the keys' counts,
+    key i drawn from Beta(κ·m_i, κ·(1 − m_i)) around its parent's mean m_i; None with
+    fewer than two keys with data. At the upper bound the keys are as alike as binomial
+    noise allows (complete pooling)."""
+    from scipy.special import betaln
+
+    s = np.asarray(successes, dtype=float)
+    n = np.asarray(trials, dtype=float)
+    m = np.clip(np.asarray(means, dtype=float), 1e-9, 1 - 1e-9)
+    keep = n > 0
+    if int(keep.sum()) < 2:
+        return None
+    s, n, m = s[keep], n[keep], m[keep]
+
+    def loglik(k: float) -> float:
+        a, b = k * m, k * (1 - m)
+        return float(np.sum(betaln(s + a, n - s + b) - betaln(a, b)))
+
+    return _search(loglik, kappa_min, KAPPA_MAX)
+
+
+def dirichlet_multinomial_lambda(counts: Sequence[dict[str | None, int]],
+                                 means: Sequence[dict[str | None, float]],
+                                 lambda_min: float) -> float | None:
+    """The concentration λ maximising the Dirichlet–multinomial likelihood of the keys'
+    failure-mode counts, key i around its parent's mode frequencies; None with fewer than
+    two keys that saw a failure, or when no key saw more than one mode (λ is then idle)."""
+    from scipy.special import gammaln
+
+    rows = [(c, q) for c, q in zip(counts, means, strict=True) if sum(c.values()) > 0]
+    if len(rows) < 2 or all(len([v for v in q.values() if v > 0]) < 2 for _, q in rows):
+        return None
+
+    def loglik(lam: float) -> float:
+        total = 0.0
+        for c, q in rows:
+            f = sum(c.values())
+            total += float(gammaln(lam) - gammaln(f + lam))
+            for mode, qk in q.items():
+                if qk > 0:
+                    a = lam * qk
+                    total += float(gammaln(c.get(mode, 0) + a) - gammaln(a))
+        return total
+
+    return _search(loglik, lambda_min, KAPPA_MAX)
+
+
+def duration_kappa(groups: Sequence[Sequence[float]]) -> float | None:
+    """σ²/τ² of the keys' durations: σ² the pooled within-key variance, τ² the between-key
+    variance of the true means (DerSimonian–Laird's moment estimate); a key's own
+    durations then weigh n / (n + σ²/τ²). None with fewer than two keys of two or more
+    durations; KAPPA_MAX where the means differ no more than noise (τ² = 0)."""
+    arrays = [np.asarray(g, dtype=float) for g in groups if len(g) >= 2]
+    if len(arrays) < 2:
+        return None
+    dof = sum(len(a) - 1 for a in arrays)
+    sigma2 = sum(float(((a - a.mean()) ** 2).sum()) for a in arrays) / dof
+    if sigma2 <= 0:
+        return KAPPA_MAX  # every key's durations constant: nothing to tell them apart by
+    n = np.array([len(a) for a in arrays], dtype=float)
+    y = np.array([a.mean() for a in arrays])
+    w = n / sigma2
+    ybar = float((w * y).sum() / w.sum())
+    q = float((w * (y - ybar) ** 2).sum())
+    denom = float(w.sum() - (w ** 2).sum() / w.sum())
+    tau2 = max(0.0, (q - (len(arrays) - 1)) / denom) if denom > 0 else 0.0
+    if tau2 <= 0:
+        return KAPPA_MAX
+    return float(min(KAPPA_MAX, sigma2 / tau2))
+
+
+def mixture(own: np.ndarray, parent: np.ndarray, parent_weights: np.ndarray | None,
+            own_share: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples and their probabilities for a draw that is one of ``own`` (uniformly) with
+    probability ``own_share`` and one of the parent's distribution otherwise."""
+    pw = np.full(len(parent), 1.0 / len(parent)) if parent_weights is None else parent_weights
+    samples = np.concatenate([own, parent])
+    weights = np.concatenate([np.full(len(own), own_share / len(own)), (1 - own_share) * pw])
+    return samples, weights / weights.sum()

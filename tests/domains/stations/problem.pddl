@@ -1,0 +1,5 @@
+(define (problem eight-stations)
+  (:domain stations)
+  (:objects bot - robot s1 s2 s3 s4 s5 s6 s7 s8 - station d1 - dock)
+  (:init (ready bot))
+  (:goal (at bot s1)))
