@@ -87,7 +87,8 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
         assert isinstance(sim, Simulation)
         a = build(task, script, binding, problem.init, sim.runs, sim.backoffs, mode=mode,
                   seed=seed, experience=experience.description, standin=standin, exact=ex)
-        return Scored(replace(a, posterior=post), sim)
+        return Scored(replace(a, posterior=post, pooling=model.pooling,
+                              borrowed=sim.borrowed), sim)
     vs = simulate_vector(model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
                          progress=progress, common_random_numbers=common_random_numbers)
     v = vs.vector
@@ -111,4 +112,5 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
                   backoffs=vs.backoffs, mode=mode, seed=seed,
                   experience=experience.description, standin=standin, exact=ex,
                   engine="vector")
-    return Scored(replace(a, posterior=post), vs)
+    return Scored(replace(a, posterior=post, pooling=model.pooling, borrowed=vs.borrowed),
+                  vs)

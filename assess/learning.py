@@ -43,6 +43,24 @@ from selfassess.domains.model import (
     ground_conj,
 )
 
+_POOLING: list[Pooling] = ["partial"]
+
+
+def default_pooling() -> Pooling:
+    """The pooling a :class:`LearnedModel` uses when none is given: ``"partial"``, or what
+    a command's ``--pooling`` set for the command's duration (:func:`use_pooling`)."""
+    return _POOLING[0]
+
+
+def use_pooling(pooling: Pooling) -> Pooling:
+    """Make ``pooling`` the default of models built from now on; returns the previous one
+    (the commands restore it when they finish)."""
+    if pooling not in POOLINGS:
+        raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, not {pooling!r}")
+    previous, _POOLING[0] = _POOLING[0], pooling
+    return previous
+
+
 Key = tuple[str, tuple[str, ...], frozenset[int]]
 # A key at one pooling level: (action, args, Π set), (action, types, Π set), (action, Π set).
 PoolKey = tuple[Any, ...]
@@ -196,7 +214,8 @@ class LearnedModel:
     """
 
     def __init__(self, domain: Domain, observations: Iterable[Observation],
-                 objects: Mapping[str, str], pooling: Pooling = "partial") -> None:
+                 objects: Mapping[str, str], pooling: Pooling | None = None) -> None:
+        pooling = pooling or default_pooling()
         if pooling not in POOLINGS:
             raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, not {pooling!r}")
         self.domain = domain
@@ -578,7 +597,8 @@ class LearnedModel:
             if d is None:
                 d = self._durations(action, br.label, counts, typed, call, pre, backoffs)
             elif source is not None:
-                backoffs.append(Backoff(call, pre, what, source))
+                backoffs.append(Backoff(call, pre, what, "typed" if source == "typed" else
+                                        "the action's (any arguments)"))
             if kd is not None and counts is not None:
                 borrows.append(Borrow(call, pre, what, parent_text,
                                       len(counts.durations[br.label]), kd))

@@ -19,6 +19,7 @@ import numpy as np
 from selfassess.assess.exact import ExactResult
 from selfassess.assess.interpreter import Run, location
 from selfassess.assess.learning import Backoff
+from selfassess.assess.pooling import Borrow
 from selfassess.assess.stats import Summary, summarize, wilson
 from selfassess.assess.uncertainty import Posterior
 from selfassess.domains.model import Atom, Script, conj_holds, ground_conj
@@ -94,6 +95,8 @@ class Assessment:
     engine: str = "reference"
     posterior: Posterior | None = None
     what_if: tuple[str, ...] = ()  # how the starting state was changed (domains/whatif.py)
+    pooling: str = "partial"  # how the learned model pooled (assess/pooling.py)
+    borrowed: tuple[Borrow, ...] = ()  # the estimates the runs used that borrowed, and how much
 
     @property
     def most_likely_failure(self) -> Location | None:
@@ -125,6 +128,10 @@ class Assessment:
             "failure_states": [fs.to_json() for fs in self.failure_states],
             "posterior": self.posterior.to_json() if self.posterior else None,
             "backed_off": list(self.backed_off),
+            "pooling": self.pooling,
+            "borrowed": [{"call": b.call, "pre": b.pre, "what": b.what, "parent": b.parent,
+                          "observations": b.n, "kappa": b.kappa, "weight": b.weight}
+                         for b in sorted(self.borrowed, key=lambda b: (-b.weight, str(b)))],
         }
         if self.what_if:
             out["what_if"] = list(self.what_if)

@@ -15,6 +15,7 @@ import numpy as np
 
 from selfassess.assess.interpreter import Interpreter, Mode, Outcome, Run, Target, location
 from selfassess.assess.learning import Backoff, LearnedModel
+from selfassess.assess.pooling import Borrow
 from selfassess.assess.vector import VectorEngine, VectorRuns
 from selfassess.domains.model import Action, Atom, Grounded, apply
 
@@ -29,12 +30,14 @@ class ModelWorld:
         self.model = model
         self.rng = rng
         self.backoffs: set[Backoff] = set()
+        self.borrowed: set[Borrow] = set()
 
     def execute(self, action: Action, args: tuple[str, ...], state: frozenset[Atom],
                 path: str) -> Outcome:
         """Sample one joint outcome of the groups, apply it STRIPS-style, sample a duration."""
         m = self.model.model(action, args, state)
         self.backoffs.update(m.backoffs)
+        self.borrowed.update(m.borrowed)
         u = self.rng.random()
         acc = 0.0
         branch = m.branches[-1]
@@ -56,6 +59,7 @@ class Simulation:
 
     runs: tuple[Run, ...]
     backoffs: tuple[Backoff, ...]
+    borrowed: tuple[Borrow, ...] = ()
 
     def outcomes(self) -> tuple[np.ndarray, np.ndarray]:
         """Each run's success (bool) and duration (s)."""
@@ -75,6 +79,7 @@ class VectorSimulation:
 
     vector: VectorRuns
     backoffs: tuple[Backoff, ...]
+    borrowed: tuple[Borrow, ...] = ()
 
     def outcomes(self) -> tuple[np.ndarray, np.ndarray]:
         """Each run's success (bool) and duration (s)."""
@@ -103,7 +108,7 @@ def simulate_vector(model: LearnedModel, target: Target, args: tuple[str, ...],
     v = VectorEngine(model, target, args, state, mode,
                      common_random_numbers=common_random_numbers,
                      ground=ground).run(runs, seed, progress)
-    return VectorSimulation(v, v.backoffs)
+    return VectorSimulation(v, v.backoffs, v.borrowed)
 
 
 def simulate(model: LearnedModel, target: Target, args: tuple[str, ...],
@@ -119,4 +124,5 @@ def simulate(model: LearnedModel, target: Target, args: tuple[str, ...],
         out.append(interp.run(target, args, state))
         if progress is not None:
             progress(i + 1)
-    return Simulation(tuple(out), tuple(sorted(world.backoffs, key=str)))
+    return Simulation(tuple(out), tuple(sorted(world.backoffs, key=str)),
+                      tuple(sorted(world.borrowed, key=str)))

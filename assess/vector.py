@@ -57,6 +57,7 @@ from selfassess.assess.learning import (
     PosteriorModel,
     pre_set,
 )
+from selfassess.assess.pooling import Borrow
 from selfassess.domains.model import (
     Action,
     Atom,
@@ -254,6 +255,7 @@ class VectorRuns:
     atoms: list[Atom]
     failure_states: Counter[bytes] = field(default_factory=Counter)
     backoffs: tuple[Backoff, ...] = ()
+    borrowed: tuple[Borrow, ...] = ()
 
     def __len__(self) -> int:
         return len(self.success)
@@ -298,6 +300,7 @@ class VectorEngine:
         self._models: dict[tuple[str, tuple[str, ...], frozenset[int]], ActionModel] = {}
         self._plans: dict[tuple[str, tuple[str, ...], frozenset[int]], _Plan] = {}
         self.backoffs: set[Backoff] = set()
+        self.borrowed: set[Borrow] = set()
         self._holds_memo: dict[tuple[int, frozenset[Atom]], bool] = {}
         self._heal_memo: dict[tuple[_Culprits, frozenset[Atom]], _Culprits] = {}
         self._after_memo: dict[tuple[object, ...], frozenset[Atom]] = {}
@@ -334,6 +337,7 @@ class VectorEngine:
         self._models.clear()
         self._plans.clear()
         self.backoffs = set()
+        self.borrowed = set()
 
     # --- compilation --------------------------------------------------------------------
     def _column(self, atom: Atom) -> int:
@@ -420,7 +424,8 @@ class VectorEngine:
                 progress(done)
         cat = [np.concatenate(x) for x in zip(*parts, strict=True)]
         return VectorRuns(cat[0], cat[1], cat[2], cat[3], cat[4], self.paths, self.reasons,
-                          self.atoms, states, tuple(sorted(self.backoffs, key=str)))
+                          self.atoms, states, tuple(sorted(self.backoffs, key=str)),
+                          tuple(sorted(self.borrowed, key=str)))
 
     # --- grouped: rollouts that share a configuration share its work --------------------
     # Rollouts only differ by the branches they drew, and most draw the same ones, so at any
@@ -1035,6 +1040,7 @@ class VectorEngine:
         if m is None:
             m = self._models[key] = self.model.model_of(action, args, piset)
             self.backoffs.update(m.backoffs)
+            self.borrowed.update(m.borrowed)
         return m
 
     def _primitive(self, action: Action, args: tuple[str, ...], b: dict[str, str],

@@ -42,6 +42,7 @@ def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      help="Draws of the model's parameters from their posteriors given the "
                      "experience, for the interval the experience allows (0: none).")(f)
     f = engine_option(f)
+    f = pooling_option(f)
     f = click.option("--exact", is_flag=True,
                      help="Also run the exact evaluator (forward propagation).")(f)
     f = click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
@@ -53,6 +54,24 @@ def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
                      help="Monte-Carlo runs.")(f)
     return f
+
+
+def pooling_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    """--pooling: how the learned model pools estimates, for this command (every model it
+    builds: the assessments, the rankings, the re-assessments during execution)."""
+    def use(ctx: click.Context, _param: click.Parameter, value: str) -> None:
+        from selfassess.assess.learning import use_pooling
+
+        previous = use_pooling(value)  # type: ignore[arg-type]
+        ctx.call_on_close(lambda: use_pooling(previous))
+
+    return click.option("--pooling", type=click.Choice(["partial", "none"]),
+                        default="partial", show_default=True, expose_value=False,
+                        callback=use, is_eager=True,
+                        help="partial: an estimate with few observations borrows from the "
+                        "same action on arguments of its types, and those from the action's, "
+                        "as far as the data say they differ (docs/semantics.md); none: each "
+                        "estimate from its own observations only (the paper's estimator).")(f)
 
 
 def engine_option(f: Callable[..., Any]) -> Callable[..., Any]:

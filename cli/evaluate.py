@@ -20,7 +20,7 @@ import click
 import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
-from selfassess.cli.common import domain_options, emit_json, engine_option, load
+from selfassess.cli.common import domain_options, emit_json, engine_option, load, pooling_option
 from selfassess.cli.execute import Episodes, task_or_plan
 from selfassess.domains.identity import domain_tag
 
@@ -69,6 +69,7 @@ def _read_runs(path: str) -> dict[str, dict[str, Any]]:
               show_default=True,
               help="Posterior draws for the interval the experience allows (0: none).")
 @engine_option
+@pooling_option
 @domain_options
 def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: int,
              seed: int, mode: str, db: str, out_dir: str, as_json: bool,

@@ -18,7 +18,7 @@ import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Node, Run, location
-from selfassess.cli.common import domain_options, emit_json, finite, load
+from selfassess.cli.common import domain_options, emit_json, finite, load, pooling_option
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Call, Domain, Problem, Script
 from selfassess.domains.tasks import Task, parse_task
@@ -494,6 +494,7 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
               help="Write a self-contained Meshcat replay of the episode (HTML; one episode).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 @monitor_options
+@pooling_option
 @recover_options
 @domain_options
 def execute(task: str | None, plan_path: str | None, backend: str, seed: int, episodes: int,

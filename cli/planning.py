@@ -16,6 +16,7 @@ from selfassess.cli.common import (
     engine_option,
     json_text,
     load,
+    pooling_option,
 )
 from selfassess.domains.model import Problem
 
@@ -122,6 +123,7 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str | Plan
 
 
 @click.command()
+@pooling_option
 @domain_options
 @db_option
 @planner_options
@@ -175,6 +177,7 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
 @engine_option
+@pooling_option
 @click.option("--race", "do_race", is_flag=True,
               help="Race the plans instead (vectorized engine, strict): rounds of 2,000 paired "
               "rollouts, dropping a plan once it is behind beyond a Bonferroni bound "

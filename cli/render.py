@@ -84,6 +84,14 @@ def assessment_text(a: Assessment, *, limit: int = 8) -> str:
                                                         "of its own"]
     if len(a.backed_off) > limit:
         out.append(f"  ... {len(a.backed_off) - limit} more (see --json)")
+    if a.pooling == "partial":
+        most = sorted(a.borrowed, key=lambda b: (-b.weight, str(b)))
+        out += ["", f"Borrowed ({len(most)}; partial pooling, --pooling none for none): "
+                "the share of each estimate taken from the level above, most first"]
+        out += [f"  {b}" for b in most[:limit]] or ["  nothing: no estimate had another to "
+                                                    "borrow from"]
+        if len(most) > limit:
+            out.append(f"  ... {len(most) - limit} more (see --json)")
     return "\n".join(out)
 
 

@@ -28,6 +28,7 @@ from selfassess.cli.common import (
     engine_option,
     json_text,
     load,
+    pooling_option,
     progress,
 )
 from selfassess.cli.execute import recover_options
@@ -85,6 +86,7 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
               show_default=True)
 @click.option("--no-replay", is_flag=True, help="Do not write the Meshcat replay.")
 @engine_option
+@pooling_option
 @click.option("--json", "as_json", is_flag=True,
               help="Print the report as JSON (docs/json.md) instead of text.")
 @recover_options
