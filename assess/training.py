@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime, timedelta
+from typing import Any
 
 import numpy as np
 
@@ -118,11 +119,15 @@ def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
 
         added = [0]
 
-        def record(obs: Observation, clock: SimClock = clock, added: list[int] = added) -> None:
+        world = make_world(rng, task)
+
+        def record(obs: Observation, clock: SimClock = clock, added: list[int] = added,
+                   world: Any = world) -> None:
             clock.advance(obs.duration)
+            if getattr(world, "fault", None) is not None:
+                return  # the simulator's failure (drake_arena.world.FAULT), not the robot's
             added[0] += store.add(replace(obs, time=clock.iso()))
 
-        world = make_world(rng, task)
         interp = Interpreter(problem.domain, world, mode=mode, record=record,
                              source=source, episode=ep.id, tag=tag)
         run = interp.run(task.target, task.call.args, start_state(world, problem.init))

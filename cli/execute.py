@@ -234,6 +234,10 @@ class Episodes:
         done: list[tuple[Observation, str]] = []
 
         def watch(obs: Observation) -> None:
+            if getattr(world, "fault", None) is not None:
+                # The simulator's failure, not the robot's: kept out of the experience.
+                done.append((obs, "simulator-fault"))
+                return
             r = record(obs)
             ok = r is None or r.score is None or r.score.outcome == "success"
             done.append((obs, r.score.outcome if r is not None and r.score else "observed"))

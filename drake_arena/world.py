@@ -36,6 +36,14 @@ from selfassess.drake_arena.skills import SkillError, Skills
 from selfassess.drake_arena.station import Station
 
 NEAR = 0.3  # m beyond a table's half length: what lies this close is within reach there
+# The failure mode of a step during which the simulator's state stopped being finite (a
+# contact solve diverged): the episode's physics ends there, and the command goes on.
+FAULT = "simulator-fault"
+
+
+def non_finite(exc: BaseException) -> bool:
+    """Whether ``exc`` is Drake saying the simulated state stopped being finite."""
+    return isinstance(exc, RuntimeError) and "non-finite" in str(exc)
 DRIVES = ("goto", "goto-perimeter", "carry", "carry-perimeter")
 
 
@@ -47,6 +55,9 @@ class ArenaWorld:
         self.arena = arena
         self.simulated = {p.name for p in arena.station.parts}
         self.errors: list[tuple[str, str]] = []  # (location, why a skill could not start)
+        # Where and why the simulator's state stopped being finite; every step from there
+        # fails with FAULT at once, and none of them is the robot's experience.
+        self.fault: str | None = None
 
     def observe(self, state: frozenset[Atom]) -> frozenset[Atom]:
         """The state the station shows, keeping from ``state`` what concerns parts this
@@ -103,6 +114,9 @@ class ArenaWorld:
         if run is None:
             raise DomainError(f"the arena has no executor for '{action.name}'; executors: "
                               f"{choices(REGISTRY)}")
+        failed = (False,) * len(action.groups)
+        if self.fault is not None:
+            return Outcome(state, 0.0, failed, (FAULT,) * len(action.groups))
         st = self.arena.station
         self.freeze_out_of_reach(action.name, args)
         t0 = st.time
@@ -112,6 +126,13 @@ class ArenaWorld:
             # No motion reaches (IK found no pose): the robot stops where it is, and what
             # the plant shows decides the outcome like any other failure.
             self.errors.append((path, str(exc)))
+        except RuntimeError as exc:
+            if not non_finite(exc):
+                raise
+            # The plant cannot be observed any more: the state is the last one seen.
+            self.fault = f"{path}: {exc}"
+            self.errors.append((path, f"{FAULT}: {exc}"))
+            return Outcome(state, st.time - t0, failed, (FAULT,) * len(action.groups))
         after = self.observe(state)
         b = binding_of(action.params, args)
         ok: list[bool] = []

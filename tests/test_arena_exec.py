@@ -286,3 +286,46 @@ def test_evaluate_compares_and_resumes(tmp_path: Path) -> None:
     assert (out / "actual.jsonl").read_text().splitlines() == lines
     with ExperienceStore(str(out / "eval.db"), create=False) as store:
         assert store.count() == n
+
+
+def _corrupt(station) -> None:  # type: ignore[no-untyped-def]
+    """Make the plant's state non-finite, as a diverging contact solve does: the caddy's
+    position becomes NaN (the plant's own setters refuse it; the state vector does not)."""
+    plant = station.plant
+    ctx = plant.GetMyMutableContextFromRoot(station.simulator.get_mutable_context())
+    x = ctx.get_discrete_state_vector().CopyToVector()
+    x[plant.GetBodyByName("caddy").floating_positions_start() + 4] = np.nan
+    ctx.get_mutable_discrete_state_vector().SetFromVector(x)
+
+
+@pytest.mark.parametrize("mode", ["strict", "monitor"])
+def test_a_non_finite_simulator_state_ends_the_step_not_the_command(
+        fetchit: Domain, fetchit_problem: Problem, mode: str) -> None:
+    """SceneGraph's 'non-finite value' during a step (seen in an evaluation's deliver) is a
+    failure of that step with the named mode simulator-fault; the episode ends there, the
+    observations before it are recorded and none from it on."""
+    from selfassess.cli.execute import Episodes
+
+    parsed = parse_task(FETCH, fetchit_problem)
+    runner = Episodes(fetchit, fetchit_problem, parsed, backend="drake", mode=mode,  # type: ignore[arg-type]
+                      tag="test")
+    recorded: list[str] = []
+
+    def record(obs):  # type: ignore[no-untyped-def]
+        recorded.append(obs.action)
+        if len(recorded) == 2:  # after the find: the next step (opengripper) diverges
+            _corrupt(next(iter(runner.arenas._stations.values())))
+
+    run, _wall, notes = runner.run(np.random.default_rng([5, 0]), record=record,
+                                   episode="fault-test")
+    assert recorded == ["goto", "find"]
+    assert not run.success
+    assert run.root is not None and run.root[-1] == "3:opengripper(robot)"
+    if mode == "strict":
+        assert run.reason == "success condition not met: simulator-fault"
+        assert run.stop == run.root
+    else:  # monitor semantics goes on to the step that cannot start (docs/semantics.md)
+        assert run.stop is not None and run.stop[-1] == "4:grasp(robot, largegear)"
+        assert run.reason == "pre-condition not met: gripper-open(robot)"
+    assert [loc for loc, _ in notes] == [f"{FETCH} / 3:opengripper(robot)"]
+    assert "non-finite" in notes[0][1] and notes[0][1].startswith("simulator-fault: ")
