@@ -104,11 +104,14 @@ def outcome_probability(m: ActionModel, groups_ok: tuple[bool, ...],
 def duration_percentile(d: Durations, seconds: float) -> float:
     """Where ``seconds`` falls in a duration distribution, 0–100: the mid-rank among the
     observed durations (ties count half), or the prior's gamma distribution function."""
+    if d.samples is not None and d.weights is not None:  # a pooled mixture
+        below = float(d.weights[d.samples < seconds].sum())
+        equal = float(d.weights[d.samples == seconds].sum())
+        return min(100.0, 100.0 * (below + 0.5 * equal))  # weights sum to 1 within rounding
     if d.samples is not None:
-        w = np.full(len(d.samples), 1.0 / len(d.samples)) if d.weights is None else d.weights
-        below = float(w[d.samples < seconds].sum())
-        equal = float(w[d.samples == seconds].sum())
-        return 100.0 * (below + 0.5 * equal)
+        below = float(np.count_nonzero(d.samples < seconds))
+        equal = float(np.count_nonzero(d.samples == seconds))
+        return 100.0 * (below + 0.5 * equal) / len(d.samples)
     if d.std <= 0:
         return 100.0 if seconds > d.mean else 0.0 if seconds < d.mean else 50.0
     from scipy.stats import gamma

@@ -146,7 +146,7 @@ class ByHand:
 def test_each_step_against_the_statistics(runs_file: Path, fetchit: Domain,
                                           fetchit_problem: Problem) -> None:
     lines = [document(line) for line in runs_file.read_text().splitlines()]
-    data = _explain(runs_file)
+    data = _explain(runs_file, "--pooling", "none")  # ByHand derives the paper's estimator
     experience = embedded("standin", fetchit).observations
     assert len(data["runs"]) == len(lines) == 4
     assert [r["success"] for r in data["runs"]] == [True, False, True, False]
