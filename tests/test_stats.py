@@ -25,6 +25,53 @@ def test_wilson_contains_the_estimate_and_narrows() -> None:
             assert 0 <= lo <= k / n <= hi <= 1, (k, n)
 
 
+# (k, n): small and large n, the ends, and the paper's 9 of 15.
+WILSON_CASES = [(0, 10), (1, 10), (9, 15), (15, 15), (50, 100), (600, 1000), (3, 2000),
+                (1999, 2000)]
+
+
+@pytest.mark.parametrize("k,n", WILSON_CASES)
+def test_wilson_matches_scipy(k: int, n: int) -> None:
+    from scipy.stats import binomtest
+
+    ref = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    assert wilson(k, n) == pytest.approx((ref.low, ref.high), abs=1e-12)
+
+
+@pytest.mark.parametrize("k,n", WILSON_CASES)
+def test_wilson_ends_solve_the_score_equation(k: int, n: int) -> None:
+    """By definition the ends are the p at which the score statistic (k/n − p) /
+    sqrt(p (1 − p) / n) is ±z, z the normal's 97.5% quantile; at k = 0 (or n) one end is 0
+    (or 1) exactly and the other is z² / (n + z²) from it."""
+    from scipy.stats import norm
+
+    z = float(norm.ppf(0.975))
+    lo, hi = wilson(k, n)
+    for end in (lo, hi):
+        if end in (0.0, 1.0):
+            continue
+        assert (k / n - end) ** 2 == pytest.approx(z * z * end * (1 - end) / n, rel=1e-9)
+    if k == 0:
+        assert (lo, hi) == pytest.approx((0.0, z * z / (n + z * z)))
+    if k == n:
+        assert (lo, hi) == pytest.approx((n / (n + z * z), 1.0))
+
+
+@pytest.mark.parametrize("n", [30, 100, 400])
+def test_wilson_covers_95_percent(n: int) -> None:
+    """Coverage computed exactly, from the binomial's probabilities at each k: averaged
+    over p in [0.05, 0.95], a 95% Wilson interval holds the true p 95% of the time, to
+    within 0.005 (0.9515, 0.9497 and 0.9503 at these n); z = 1.8 or 2.2 would be 2 points
+    off."""
+    from scipy.stats import binom
+
+    ks = np.arange(n + 1)
+    ends = np.array([wilson(int(k), n) for k in ks])
+    coverage = [float((binom.pmf(ks, n, p) * ((ends[:, 0] <= p) & (p <= ends[:, 1]))).sum())
+                for p in np.linspace(0.05, 0.95, 91)]
+    assert float(np.mean(coverage)) == pytest.approx(0.95, abs=0.005)
+
+
 def test_kl_gaussian_of_the_papers_table_iii() -> None:
     # Two points at mean ± std/√2 have exactly that mean and sample standard deviation.
     def sample(mean: float, std: float) -> np.ndarray:
@@ -38,13 +85,17 @@ def test_kl_gaussian_of_the_papers_table_iii() -> None:
 
 def test_kl_knn_converges_to_the_closed_form() -> None:
     rng = np.random.default_rng(0)
-    n = 20000
-    p = rng.normal(0.0, 1.0, n)
-    q = rng.normal(1.0, 2.0, n)
+    n, reps = 20000, 20
     truth = math.log(2.0) + (1.0 + 1.0) / 8.0 - 0.5
-    # The estimator's standard error at n = 20000 is about 0.01; 0.05 is five of them.
-    assert kl_knn(p, q) == pytest.approx(truth, abs=0.05)
-    assert kl_knn(p, rng.normal(0.0, 1.0, n)) == pytest.approx(0.0, abs=0.05)
+    # The estimator's standard error at this n, measured over independent replicates
+    # (0.015 and 0.019 here): each estimate within five of them of the closed form, and the
+    # replicates' mean within five of its own.
+    for q_mean, q_std, want in ((1.0, 2.0, truth), (0.0, 1.0, 0.0)):
+        est = np.array([kl_knn(rng.normal(0.0, 1.0, n), rng.normal(q_mean, q_std, n))
+                        for _ in range(reps)])
+        se = float(est.std(ddof=1))
+        assert np.all(np.abs(est - want) <= 5 * se), (est, want)
+        assert abs(est.mean() - want) <= 5 * se / math.sqrt(reps), (est.mean(), want)
 
 
 def test_total_variation() -> None:

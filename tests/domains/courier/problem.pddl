@@ -1,0 +1,5 @@
+(define (problem deliver)
+  (:domain courier)
+  (:objects bot - robot p1 p2 - parcel dock shelf - place)
+  (:init (at bot dock) (holding bot p1) (charged bot))
+  (:goal (and (at bot shelf) (scanned p1))))
