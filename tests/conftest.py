@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 from collections.abc import Mapping
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import pytest
@@ -16,6 +18,73 @@ from selfassess.domains.model import Atom, Domain, Problem, apply, binding_of, g
 
 HERE = os.path.dirname(__file__)
 SHUTTLE = os.path.join(HERE, "domains", "shuttle")
+
+# --- Optional parts that must not be skipped silently ------------------------------------
+# A test that needs pydrake, a planner package or a browser skips without it, with a reason
+# tagged "[drake]", "[planner]" or "[browser]". SELFASSESS_REQUIRE names the parts a run
+# requires (comma-separated; .ci/run requires all): there, such a skip is a failure that
+# prints its reason, so a package that installs but does not import fails CI. The hooks
+# below run wherever a test runs, pytest-xdist's workers included.
+REQUIRE = "SELFASSESS_REQUIRE"
+PARTS = ("drake", "planner", "browser")
+
+
+def required() -> frozenset[str]:
+    """The parts SELFASSESS_REQUIRE names; a name that is not a part is a usage error."""
+    names = frozenset(x.strip() for x in os.environ.get(REQUIRE, "").split(",") if x.strip())
+    if bad := sorted(names - set(PARTS)):
+        raise pytest.UsageError(f"{REQUIRE}: unknown part {', '.join(map(repr, bad))}; "
+                                f"valid: {', '.join(PARTS)}")
+    return names
+
+
+def tag(part: str, reason: str) -> str:
+    """A skip reason that says which optional part was missing."""
+    return f"[{part}] {reason}"
+
+
+def need(part: str, module: str) -> ModuleType:
+    """``module`` imported, or the test (or, at module level, the file) skipped with a
+    tagged reason: a failure where SELFASSESS_REQUIRE names ``part``."""
+    if part not in PARTS:
+        raise ValueError(f"unknown part {part!r}; valid: {', '.join(PARTS)}")
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        pytest.skip(tag(part, f"{module} does not import: {exc}"), allow_module_level=True)
+
+
+def _skipped_part(report: pytest.CollectReport | pytest.TestReport) -> tuple[str, str] | None:
+    """The required part and the reason of a skip that must fail, if ``report`` is one."""
+    if not report.skipped or hasattr(report, "wasxfail"):
+        return None
+    reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+    reason = reason.removeprefix("Skipped: ")
+    part = next((p for p in PARTS if reason.startswith(tag(p, ""))), None)
+    return (part, reason) if part is not None and part in required() else None
+
+
+def _fail_required_skip(report: pytest.CollectReport | pytest.TestReport) -> None:
+    found = _skipped_part(report)
+    if found is not None:
+        report.outcome = "failed"
+        report.longrepr = f"{REQUIRE} requires {found[0]}, but this was skipped: {found[1]}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Any:
+    outcome = yield
+    _fail_required_skip(outcome.get_result())
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector: pytest.Collector) -> Any:
+    outcome = yield
+    _fail_required_skip(outcome.get_result())
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    required()  # a misspelt part fails at once, not as a skip that passes
 
 
 def fetch_plan(fetchit: Domain, folder: Path) -> tuple[Path, str]:

@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("pydrake")
+from conftest import need
+
+need("drake", "pydrake")
 
 from selfassess.domains.errors import DomainError
 from selfassess.drake_arena.scenario import default_scenario_path, load_scenario

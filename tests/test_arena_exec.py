@@ -12,7 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("pydrake")
+from conftest import document, need
+
+need("drake", "pydrake")
 
 from click.testing import CliRunner
 
@@ -25,8 +27,6 @@ from selfassess.domains.tasks import parse_task
 from selfassess.drake_arena.executors import REGISTRY, TABLE_I, check_registry
 from selfassess.drake_arena.motion import P_GQ
 from selfassess.drake_arena.world import Arenas
-
-from conftest import document
 
 pytestmark = pytest.mark.drake
 

@@ -34,7 +34,7 @@ from selfassess.domains.model import (
     ground_conj,
 )
 
-from conftest import document, fetch_plan
+from conftest import document, fetch_plan, need
 
 FETCH = "fetch(robot, largegear, caddy)"
 
@@ -333,7 +333,7 @@ def test_the_runs_own_observations_are_left_out(fetchit: Domain, runs_file: Path
 def test_a_run_in_the_drake_arena(tmp_path: Path) -> None:
     """The arena records the state it observed at the start; explain simulates from it,
     with the arena's training (the default experience)."""
-    pytest.importorskip("pydrake")
+    need("drake", "pydrake")
     path = tmp_path / "arena.jsonl"
     code, _, err = _run("execute", FETCH, "--save-runs", str(path))
     assert (code, err) == (0, "")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import html
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -21,10 +20,14 @@ from click.testing import CliRunner
 
 from selfassess.cli.main import cli
 
+from conftest import tag
+
 TASK = "fetch(robot, largegear, caddy)"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-# CI installs Debian's chromium and sets this, so that a missing browser fails there.
-REQUIRED = os.environ.get("SELFASSESS_REQUIRE_BROWSER") == "1"
+# CI installs Debian's chromium and requires it (SELFASSESS_REQUIRE, tests/conftest.py):
+# there a missing browser fails rather than skips.
+needs_browser = pytest.mark.skipif(
+    CHROMIUM is None, reason=tag("browser", "no chromium (Debian's chromium package)"))
 
 
 def invoke(*args: str) -> str:
@@ -81,8 +84,7 @@ def _chromium(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
                           timeout=120, check=True)
 
 
-@pytest.mark.skipif(CHROMIUM is None and not REQUIRED,
-                    reason="no chromium (Debian's chromium package); CI requires it")
+@needs_browser
 def test_report_renders_in_a_headless_browser(report_dir: Path, tmp_path: Path) -> None:
     url = (report_dir / "report.html").as_uri()
     dom = _chromium("--dump-dom", url, tmp=tmp_path / "profile").stdout
@@ -165,8 +167,7 @@ def test_timeline_refuses_a_bad_events_file(tmp_path: Path) -> None:
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.skipif(CHROMIUM is None and not REQUIRED,
-                    reason="no chromium (Debian's chromium package); CI requires it")
+@needs_browser
 def test_timeline_renders_in_a_headless_browser(timeline_dir: Path, tmp_path: Path) -> None:
     events = (timeline_dir / "events.jsonl").read_text(encoding="utf-8").splitlines()
     dom = _chromium("--dump-dom", (timeline_dir / "run.html").as_uri(),

@@ -34,7 +34,7 @@ from selfassess.planner.engines import (
 from selfassess.planner.isolate import WorkerTimeout, run_isolated
 from selfassess.planner.rank import Options, rank
 
-from conftest import HERE, document, observe
+from conftest import HERE, document, need, observe
 
 ROUTES = os.path.join(HERE, "domains", "routes")
 TWICE = os.path.join(HERE, "domains", "twice")
@@ -74,7 +74,7 @@ ENGINE_PACKAGES = {"pyperplan": "up_pyperplan", "fast-downward": "up_fast_downwa
 
 @pytest.mark.parametrize("engine", sorted(ENGINE_PACKAGES))
 def test_each_engine_plans_validly(engine: str, largegear: Problem) -> None:
-    pytest.importorskip(ENGINE_PACKAGES[engine])
+    need("planner", ENGINE_PACKAGES[engine])
     spec = engine_spec(engine)
     found = candidates(largegear, spec, prepare(largegear, spec), k=2, timeout=60)
     assert found.plans and found.status in ("SOLVED_SATISFICING", "SOLVED_OPTIMALLY")
@@ -88,9 +88,9 @@ def test_each_engine_plans_validly(engine: str, largegear: Problem) -> None:
                                            ("diverse", "pyperplan")])
 def test_k_candidates_are_distinct(method: str, engine: str, largegear: Problem) -> None:
     if method == "topk":
-        pytest.importorskip("up_symk")
+        need("planner", "up_symk")
     if method == "diverse":
-        pytest.importorskip("forbiditerative")
+        need("planner", "forbiditerative")
     spec = engine_spec(engine, topk=method == "topk")
     found = candidates(largegear, spec, prepare(largegear, spec), k=4, method=method,
                        timeout=60)
@@ -157,7 +157,7 @@ def test_ranking_winner_is_known_exactly(routes: tuple[Domain, Problem], by: str
 
 
 def test_risk_aware_costs_prefer_the_reliable_route(routes: tuple[Domain, Problem]) -> None:
-    pytest.importorskip("up_symk")
+    need("planner", "up_symk")
     from selfassess.assess.learning import LearnedModel
     from selfassess.planner.costs import action_costs
 
@@ -313,7 +313,7 @@ def test_rank_race_cli() -> None:
 def test_a_time_limit_is_exit_status_4() -> None:
     """Fast Downward takes the timeout itself; its translator alone needs longer than 0.1 s
     on tidybot, so the search ends at the limit, not with a plan or a proof."""
-    pytest.importorskip("up_fast_downward")
+    need("planner", "up_fast_downward")
     result = CliRunner().invoke(cli, [
         "plan", "--domain", os.path.join(TIDYBOT, "domain.pddl"), "--problem",
         os.path.join(TIDYBOT, "p01.pddl"), "--planner", "fast-downward", "--grounder",
