@@ -254,8 +254,9 @@ def test_execute_a_plan_in_monitor_mode(tmp_path: Path) -> None:
     assert steps[:4] == ["goto", "find", "opengripper", "pickup"]
     assert data["trace"]["label"].startswith("plan")
     assert data["duration"] == pytest.approx(sum(o["duration"] for o in data["observations"]))
-    if data["success"]:
-        assert "in(smallgear, caddy)" in data["state"]
+    # The seeded run succeeds, and its last state shows why.
+    assert data["success"] is True
+    assert "in(smallgear, caddy)" in data["state"]
 
 
 def test_evaluate_compares_and_resumes(tmp_path: Path) -> None:

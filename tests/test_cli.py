@@ -5,10 +5,13 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from selfassess.assess.compare import read_runs
 from selfassess.assess.experience import ExperienceStore, embedded
 from selfassess.cli.main import cli
 
@@ -132,12 +135,33 @@ def test_compare_expected_with_actual(tmp_path: Path) -> None:
     pe, pa = data["expected"]["success_probability"], data["actual"]["success_probability"]
     p = (pe + pa) / 2
     assert abs(pe - pa) <= 4.5 * math.sqrt(p * (1 - p) * 2 / 400)
-    # Divergence and distance are small: the bounds sit far above what 400 runs a side give
-    # for one distribution sampled twice (0.006 and 0.065 with these seeds).
-    assert data["duration_kl"]["value"] < 0.05
-    assert data["failure_location_tv"] < 0.15
+    # Divergence and distance are noise, within the bounds of n = 400 runs a side.
+    assert data["failure_location_tv"] <= tv_bound(data, 400)
+    durations = [r.duration for path in (exp, act) for r in read_runs(str(path))]
+    assert data["duration_kl"]["value"] <= kl_bound(durations, 400)
     text = invoke("compare", str(exp), str(act))
     assert "Expected" in text and "Actual" in text and "D_KL" in text
+
+
+def tv_bound(data: dict[str, Any], n: int, z: float = 4.5) -> float:
+    """What the failure-location distance of one distribution sampled twice, n runs a side,
+    stays under: half the sum over outcomes of z standard errors of the difference of two
+    n-run frequencies, at the frequency the two sides give together."""
+    sides = [{**data[s]["failure_locations"], "success": data[s]["success_probability"]}
+             for s in ("expected", "actual")]
+    pooled = [(sides[0].get(k, 0.0) + sides[1].get(k, 0.0)) / 2
+              for k in set(sides[0]) | set(sides[1])]
+    return 0.5 * sum(z * math.sqrt(2 * max(q * (1 - q), 1 / n) / n) for q in pooled)
+
+
+def kl_bound(durations: list[float], n: int, z: float = 4.5) -> float:
+    """What the Gaussian D_KL of one duration distribution sampled twice, n runs a side,
+    stays under. To second order D_KL = δ²/2 + (s_P/s_Q - 1)², δ the difference of the
+    means in standard deviations (variance 2/n) and the ratio's variance (κ - 1)/(2n) for a
+    distribution of kurtosis κ (estimated from both sides); each term at z of its errors."""
+    x = np.asarray(durations, dtype=float)
+    kurtosis = float(np.mean((x - x.mean()) ** 4) / x.var() ** 2)
+    return z * z / n * (1 + (kurtosis - 1) / 2)
 
 
 def test_plan_file(tmp_path: Path) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import re
+import select
 import signal
 import subprocess
 import sys
@@ -204,11 +205,27 @@ def test_unsolvable_goal_is_one_line_and_exit_status_3() -> None:
     assert "found no plan" in line and "unified-planning status UNSOLVABLE" in line
 
 
-def test_worker_timeout_kills_the_worker() -> None:
-    t0 = time.monotonic()
-    with pytest.raises(WorkerTimeout):
-        run_isolated(time.sleep, 30, timeout=0.2, grace=0.3)
-    assert time.monotonic() - t0 < 5
+def _ended(pid: int) -> bool:
+    """Whether process ``pid`` has ended: gone, or a zombie not yet reaped."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().split()[2] == "Z"
+
+
+def test_worker_timeout_kills_the_worker(tmp_path: Path) -> None:
+    pid_file = tmp_path / "worker.pid"
+
+    def stall() -> None:
+        pid_file.write_text(str(os.getpid()))
+        time.sleep(300)
+
+    # Had the limit not fired, the call would have returned after 300 s, without an error.
+    with pytest.raises(WorkerTimeout, match="no answer within 2 s"):
+        run_isolated(stall, timeout=0.2, grace=2.0)
+    assert _ended(int(pid_file.read_text()))
 
 
 SPAWNER = textwrap.dedent("""
@@ -229,20 +246,14 @@ def test_searches_die_with_a_killed_parent() -> None:
                               text=True)
     assert parent.stdout is not None
     search_pid = int(parent.stdout.readline())
+    watch = os.pidfd_open(search_pid)  # readable once the search has ended
     os.kill(parent.pid, signal.SIGKILL)
     parent.wait()
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        try:
-            os.kill(search_pid, 0)
-        except ProcessLookupError:
-            return
-        # A killed process stays a zombie until reaped; its state tells.
-        with open(f"/proc/{search_pid}/stat") as f:
-            if f.read().split()[2] == "Z":
-                return
-        time.sleep(0.1)
-    pytest.fail("the search outlived the killed command")
+    # Waits for the search to end; the limit only keeps a broken watcher from hanging the
+    # suite (the search would otherwise sleep 300 s), it is no claim about speed.
+    ended, _, _ = select.select([watch], [], [], 120)
+    os.close(watch)
+    assert ended and _ended(search_pid), "the search outlived the killed command"
 
 
 @pytest.mark.parametrize("fmt,marker", [("text", "Choice: plan"), ("markdown", "| rank |"),

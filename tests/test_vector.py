@@ -141,8 +141,11 @@ def test_the_report_is_the_same_shape_from_either_engine(fetchit_problem: Proble
     assert a.most_likely_failure.path == b.most_likely_failure.path
     assert {loc.path for loc in a.failure_locations[:3]} == \
         {loc.path for loc in b.failure_locations[:3]}
+    # Two independent 4000-run estimates: K standard errors of their difference, at the
+    # proportion they estimate together.
+    p = (a.success_probability + b.success_probability) / 2
     assert abs(a.success_probability - b.success_probability) <= \
-        K * math.sqrt(2 * 0.13 * 0.87 / 4000)
+        K * math.sqrt(2 * max(p * (1 - p), 1 / 4000) / 4000)
 
 
 def test_same_seed_same_numbers_and_chunks_independent(arena_model: LearnedModel,
