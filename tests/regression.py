@@ -2,8 +2,11 @@
 
     python tests/regression.py --write
 
-assesses the paper's two tasks from the shipped default experience and ranks the candidate
-plans of the assemble goal, with pinned seeds, and writes ``tests/data/regression.json``.
+assesses the paper's two tasks from the shipped default experience under both semantics
+(strict and monitor), ranks the candidate plans of the assemble goal and of fetching the
+large gear, with pinned seeds, and writes ``tests/data/regression.json``. The large gear's
+ranking holds a pair of candidates (the side grasp, and the long carry) whose gap is far wider
+than the noise of its runs: the winner check always has something to hold.
 Remake it only when a change of behaviour is meant (new training data, a new model), and say
 so in the commit.
 """
@@ -19,35 +22,47 @@ from typing import Any
 HERE = os.path.dirname(os.path.abspath(__file__))
 STORED = os.path.join(HERE, "data", "regression.json")
 TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
+MODES = ("strict", "monitor")
 RUNS = 2000
 SEED = 11
 RANK_K = 3
 RANK_RUNS = 1000
 WITHOUT = ("load-caddy", "place-onboard", "deliver-onboard")
+FETCH_PROBLEM = "fetch-largegear.pddl"
+FETCH_K = 4
 COMMAND = "python tests/regression.py --write"
 
 
 def measure() -> dict[str, Any]:
     """The figures the regression tests hold the code to, measured now."""
-    from selfassess.assess import assess, load_experience
+    from selfassess.assess import load_experience
     from selfassess.domains import bundled_domain_dir, load_domain, load_problem
-    from selfassess.domains.tasks import parse_task
-    from selfassess.planner.candidates import candidates
-    from selfassess.planner.engines import engine_spec, prepare
-    from selfassess.planner.rank import Options, rank
 
     domain = load_domain(bundled_domain_dir())
     problem = load_problem(domain, domain.default_problem or "")
     experience = load_experience("default")
     out: dict[str, Any] = {"command": COMMAND, "experience": experience.description,
                            "sha256": (experience.provenance or {}).get("sha256"),
-                           "runs": RUNS, "seed": SEED, "tasks": {}}
+                           "runs": RUNS, "seed": SEED,
+                           "tasks": {mode: _tasks(problem, experience, mode) for mode in MODES}}
+    out["ranking"] = _ranking(problem, experience, RANK_K, WITHOUT, "assemble goal")
+    fetch = load_problem(domain, os.path.join(os.path.dirname(domain.domain_path), "problems",
+                                              FETCH_PROBLEM))
+    out["fetch_ranking"] = _ranking(fetch, experience, FETCH_K, (), "fetch the large gear")
+    return out
+
+
+def _tasks(problem: Any, experience: Any, mode: Any) -> dict[str, Any]:
+    from selfassess.assess import assess
+    from selfassess.domains.tasks import parse_task
+
+    out = {}
     for text in TASKS:
         task = parse_task(text, problem)
         a = assess(problem, task.target, task.call.args, experience, runs=RUNS, seed=SEED,
-                   exact=True).assessment
+                   exact=True, mode=mode).assessment
         assert a.exact is not None and a.duration is not None
-        out["tasks"][text] = {
+        out[text] = {
             "success_probability": a.success_probability,
             "duration_mean": a.duration.mean,
             "duration_std": a.duration.std,
@@ -56,19 +71,27 @@ def measure() -> dict[str, Any]:
             "most_likely_failure": a.most_likely_failure.path
             if a.most_likely_failure else None,
         }
+    return out
+
+
+def _ranking(problem: Any, experience: Any, k: int, without: tuple[str, ...],
+             task: str) -> dict[str, Any]:
+    from selfassess.planner.candidates import candidates
+    from selfassess.planner.engines import engine_spec, prepare
+    from selfassess.planner.rank import Options, rank
+
     spec = engine_spec("pyperplan")
-    prepared = prepare(problem, spec).without_actions(frozenset(WITHOUT))
-    found = candidates(problem, spec, prepared, k=RANK_K)
+    prepared = prepare(problem, spec).without_actions(frozenset(without))
+    found = candidates(problem, spec, prepared, k=k)
     ranking = rank(problem, list(found.plans), experience, opts=Options("success"),
-                   runs=RANK_RUNS, seed=SEED, mode="strict", task="assemble goal",
+                   runs=RANK_RUNS, seed=SEED, mode="strict", task=task,
                    planner={"engine": "pyperplan", "method": "eliminate"})
-    out["ranking"] = {"k": RANK_K, "runs": RANK_RUNS, "without": list(WITHOUT), "plans": [
+    return {"k": k, "runs": RANK_RUNS, "without": list(without), "plans": [
         {"steps": [f"{n}({', '.join(a)})" for n, a in e.candidate.steps],
          "score": e.score,
          "duration_mean": e.scored.assessment.duration.mean
          if e.scored.assessment.duration else None}
         for e in ranking.entries]}
-    return out
 
 
 def main() -> int:

@@ -1,5 +1,5 @@
-"""Regression: the assessment of the shipped model and the ranking report, with pinned seeds,
-against the values stored in tests/data/regression.json (``python tests/regression.py
+"""Regression: the assessment of the shipped model under strict and monitor semantics and the
+ranking reports, with pinned seeds, against the values stored in tests/data/regression.json (``python tests/regression.py
 --write`` remakes them).
 
 The bounds are the sample size's. Same code, same seed, same numbers: a run of the same code
@@ -49,11 +49,12 @@ def test_the_stored_values_are_of_the_shipped_model(stored: dict[str, Any],
         "the shipped experience changed: remake the stored values (tests/regression.py)"
 
 
+@pytest.mark.parametrize("mode", ["strict", "monitor"])
 @pytest.mark.parametrize("task", ["fetch(robot, largegear, caddy)", "assemble(robot, caddy)"])
-def test_assessment_of_the_shipped_model(task: str, stored: dict[str, Any],
+def test_assessment_of_the_shipped_model(task: str, mode: str, stored: dict[str, Any],
                                          now: dict[str, Any]) -> None:
     n = stored["runs"]
-    old, new = stored["tasks"][task], now["tasks"][task]
+    old, new = stored["tasks"][mode][task], now["tasks"][mode][task]
     # What the model is: exact, no noise.
     assert new["exact_success_probability"] == pytest.approx(
         old["exact_success_probability"], abs=1e-9)
@@ -69,8 +70,9 @@ def test_assessment_of_the_shipped_model(task: str, stored: dict[str, Any],
     assert abs(new["success_probability"] - pe) <= Z * math.sqrt(max(pe * (1 - pe), 1 / n) / n)
 
 
-def test_ranking_report(stored: dict[str, Any], now: dict[str, Any]) -> None:
-    old, new = stored["ranking"], now["ranking"]
+@pytest.mark.parametrize("which", ["ranking", "fetch_ranking"])
+def test_ranking_report(which: str, stored: dict[str, Any], now: dict[str, Any]) -> None:
+    old, new = stored[which], now[which]
     n = old["runs"]
     # The planner is deterministic: the same candidates.
     assert sorted(tuple(p["steps"]) for p in new["plans"]) == \
@@ -79,8 +81,24 @@ def test_ranking_report(stored: dict[str, Any], now: dict[str, Any]) -> None:
     for p in old["plans"]:
         q = by_steps[tuple(p["steps"])]
         assert abs(q["score"] - p["score"]) <= proportion_bound(p["score"], n)
-    # The winner must stay the winner where the stored gap is wider than noise could close.
-    first, second = old["plans"][0], old["plans"][1]
-    gap = first["score"] - second["score"]
-    if gap > proportion_bound(first["score"], n) + proportion_bound(second["score"], n):
-        assert new["plans"][0]["steps"] == first["steps"]
+    # The winner must stay ahead of every candidate whose stored gap is wider than noise
+    # could close (each score may move by its bound).
+    first = old["plans"][0]
+    new_first = by_steps[tuple(first["steps"])]["score"]
+    for p in separable(old["plans"], n):
+        assert new_first > by_steps[tuple(p["steps"])]["score"], p["steps"]
+
+
+def separable(plans: list[dict[str, Any]], n: int) -> list[dict[str, Any]]:
+    """The candidates that noise alone could not put ahead of the first, at ``n`` runs."""
+    first = plans[0]
+    return [p for p in plans[1:] if first["score"] - p["score"] >
+            proportion_bound(first["score"], n) + proportion_bound(p["score"], n)]
+
+
+def test_the_winner_check_has_a_pair_to_hold(stored: dict[str, Any]) -> None:
+    """The assemble goal's candidates are within noise of each other (0.092 and 0.089 from
+    1,000 runs, against bounds of about 0.058 each); the large gear's long carry is not:
+    the stored ranking must keep such a pair, or the check above holds nothing."""
+    ranking = stored["fetch_ranking"]
+    assert separable(ranking["plans"], ranking["runs"])
