@@ -1,6 +1,6 @@
 """Regression: the assessment of the shipped model under strict and monitor semantics and the
-ranking reports, with pinned seeds, against the values stored in tests/data/regression.json (``python tests/regression.py
---write`` remakes them).
+ranking reports, with pinned seeds, against the values stored in tests/data/regression.json
+(``python tests/regression.py --write`` remakes them).
 
 The bounds are the sample size's. Same code, same seed, same numbers: a run of the same code
 reproduces every stored value exactly. What the bounds allow for is a change in the noise
