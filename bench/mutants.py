@@ -120,7 +120,7 @@ def run_tests(site: Path, tests: list[str], stop: bool) -> tuple[int, list[str],
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rfE",
            *(["-x"] if stop else []), *tests]
     r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
-    failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", r.stdout, re.M)
+    failed = re.findall(r"^(?:FAILED|ERROR) (.+?)(?: - .*)?$", r.stdout, re.M)
     lines = r.stdout.strip().splitlines()
     return r.returncode, failed, lines[-1].strip("= ") if lines else r.stderr[-200:]
 
