@@ -24,6 +24,7 @@ from selfassess.cli.common import (
     progress,
     sim_options,
 )
+from selfassess.cli.diagnose import diagnose
 from selfassess.cli.evaluate import evaluate
 from selfassess.cli.execute import execute
 from selfassess.cli.explain import explain
@@ -289,7 +290,10 @@ def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -
 
 @cli.group()
 def experience() -> None:
-    """Import, export and summarise the robot's experience."""
+    """Import, export, summarise and diagnose the robot's experience."""
+
+
+experience.add_command(diagnose)
 
 
 def _store_path(db: str | None) -> str:

@@ -60,7 +60,8 @@ def test_each_name_is_its_schema_and_its_documents_say_so(name: str) -> None:
 
 
 def test_every_documented_output_has_a_schema() -> None:
-    documented = {"answer", "assessment", "check", "comparison", "evaluation", "execution",
+    documented = {"answer", "assessment", "check", "comparison", "diagnosis", "evaluation",
+                  "execution",
                   "event", "executions", "experience-record", "experience-summary", "explain",
                   "switch",
                   "export", "import", "init", "plans", "race", "ranking", "report", "run",
