@@ -84,6 +84,17 @@ class Diagnosis:
         """The tests beyond chance at ``alpha`` (Benjamini–Hochberg)."""
         return tuple(t for t in self.tests if t.q <= self.alpha)
 
+    @property
+    def others(self) -> tuple[SplitTest, ...]:
+        """The tests that are not findings, smallest q first."""
+        return tuple(t for t in self.tests if t.q > self.alpha)
+
+    @property
+    def by_kind(self) -> dict[str, int]:
+        """How many tests of each kind the family holds: a kind with none is a kind of
+        candidate the experience never let vary (an atom the recorder does not write)."""
+        return {k: sum(t.kind == k for t in self.tests) for k in ("atom", "context", "drift")}
+
 
 @dataclass(frozen=True)
 class _Obs:
@@ -312,8 +323,9 @@ def _pddl_literal(atom: Atom, positive: bool) -> str:
     return inner if positive else f"(not {inner})"
 
 
-def to_json(d: Diagnosis, domain: Any) -> dict[str, Any]:
-    """The ``selfassess.diagnosis/1`` document of a diagnosis (docs/json.md)."""
+def to_json(d: Diagnosis, domain: Any, *, top: int = 0) -> dict[str, Any]:
+    """The ``selfassess.diagnosis/1`` document of a diagnosis (docs/json.md); ``top``: how
+    many of the tests that are not findings to list too, smallest q first."""
     return {
         "schema": "selfassess.diagnosis/1",
         "experience": d.experience,
@@ -323,8 +335,10 @@ def to_json(d: Diagnosis, domain: Any) -> dict[str, Any]:
         "keys": d.keys,
         "keys_varying": d.varying,
         "tests": len(d.tests),
+        "tests_by_kind": d.by_kind,
         "findings": [_test_json(t) for t in d.findings],
         "closest": _test_json(d.tests[0]) if d.tests and not d.findings else None,
+        "others": [_test_json(t) for t in d.others[:top]],
     }
 
 

@@ -206,7 +206,8 @@ def test_cli_text_and_json(tmp_path: Path, shuttle: Domain, hidden: list[Observa
     assert code == 0, err
     lines = out.splitlines()
     assert lines[1] == "Keys        1 with at least 20 observations, 1 of them with both outcomes"
-    assert lines[2].startswith("Tests       2 (Fisher's exact test; Benjamini–Hochberg at α = 0.05")
+    assert lines[2].startswith("Tests       2 (1 atom, 0 context, 1 drift; Fisher's exact test, "
+                               "Benjamini–Hochberg at α = 0.05")
     assert lines[3] == "Findings    1 beyond chance, smallest q first"
     assert lines[5] == "1. pick-up(bot, caddy) [Π] (ground)  atom: looked(?r)"
     assert lines[6] == "     with looked(?r): 36 of 40 succeeded (0.900)"
@@ -227,6 +228,14 @@ def test_cli_says_nothing_beyond_chance(tmp_path: Path, shuttle: Domain,
     assert "closest: pick-up(bot, caddy) [Π], atom looked(?r)" in out
     data = document(run("--db", db, "--alpha", "1e-9", "--json")[1])
     assert data["findings"] == [] and data["closest"]["candidate"] == "looked(?r)"
+    assert data["others"] == [] and data["tests_by_kind"] == {"atom": 1, "context": 0,
+                                                              "drift": 1}
+    code, out, _ = run("--db", db, "--alpha", "1e-9", "--top", "5")
+    assert "Not beyond chance: the 2 of smallest q" in out and "closest:" not in out
+    assert "- pick-up(bot, caddy) [Π] (ground)  atom: looked(?r)" in out
+    assert "- pick-up(bot, caddy) [Π] (ground)  drift: older against newer" in out
+    data = document(run("--db", db, "--alpha", "1e-9", "--top", "1", "--json")[1])
+    assert [t["candidate"] for t in data["others"]] == ["looked(?r)"]
 
 
 def test_cli_tags_and_bad_options(tmp_path: Path, shuttle: Domain,
