@@ -249,3 +249,15 @@ def test_cli_tags_and_bad_options(tmp_path: Path, shuttle: Domain,
     assert f["candidate"] == "looked(?r)" and f["equivalent"] == ["tag 'eval'", "tag 'train'"]
     code, _, err = run("--db", db, "--alpha", "2")
     assert code == 2 and err.count("\n") == 1 and "'--alpha'" in err
+
+
+def test_the_shipped_training_as_docs_experience_md_reports_it() -> None:
+    result = CliRunner().invoke(cli, ["experience", "diagnose", "--db", "default", "--json"])
+    data = document(result.stdout)
+    assert (data["keys"], data["keys_varying"], data["tests"]) == (114, 77, 237)
+    assert data["tests_by_kind"] == {"atom": 0, "context": 190, "drift": 47}
+    assert data["findings"] == []
+    closest = data["closest"]
+    assert (closest["key"], closest["candidate"]) == ("pickup(robot, screw1) [Π_1]",
+                                                      "fetch(robot, screw1, caddy)")
+    assert [(s["n"], s["successes"]) for s in closest["sides"]] == [(24, 21), (50, 50)]
