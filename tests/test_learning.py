@@ -160,10 +160,9 @@ P1_RUNS = (("ok", "ok", 20.0), ("ok", "ok", 22.0), ("ok", "ok", 24.0), ("ok", "o
 
 def todays_model(domain: Domain, observations: Iterable[Observation],
                  objects: Mapping[str, str]) -> LearnedModel:
-    """The estimator as it is before partial pooling (issue 10): every key learned from its
-    own counts alone. When pooling becomes an option, these tests pin ``pooling="none"``,
-    passed here."""
-    return LearnedModel(domain, observations, objects)
+    """The paper's estimator, every key learned from its own counts alone: ``pooling="none"``
+    (partial pooling, the default, is held by tests/test_pooling.py)."""
+    return LearnedModel(domain, observations, objects, pooling="none")
 
 
 def haul(parcel: str, pre: str, arrive: str, keep: str, duration: float) -> Observation:
