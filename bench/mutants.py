@@ -32,7 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-TESTS = ("tests/test_learning.py", "tests/test_stats.py", "tests/test_regression.py")
+TESTS = ("tests/test_learning.py", "tests/test_pooling.py", "tests/test_stats.py",
+         "tests/test_regression.py")
 LEARNING = "assess/learning.py"
 
 
@@ -86,6 +87,20 @@ MUTANTS = (
                        "strict=True))):"),)),
     Mutant("groups-share-counts", "every group's successes counted on the first group",
            LEARNING, (("counts.success[gi] += 1", "counts.success[0] += 1"),)),
+    # Partial pooling (the default estimator; assess/pooling.py).
+    Mutant("pooled-no-shrinkage", "partial pooling's success rates never shrink to the parent",
+           LEARNING, (("        if up is None or kappa is None:
+            return a0, b0, None",
+                       "        if True:
+            return a0, b0, None"),)),
+    Mutant("pooled-modes-own-only", "partial pooling's failure modes never borrow",
+           LEARNING, (("lam = self._lambda(action, gi, level) if up is not None else None",
+                       "lam = None"),)),
+    Mutant("pooled-durations-own-only", "partial pooling's durations never mix in the parent",
+           LEARNING, (("kd = self._duration_kappa(action, label, level)", "kd = None"),)),
+    Mutant("pooled-only-child-borrows", "a parent's only key shrinks toward its own data",
+           LEARNING, (("while (up := self._parent(level, key)) is not None and "
+                       "self._child_count(*up) == 1:", "while False:"),)),
 )
 
 
