@@ -89,10 +89,8 @@ MUTANTS = (
            LEARNING, (("counts.success[gi] += 1", "counts.success[0] += 1"),)),
     # Partial pooling (the default estimator; assess/pooling.py).
     Mutant("pooled-no-shrinkage", "partial pooling's success rates never shrink to the parent",
-           LEARNING, (("        if up is None or kappa is None:
-            return a0, b0, None",
-                       "        if True:
-            return a0, b0, None"),)),
+           LEARNING, (("        if up is None or kappa is None:\n            return a0, b0, None",
+                       "        if True:\n            return a0, b0, None"),)),
     Mutant("pooled-modes-own-only", "partial pooling's failure modes never borrow",
            LEARNING, (("lam = self._lambda(action, gi, level) if up is not None else None",
                        "lam = None"),)),
