@@ -51,7 +51,8 @@ def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option("--seed", type=int, default=0, show_default=True,
                      help="Random seed: same seed, same numbers.")(f)
     f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
-                     help="Monte-Carlo runs.")(f)
+                     help="Monte-Carlo runs (1,000 give one task's P(success) to about ±0.03; "
+                     "'run' simulates 10,000 to separate plans a few points apart).")(f)
     return f
 
 

@@ -48,22 +48,26 @@ def _read_runs(path: str) -> dict[str, dict[str, Any]]:
     return out
 
 
-@click.command()
+@click.command(short_help="Simulate a task, execute it in the arena, compare the two.")
 @click.argument("task", required=False)
 @click.option("--plan", "plan_path", type=click.Path(dir_okay=False),
               help="Evaluate a plan file instead of a task.")
 @click.option("--runs", "actual", type=click.IntRange(min=1), default=15, show_default=True,
               help="Episodes executed in the arena (the paper's 15).")
 @click.option("--simulations", type=click.IntRange(min=2), default=10_000, show_default=True,
-              help="Runs simulated from the learned model.")
+              help="Runs simulated from the learned model (10,000, as 'run' ranks with: the "
+              "expected side's outcome probabilities are compared down to a few points).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
 @click.option("--db", default="arena", show_default=True,
               help="The experience the expected side learns from ('arena': the embedded "
-              "training in the arena; or a database file).")
+              "training in the arena, not the user's database as other commands default to: "
+              "an evaluation holds the training against fresh runs, and a growing database "
+              "would move what is held; or a database file).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
-              help="Directory for expected.jsonl, actual.jsonl and eval.db (resumes).")
+              help="Directory for expected.jsonl, actual.jsonl, eval.db (resumes), "
+              "report.html and its figures fig-locations and fig-durations (.png, .svg).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON.")
 @click.option("--posterior", "posterior_draws", type=click.IntRange(min=0), default=100,
               show_default=True,

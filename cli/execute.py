@@ -468,7 +468,7 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
         os.fsync(f.fileno())
 
 
-@click.command()
+@click.command(short_help="Execute a task or a plan in the Drake arena (or the stand-in).")
 @click.argument("task", required=False)
 @click.option("--plan", "plan_path", type=click.Path(dir_okay=False),
               help="Execute a plan file (one '(action arg ...)' a line) instead of a task.")

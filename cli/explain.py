@@ -209,7 +209,7 @@ def _expected(scored: Scored, actual: RunRecord, runs: int, seed: int) -> dict[s
             "duration_percentile": 100.0 * cmp["duration_percentile"]}
 
 
-@click.command()
+@click.command(short_help="Explain an executed run, step by step.")
 @click.argument("runs_file", metavar="RUNS-FILE|REPORT", type=click.Path(dir_okay=False))
 @click.option("--domain", "domain_path", type=click.Path(),
               help="Domain directory or .pddl file (default: the bundled FetchIt! domain).")

@@ -29,7 +29,7 @@ def _write_new(path: str, text: str, *, force: bool) -> None:
                           Position(path, 1, 1)) from exc
 
 
-@click.command("init")
+@click.command("init", short_help="Write a first companion file for a PDDL domain.")
 @click.argument("domain_file", type=click.Path(dir_okay=False))
 @click.option("--out", type=click.Path(dir_okay=False),
               help="Where to write the companion (default: beside DOMAIN_FILE, with the "

@@ -158,7 +158,7 @@ def _save_runs(path: str, task: str, scored: Any) -> None:
 
 # --- assess, ask, report ----------------------------------------------------------------------
 
-@cli.command()
+@cli.command(short_help="Assess a task or a plan file from experience.")
 @click.argument("task", required=False)
 @click.option("--plan", "plan_path", type=click.Path(dir_okay=False),
               help="Assess a plan file (one '(action arg ...)' a line) instead of a task.")
@@ -202,7 +202,7 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
         click.echo(assessment_text(scored.assessment))
 
 
-@cli.command()
+@cli.command(short_help="Answer a question in the paper's words.")
 @click.argument("question")
 @domain_options
 @db_option
@@ -232,7 +232,7 @@ def ask(question: str, domain_path: str | None, problem_path: str | None, db: st
         click.echo(text)
 
 
-@cli.command()
+@cli.command(short_help="The paper's FetchIt! report: fetch and assemble assessed.")
 @domain_options
 @db_option
 @sim_options
@@ -256,7 +256,7 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
 
 # --- compare ----------------------------------------------------------------------------------
 
-@cli.command()
+@cli.command(short_help="Compare expected (simulated) with actual (executed) runs.")
 @click.argument("expected", type=click.Path(dir_okay=False))
 @click.argument("actual", type=click.Path(dir_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
@@ -300,7 +300,7 @@ def _store_path(db: str | None) -> str:
     return db or default_db_path()
 
 
-@experience.command("import")
+@experience.command("import", short_help="Import JSON Lines or CSV: all records or none.")
 @click.argument("file", type=click.Path(dir_okay=False, allow_dash=True))
 @db_option
 @click.option("--domain", "domain_path", type=click.Path(),
@@ -361,7 +361,7 @@ def experience_export(db: str | None, out: str | None, tag: str | None,
         click.echo(f"exported {n} observation(s) to {out}")
 
 
-@experience.command("summary")
+@experience.command("summary", short_help="What the experience holds, and what is learned.")
 @db_option
 @domain_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
@@ -390,7 +390,7 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
 
 # --- training ---------------------------------------------------------------------------------
 
-@cli.command()
+@cli.command(short_help="Execute a training protocol, recording as it goes.")
 @click.option("--backend", type=click.Choice(["drake", "standin"]), default="drake",
               show_default=True,
               help="The world that executes: 'drake', the physical FetchIt! arena; "
@@ -402,8 +402,8 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
               "pickup).")
 @click.option("--fetches", type=click.IntRange(min=0), default=25, show_default=True)
 @click.option("--assembles", type=click.IntRange(min=0), default=25, show_default=True)
-@click.option("--parts", default=",".join(KIT), show_default=True,
-              help="The parts fetched, comma-separated.")
+@click.option("--parts", default=",".join(KIT), show_default="all six",
+              help=f"The parts fetched, comma-separated, of the kit's {', '.join(KIT)}.")
 @click.option("--seed", type=int, default=2019, show_default=True)
 @click.option("--db", type=click.Path(dir_okay=False), required=True,
               help="Experience database to record into (resumes what is there).")
@@ -468,7 +468,7 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
 
 # --- domains ----------------------------------------------------------------------------------
 
-@cli.command("check")
+@cli.command("check", short_help="Check a domain and a problem; show what was read.")
 @domain_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def check(domain_path: str | None, problem_path: str | None, as_json: bool) -> None:

@@ -121,7 +121,7 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str | Plan
     return found, info, experience
 
 
-@click.command()
+@click.command(short_help="Find k candidate plans that differ in what the robot does.")
 @domain_options
 @db_option
 @planner_options
@@ -158,7 +158,7 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
             click.echo(f"  ({' '.join((name, *args))})")
 
 
-@click.command()
+@click.command(short_help="Find k candidate plans, assess and rank them.")
 @domain_options
 @db_option
 @planner_options
@@ -170,7 +170,9 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 @click.option("--time-cost", type=float, default=0.1, show_default=True,
               help="Reward lost per second, for --by reward.")
 @click.option("--runs", type=click.IntRange(min=2), default=1000, show_default=True,
-              help="Monte-Carlo runs per plan.")
+              help="Monte-Carlo runs per plan (1,000 for a look, about ±0.03 on each "
+              "P(success); 'run' simulates 10,000 since the robot acts on its choice; --race "
+              "separates close plans with fewer).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)

@@ -61,7 +61,7 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
     return store, seeded
 
 
-@click.command("run")
+@click.command("run", short_help="The main job: plan, rank, execute, learn, compare.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="selfassess-run",
               show_default=True,
               help="Directory for ranking.html, plan.plan, replay.html, events.jsonl, "
@@ -77,8 +77,9 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
 @click.option("--by", type=click.Choice(["success", "time", "reward"]), default="success",
               show_default=True, help="What the ranking maximises.")
 @click.option("--runs", type=click.IntRange(min=2), default=10_000, show_default=True,
-              help="Monte-Carlo runs per plan (the vectorized engine makes 10,000 cheap, "
-              "and plans a few points apart separable).")
+              help="Monte-Carlo runs per plan (10,000, not the 1,000 of 'rank' and "
+              "'assess': the robot acts on the ranking, which has to separate plans a few "
+              "points apart; the vectorized engine makes that cheap).")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the simulations and of the arena episode.")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",

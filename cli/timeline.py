@@ -52,7 +52,7 @@ def write_page(events_path: str, out_dir: str) -> str:
     return write_run_page(events, out_dir, f"{len(events)} events from {events_path}")[-1]
 
 
-@click.command("timeline")
+@click.command("timeline", short_help="Draw an events file as run.html.")
 @click.argument("events_file", type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", "out_dir", type=click.Path(file_okay=False),
               default="selfassess-timeline", show_default=True,

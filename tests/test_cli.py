@@ -231,3 +231,22 @@ def test_run_refuses_to_record_into_the_embedded_experience() -> None:
     result = CliRunner().invoke(cli, ["run", "--db", "default"])
     assert result.exit_code == 2
     assert "'default' is read-only" in result.stderr and "\n" not in result.stderr.strip()
+
+
+@pytest.mark.parametrize("group", [(), ("experience",)])
+def test_the_command_lists_read_whole(group: tuple[str, ...]) -> None:
+    """click cuts a command's description at its first sentence end ('e.g.' counts) or at
+    the width: every command's line in a group's help is a whole description."""
+    out = invoke(*group, "--help")
+    lines = out.split("Commands:\n", 1)[1].splitlines()
+    assert len(lines) >= 3
+    for line in lines:
+        name, description = line.split(None, 1)
+        assert description.endswith("."), line
+        assert not description.endswith(("...", "e.g.", "i.e.")), line
+
+
+def test_train_shows_its_default_parts_whole() -> None:
+    out = invoke("train", "--help")
+    assert "[default: (all six)]" in out
+    assert "gearboxbottom." in out  # the list, wrapped at its spaces
