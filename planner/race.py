@@ -41,7 +41,7 @@ from selfassess.domains.model import Problem
 from selfassess.planner.candidates import Candidate
 from selfassess.planner.engines import to_plan
 from selfassess.planner.planfile import plan_script
-from selfassess.planner.rank import CRITERIA, Options
+from selfassess.planner.rank import CRITERIA, Options, values
 
 ALPHA = 0.05
 
@@ -75,18 +75,6 @@ class Race:
     rollouts: int
     z: float
     batch: int
-
-
-def values(success: np.ndarray, duration: np.ndarray, opts: Options) -> np.ndarray:
-    """The per-rollout value the criterion maximises."""
-    if opts.by == "success":
-        return success.astype(float)
-    if opts.by == "time":
-        return -duration
-    if opts.by == "deadline":
-        assert opts.deadline is not None
-        return (success & (duration <= opts.deadline)).astype(float)
-    return opts.reward * success - opts.time_cost * duration
 
 
 def race(problem: Problem, plans: list[Candidate], experience: Experience, *, opts: Options,

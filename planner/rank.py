@@ -15,6 +15,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from selfassess.assess import Scored, assess
 from selfassess.assess.experience import Experience
 from selfassess.assess.interpreter import Mode
@@ -123,29 +125,115 @@ def _steps_of(e: Entry) -> Counter[str]:
     return Counter(f"{n}({', '.join(a)})" for n, a in e.candidate.steps)
 
 
+def values(success: np.ndarray, duration: np.ndarray, opts: Options) -> np.ndarray:
+    """The per-rollout value the criterion maximises."""
+    if opts.by == "success":
+        return success.astype(float)
+    if opts.by == "time":
+        return -duration
+    if opts.by == "deadline":
+        if opts.deadline is None:
+            raise PlanningError("ranking by deadline needs --deadline SECONDS")
+        return (success & (duration <= opts.deadline)).astype(float)
+    return opts.reward * success - opts.time_cost * duration
+
+
+def difference(win: Entry, other: Entry, opts: Options) -> tuple[float, float, float]:
+    """The criterion's difference, winner minus runner-up in the score's units (seconds for
+    ``time``), with its 95% interval. The plans' rollouts are paired (the same seed, and
+    common random numbers under strict semantics), so the interval is that of the mean of
+    per-rollout differences; for independent rollouts the same formula is the usual
+    unpaired one."""
+    a = values(*win.scored.simulation.outcomes(), opts)
+    b = values(*other.scored.simulation.outcomes(), opts)
+    sign = -1.0 if opts.by == "time" else 1.0  # values are −duration for time
+    if len(a) == len(b):
+        d = sign * (a - b)
+        mean = float(d.mean())
+        var = float(d.var(ddof=1)) / len(d) if len(d) > 1 else 0.0
+    else:
+        mean = sign * float(a.mean() - b.mean())
+        var = sum(float(v.var(ddof=1)) / len(v) for v in (a, b) if len(v) > 1)
+    half = Z95 * math.sqrt(var)
+    return mean, mean - half, mean + half
+
+
+def _measure(e: Entry, opts: Options) -> str:
+    if opts.by == "time":
+        return f"{e.score:.0f} s"
+    return f"{e.score:.3f}" if opts.by in ("success", "deadline") else f"{e.score:.3g}"
+
+
+def _criterion(opts: Options) -> str:
+    if opts.by == "deadline":
+        return f"P(success within {opts.deadline:g} s)"
+    return {"success": "P(success)", "time": "expected duration",
+            "reward": "expected reward"}[opts.by]
+
+
+def _lead(win: Entry, other: Entry, opts: Options) -> str:
+    """The criterion's difference, in words: 'succeeds 0.120 against 0.090 (plan 1)'."""
+    mine, than = _measure(win, opts), f"{_measure(other, opts)} (plan {other.number})"
+    if opts.by == "success":
+        return f"succeeds {mine} against {than}"
+    if opts.by == "time":
+        return f"takes {mine} on average against {than}"
+    if opts.by == "deadline":
+        return f"succeeds within {opts.deadline:g} s with probability {mine} against {than}"
+    return f"has an expected reward of {mine} against {than}"
+
+
+def _aside(win: Entry, other: Entry, opts: Options) -> str:
+    """What else sets the winner apart: its time (or, ranked by time, its success)."""
+    a, b = win.scored.assessment, other.scored.assessment
+    if opts.by == "time":
+        return f"succeeds {a.success_probability:.2f} against {b.success_probability:.2f}"
+    wd = a.duration.mean if a.duration else 0.0
+    od = b.duration.mean if b.duration else 0.0
+    return f"is {wd - od:.0f} s slower" if wd > od else f"is {od - wd:.0f} s faster"
+
+
+def _why(win: Entry, other: Entry) -> str:
+    """How the winner's steps differ from the runner-up's, most telling first."""
+    avoided = _steps_of(other) - _steps_of(win)
+    gained = _steps_of(win) - _steps_of(other)
+    mlf = other.scored.assessment.most_likely_failure
+    if mlf is not None and mlf.step in avoided:
+        return f"it avoids {mlf.step}, plan {other.number}'s most likely failure " \
+               f"(p = {mlf.probability:.2f})"
+    return f"it {_difference(gained, avoided)}" if avoided or gained else ""
+
+
+def _span(mean: float, lo: float, hi: float, opts: Options) -> tuple[str, str]:
+    """The difference and its interval as text: ('0.0012', '0.00052 to 0.0019')."""
+    def num(x: float) -> str:
+        return f"{x:.1f}" if opts.by == "time" else f"{x:.2g}"
+
+    unit = " s" if opts.by == "time" else ""
+    return f"{num(mean)}{unit}", f"{num(lo)} to {num(hi)}{unit}"
+
+
 def explain(entries: tuple[Entry, ...], opts: Options) -> str:
-    """One line: why the winner beats the runner-up."""
+    """One line: why the winner is first. When the runner-up is within noise of it on the
+    criterion (the 95% interval of their paired difference holds 0), the line says so and
+    what decided; otherwise it gives the criterion's difference first."""
     win = entries[0]
     if len(entries) == 1:
         return f"plan {win.number} is the only candidate"
     other = entries[1]
-    a, b = win.scored.assessment, other.scored.assessment
-    wd = a.duration.mean if a.duration else 0.0
-    od = b.duration.mean if b.duration else 0.0
-    speed = f"is {wd - od:.0f} s slower but" if wd > od else f"is {od - wd:.0f} s faster and"
-    line = (f"plan {win.number} {speed} succeeds {a.success_probability:.2f} against "
-            f"{b.success_probability:.2f} (plan {other.number})")
-    avoided = _steps_of(other) - _steps_of(win)
-    gained = _steps_of(win) - _steps_of(other)
-    mlf = b.most_likely_failure
-    if mlf is not None and mlf.step in avoided:
-        line += f", because it avoids {mlf.step}, plan {other.number}'s most likely failure " \
-                f"(p = {mlf.probability:.2f})"
-    elif avoided or gained:
-        line += ", because it " + _difference(gained, avoided)
-    if opts.by != "success":
-        line += f"; ranked by {opts.by}: {win.score:.3g} against {other.score:.3g}"
-    return line
+    mean, lo, hi = difference(win, other, opts)
+    diff, span = _span(mean, lo, hi, opts)
+    why = _why(win, other)
+    if lo <= 0.0 <= hi:
+        decided = "the candidates' order" if mean == 0.0 else "the point estimate alone"
+        line = (f"plans {win.number} and {other.number} are within noise of each other on "
+                f"{_criterion(opts)} ({_measure(win, opts)} against {_measure(other, opts)}; "
+                f"their paired difference {diff}, 95% {span}): plan {win.number} is first "
+                f"on {decided}; it {_aside(win, other, opts)}")
+        return line + (f" and {why.removeprefix('it ')}" if why else "")
+    line = (f"plan {win.number} {_lead(win, other, opts)}, a paired difference of {diff} "
+            f"(95% {span}), and {_aside(win, other, opts)}")
+    return line + (f", because {why}" if why else "")
 
 
 def _difference(gained: Counter[str], avoided: Counter[str]) -> str:

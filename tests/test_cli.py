@@ -241,7 +241,7 @@ def test_the_command_lists_read_whole(group: tuple[str, ...]) -> None:
     lines = out.split("Commands:\n", 1)[1].splitlines()
     assert len(lines) >= 3
     for line in lines:
-        name, description = line.split(None, 1)
+        _name, description = line.split(None, 1)
         assert description.endswith("."), line
         assert not description.endswith(("...", "e.g.", "i.e.")), line
 

@@ -32,7 +32,7 @@ from selfassess.planner.engines import (
     solve_here,
 )
 from selfassess.planner.isolate import WorkerTimeout, run_isolated
-from selfassess.planner.rank import Options, rank
+from selfassess.planner.rank import Options, difference, rank
 
 from conftest import HERE, document, observe
 
@@ -122,13 +122,14 @@ def test_reduce_drops_no_op_steps_but_keeps_a_grasp(largegear: Problem) -> None:
                                        "carry", "place"]
 
 
-def routes_experience(domain: Domain) -> Experience:
+def routes_experience(domain: Domain, safe: int = 90, risky: int = 50) -> Experience:
+    """100 drives by each route, ``safe`` and ``risky`` of them successful."""
     at_a = frozenset({Atom("at", ("bot", "a"))})
     obs = []
     for i in range(100):
-        obs.append(observe(domain, "go-safe", ("bot", "a", "b"), at_a, {"success": i < 90},
+        obs.append(observe(domain, "go-safe", ("bot", "a", "b"), at_a, {"success": i < safe},
                            {"success": "stuck"}, duration=20.0))
-        obs.append(observe(domain, "go-risky", ("bot", "a", "b"), at_a, {"success": i < 50},
+        obs.append(observe(domain, "go-risky", ("bot", "a", "b"), at_a, {"success": i < risky},
                            {"success": "stuck"}, duration=10.0))
     return Experience(tuple(o.with_uid() for o in obs), "routes test experience")
 
@@ -153,7 +154,38 @@ def test_ranking_winner_is_known_exactly(routes: tuple[Domain, Problem], by: str
     assert abs(safe.scored.assessment.success_probability - 91 / 102) < 0.05
     assert abs(risky.scored.assessment.success_probability - 51 / 102) < 0.05
     if by == "success":
-        assert "succeeds" in r.reason and f"plan {r.entries[0].number}" in r.reason
+        # 0.89 against 0.50 over 2000 paired runs: far beyond noise, the difference first.
+        win, other = r.entries[0].number, r.entries[1].number
+        assert re.fullmatch(rf"plan {win} succeeds 0\.8\d\d against 0\.[45]\d\d \(plan "
+                            rf"{other}\), a paired difference of 0\.[34]\d? \(95% 0\.\d+ "
+                            r"to 0\.\d+\), and is 10 s slower, because it avoids "
+                            rf"go-risky\(bot, a, b\), plan {other}'s most likely failure "
+                            r"\(p = 0\.[45]\d\)", r.reason)
+
+
+def test_a_choice_within_noise_says_so_and_what_decided(
+        routes: tuple[Domain, Problem]) -> None:
+    """Both routes succeed 70 times in 100: their P(success) differ by noise alone, and the
+    reason says so, names what decided (the point estimate), and what else differs."""
+    domain, problem = routes
+    spec = engine_spec("pyperplan")
+    found = candidates(problem, spec, prepare(problem, spec), k=3, timeout=30)
+    r = rank(problem, list(found.plans), routes_experience(domain, 70, 70),
+             opts=Options("success"), runs=2000, seed=1, mode="strict", task="a to b",
+             planner={"engine": "pyperplan", "method": "eliminate"})
+    win, other = r.entries
+    mean, lo, hi = difference(win, other, Options("success"))
+    # Independent draws (the routes are different actions): the interval's half-width is
+    # about 1.96 * sqrt(2 * 0.7 * 0.3 / 2000) = 0.028.
+    assert lo < 0 < hi and 0.02 < (hi - lo) / 2 < 0.04
+    assert mean == pytest.approx(win.score - other.score)
+    assert r.reason.startswith(f"plans {win.number} and {other.number} are within noise of "
+                               f"each other on P(success) ({win.score:.3f} against "
+                               f"{other.score:.3f}; their paired difference ")
+    assert f"plan {win.number} is first on the point estimate alone; it is 10 s " in r.reason
+    loser = other.candidate.steps[0][0]
+    assert r.reason.endswith(f"and avoids {loser}(bot, a, b), plan {other.number}'s most "
+                             "likely failure (p = 0.30)")
 
 
 def test_risk_aware_costs_prefer_the_reliable_route(routes: tuple[Domain, Problem]) -> None:
