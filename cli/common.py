@@ -13,6 +13,7 @@ import click
 
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.model import Domain, Problem
+from selfassess.domains.names import check_task
 
 
 def domain_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -64,8 +65,13 @@ def engine_option(f: Callable[..., Any]) -> Callable[..., Any]:
                         "interpreter, one run at a time (the executable specification).")(f)
 
 
-def load(domain_path: str | None, problem_path: str | None) -> tuple[Domain, Problem]:
-    """The domain and the problem the user chose, or the defaults."""
+def load(domain_path: str | None, problem_path: str | None, *,
+         task: str | None = None) -> tuple[Domain, Problem]:
+    """The domain and the problem the user chose, or the defaults. With ``task``, its names
+    are first checked against a quick scan of the files, so that a misspelt object is
+    reported before unified-planning is loaded (seconds), in the words of the full check."""
+    if task is not None:
+        check_task(task, domain_path or bundled_domain_dir(), problem_path)
     domain = load_domain(domain_path or bundled_domain_dir())
     path = problem_path or domain.default_problem
     if path is None:

@@ -86,7 +86,7 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
     from selfassess.cli.render import comparison_text
     from selfassess.drake_arena.world import Arenas
 
-    domain, problem = load(domain_path, problem_path)
+    domain, problem = load(domain_path, problem_path, task=None if plan_path else task)
     parsed = task_or_plan(task, plan_path, problem)
     Arenas.check(domain, parsed.target, parsed.call.args)
     label = f"plan {plan_path}" if plan_path else str(parsed)

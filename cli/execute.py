@@ -509,7 +509,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     Episode i of a run with --seed S is seeded by (S, i): the same options give the same
     episodes.
     """
-    domain, problem = load(domain_path, problem_path)
+    domain, problem = load(domain_path, problem_path, task=None if plan_path else task)
     parsed = task_or_plan(task, plan_path, problem)
     if replay_path and episodes > 1:
         raise click.UsageError("--record writes the replay of one episode: drop --episodes")

@@ -181,7 +181,7 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
 
     if (task is None) == (plan_path is None):
         raise click.UsageError("give either a TASK or --plan FILE")
-    _, problem = load(domain_path, problem_path)
+    _, problem = load(domain_path, problem_path, task=task)
     changed = _changed(problem, set_atoms, unset, without)
     label = None
     if plan_path is not None:

@@ -16,7 +16,7 @@ from selfassess.domains.formulas import Signature
 from selfassess.domains.model import TRUE, Action, Domain, Problem, SuccessGroup
 from selfassess.domains.pddl import precondition_dnf, read_domain_file, read_problem_file
 
-__all__ = ["COMPANION_SUFFIX", "bundled_domain_dir", "load_domain", "load_problem"]
+__all__ = ["COMPANION_SUFFIX", "bundled_domain_dir", "domain_files", "load_domain", "load_problem"]
 
 COMPANION_SUFFIX = ".assess"
 
@@ -29,7 +29,9 @@ def bundled_domain_dir(name: str = "fetchit") -> str:
     return path
 
 
-def _paths(path: str) -> tuple[str, str | None]:
+def domain_files(path: str) -> tuple[str, str | None]:
+    """The domain file a --domain PATH names (a directory holding domain.pddl, or the file)
+    and its companion beside it, if there is one."""
     domain = os.path.join(path, "domain.pddl") if os.path.isdir(path) else path
     if not os.path.isfile(domain):
         raise DomainError(f"no domain file '{domain}' (give a directory holding domain.pddl "
@@ -42,7 +44,7 @@ def load_domain(path: str, *, companion: bool = True) -> Domain:
     """Read a domain from a directory holding ``domain.pddl`` (and ``domain.assess``), or
     from a ``.pddl`` file whose companion, if any, stands beside it; with ``companion``
     False, the PDDL file alone."""
-    domain_path, companion_path = _paths(path)
+    domain_path, companion_path = domain_files(path)
     if not companion:
         companion_path = None
     pddl = read_domain_file(domain_path)

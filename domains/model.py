@@ -241,6 +241,17 @@ class Script:
     goal: Dnf | None = None
 
 
+def ancestors(types: Mapping[str, str | None], typ: str) -> list[str]:
+    """``typ`` and its super-types in the hierarchy ``types`` (type → parent), nearest
+    first."""
+    out: list[str] = []
+    cur: str | None = typ
+    while cur is not None and cur not in out:
+        out.append(cur)
+        cur = types.get(cur)
+    return out
+
+
 @dataclass(frozen=True)
 class Domain:
     """A domain: PDDL signature and actions, plus the companion's scripts and extras."""
@@ -258,12 +269,7 @@ class Domain:
 
     def ancestors(self, typ: str) -> list[str]:
         """``typ`` and its super-types, nearest first."""
-        out: list[str] = []
-        cur: str | None = typ
-        while cur is not None and cur not in out:
-            out.append(cur)
-            cur = self.types.get(cur)
-        return out
+        return ancestors(self.types, typ)
 
     def is_subtype(self, typ: str, of: str) -> bool:
         """Whether an object of type ``typ`` may stand where ``of`` is expected."""

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from selfassess.domains.errors import Position, TaskError, choices
-from selfassess.domains.model import Action, Call, Param, Problem, Script
+from selfassess.domains.model import Action, Call, Param, Problem, Script, ancestors
 
 _TASK = re.compile(r"^\s*([A-Za-z][\w-]*)\s*(?:\((.*)\))?\s*$")
 
@@ -22,8 +23,37 @@ class Task:
         return str(self.call)
 
 
-def parse_task(text: str, problem: Problem, *, source: str = "<task>") -> Task:
-    """Read ``name(arg, ...)`` (or ``(name arg ...)``) and check it against the problem."""
+@dataclass(frozen=True)
+class Names:
+    """What a call's names are checked against: each action's and script's parameters, the
+    problem's objects (constants included) with their types, and the type hierarchy. A
+    problem gives them (:meth:`of`), and so does a quick scan of the files
+    (:mod:`selfassess.domains.names`), so both check a task with the same words."""
+
+    callables: Mapping[str, tuple[Param, ...]]
+    objects: Mapping[str, str]
+    types: Mapping[str, str | None]
+
+    @classmethod
+    def of(cls, problem: Problem) -> Names:
+        """The names of a problem that has been read."""
+        d = problem.domain
+        params = {n: a.params for n, a in d.actions.items()}
+        params.update({n: s.params for n, s in d.scripts.items()})
+        return cls(params, problem.objects, d.types)
+
+    def objects_of(self, typ: str) -> list[str]:
+        """Objects that may stand where ``typ`` is asked, sorted."""
+        return sorted(o for o, t in self.objects.items() if self.is_subtype(t, typ))
+
+    def is_subtype(self, typ: str, of: str) -> bool:
+        """Whether an object of type ``typ`` may stand where ``of`` is expected."""
+        return of == "object" or of in ancestors(self.types, typ)
+
+
+def split_task(text: str, source: str = "<task>") -> tuple[str, list[str], Position]:
+    """Read ``name(arg, ...)`` (or ``(name arg ...)``) into its name, its arguments and the
+    name's position; nothing is checked against a domain yet."""
     stripped = text.strip()
     if stripped.startswith("("):
         inner = stripped[1:-1] if stripped.endswith(")") else stripped[1:]
@@ -38,35 +68,46 @@ def parse_task(text: str, problem: Problem, *, source: str = "<task>") -> Task:
         args = [a.strip() for a in m.group(2).split(",")] if m.group(2) else []
         if any(not a for a in args):
             raise TaskError(f"empty argument in task '{text}'", Position(source, 1, 1))
-    col = max(text.find(name), 0) + 1
-    return ground_call(name, args, problem, Position(source, 1, col))
+    return name, args, Position(source, 1, max(text.find(name), 0) + 1)
 
 
-def ground_call(name: str, args: list[str], problem: Problem, pos: Position) -> Task:
-    """Check a call's name, arity, objects and types against the problem's domain."""
-    domain = problem.domain
+def parse_task(text: str, problem: Problem, *, source: str = "<task>") -> Task:
+    """Read ``name(arg, ...)`` (or ``(name arg ...)``) and check it against the problem."""
+    name, args, pos = split_task(text, source)
+    return ground_call(name, args, problem, pos)
+
+
+def check_call(name: str, args: list[str], names: Names, pos: Position) -> tuple[str, ...]:
+    """Check a call's name, arity, objects and types; returns its arguments, lower case."""
     key = name.lower()
-    target: Action | Script | None = domain.actions.get(key) or domain.scripts.get(key)
-    if target is None:
+    params = names.callables.get(key)
+    if params is None:
         raise TaskError(f"unknown action or script '{name}'; valid: "
-                        f"{choices(domain.callables())}", pos)
-    params: tuple[Param, ...] = target.params
+                        f"{choices(names.callables)}", pos)
     if len(args) != len(params):
         raise TaskError(f"'{key}' takes {len(params)} argument(s) "
                         f"({', '.join(p.name + ' - ' + p.type for p in params)}), "
                         f"given {len(args)}", pos)
-    lowered = [a.lower() for a in args]
+    lowered = tuple(a.lower() for a in args)
     for arg, param in zip(lowered, params, strict=True):
-        if arg not in problem.objects:
+        if arg not in names.objects:
             raise TaskError(f"unknown object '{arg}'; objects of type {param.type}: "
-                            f"{choices(objects_of(problem, param.type))}", pos)
-        if not domain.is_subtype(problem.objects[arg], param.type):
-            raise TaskError(f"type mismatch: '{arg}' is a {problem.objects[arg]}, but "
+                            f"{choices(names.objects_of(param.type))}", pos)
+        if not names.is_subtype(names.objects[arg], param.type):
+            raise TaskError(f"type mismatch: '{arg}' is a {names.objects[arg]}, but "
                             f"argument {param.name} of '{key}' must be a {param.type}; "
-                            f"valid: {choices(objects_of(problem, param.type))}", pos)
-    return Task(Call(key, tuple(lowered), pos), target)
+                            f"valid: {choices(names.objects_of(param.type))}", pos)
+    return lowered
+
+
+def ground_call(name: str, args: list[str], problem: Problem, pos: Position) -> Task:
+    """Check a call's name, arity, objects and types against the problem's domain."""
+    lowered = check_call(name, args, Names.of(problem), pos)
+    key = name.lower()
+    target: Action | Script = problem.domain.actions.get(key) or problem.domain.scripts[key]
+    return Task(Call(key, lowered, pos), target)
 
 
 def objects_of(problem: Problem, typ: str) -> list[str]:
     """Objects of the problem (constants included) that may stand where ``typ`` is asked."""
-    return sorted(o for o, t in problem.objects.items() if problem.domain.is_subtype(t, typ))
+    return Names.of(problem).objects_of(typ)
