@@ -552,6 +552,12 @@ class ExperienceStore:
         rows = self._db.execute(sql + " GROUP BY domain, fingerprint", params).fetchall()
         return {(DomainTag(d, f) if d is not None else None): int(n) for d, f, n in rows}
 
+    def has_episode(self, episode: str) -> bool:
+        """Whether any observation of ``episode`` is stored (one indexed look-up)."""
+        row = self._db.execute("SELECT 1 FROM observations WHERE episode = ? LIMIT 1",
+                               (episode,)).fetchone()
+        return row is not None
+
     def episodes(self) -> set[str]:
         """The episode identifiers present, for resuming long runs."""
         rows = self._db.execute("SELECT DISTINCT episode FROM observations "

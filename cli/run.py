@@ -11,12 +11,22 @@
 The experience lives in a database that grows with every run (``--db``, else
 ``$SELFASSESS_DB``, else the user data directory's); a new one starts from the embedded
 training, so the first run already knows what the training taught.
+
+Each run draws a fresh seed unless ``--seed`` repeats one. An episode is named by what
+determines it physically (:func:`episode_id`), so a repeat is recognised: it is executed,
+but its observations are not recorded again, and the experience counts each physical
+episode once. Each run's outputs go to a directory of their own under ``--out``, with
+``latest`` pointing at the last one finished.
 """
 
 from __future__ import annotations
 
+import hashlib
+import itertools
+import json
 import os
-import time
+import secrets
+import uuid
 from typing import Any, cast
 
 import click
@@ -31,8 +41,8 @@ from selfassess.cli.common import (
     progress,
 )
 from selfassess.cli.execute import recover_options
-from selfassess.domains.identity import domain_tag
-from selfassess.domains.model import Domain
+from selfassess.domains.identity import DomainTag, domain_tag
+from selfassess.domains.model import Atom, Domain
 
 SCHEMA = "selfassess.run-report/1"
 
@@ -46,6 +56,44 @@ def _atomic(path: str, text: str) -> None:
     with open(tmp, "w", encoding="utf-8") as f:
         f.write(text if text.endswith("\n") else text + "\n")
     os.replace(tmp, path)
+
+
+def episode_id(seed: int, steps: list[str], *, mode: str, recovery: tuple[Any, ...],
+               start: frozenset[Atom], domain: DomainTag) -> str:
+    """The id of the physical episode a run executes: ``run-s<seed>-<12 hex>``, the hex a
+    SHA-256 digest of what else determines it (the plan's steps, the semantics, the
+    recovery settings, the initial state, the domain). With ``--recover replan`` the plans
+    after a switch are chosen from the experience as it then stands, so a repeat can go
+    otherwise after its first switch; everything up to it is the same episode."""
+    what = {"steps": steps, "mode": mode, "recovery": list(recovery),
+            "start": sorted(map(str, start)), "domain": [domain.name, domain.fingerprint]}
+    digest = hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:12]
+    return f"run-s{seed}-{digest}"
+
+
+def claim_run_dir(parent: str, name: str) -> str:
+    """A new directory for one run's outputs, ``PARENT/NAME`` (``NAME-2``, ``NAME-3``, ...
+    when taken, as by a repeat): ``os.mkdir`` either creates it or fails, so no two runs
+    ever write into one, and nothing earlier is overwritten."""
+    os.makedirs(parent, exist_ok=True)
+    for i in itertools.count(1):
+        path = os.path.join(parent, name if i == 1 else f"{name}-{i}")
+        try:
+            os.mkdir(path)
+            return path
+        except FileExistsError:
+            continue
+    raise AssertionError("unreachable")  # itertools.count never ends
+
+
+def point_latest(parent: str, run_dir: str) -> str:
+    """Point ``PARENT/latest`` at ``run_dir`` (a relative symbolic link), replaced in one
+    step: a reader sees the old link or the new one, never none."""
+    latest = os.path.join(parent, "latest")
+    tmp = os.path.join(parent, f".latest-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    os.symlink(os.path.relpath(run_dir, parent), tmp)
+    os.replace(tmp, latest)
+    return latest
 
 
 def open_store(path: str, domain: Domain) -> tuple[Any, int]:
@@ -64,8 +112,9 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
 @click.command("run", short_help="The main job: plan, rank, execute, learn, compare.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="selfassess-run",
               show_default=True,
-              help="Directory for ranking.html, plan.plan, replay.html, events.jsonl, "
-              "run.html and report.json.")
+              help="Directory of the runs: each writes ranking.html, plan.plan, replay.html, "
+              "events.jsonl, run.html and report.json into OUT/EPISODE/ (EPISODE-2, ... for "
+              "a repeat), and OUT/latest points at the last one.")
 @click.option("--db", type=click.Path(dir_okay=False),
               help="Experience database the run learns from and records into (default: "
               "$SELFASSESS_DB, else the user data directory's); a new one starts from the "
@@ -80,8 +129,10 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
               help="Monte-Carlo runs per plan (10,000, not the 1,000 of 'rank' and "
               "'assess': the robot acts on the ranking, which has to separate plans a few "
               "points apart; the vectorized engine makes that cheap).")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the simulations and of the arena episode.")
+@click.option("--seed", type=click.IntRange(min=0),
+              help="Seed of the simulations and of the arena episode (default: a fresh one "
+              "each run, printed; give it to repeat a run exactly, which records nothing "
+              "the experience already holds).")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
 @click.option("--no-replay", is_flag=True, help="Do not write the Meshcat replay.")
@@ -90,7 +141,8 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
               help="Print the report as JSON (docs/json.md) instead of text.")
 @recover_options
 @domain_options
-def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, seed: int,
+def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
+        seed: int | None,
         mode: str, no_replay: bool, engine: str, as_json: bool, recover: str,
         replan_below: float | None, max_replans: int, domain_path: str | None,
         problem_path: str | None) -> None:
@@ -124,6 +176,8 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
     from selfassess.planner.replan import Replanner
 
     echo = (lambda _text: None) if as_json else click.echo
+    drawn = seed is None
+    seed = secrets.randbelow(2**31) if seed is None else seed
     domain, problem = load(domain_path, problem_path)
     check_registry(domain)
     path = db or os.environ.get("SELFASSESS_DB") or default_db_path()
@@ -131,7 +185,6 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         raise click.BadParameter(f"the embedded experience '{path}' is read-only and the run "
                                  "records into its database: give a file (a new one starts "
                                  "from the embedded training)", param_hint="'--db'")
-    os.makedirs(out_dir, exist_ok=True)
     store, seeded = open_store(path, domain)
     try:
         goal = f"the goal of {os.path.basename(problem.path)}"
@@ -157,41 +210,50 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                               opts=Options(by), runs=runs, seed=seed,
                               mode=cast(Mode, mode), task=goal, planner=info,
                               progress=step, engine=engine)
-        _atomic(os.path.join(out_dir, "ranking.html"), render.page(ranking))
+        chosen = ranking.entries[0]
+        episode = episode_id(seed, chosen.steps, mode=mode,
+                             recovery=(recover, replan_below, max_replans)
+                             if recover != "none" else (recover,),
+                             start=problem.init, domain=domain_tag(domain))
+        # A repeat of an episode the experience holds is executed (the user asked for it)
+        # but not recorded: one physical episode counted twice would bias what is learned.
+        recording = not store.has_episode(episode)
+        run_dir = claim_run_dir(out_dir, episode)
+        _atomic(os.path.join(run_dir, "ranking.html"), render.page(ranking))
         if not as_json:
             # The table and the reason for the choice; the plans' steps are in ranking.html.
             for line in render.text(ranking).split("\n\nplan ")[0].splitlines():
                 echo(f"      {line}" if line else "")
-            echo(f"      wrote {os.path.join(out_dir, 'ranking.html')}")
+            echo(f"      wrote {os.path.join(run_dir, 'ranking.html')}")
 
-        chosen = ranking.entries[0]
         plan = to_plan(chosen.candidate.steps, f"candidate {chosen.number}")
-        plan_path = os.path.join(out_dir, "plan.plan")
+        plan_path = os.path.join(run_dir, "plan.plan")
         write_plan(plan, plan_path)
         script = plan_script(plan, problem)
         parsed = Task(Call(script.name, (), script.pos), script)
-        replay_path = None if no_replay else os.path.join(out_dir, "replay.html")
+        replay_path = None if no_replay else os.path.join(run_dir, "replay.html")
         if not as_json:
             _say(3, f"executing plan {chosen.number} ({len(chosen.candidate.steps)} steps, "
-                 f"written to {plan_path}) in the Drake arena, seed {seed}")
+                 f"written to {plan_path}) in the Drake arena, seed {seed}"
+                 + (f" (drawn; '--seed {seed}' repeats this run)" if drawn else ""))
+            if not recording:
+                echo(f"      {_repeat(episode)}")
         # Replans plan as step 1 did, and rank from the experience as it grows.
         recovery = recovery_of(recover, replan_below, max_replans,
                                Replanner(path, planner, k, cannot, runs, seed, mode))
         runner = Episodes(domain, problem, parsed, backend="drake", mode=cast(Mode, mode),
                           tag="train", replay=None if no_replay else Replay(),
                           recovery=recovery)
-        episode = f"run-{seed}-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
         seen: list[Observation] = []
         total = len(chosen.candidate.steps)
         # After every action, the rest of the plan re-assessed from where the robot is.
-        events_path = os.path.join(out_dir, "events.jsonl")
-        if os.path.exists(events_path):
-            os.unlink(events_path)
+        events_path = os.path.join(run_dir, "events.jsonl")
         events = Events(events_path, problem, parsed, path, mode=mode, runs=runs, seed=seed,
                         alerts=Alerts(), live=False)
 
         def record(obs: Observation) -> Any:
-            store.add(obs)  # committed before the next action starts: a crash loses nothing
+            if recording:
+                store.add(obs)  # committed before the next action starts: a crash loses none
             if not seen:
                 events.begin(runner.start, episode)
             seen.append(obs)
@@ -216,7 +278,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                 events.begin(runner.start, episode)
         finally:
             events.close()
-        run_page = write_page(events_path, out_dir)
+        run_page = write_page(events_path, run_dir)
         actual = RunRecord.of(f"plan {chosen.number}", done)
         if not as_json:
             verdict = "success" if done.success else \
@@ -236,7 +298,9 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         p1 = again.assessment.success_probability
         if not as_json:
             _say(4, f"learning: {len(seen)} observation(s) recorded into {path} "
-                 f"(episode {episode}); {before_n} → {len(after.observations)} observations")
+                 f"(episode {episode}); {before_n} → {len(after.observations)} observations"
+                 if recording else f"learning: nothing recorded into {path}, "
+                 f"{len(after.observations)} observations: {_repeat(episode)}")
             echo(f"      plan {chosen.number}'s P(success), same random numbers: "
                  f"{p0:.4f} → {p1:.4f}")
 
@@ -248,7 +312,8 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                 echo(f"      {line}")
         report = {
             "schema": SCHEMA, "goal": goal, "problem": os.path.abspath(problem.path),
-            "database": path, "seeded": seeded,
+            "database": path, "seeded": seeded, "seed": seed, "recorded": recording,
+            "directory": run_dir,
             "ranking": ranking_json(ranking), "chosen": chosen.number,
             "plan_file": plan_path, "episode": episode, "replay": replay_path,
             "events": events_path, "timeline": run_page,
@@ -266,13 +331,19 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                        "success_probability_before": p0, "success_probability_after": p1},
             "comparison": cmp,
         }
-        _atomic(os.path.join(out_dir, "report.json"), json_text(report))
+        _atomic(os.path.join(run_dir, "report.json"), json_text(report))
+        latest = point_latest(out_dir, run_dir)
         if as_json:
             emit_json(report)
         else:
-            echo(f"      wrote {os.path.join(out_dir, 'report.json')}")
+            echo(f"      wrote {os.path.join(run_dir, 'report.json')}; {latest} points there")
     finally:
         store.close()
+
+
+def _repeat(episode: str) -> str:
+    return (f"episode {episode} is already in the experience: this repeat is executed but "
+            "not recorded, so one physical episode is not counted twice")
 
 
 def _one_run_lines(cmp: dict[str, Any]) -> list[str]:

@@ -1,0 +1,108 @@
+"""``selfassess run``: a fresh seed each run, an episode named by what determines it, a repeat
+executed but not recorded twice, and each run's outputs kept in a directory of their own."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from selfassess.assess.experience import ExperienceStore, Observation
+from selfassess.cli.run import claim_run_dir, episode_id, point_latest
+from selfassess.domains import bundled_domain_dir
+from selfassess.domains.identity import DomainTag
+from selfassess.domains.model import Atom
+
+from conftest import document
+
+START = frozenset({Atom("at", ("robot", "caddy"))})
+TAG = DomainTag("fetchit", "0123456789abcdef")
+STEPS = ["opengripper(robot)", "goto(robot, largegear, caddy)"]
+
+
+def _id(seed: int = 3, steps: list[str] = STEPS, mode: str = "strict",
+        recovery: tuple[object, ...] = ("none",), start: frozenset[Atom] = START) -> str:
+    return episode_id(seed, steps, mode=mode, recovery=recovery, start=start, domain=TAG)
+
+
+def test_an_episode_is_named_by_what_determines_it() -> None:
+    assert re.fullmatch(r"run-s3-[0-9a-f]{12}", _id())
+    assert _id() == _id()
+    others = [_id(seed=4), _id(steps=STEPS[:1]), _id(mode="monitor"),
+              _id(recovery=("replan", None, 3)), _id(start=frozenset())]
+    assert len({_id(), *others}) == 1 + len(others)
+
+
+def test_each_run_claims_a_new_directory_and_latest_follows(tmp_path: Path) -> None:
+    parent = str(tmp_path / "out")
+    first = claim_run_dir(parent, "run-s3-abc")
+    (Path(first) / "report.json").write_text("{}", encoding="utf-8")
+    second = claim_run_dir(parent, "run-s3-abc")
+    assert (first, second) == (os.path.join(parent, "run-s3-abc"),
+                               os.path.join(parent, "run-s3-abc-2"))
+    assert (Path(first) / "report.json").exists()  # nothing earlier is overwritten
+    latest = point_latest(parent, first)
+    assert os.readlink(latest) == "run-s3-abc"  # relative: the tree can be moved
+    point_latest(parent, second)
+    assert os.readlink(latest) == "run-s3-abc-2"
+    assert sorted(os.listdir(parent)) == ["latest", "run-s3-abc", "run-s3-abc-2"]
+
+
+def test_the_store_knows_its_episodes(tmp_path: Path) -> None:
+    with ExperienceStore(str(tmp_path / "x.db")) as store:
+        assert not store.has_episode("run-s3-abc")
+        store.add(Observation("opengripper", ("robot",), START, START, 1.0,
+                              episode="run-s3-abc"))
+        assert store.has_episode("run-s3-abc") and not store.has_episode("run-s3-ab")
+
+
+@pytest.mark.slow
+def test_a_drawn_seed_repeated_is_executed_but_not_recorded(tmp_path: Path) -> None:
+    """A run without --seed draws one and says how to repeat it; the repeat executes the
+    same episode, records nothing, and leaves the first run's outputs where they were."""
+    exe = os.path.join(os.path.dirname(sys.executable), "selfassess")
+    db = tmp_path / "experience.db"
+    problem = os.path.join(bundled_domain_dir(), "problems", "fetch-largegear.pddl")
+    argv = [exe, "run", "--problem", problem, "-k", "2", "--runs", "200", "--no-replay",
+            "--db", str(db)]
+
+    def run(*extra: str) -> tuple[str, dict[str, object]]:
+        out = subprocess.run([*argv, *extra], capture_output=True, text=True, check=True,
+                             cwd=tmp_path).stdout
+        return out, document((tmp_path / "selfassess-run" / "latest" / "report.json")
+                             .read_text(encoding="utf-8"))
+
+    def count() -> int:
+        with sqlite3.connect(db) as con:
+            return int(con.execute("SELECT count(*) FROM observations").fetchone()[0])
+
+    out, first = run()
+    m = re.search(r"seed (\d+) \(drawn; '--seed (\d+)' repeats this run\)", out)
+    assert m is not None and m.group(1) == m.group(2) == str(first["seed"]), out
+    assert first["recorded"] is True and first["episode"] == \
+        f"run-s{first['seed']}-{str(first['episode']).rsplit('-', 1)[1]}"
+    n = count()
+    assert n == first["update"]["observations_after"]  # type: ignore[index]
+
+    out, again = run("--seed", m.group(1))
+    assert "(drawn" not in out
+    said = f"episode {first['episode']} is already in the experience: this repeat is " \
+           "executed but not recorded"
+    assert out.count(said) == 2  # at step 3, and at step 4
+    assert again["recorded"] is False and again["episode"] == first["episode"]
+    assert count() == n  # nothing added twice
+    same = ("success", "duration", "failure_location", "observations", "plan")
+    assert {k: again["execution"][k] for k in same} == \
+        {k: first["execution"][k] for k in same}  # type: ignore[index]
+    runs = tmp_path / "selfassess-run"
+    assert os.path.isfile(str(first["directory"]).replace("selfassess-run", str(runs), 1)
+                          + "/report.json")
+    assert sorted(os.listdir(runs)) == sorted(["latest", str(first["episode"]),
+                                               f"{first['episode']}-2"])
+    assert json.loads((runs / str(first["episode"]) / "report.json").read_text())["recorded"]
