@@ -56,7 +56,10 @@ class Replay:
         self.meshcat = Meshcat()
 
     def start(self, station: Any) -> None:
-        """Record from now on."""
+        """Record from now on, the camera overlooking the arena (the replay keeps it)."""
+        from selfassess.drake_arena.station import overview_camera
+
+        self.meshcat.SetCameraPose(*overview_camera(station.scenario.arena))
         station.visualizer.StartRecording(set_transforms_while_recording=False)
 
     def write(self, station: Any, path: str) -> None:

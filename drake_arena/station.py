@@ -31,7 +31,7 @@ from pydrake.all import (
 )
 
 from selfassess.drake_arena import models
-from selfassess.drake_arena.scenario import Part, Scenario
+from selfassess.drake_arena.scenario import Arena, Part, Scenario
 
 # PD gains per joint group: stiff enough to track at the Fetch's speeds. A finger commanded
 # shut squeezes with kp times how far the part holds it open, up to its 60 N force limit
@@ -352,6 +352,17 @@ class Station:
             if (a in c.a and b in c.b) or (a in c.b and b in c.a):
                 return c.kind
         return None
+
+
+def overview_camera(arena: Arena) -> tuple[np.ndarray, np.ndarray]:
+    """Where a viewer's camera overlooks the arena from: ``p_WC`` above and outside one
+    corner, and the point ``p_WT`` it looks at, over the centre of the floor. Looking down
+    at about 50° over the corner, no wall hides the floor or the tables (a view from the
+    side lost the near half behind the near wall)."""
+    half = arena.size / 2
+    p_WC = np.array([-(half + 0.1), -(half + 0.1), 1.1 * arena.size])
+    p_WT = np.array([0.0, 0.0, 0.4])
+    return p_WC, p_WT
 
 
 def base_path(start: tuple[float, float, float], goal: tuple[float, float, float], *,
