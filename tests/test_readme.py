@@ -1,13 +1,15 @@
-"""The README's quickstart: its two commands stay what CI runs, and the main job runs."""
+"""The README's quickstart: its two commands stay what CI runs; its examples print what the
+README shows (made by tests/readme_examples.py), and the main job's writes what it says."""
 
 from __future__ import annotations
 
+import base64
 import os
 import re
 import shlex
 import sqlite3
-import subprocess
-import sys
+
+from readme_examples import examples, execute, masked, readme
 
 from conftest import document
 
@@ -33,27 +35,35 @@ def test_ci_runs_the_readme_test_command() -> None:
         assert quickstart()[1] in f.read().splitlines()
 
 
+def _example(name: str) -> tuple[str, str]:
+    """The README's example of ``selfassess NAME``: its command and its block."""
+    (found,) = [(c, b) for c, b in examples(readme()) if shlex.split(c)[1] == name]
+    return found
+
+
+def test_the_examples_are_marked() -> None:
+    assert sorted(shlex.split(c)[1] for c, _ in examples(readme())) == ["ask", "run"]
+
+
+def test_the_ask_example_prints_what_the_readme_shows(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    command, block = _example("ask")
+    assert masked(execute(command, str(tmp_path))) == masked(block)
+
+
 def test_main_job_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    # The part of the first command that runs the main job, with this environment's
-    # installed entry point (setting up a fresh venv is what CI's own install exercises),
-    # with fewer candidates and simulations than the default to keep CI short.
-    main_job = quickstart()[0].split("&&")[-1].strip()
-    argv = shlex.split(main_job)
-    assert argv[0].endswith("selfassess")
-    exe = os.path.join(os.path.dirname(sys.executable), "selfassess")
-    # A new user: no experience database yet, so the main job starts one from the embedded
-    # training, in the user data directory.
-    env = {k: v for k, v in os.environ.items() if k != "SELFASSESS_DB"}
-    env["XDG_DATA_HOME"] = str(tmp_path / "data")
-    out = subprocess.run([exe, *argv[1:], "-k", "2", "--runs", "200"], capture_output=True,
-                         text=True, check=True, env=env, cwd=tmp_path).stdout
-    for step in range(1, 6):
-        assert f"[{step}/5] " in out
-    assert "stand-in" not in out
-    run_dir = tmp_path / "selfassess-run"
+    # The README's example of the main job, run as a new user would (readme_examples.py:
+    # no database of their own, a fresh one named); it prints what the README shows, times
+    # aside, and writes what it says.
+    command, block = _example("run")
+    assert masked(execute(command, str(tmp_path))) == masked(block)
+    runs = tmp_path / "selfassess-run"
+    run_dir = runs / "latest"
     report = document((run_dir / "report.json").read_text(encoding="utf-8"))
     assert report["schema"] == "selfassess.run-report/1"
-    assert len(report["ranking"]["plans"]) == 2
+    assert report["seed"] == int(shlex.split(command)[shlex.split(command).index("--seed") + 1])
+    assert report["recorded"] is True
+    assert os.readlink(runs / "latest") == report["episode"]
+    assert len(report["ranking"]["plans"]) == 5
     # The chosen plan is the best ranked one, and only actions the arena executes.
     chosen = report["ranking"]["plans"][0]
     assert report["chosen"] == chosen["candidate"]
@@ -61,7 +71,6 @@ def test_main_job_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
                    for a in chosen["actions"])
     # The statistics were updated: the database holds the training and this run.
     db = report["database"]
-    assert db.startswith(str(tmp_path / "data"))
     with sqlite3.connect(db) as con:
         (n,) = con.execute("SELECT count(*) FROM observations").fetchone()
     update = report["update"]
@@ -72,8 +81,19 @@ def test_main_job_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
     assert 0.0 <= report["comparison"]["outcome_probability"] <= 1.0
     replay = (run_dir / "replay.html").read_text(encoding="utf-8")
     assert "<html" in replay.lower() and 'src="http' not in replay
+    assert _camera_set(replay)
     assert (run_dir / "ranking.html").stat().st_size > 0
     assert "dataset.tables" in (run_dir / "run.html").read_text(encoding="utf-8")  # self-check
     steps = [line for line in (run_dir / "plan.plan").read_text(encoding="utf-8").splitlines()
              if line.startswith("(")]  # the last line is its '; cost = N'
     assert len(steps) == len(chosen["actions"])
+
+
+def _camera_set(replay: str) -> bool:
+    """Whether the replay places the camera: Meshcat's StaticHtml keeps each command as a
+    base64 msgpack payload; SetCameraPose is a 'set_property' of the default camera's
+    'position' and a 'set_target'."""
+    payloads = [base64.b64decode(p) for p in
+                re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", replay)]
+    return any(b"/Cameras/default/rotated/<object>" in p and b"position" in p
+               for p in payloads) and any(b"set_target" in p for p in payloads)
