@@ -304,7 +304,8 @@ def test_a_run_report(ranked: dict[str, Any],
     p = ranked["plans"][0]["assessment"]["success_probability"]
     report = {
         "schema": "selfassess.run-report/1", "goal": ranked["task"], "problem": line["problem"],
-        "database": "standin", "seeded": 0, "ranking": ranked, "chosen": 1,
+        "database": "standin", "seeded": 0, "seed": line["seed"], "recorded": False,
+        "directory": str(runs.parent), "ranking": ranked, "chosen": 1,
         "plan_file": str(runs.parent / "chosen.plan"), "episode": line["episode"],
         "replay": None, "events": str(runs.parent / "events.jsonl"),
         "timeline": str(runs.parent / "run.html"),
@@ -321,6 +322,8 @@ def test_a_run_report(ranked: dict[str, Any],
     }
     _fails(schemas.loads(json_text(report)), [  # the report as run writes it
         (_drop("problem"), "'problem' is a required property"),
+        (_drop("seed"), "'seed' is a required property"),
+        (_set("no", "recorded"), r"at \$.recorded: 'no' is not of type 'boolean'"),
         (_drop("execution", "steps"), r"at \$.execution: 'steps' is a required property"),
         (_set(None, "execution", "plan"), r"at \$.execution.plan: None is not of type 'obj"),
         (_drop("execution", "steps", 0, "after"), r"steps\[0\]: 'after' is a required"),
