@@ -50,7 +50,8 @@ def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      help="strict: Algorithm 1; monitor: section III-D, go on while the next "
                      "step can start.")(f)
     f = click.option("--seed", type=int, default=0, show_default=True,
-                     help="Random seed: same seed, same numbers.")(f)
+                     help="Random seed: same seed, same numbers (a fixed default, so that an "
+                     "assessment repeats; 'run' draws one, as each run is a new episode).")(f)
     f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
                      help="Monte-Carlo runs (1,000 give one task's P(success) to about ±0.03; "
                      "'run' simulates 10,000 to separate plans a few points apart).")(f)

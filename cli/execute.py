@@ -479,7 +479,9 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
               help="drake: the physical FetchIt! arena; standin: the documented stochastic "
               "model.")
 @click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the episodes: where the parts lie, the robot's errors.")
+              help="Seed of the episodes: where the parts lie, the robot's errors (fixed, "
+              "so that the same options give the same episodes: with --db, give a new seed "
+              "for new episodes; 'run' draws one each time).")
 @click.option("--episodes", type=click.IntRange(min=1), default=1, show_default=True,
               help="How many episodes to execute, one after the other.")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",

@@ -173,7 +173,9 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
               help="Monte-Carlo runs per plan (1,000 for a look, about ±0.03 on each "
               "P(success); 'run' simulates 10,000 since the robot acts on its choice; --race "
               "separates close plans with fewer).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the simulations (a fixed default, so that a ranking repeats; "
+              "'run' draws one, as each run is a new episode).")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
 @engine_option
