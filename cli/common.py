@@ -13,6 +13,7 @@ import click
 
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.model import Domain, Problem
+from selfassess.domains.names import check_task
 
 
 def domain_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -50,9 +51,11 @@ def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      help="strict: Algorithm 1; monitor: section III-D, go on while the next "
                      "step can start.")(f)
     f = click.option("--seed", type=int, default=0, show_default=True,
-                     help="Random seed: same seed, same numbers.")(f)
+                     help="Random seed: same seed, same numbers (a fixed default, so that an "
+                     "assessment repeats; 'run' draws one, as each run is a new episode).")(f)
     f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
-                     help="Monte-Carlo runs.")(f)
+                     help="Monte-Carlo runs (1,000 give one task's P(success) to about ±0.03; "
+                     "'run' simulates 10,000 to separate plans a few points apart).")(f)
     return f
 
 
@@ -82,8 +85,13 @@ def engine_option(f: Callable[..., Any]) -> Callable[..., Any]:
                         "interpreter, one run at a time (the executable specification).")(f)
 
 
-def load(domain_path: str | None, problem_path: str | None) -> tuple[Domain, Problem]:
-    """The domain and the problem the user chose, or the defaults."""
+def load(domain_path: str | None, problem_path: str | None, *,
+         task: str | None = None) -> tuple[Domain, Problem]:
+    """The domain and the problem the user chose, or the defaults. With ``task``, its names
+    are first checked against a quick scan of the files, so that a misspelt object is
+    reported before unified-planning is loaded (seconds), in the words of the full check."""
+    if task is not None:
+        check_task(task, domain_path or bundled_domain_dir(), problem_path)
     domain = load_domain(domain_path or bundled_domain_dir())
     path = problem_path or domain.default_problem
     if path is None:

@@ -56,7 +56,10 @@ class Replay:
         self.meshcat = Meshcat()
 
     def start(self, station: Any) -> None:
-        """Record from now on."""
+        """Record from now on, the camera overlooking the arena (the replay keeps it)."""
+        from selfassess.drake_arena.station import overview_camera
+
+        self.meshcat.SetCameraPose(*overview_camera(station.scenario.arena))
         station.visualizer.StartRecording(set_transforms_while_recording=False)
 
     def write(self, station: Any, path: str) -> None:
@@ -472,7 +475,7 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
         os.fsync(f.fileno())
 
 
-@click.command()
+@click.command(short_help="Execute a task or a plan in the Drake arena (or the stand-in).")
 @click.argument("task", required=False)
 @click.option("--plan", "plan_path", type=click.Path(dir_okay=False),
               help="Execute a plan file (one '(action arg ...)' a line) instead of a task.")
@@ -480,7 +483,9 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
               help="drake: the physical FetchIt! arena; standin: the documented stochastic "
               "model.")
 @click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the episodes: where the parts lie, the robot's errors.")
+              help="Seed of the episodes: where the parts lie, the robot's errors (fixed, "
+              "so that the same options give the same episodes: with --db, give a new seed "
+              "for new episodes; 'run' draws one each time).")
 @click.option("--episodes", type=click.IntRange(min=1), default=1, show_default=True,
               help="How many episodes to execute, one after the other.")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
@@ -514,7 +519,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     Episode i of a run with --seed S is seeded by (S, i): the same options give the same
     episodes.
     """
-    domain, problem = load(domain_path, problem_path)
+    domain, problem = load(domain_path, problem_path, task=None if plan_path else task)
     parsed = task_or_plan(task, plan_path, problem)
     if replay_path and episodes > 1:
         raise click.UsageError("--record writes the replay of one episode: drop --episodes")
