@@ -424,3 +424,134 @@ def write_run_page(events: Sequence[dict[str, Any]], out_dir: str,
     page = os.path.join(out_dir, "run.html")
     _atomic_write(page, run_html(events, figures, provenance).encode("utf-8"))
     return [*paths, page]
+
+
+# The calibration suite's page (selfassess evaluate --suite): its entries, the pooled
+# measures and a reliability diagram. ``result`` is a selfassess.suite-evaluation/1 document.
+
+FIT_COLOUR, ENTRY_COLOUR = "#55A868", "#333333"
+
+
+def reliability_figure(result: dict[str, Any]) -> Figure:
+    """Expected against actual success: the runs binned by their expected probability
+    (bars: the bin's mean expected probability and its actual rate), each entry with its
+    Wilson 95% interval (vertical) and posterior interval (horizontal), the diagonal, and the
+    fitted logistic calibration curve."""
+    from selfassess.assess.calibration import ECE_BINS, Group, logit, reliability_bins
+
+    plt = _pyplot()
+    rows = result["entries"]
+    fig, ax = plt.subplots(figsize=(7.5, 7))
+    w = 0.4 / ECE_BINS
+    for b in reliability_bins([Group(r["expected_success"], r["runs"], r["successes"])
+                               for r in rows]):
+        centre = (b["low"] + b["high"]) / 2
+        ax.bar(centre - w / 2, b["expected"], w, color=EXPECTED_COLOUR, alpha=0.8)
+        ax.bar(centre + w / 2, b["actual"], w, color=ACTUAL_COLOUR, alpha=0.8)
+    ax.bar([], [], color=EXPECTED_COLOUR, label="bin: mean expected P")
+    ax.bar([], [], color=ACTUAL_COLOUR, label="bin: actual rate")
+    ax.plot([0, 1], [0, 1], ls="--", color="#888", lw=1, label="calibrated")
+    fit = result["pooled"]["logistic"]
+    if fit["slope"] is not None:
+        xs = np.linspace(0.01, 0.99, 200)
+        ys = 1 / (1 + np.exp(-(fit["intercept"] + fit["slope"] * logit(xs))))
+        ax.plot(xs, ys, color=FIT_COLOUR, lw=2,
+                label=f"logistic fit, slope {fit['slope']:.2f}")
+    for r in rows:
+        p, a = r["expected_success"], r["actual_success"]
+        lo, hi = r["actual_interval"]
+        xerr = None
+        if r["posterior_interval"]:
+            plo, phi = r["posterior_interval"]
+            xerr = [[max(p - plo, 0.0)], [max(phi - p, 0.0)]]
+        ax.errorbar([p], [a], yerr=[[a - lo], [hi - a]], xerr=xerr, fmt="o", ms=4,
+                    color=ENTRY_COLOUR, capsize=2, lw=0.8)
+        ax.annotate(_plain(r["name"]), (p, a), textcoords="offset points", xytext=(4, 3),
+                    fontsize=7, color=ENTRY_COLOUR)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("expected P(success)")
+    ax.set_ylabel("actual success rate")
+    chi2 = result["pooled"]["chi2"]
+    title = (f"Reliability of {result['suite']}: {result['pooled']['runs']} actual runs, "
+             f"χ² {chi2['value']:.1f} on {chi2['df']} df")
+    ax.set_title(_plain(title), fontsize=10)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    return _render(fig, "reliability", title)
+
+
+def _cell(value: float | None, digits: int = 3) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def _span(iv: Sequence[float] | None) -> str:
+    return "–" if iv is None else f"{iv[0]:.3f}–{iv[1]:.3f}"
+
+
+def _suite_row(r: dict[str, Any]) -> str:
+    inside = "yes" if r["expected_inside_actual_interval"] else "<b>no</b>"
+    within = {None: "–", True: "yes", False: "<b>no</b>"}[r["tv_within_noise"]]
+    return (f"<tr><td>{html.escape(r['name'])}</td><td>{html.escape(r['task'])}</td>"
+            f"<td>{r['seed']}</td><td>{r['successes']}/{r['runs']}</td>"
+            f"<td>{r['expected_success']:.3f} ({_span(r['posterior_interval'])})</td>"
+            f"<td>{r['actual_success']:.3f} ({_span(r['actual_interval'])})</td>"
+            f"<td>{inside}</td><td>{r['failure_location_tv']:.3f}</td>"
+            f"<td>{_cell(r['tv_noise_95'])}</td><td>{within}</td></tr>")
+
+
+def _suite_entries(result: dict[str, Any]) -> str:
+    head = ("<tr><th>entry</th><th>task</th><th>seed</th><th>successes</th>"
+            "<th>expected P (posterior 95%)</th><th>actual (Wilson 95%)</th><th>inside</th>"
+            "<th>failure-location TV</th><th>noise 95th pct</th><th>within noise</th></tr>")
+    return ("<table id='suite-entries'><caption>Expected against actual, by entry</caption>"
+            + head + "".join(_suite_row(r) for r in result["entries"]) + "</table>")
+
+
+def _suite_pooled(result: dict[str, Any]) -> str:
+    pooled = result["pooled"]
+    fit, chi2 = pooled["logistic"], pooled["chi2"]
+    slope = (f"{fit['slope']:.3f} ({_span(fit['slope_interval'])})" if fit["slope"] is not None
+             else f"no fit: {html.escape(fit['reason'])}")
+    intercept = ("–" if fit["intercept"] is None else
+                 f"{fit['intercept']:.3f} ({fit['intercept_interval'][0]:.3f}–"
+                 f"{fit['intercept_interval'][1]:.3f})")
+    rows = [("runs (successes; expected)", f"{pooled['runs']} ({pooled['successes']}; "
+             f"{pooled['expected_successes']:.1f})"),
+            ("Brier score", f"{pooled['brier']:.4f}"),
+            ("expected calibration error", f"{pooled['ece']['value']:.4f} "
+             f"({html.escape(pooled['ece']['binning'])})"),
+            ("logistic calibration slope (95%)", slope),
+            ("logistic calibration intercept (95%)", intercept),
+            ("pooled χ²", f"{chi2['value']:.2f} on {chi2['df']} df, p = "
+             f"{_cell(chi2['p_value'], 4)}")]
+    rows += [(f"target: {k.replace('_', ' ')}", {None: "–", True: "met", False: "missed"}[v])
+             for k, v in result["targets"].items()]
+    return ("<table id='suite-pooled'><caption>Pooled calibration</caption>"
+            + "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows) + "</table>")
+
+
+def suite_html(result: dict[str, Any], figures: Sequence[Figure]) -> str:
+    """One self-contained page of a suite's calibration: both tables and the figures."""
+    name = html.escape(result["suite"])
+    cap = result["runs_cap"]
+    note = (f"At most {cap} actual runs an entry (--suite-runs): a smoke run, not the suite. "
+            if cap is not None else "")
+    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+             f"<title>Calibration suite {name}</title>{_STYLE}</head>"
+             f"<body><h1>Calibration suite {name}</h1>"
+             f"<p class='note'>{html.escape(note + result['description'])} Seeds: "
+             f"{result['seed_block']['first']}–{result['seed_block']['last']}. "
+             f"{html.escape(result['seed_block']['why'])}</p>",
+             _suite_entries(result), _suite_pooled(result),
+             *(_figure_html(f) for f in figures), _SELF_CHECK + "</body></html>"]
+    return "\n".join(parts)
+
+
+def write_suite_report(result: dict[str, Any], out_dir: str) -> list[str]:
+    """The reliability diagram (PNG and SVG) and ``report.html`` in ``out_dir``."""
+    figures = [reliability_figure(result)]
+    paths = write_figures(figures, out_dir)
+    page = os.path.join(out_dir, "report.html")
+    _atomic_write(page, suite_html(result, figures).encode("utf-8"))
+    return [*paths, page]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass
 from typing import Any
 
 import click
@@ -23,6 +24,8 @@ from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.cli.common import domain_options, emit_json, engine_option, load, pooling_option
 from selfassess.cli.execute import Episodes, task_or_plan
 from selfassess.domains.identity import domain_tag
+from selfassess.domains.model import Domain, Problem
+from selfassess.domains.tasks import Task
 
 EVAL_TAG = "eval"
 SCHEMA = "selfassess.evaluation/1"
@@ -48,10 +51,114 @@ def _read_runs(path: str) -> dict[str, dict[str, Any]]:
     return out
 
 
+@dataclass(frozen=True)
+class ExpectedSide:
+    """How the expected side is simulated: the same for every task of a suite."""
+
+    simulations: int
+    db: str
+    posterior_draws: int
+    engine: str
+
+
+def _write_expected(out_dir: str, expected: list[Any]) -> None:
+    tmp = os.path.join(out_dir, f"expected.jsonl.tmp-{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as f:
+        for one in expected:
+            f.write(json.dumps(one.to_json(), allow_nan=False) + "\n")
+    os.replace(tmp, os.path.join(out_dir, "expected.jsonl"))
+
+
+def _execute(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs: int,
+             seed: int, mode: str, out_dir: str, quiet: bool) -> list[dict[str, Any]]:
+    """The actual side: ``runs`` episodes in the arena, each stored as it finishes; those a
+    previous call stored are not run again. Returns the runs' records, in order."""
+    from selfassess.assess.compare import RunRecord
+
+    runs_path = os.path.join(out_dir, "actual.jsonl")
+    done = _read_runs(runs_path)
+    runner = Episodes(domain, problem, parsed, backend="drake", mode=mode,  # type: ignore[arg-type]
+                      tag=EVAL_TAG)
+    prefix = f"eval-{_slug(label)}-{mode}-{seed}"
+    with ExperienceStore(os.path.join(out_dir, "eval.db"), domain=domain_tag(domain)) as store:
+        for i in range(runs):
+            episode = f"{prefix}-{i:04d}"
+            if episode in done:
+                continue
+
+            def record(obs: Observation) -> None:
+                store.add(obs)  # a re-run repeats what a cut-short episode stored: no twins
+
+            run, wall, _ = runner.run(np.random.default_rng([seed, i]), record=record,
+                                      episode=episode)
+            rec = {**RunRecord.of(label, run).to_json(), "episode": episode,
+                   "wall_seconds": wall}
+            with open(runs_path, "a", encoding="utf-8") as f:
+                f.write(json.dumps(rec, allow_nan=False) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            done[episode] = rec
+            if not quiet:
+                verdict = "success" if run.success else f"failure at {rec['failure_location']}"
+                click.echo(f"actual run {i + 1}/{runs}: {verdict}, {run.duration:.1f} s",
+                           err=True)
+    return [done[f"{prefix}-{i:04d}"] for i in range(runs)]
+
+
+def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs: int,
+                  seed: int, mode: str, out_dir: str, side: ExpectedSide,
+                  quiet: bool) -> tuple[dict[str, Any], str]:
+    """Evaluate one task (or plan) into ``out_dir``, resuming: simulate it from experience,
+    execute it ``runs`` times in the arena, compare, and write the figures and report.html.
+    Returns the evaluation (``selfassess.evaluation/1``) and where its two sides came from."""
+    from selfassess.assess import assess, load_experience
+    from selfassess.assess.compare import RunRecord, compare
+    from selfassess.assess.figures import write_report
+    from selfassess.drake_arena.world import Arenas
+
+    Arenas.check(domain, parsed.target, parsed.call.args)
+    experience = load_experience(side.db, domain)
+    os.makedirs(out_dir, exist_ok=True)
+    scored = assess(problem, parsed.target, parsed.call.args, experience,
+                    runs=side.simulations, seed=seed, mode=mode,  # type: ignore[arg-type]
+                    engine=side.engine,
+                    posterior_draws=side.posterior_draws)
+    expected = scored.simulation.records(label)
+    _write_expected(out_dir, expected)
+    mine = _execute(domain, problem, parsed, label, runs=runs, seed=seed, mode=mode,
+                    out_dir=out_dir, quiet=quiet)
+    actual_runs = [RunRecord(label, r["success"], float(r["duration"]), r["failure_location"],
+                             r["root_cause"]) for r in mine]
+    result = compare(expected, actual_runs)
+    result["schema"] = SCHEMA
+    result["task"] = label
+    result["experience"] = experience.description
+    post = scored.assessment.posterior
+    if post is not None:
+        # The Monte-Carlo interval says how well the runs know the model; this one, how well
+        # the experience knows the robot. An actual rate outside the first but inside the
+        # second is what a model learned from this much experience can be expected to miss.
+        lo, hi = post.success_interval
+        alo, ahi = result["actual"]["success_interval"]
+        result["expected"]["posterior"] = post.to_json()
+        result["actual_overlaps_posterior"] = alo <= hi and lo <= ahi
+    where = (f"Expected from {experience.description}; actual runs in "
+             f"{os.path.join(out_dir, 'actual.jsonl')}")
+    result["files"] = write_report(result, expected, actual_runs, label, out_dir, where)
+    return result, where
+
+
 @click.command()
 @click.argument("task", required=False)
 @click.option("--plan", "plan_path", type=click.Path(dir_okay=False),
               help="Evaluate a plan file instead of a task.")
+@click.option("--suite", "suite_name", metavar="NAME|FILE",
+              help="Evaluate every task and plan of a calibration suite (a shipped suite's "
+              "name, e.g. 'calibration', or a suite file; docs/evaluation.md), each into "
+              "OUT/ENTRY/, then the suite's calibration into OUT/report.html. Resumes.")
+@click.option("--suite-runs", "suite_runs", type=click.IntRange(min=1),
+              help="With --suite: at most this many actual runs of each entry (a smoke run; "
+              "not the suite).")
 @click.option("--runs", "actual", type=click.IntRange(min=1), default=15, show_default=True,
               help="Episodes executed in the arena (the paper's 15).")
 @click.option("--simulations", type=click.IntRange(min=2), default=10_000, show_default=True,
@@ -71,83 +178,47 @@ def _read_runs(path: str) -> dict[str, dict[str, Any]]:
 @engine_option
 @pooling_option
 @domain_options
-def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: int,
+@click.pass_context
+def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
+             suite_name: str | None, suite_runs: int | None, actual: int, simulations: int,
              seed: int, mode: str, db: str, out_dir: str, as_json: bool,
              posterior_draws: int, engine: str,
              domain_path: str | None, problem_path: str | None) -> None:
     """Simulate TASK from experience and execute it in the Drake arena; compare the two as
-    the paper's Tables III and IV do."""
-    from selfassess.assess import assess, load_experience
-    from selfassess.assess.compare import RunRecord, compare
-    from selfassess.assess.figures import write_report
+    the paper's Tables III and IV do. With --suite, every task of a calibration suite."""
     from selfassess.cli.render import comparison_text
-    from selfassess.drake_arena.world import Arenas
 
+    side = ExpectedSide(simulations, db, posterior_draws, engine)
+    if suite_name is not None:
+        from selfassess.cli.suite import run_suite
+
+        _suite_alone(ctx)
+        run_suite(suite_name, out_dir=out_dir, side=side, cap=suite_runs,
+                  domain_path=domain_path, as_json=as_json)
+        return
+    if suite_runs is not None:
+        raise click.UsageError("--suite-runs goes with --suite")
     domain, problem = load(domain_path, problem_path)
     parsed = task_or_plan(task, plan_path, problem)
-    Arenas.check(domain, parsed.target, parsed.call.args)
     label = f"plan {plan_path}" if plan_path else str(parsed)
-    experience = load_experience(db, domain)
-    os.makedirs(out_dir, exist_ok=True)
-    scored = assess(problem, parsed.target, parsed.call.args, experience, runs=simulations,
-                    seed=seed, mode=mode, engine=engine,  # type: ignore[arg-type]
-                    posterior_draws=posterior_draws)
-    expected = scored.simulation.records(label)
-    tmp = os.path.join(out_dir, f"expected.jsonl.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as f:
-        for one in expected:
-            f.write(json.dumps(one.to_json(), allow_nan=False) + "\n")
-    os.replace(tmp, os.path.join(out_dir, "expected.jsonl"))
-
-    runs_path = os.path.join(out_dir, "actual.jsonl")
-    done = _read_runs(runs_path)
-    runner = Episodes(domain, problem, parsed, backend="drake", mode=mode,  # type: ignore[arg-type]
-                      tag=EVAL_TAG)
-    prefix = f"eval-{_slug(label)}-{mode}-{seed}"
-    with ExperienceStore(os.path.join(out_dir, "eval.db"), domain=domain_tag(domain)) as store:
-        for i in range(actual):
-            episode = f"{prefix}-{i:04d}"
-            if episode in done:
-                continue
-
-            def record(obs: Observation) -> None:
-                store.add(obs)  # a re-run repeats what a cut-short episode stored: no twins
-
-            run, wall, _ = runner.run(np.random.default_rng([seed, i]), record=record,
-                                      episode=episode)
-            rec = {**RunRecord.of(label, run).to_json(), "episode": episode,
-                   "wall_seconds": wall}
-            with open(runs_path, "a", encoding="utf-8") as f:
-                f.write(json.dumps(rec, allow_nan=False) + "\n")
-                f.flush()
-                os.fsync(f.fileno())
-            done[episode] = rec
-            if not as_json:
-                verdict = "success" if run.success else f"failure at {rec['failure_location']}"
-                click.echo(f"actual run {i + 1}/{actual}: {verdict}, {run.duration:.1f} s",
-                           err=True)
-    mine = [done[f"{prefix}-{i:04d}"] for i in range(actual)]
-    actual_runs = [RunRecord(label, r["success"], float(r["duration"]), r["failure_location"],
-                             r["root_cause"]) for r in mine]
-    result = compare(expected, actual_runs)
-    result["schema"] = SCHEMA
-    result["task"] = label
-    result["experience"] = experience.description
-    post = scored.assessment.posterior
-    if post is not None:
-        # The Monte-Carlo interval says how well the runs know the model; this one, how well
-        # the experience knows the robot. An actual rate outside the first but inside the
-        # second is what a model learned from this much experience can be expected to miss.
-        lo, hi = post.success_interval
-        alo, ahi = result["actual"]["success_interval"]
-        result["expected"]["posterior"] = post.to_json()
-        result["actual_overlaps_posterior"] = alo <= hi and lo <= ahi
-    where = f"Expected from {experience.description}; actual runs in {runs_path}"
-    written = write_report(result, expected, actual_runs, label, out_dir, where)
-    result["files"] = written
+    result, where = evaluate_task(domain, problem, parsed, label, runs=actual, seed=seed,
+                                  mode=mode, out_dir=out_dir, side=side, quiet=as_json)
     if as_json:
         emit_json(result)
     else:
         click.echo(comparison_text(result, label))
         click.echo(where)
-        click.echo(f"Figures and report: {', '.join(written)}")
+        click.echo(f"Figures and report: {', '.join(result['files'])}")
+
+
+def _suite_alone(ctx: click.Context) -> None:
+    """A suite names its own tasks, problems, runs, seeds and modes: refuse those options."""
+    from click.core import ParameterSource
+
+    given = [opt for name, opt in (("task", "TASK"), ("plan_path", "--plan"),
+                                   ("actual", "--runs"), ("seed", "--seed"),
+                                   ("mode", "--mode"), ("problem_path", "--problem"))
+             if ctx.get_parameter_source(name) not in (None, ParameterSource.DEFAULT)]
+    if given:
+        raise click.UsageError(f"--suite takes its tasks, problems, runs, seeds and modes "
+                               f"from the suite file: drop {', '.join(given)}")
