@@ -86,13 +86,13 @@ def _check(suite: Suite, where: Position, training_seed: int | None) -> None:
     """What the schema cannot say: names and seeds unique, seeds in the suite's block and
     none the training's, every plan file there."""
     lo, hi = suite.seed_block
-    seen: dict[str, str] = {}
-    for e in suite.entries:
-        for kind, key in (("name", e.name), ("seed", str(e.seed))):
-            other = seen.setdefault(f"{kind}:{key}", e.name)
-            if other != e.name:
-                raise TaskError(f"entries '{other}' and '{e.name}' share the {kind} {key}; "
-                                f"each entry needs its own", where)
+    for i, e in enumerate(suite.entries):
+        for other in suite.entries[:i]:
+            for kind, mine, theirs in (("name", e.name, other.name),
+                                       ("seed", e.seed, other.seed)):
+                if mine == theirs:
+                    raise TaskError(f"entries '{other.name}' and '{e.name}' share the "
+                                    f"{kind} {mine}; each entry needs its own", where)
         if not lo <= e.seed <= hi:
             raise TaskError(f"entry '{e.name}': seed {e.seed} is outside the suite's seed "
                             f"block {lo}–{hi}", where)

@@ -288,6 +288,50 @@ def test_evaluate_compares_and_resumes(tmp_path: Path) -> None:
         assert store.count() == n
 
 
+def test_a_suite_evaluates_each_entry_and_resumes(tmp_path: Path) -> None:
+    """The suite runner on a suite of one fetch with 2 runs: a smoke of 1 run, then the
+    suite (its one more run), then again (nothing runs); the summary and the report."""
+    import json
+
+    suite = tmp_path / "tiny.json"
+    suite.write_text(json.dumps({
+        "schema": "selfassess.suite/1", "name": "tiny", "description": "one fetch",
+        "seed_block": {"first": 15001, "last": 15099, "why": "the calibration suite's"},
+        "entries": [{"name": "screw1", "task": "fetch(robot, screw1, caddy)",
+                     "problem": "problems/fetch-screw1.pddl", "runs": 2, "seed": 15001}]}))
+    out = tmp_path / "out"
+    args = ["evaluate", "--suite", str(suite), "--out", str(out), "--simulations", "200",
+            "--json"]
+    runs = out / "screw1" / "actual.jsonl"
+
+    smoke = document(CliRunner().invoke(cli, [*args, "--suite-runs", "1"]).stdout)
+    assert smoke["runs_cap"] == 1 and not smoke["complete"]
+    (smoke_run,) = runs.read_text().splitlines()
+
+    first = CliRunner().invoke(cli, args)
+    assert first.exit_code == 0, first.output
+    data = document(first.stdout)
+    lines = runs.read_text().splitlines()
+    assert len(lines) == 2 and lines[0] == smoke_run  # the smoke's run kept, not re-run
+    assert data["complete"] and data["runs_cap"] is None
+    (entry,) = data["entries"]
+    assert entry["runs"] == 2 and entry["seed"] == 15001
+    assert [json.loads(x)["episode"] for x in lines] == [
+        "eval-fetch-robot--screw1--caddy-strict-15001-0000",
+        "eval-fetch-robot--screw1--caddy-strict-15001-0001"]
+    assert data["pooled"]["runs"] == 2 and data["pooled"]["chi2"]["df"] == 1
+    kept = json.loads((out / "screw1" / "entry.json").read_text())
+    assert document(json.dumps(kept["evaluation"]))["actual"]["runs"] == 2
+    assert (out / "screw1" / "report.html").exists()
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert "Calibration suite tiny" in page and page.count("data:image/png;base64,") == 1
+    assert document((out / "suite.json").read_text()) == data
+
+    again = CliRunner().invoke(cli, args)
+    assert document(again.stdout) == data  # finished: skipped, nothing ran twice
+    assert runs.read_text().splitlines() == lines
+
+
 def _corrupt(station) -> None:  # type: ignore[no-untyped-def]
     """Make the plant's state non-finite, as a diverging contact solve does: the caddy's
     position becomes NaN (the plant's own setters refuse it; the state vector does not)."""

@@ -88,6 +88,6 @@ def test_every_fetchit_problem_loads(fetchit: Domain) -> None:
     from selfassess.domains import load_problem
 
     paths = glob.glob(os.path.join(os.path.dirname(fetchit.domain_path), "problems", "*.pddl"))
-    assert len(paths) == 7
+    assert len(paths) == 9
     for p in paths:
         assert load_problem(fetchit, p).goal

@@ -17,16 +17,20 @@ NEEDED = [
     "selfassess/assess/data/arena_experience.json",
     "selfassess/assess/data/standin_experience.jsonl.gz",
     "selfassess/assess/data/standin_experience.json",
+    "selfassess/assess/data/suites/calibration.json",
+    "selfassess/assess/data/suites/plans/two-parts.plan",
     "selfassess/domains/fetchit/domain.pddl",
     "selfassess/domains/fetchit/domain.assess",
     "selfassess/domains/fetchit/problems/assemble.pddl",
     "selfassess/domains/fetchit/problems/fetch-largegear.pddl",
+    "selfassess/domains/fetchit/problems/fetch-two.pddl",
     "selfassess/cli/main.py",
     "selfassess/planner/planfile.py",
     "selfassess/schemas/__init__.py",
     "selfassess/schemas/common.schema.json",
     "selfassess/schemas/assessment-v1.schema.json",
     "selfassess/schemas/experience-record-v1.schema.json",
+    "selfassess/schemas/suite-v1.schema.json",
 ]
 
 

@@ -64,7 +64,7 @@ def test_every_documented_output_has_a_schema() -> None:
                   "event", "executions", "experience-record", "experience-summary", "explain",
                   "switch",
                   "export", "import", "init", "plans", "race", "ranking", "report", "run",
-                  "run-report", "training"}
+                  "run-report", "suite", "suite-evaluation", "training"}
     assert set(schemas.names()) == {f"selfassess.{n}/1" for n in documented}
     docs = Path(__file__).parent.parent / "docs" / "json.md"
     text = docs.read_text(encoding="utf-8")
