@@ -448,8 +448,9 @@ def reliability_figure(result: dict[str, Any]) -> Figure:
         centre = (b["low"] + b["high"]) / 2
         ax.bar(centre - w / 2, b["expected"], w, color=EXPECTED_COLOUR, alpha=0.8)
         ax.bar(centre + w / 2, b["actual"], w, color=ACTUAL_COLOUR, alpha=0.8)
-    ax.bar([], [], color=EXPECTED_COLOUR, label="bin: mean expected P")
-    ax.bar([], [], color=ACTUAL_COLOUR, label="bin: actual rate")
+    # Labelled once, whatever the number of bins.
+    ax.bar([0], [0], 0, color=EXPECTED_COLOUR, alpha=0.8, label="bin: mean expected P")
+    ax.bar([0], [0], 0, color=ACTUAL_COLOUR, alpha=0.8, label="bin: actual rate")
     ax.plot([0, 1], [0, 1], ls="--", color="#888", lw=1, label="calibrated")
     fit = result["pooled"]["logistic"]
     if fit["slope"] is not None:
