@@ -27,6 +27,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from selfassess.domains import limits
 from selfassess.domains.errors import DomainError, Position, choices
 from selfassess.domains.formulas import (
     Signature,
@@ -94,7 +95,7 @@ class _Reader:
         env = self.up.environment
         up_params = {p.name: Parameter(p.name[1:], self._up_type(p.type), env)
                      for p in params}
-        return dnf_of(to_up(tree, self.up, up_params), env)
+        return dnf_of(to_up(tree, self.up, up_params), env, node.pos)
 
     def _up_type(self, name: str) -> Any:
         if name == "object":
@@ -285,6 +286,14 @@ class _Reader:
                               f"{describe(node)}", node.pos)
         return int(node.text)
 
+    def _bound(self, keys: Mapping[str, tuple[Sym, SExp]], limit: limits.Limit) -> int:
+        """``:max-steps`` or ``:max-depth``, within its documented limit: every run may go
+        that many steps (or calls) deep, so the bound is checked here, as the file is read."""
+        node = keys[limit.name][1]
+        value = self._int(node, limit.name)
+        limits.check(limit, value, limit.name, node.pos)
+        return value
+
     # scripts -----------------------------------------------------------------------------
     def _params(self, node: SList) -> tuple[Param, ...]:
         keys = keyword_sections(node, 2, SCRIPT_KEYS)
@@ -309,10 +318,9 @@ class _Reader:
         if ":body" not in keys or not isinstance(keys[":body"][1], SList):
             raise DomainError(f"script '{sym.text}' needs ':body (step ...)'", sym.pos)
         body = self._body(keys[":body"][1], params, sigs)
-        max_steps = self._int(keys[":max-steps"][1], ":max-steps") if ":max-steps" in keys \
+        max_steps = self._bound(keys, limits.SCRIPT_STEPS) if ":max-steps" in keys \
             else DEFAULT_MAX_STEPS
-        max_depth = self._int(keys[":max-depth"][1], ":max-depth") if ":max-depth" in keys \
-            else None
+        max_depth = self._bound(keys, limits.SCRIPT_DEPTH) if ":max-depth" in keys else None
         return Script(sym.lower, params, pre, operating, effect, failures, body, max_steps,
                       max_depth, sym.pos)
 

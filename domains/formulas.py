@@ -8,11 +8,14 @@ unified-planning expression and put into disjunctive normal form by unified-plan
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from selfassess.domains.errors import DomainError, choices
+from selfassess.domains import limits
+from selfassess.domains.errors import DomainError, Position, choices
+from selfassess.domains.limits import LimitError
 from selfassess.domains.model import EQUALITY, Atom, Conj, Dnf, Literal, Param
 from selfassess.domains.sexp import SExp, SList, Sym, describe
 
@@ -254,10 +257,12 @@ def to_up(tree: Formula, problem: Any, params: Mapping[str, Any]) -> Any:
     return em.Implies(args[0], args[1])
 
 
-def dnf_of(expression: Any, environment: Any) -> Dnf:
+def dnf_of(expression: Any, environment: Any, where: Position | None = None) -> Dnf:
     """Normalise a unified-planning expression with its ``Dnf`` walker; read the disjuncts.
 
     Disjuncts that contain a literal and its negation are dropped; duplicate disjuncts too.
+    A formula whose DNF may have more disjuncts than :data:`limits.DISJUNCTS` is refused
+    (at ``where``) before it is expanded: the expansion is exponential in its size.
     """
     from unified_planning.model.walkers import Dnf as DnfWalker
     from unified_planning.model.walkers import Simplifier
@@ -266,16 +271,69 @@ def dnf_of(expression: Any, environment: Any) -> Dnf:
     # (and (and) (and)), into false (unified-planning 1.x), and leaves the negated constant
     # of (not (and)); a simplified formula has no constants left inside it.
     simple = Simplifier(environment).simplify(expression)
+    size = dnf_size(simple)
+    if size > limits.DISJUNCTS.value():
+        raise LimitError(f"this formula's DNF has up to {_magnitude(size)} disjuncts, beyond "
+                         f"the limit of {limits.DISJUNCTS.value():,} "
+                         f"({limits.DISJUNCTS.how()})", where)
     exp = DnfWalker(environment).get_dnf_expression(simple)
     disjuncts = list(exp.args) if exp.is_or() else [exp]
-    out: list[Conj] = []
+    # A dict keeps the first of equal disjuncts, in order, in linear time.
+    out: dict[Conj, None] = {}
     for d in disjuncts:
         conj = _conj_of_up(d)
-        if conj is None:
-            continue
-        if conj not in out:
-            out.append(conj)
+        if conj is not None:
+            out.setdefault(conj, None)
     return tuple(out)
+
+
+def dnf_size(expression: Any) -> int:
+    """An upper bound on the disjuncts of ``expression``'s DNF, in time linear in its DAG:
+    a disjunction adds its parts' counts, a conjunction multiplies them, and a negation
+    swaps to the count of the negated formula's CNF (De Morgan)."""
+    # For every node, (disjuncts of its DNF, conjuncts of its CNF), children first; a stack
+    # rather than recursion, since unified-planning's own walkers take any depth.
+    memo: dict[Any, tuple[int, int]] = {}
+    stack = [expression]
+    while stack:
+        exp = stack[-1]
+        if exp in memo:
+            stack.pop()
+            continue
+        if not _connective(exp):
+            memo[stack.pop()] = (1, 1)
+            continue
+        pending = [a for a in exp.args if a not in memo]
+        if pending:
+            stack.extend(pending)
+            continue
+        stack.pop()
+        memo[exp] = _sizes(exp, memo)
+    return memo[expression][0]
+
+
+def _sizes(exp: Any, memo: dict[Any, tuple[int, int]]) -> tuple[int, int]:
+    """(DNF disjuncts, CNF conjuncts) of one node from its children's."""
+    parts = [memo[a] for a in exp.args]
+    if exp.is_not():
+        return parts[0][1], parts[0][0]
+    if exp.is_implies():  # (or (not a) b)
+        (a_dnf, a_cnf), (b_dnf, b_cnf) = parts
+        return a_cnf + b_dnf, a_dnf * b_cnf
+    if exp.is_and():
+        return math.prod(d for d, _ in parts), sum(c for _, c in parts)
+    if exp.is_or():
+        return sum(d for d, _ in parts), math.prod(c for _, c in parts)
+    raise ValueError(f"not a connective: {exp}")
+
+
+def _connective(exp: Any) -> bool:
+    return bool(exp.is_and() or exp.is_or() or exp.is_not() or exp.is_implies())
+
+
+def _magnitude(n: int) -> str:
+    """A count for a message: in full when short, else as a power of ten."""
+    return f"{n:,}" if n < 10**15 else f"10^{len(str(n)) - 1}"
 
 
 def _conj_of_up(exp: Any) -> Conj | None:

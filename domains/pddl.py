@@ -233,7 +233,8 @@ def read_problem_file(path: str, domain_path: str, domain_name: str,
     goal_exp = _and(up_problem, list(up_problem.goals))
     goal_node = _goal_node(nodes)
     _check_condition(goal_exp, goal_node, Position(path, 1, 1), "the goal")
-    goal = dnf_of(goal_exp, up_problem.environment)
+    goal = dnf_of(goal_exp, up_problem.environment,
+                  goal_node.pos if goal_node is not None else Position(path, 1, 1))
     return PddlProblem(name, _objects(up_problem), init, goal, up_problem)
 
 
@@ -247,4 +248,5 @@ def _goal_node(nodes: list[SExp]) -> SList | None:
 
 def precondition_dnf(pddl: PddlDomain, action: str) -> Any:
     """The DNF of one action's precondition, by unified-planning's walker."""
-    return dnf_of(pddl.preconditions[action], pddl.up_problem.environment)
+    return dnf_of(pddl.preconditions[action], pddl.up_problem.environment,
+                  pddl.actions[action].pos)

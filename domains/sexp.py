@@ -10,7 +10,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
+from selfassess.domains import limits
 from selfassess.domains.errors import DomainError, Position
+from selfassess.domains.limits import LimitError
 
 
 @dataclass(frozen=True)
@@ -72,11 +74,19 @@ def _tokens(text: str, path: str) -> Iterator[tuple[str, Position]]:
 
 
 def parse(text: str, path: str) -> list[SExp]:
-    """Read every top-level expression of ``text``; ``path`` names the file in errors."""
+    """Read every top-level expression of ``text``; ``path`` names the file in errors.
+
+    Lists may nest :data:`limits.NESTING` deep: every reader after this one (ours and
+    unified-planning's) walks them recursively, so a deeper file is refused here, at the
+    list that goes too deep."""
     stack: list[tuple[Position, list[SExp]]] = []
     top: list[SExp] = []
+    deepest = limits.NESTING.value()
     for tok, pos in _tokens(text, path):
         if tok == "(":
+            if len(stack) >= deepest:
+                raise LimitError(f"lists nest more than {deepest} deep here "
+                                 f"({limits.NESTING.how()})", pos)
             stack.append((pos, []))
         elif tok == ")":
             if not stack:

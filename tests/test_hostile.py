@@ -1,0 +1,125 @@
+"""Hostile inputs (issue 16): what nothing bounded before (sizes, depths, magnitudes, output
+paths) is refused in one line, exit status 2 (bad input) or 4 (a documented limit reached:
+docs/semantics.md, "Limits"), with nothing written. Each test names what it pins."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner, Result
+
+from selfassess.cli.main import cli
+from selfassess.domains import load_domain
+from selfassess.domains.limits import LimitError
+
+from conftest import SHUTTLE
+
+
+def shuttle_with(tmp_path: Path, file: str, old: str, new: str) -> Path:
+    """A copy of the shuttle domain with ``old`` replaced by ``new`` in ``file``."""
+    where = tmp_path / "shuttle"
+    shutil.copytree(SHUTTLE, where)
+    text = (where / file).read_text()
+    assert old in text
+    (where / file).write_text(text.replace(old, new, 1))
+    return where
+
+
+def refused(*args: str, status: int = 2) -> str:
+    """The one line of standard error a refused command gives, checked: that exit status,
+    no traceback, nothing on standard output."""
+    result: Result = CliRunner().invoke(cli, list(args))
+    assert result.exit_code == status, result.output + result.stderr
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    assert result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    return lines[0]
+
+
+LOOK = "  (:action look\n"
+PRECONDITION = ":precondition (imply (holding ?r ?x) (arm-up ?r))"
+
+
+def conjunction_of_disjunctions(n: int) -> str:
+    """(and (or a1 b1) ... (or aN bN)): 2^n disjuncts in DNF, none of them equal."""
+    return "(and " + " ".join(f"(or (on ?x p{i}) (at ?r p{i}))" for i in range(n)) + ")"
+
+
+def with_places(tmp_path: Path, file: str, old: str, new: str) -> Path:
+    """The shuttle domain with constants p0..p39 (places the formulas name) and a change."""
+    where = shuttle_with(tmp_path, "domain.pddl", "(:constants desk - place)",
+                         "(:constants desk " + " ".join(f"p{i}" for i in range(40))
+                         + " - place)")
+    text = (where / file).read_text()
+    (where / file).write_text(text.replace(old, new, 1))
+    return where
+
+
+# --- 1. DNF explosion -----------------------------------------------------------------------
+
+# Pins: a formula whose DNF would have 2^30 disjuncts is refused, from its size, before it is
+# expanded (main hung expanding it), at the formula's file:line:col, exit status 4.
+@pytest.mark.parametrize("file", ["domain.assess", "domain.pddl"])
+def test_an_exponential_dnf_is_refused_before_it_is_expanded(tmp_path: Path, file: str) -> None:
+    formula = conjunction_of_disjunctions(30)
+    if file == "domain.assess":
+        where = with_places(tmp_path, file, LOOK, f"{LOOK}    :operating {formula}\n")
+    else:
+        where = with_places(tmp_path, file, PRECONDITION, f":precondition {formula}")
+    with pytest.raises(LimitError, match=r"DNF has up to 1,073,741,824 disjuncts, beyond the "
+                       r"limit of 4,096 \(set \$SELFASSESS_MAX_DISJUNCTS to raise it\)"):
+        load_domain(str(where))
+    line = refused("check", "--domain", str(where), status=4)
+    assert line.startswith(f"selfassess: {where / file}:")
+
+
+# Pins: the limit is the environment's when set; below it the formula is expanded as before.
+def test_the_disjunct_limit_can_be_lowered_and_raised(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    formula = conjunction_of_disjunctions(4)
+    where = with_places(tmp_path, "domain.assess", LOOK, f"{LOOK}    :operating {formula}\n")
+    monkeypatch.setenv("SELFASSESS_MAX_DISJUNCTS", "15")
+    with pytest.raises(LimitError, match="up to 16 disjuncts, beyond the limit of 15"):
+        load_domain(str(where))
+    monkeypatch.setenv("SELFASSESS_MAX_DISJUNCTS", "16")
+    assert len(load_domain(str(where)).actions["look"].operating) == 16
+
+
+# --- 2. Recursion ---------------------------------------------------------------------------
+
+# Pins: a :max-depth beyond the engines' stack is refused as the companion is read (main
+# accepted 400 and 100000, then each engine died of RecursionError).
+@pytest.mark.parametrize("depth", ["400", "100000"])
+def test_a_max_depth_beyond_the_limit_is_refused_at_read_time(tmp_path: Path,
+                                                              depth: str) -> None:
+    where = shuttle_with(tmp_path, "domain.assess", ":max-depth 3", f":max-depth {depth}")
+    line = refused("check", "--domain", str(where), status=4)
+    assert line.endswith(f":max-depth is {int(depth):,}, beyond the limit of 100 "
+                         "(a fixed bound of selfassess)")
+    assert f"{where / 'domain.assess'}:" in line
+
+
+# Pins: a formula nested 3,000 deep is refused by the s-expression reader, in the companion
+# and in the PDDL (main: RecursionError in check, and in unified-planning's reader).
+@pytest.mark.parametrize("file", ["domain.assess", "domain.pddl"])
+def test_a_deeply_nested_formula_is_refused_at_read_time(tmp_path: Path, file: str) -> None:
+    nest = "(not " * 3000 + "(hand-empty ?r)" + ")" * 3000
+    old, new = (LOOK, f"{LOOK}    :operating {nest}\n") if file == "domain.assess" else \
+        (PRECONDITION, f":precondition {nest}")
+    where = shuttle_with(tmp_path, file, old, new)
+    line = refused("check", "--domain", str(where), status=4)
+    assert line.endswith("lists nest more than 40 deep here (a fixed bound of selfassess)")
+
+
+# --- 3. :max-steps --------------------------------------------------------------------------
+
+# Pins: a GOTO loop's :max-steps of 10^12 is refused as the companion is read (main hung,
+# the vector engine growing without bound).
+def test_a_huge_max_steps_is_refused_at_read_time(tmp_path: Path) -> None:
+    where = shuttle_with(tmp_path, "domain.assess", ":max-steps 8", ":max-steps 1000000000000")
+    line = refused("check", "--domain", str(where), status=4)
+    assert line.endswith(":max-steps is 1,000,000,000,000, beyond the limit of 10,000 "
+                         "(set $SELFASSESS_MAX_STEPS to raise it)")
