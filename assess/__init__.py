@@ -21,6 +21,7 @@ from selfassess.assess.learning import LearnedModel
 from selfassess.assess.report import Assessment, build, summarise
 from selfassess.assess.simulate import Simulation, VectorSimulation, simulate, simulate_vector
 from selfassess.assess.uncertainty import posterior
+from selfassess.domains import limits
 from selfassess.domains.errors import ModelError
 from selfassess.domains.model import Atom, Problem, Script, binding_of
 
@@ -71,6 +72,7 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
     """
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
+    limits.check(limits.RUNS, runs, "runs")
     model = model or LearnedModel(problem.domain, experience.observations, problem.objects)
     require_estimates(model, target, experience)
     ex = ExactEvaluator(model, mode).evaluate(target, args, problem.init) if exact else None

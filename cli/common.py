@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.domains import bundled_domain_dir, limits, load_domain, load_problem
 from selfassess.domains.model import Domain, Problem
 
 
@@ -35,6 +35,32 @@ def db_option(f: Callable[..., Any]) -> Callable[..., Any]:
                         "stand-in model's training).")(f)
 
 
+class Runs(click.IntRange):
+    """A number of Monte-Carlo runs: at least ``min``, and at most the documented limit
+    (:data:`limits.RUNS`; every run's outcome, duration and location are kept), checked
+    here, before any run is made."""
+
+    name = "runs"
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        n = super().convert(value, param, ctx)
+        flag = param.opts[0] if param is not None and param.opts else "runs"
+        limits.check(limits.RUNS, n, flag)
+        return n
+
+
+def runs_type(at_least: int = 1) -> Runs:
+    """The type of a --runs option (see :class:`Runs`)."""
+    return Runs(min=at_least)
+
+
+RUNS_HELP = (f" At most {limits.RUNS.default:,} (${limits.RUNS.env} raises it).")
+
+# numpy's generators take non-negative seeds only.
+SEED = click.IntRange(min=0)
+
+
 def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """--runs, --seed, --mode, --exact, --engine, --posterior."""
     f = click.option("--posterior", "posterior_draws", type=click.IntRange(min=0),
@@ -48,10 +74,10 @@ def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      show_default=True,
                      help="strict: Algorithm 1; monitor: section III-D, go on while the next "
                      "step can start.")(f)
-    f = click.option("--seed", type=int, default=0, show_default=True,
-                     help="Random seed: same seed, same numbers.")(f)
-    f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
-                     help="Monte-Carlo runs.")(f)
+    f = click.option("--seed", type=SEED, default=0, show_default=True,
+                     help="Random seed (0 or more): same seed, same numbers.")(f)
+    f = click.option("--runs", type=runs_type(), default=1000, show_default=True,
+                     help="Monte-Carlo runs." + RUNS_HELP)(f)
     return f
 
 

@@ -20,7 +20,15 @@ import click
 import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
-from selfassess.cli.common import domain_options, emit_json, engine_option, load
+from selfassess.cli.common import (
+    RUNS_HELP,
+    SEED,
+    domain_options,
+    emit_json,
+    engine_option,
+    load,
+    runs_type,
+)
 from selfassess.cli.execute import Episodes, task_or_plan
 from selfassess.domains.identity import domain_tag
 
@@ -54,9 +62,9 @@ def _read_runs(path: str) -> dict[str, dict[str, Any]]:
               help="Evaluate a plan file instead of a task.")
 @click.option("--runs", "actual", type=click.IntRange(min=1), default=15, show_default=True,
               help="Episodes executed in the arena (the paper's 15).")
-@click.option("--simulations", type=click.IntRange(min=2), default=10_000, show_default=True,
-              help="Runs simulated from the learned model.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--simulations", type=runs_type(2), default=10_000, show_default=True,
+              help="Runs simulated from the learned model." + RUNS_HELP)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
 @click.option("--db", default="arena", show_default=True,

@@ -18,7 +18,15 @@ import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Node, Run, location
-from selfassess.cli.common import domain_options, emit_json, finite, load
+from selfassess.cli.common import (
+    RUNS_HELP,
+    SEED,
+    domain_options,
+    emit_json,
+    finite,
+    load,
+    runs_type,
+)
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Call, Domain, Problem, Script
 from selfassess.domains.tasks import Task, parse_task
@@ -336,8 +344,9 @@ def monitor_options(f: Any) -> Any:
                      help="Experience the re-assessments learn from (default: --db, else "
                      "the default experience; 'standin' and 'default' name the embedded "
                      "ones)."),
-        click.option("--monitor-runs", type=click.IntRange(min=100), default=10_000,
-                     show_default=True, help="Monte-Carlo runs of each re-assessment."),
+        click.option("--monitor-runs", type=runs_type(100), default=10_000,
+                     show_default=True,
+                     help="Monte-Carlo runs of each re-assessment." + RUNS_HELP),
         click.option("--surprise", type=click.FloatRange(0, 1), default=0.01,
                      show_default=True,
                      help="Alert on an outcome the model gave a probability under this."),
@@ -475,7 +484,7 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
 @click.option("--backend", type=click.Choice(BACKENDS), default="drake", show_default=True,
               help="drake: the physical FetchIt! arena; standin: the documented stochastic "
               "model.")
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Seed of the episodes: where the parts lie, the robot's errors.")
 @click.option("--episodes", type=click.IntRange(min=1), default=1, show_default=True,
               help="How many episodes to execute, one after the other.")

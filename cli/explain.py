@@ -25,7 +25,7 @@ import click
 from selfassess.assess.compare import RunRecord, read_runs
 from selfassess.assess.deviation import StepScore, Thresholds, first_deviation, score_steps
 from selfassess.assess.experience import json_lines, observation_from_json
-from selfassess.cli.common import db_option, emit_json, engine_option
+from selfassess.cli.common import RUNS_HELP, SEED, db_option, emit_json, engine_option, runs_type
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.errors import ExperienceError, Position, TaskError
 from selfassess.domains.model import Call, Domain, Problem
@@ -226,9 +226,10 @@ def _expected(scored: Scored, actual: RunRecord, runs: int, seed: int) -> dict[s
               "outcome's durations.")
 @click.option("--run", "which", type=click.IntRange(min=1),
               help="Explain only this run of the file (1-based; default: every run).")
-@click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
-              help="Simulated runs of the task, for where it was expected to fail.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--runs", type=runs_type(), default=1000, show_default=True,
+              help="Simulated runs of the task, for where it was expected to fail."
+              + RUNS_HELP)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @engine_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def explain(runs_file: str, domain_path: str | None, problem_path: str | None,

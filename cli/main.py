@@ -17,6 +17,7 @@ import click
 from selfassess.assess.training import KIT
 from selfassess.cli.ask import answer, parse_question
 from selfassess.cli.common import (
+    SEED,
     db_option,
     domain_options,
     emit_json,
@@ -404,7 +405,7 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
 @click.option("--assembles", type=click.IntRange(min=0), default=25, show_default=True)
 @click.option("--parts", default=",".join(KIT), show_default=True,
               help="The parts fetched, comma-separated.")
-@click.option("--seed", type=int, default=2019, show_default=True)
+@click.option("--seed", type=SEED, default=2019, show_default=True)
 @click.option("--db", type=click.Path(dir_okay=False), required=True,
               help="Experience database to record into (resumes what is there).")
 @domain_options

@@ -10,12 +10,15 @@ from typing import Any, cast
 import click
 
 from selfassess.cli.common import (
+    RUNS_HELP,
+    SEED,
     db_option,
     domain_options,
     emit_json,
     engine_option,
     json_text,
     load,
+    runs_type,
 )
 from selfassess.domains.model import Problem
 
@@ -169,9 +172,9 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
               help="Reward of a success, for --by reward.")
 @click.option("--time-cost", type=float, default=0.1, show_default=True,
               help="Reward lost per second, for --by reward.")
-@click.option("--runs", type=click.IntRange(min=2), default=1000, show_default=True,
-              help="Monte-Carlo runs per plan.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--runs", type=runs_type(2), default=1000, show_default=True,
+              help="Monte-Carlo runs per plan." + RUNS_HELP)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
 @engine_option

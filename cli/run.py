@@ -23,12 +23,15 @@ import click
 import numpy as np
 
 from selfassess.cli.common import (
+    RUNS_HELP,
+    SEED,
     domain_options,
     emit_json,
     engine_option,
     json_text,
     load,
     progress,
+    runs_type,
 )
 from selfassess.cli.execute import recover_options
 from selfassess.domains.identity import domain_tag
@@ -76,10 +79,10 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
               help="unified-planning engine (see 'selfassess plan --help').")
 @click.option("--by", type=click.Choice(["success", "time", "reward"]), default="success",
               show_default=True, help="What the ranking maximises.")
-@click.option("--runs", type=click.IntRange(min=2), default=10_000, show_default=True,
+@click.option("--runs", type=runs_type(2), default=10_000, show_default=True,
               help="Monte-Carlo runs per plan (the vectorized engine makes 10,000 cheap, "
-              "and plans a few points apart separable).")
-@click.option("--seed", type=int, default=0, show_default=True,
+              "and plans a few points apart separable)." + RUNS_HELP)
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Seed of the simulations and of the arena episode.")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)

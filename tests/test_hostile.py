@@ -123,3 +123,39 @@ def test_a_huge_max_steps_is_refused_at_read_time(tmp_path: Path) -> None:
     line = refused("check", "--domain", str(where), status=4)
     assert line.endswith(":max-steps is 1,000,000,000,000, beyond the limit of 10,000 "
                          "(set $SELFASSESS_MAX_STEPS to raise it)")
+
+
+# --- 4. --runs ------------------------------------------------------------------------------
+
+TASK = "fetch(robot, largegear, caddy)"
+
+
+# Pins: a number of runs beyond the documented limit is refused as the options are parsed,
+# before any run (main took 5 GB for 10^8 and failed with numpy's _ArrayMemoryError).
+@pytest.mark.parametrize("command", [["assess", TASK], ["rank"], ["explain", "runs.jsonl"],
+                                     ["run"]])
+def test_runs_beyond_the_limit_are_refused_before_starting(command: list[str]) -> None:
+    line = refused(*command, "--runs", str(10**12), status=4)
+    assert line == ("selfassess: --runs is 1,000,000,000,000, beyond the limit of "
+                    "10,000,000 (set $SELFASSESS_MAX_RUNS to raise it)")
+
+
+# Pins: the limit is the environment's when set, and a value that is not a count is refused.
+def test_the_runs_limit_follows_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SELFASSESS_MAX_RUNS", "100")
+    line = refused("assess", TASK, "--runs", "101", "--db", "standin", status=4)
+    assert "--runs is 101, beyond the limit of 100" in line
+    monkeypatch.setenv("SELFASSESS_MAX_RUNS", "lots")
+    assert refused("assess", TASK, "--runs", "101", "--db", "standin") == \
+        "selfassess: $SELFASSESS_MAX_RUNS must be a whole number of at least 1, found 'lots'"
+
+
+# --- 10. --seed -1 --------------------------------------------------------------------------
+
+# Pins: a negative seed is a usage error naming the option (main: numpy's ValueError).
+@pytest.mark.parametrize("command", [["assess", TASK], ["execute", TASK, "--backend", "standin"],
+                                     ["rank"]])
+def test_a_negative_seed_is_refused(command: list[str]) -> None:
+    line = refused(*command, "--seed", "-1", "--db", "standin")
+    assert f"selfassess {command[0]}: Invalid value for '--seed': -1 is not in the range " \
+        "x>=0." in line
