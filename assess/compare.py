@@ -3,7 +3,6 @@ comparison honest (intervals, a documented duration divergence, a location dista
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -11,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from selfassess.assess.experience import json_lines
+from selfassess.assess.experience import check_duration, json_lines
 from selfassess.assess.interpreter import Run, location
 from selfassess.assess.stats import kl_gaussian, kl_knn, summarize, total_variation, wilson
 from selfassess.domains.errors import ExperienceError, Position
@@ -53,10 +52,7 @@ def read_runs(path: str) -> list[RunRecord]:
                     (key == "duration" and isinstance(rec[key], bool)):
                 raise ExperienceError(f"field '{key}' is missing or not a "
                                       f"{'boolean' if typ is bool else 'number'}", pos)
-        dur = float(rec["duration"])
-        if not math.isfinite(dur) or dur < 0:
-            raise ExperienceError(f"field 'duration' must be finite and non-negative, found "
-                                  f"{rec['duration']!r}", pos)
+        dur = check_duration(rec["duration"], lambda msg, at=pos: ExperienceError(msg, at))
         loc = rec.get("failure_location") or ("success" if rec["success"] else "unknown")
         out.append(RunRecord(str(rec.get("task", "")), rec["success"], dur, str(loc),
                              str(rec.get("root_cause") or loc)))

@@ -16,6 +16,7 @@ import math
 import os
 import re
 import sqlite3
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -34,6 +35,8 @@ ENV_ACK_FD = "SELFASSESS_ACK_FD"
 _ATOM = re.compile(r"^\s*([A-Za-z][\w-]*)\s*(?:\((.*)\))?\s*$")
 REQUIRED = ("action", "args", "before", "after", "duration")
 OPTIONAL = ("time", "source", "path", "episode", "tag", "uid", "domain")
+# The longest duration a record may give, in seconds: the bound of a companion prior's mean.
+MAX_DURATION = 1e9
 
 
 @dataclass(frozen=True)
@@ -142,11 +145,11 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
     args = record["args"]
     if not isinstance(args, list) or not all(isinstance(a, str) and a for a in args):
         raise fail(f"field 'args' must be a list of names, found {args!r}")
-    duration = record["duration"]
-    if isinstance(duration, bool) or not isinstance(duration, int | float):
-        raise fail(f"field 'duration' must be a number of seconds, found {duration!r}")
-    if not math.isfinite(duration) or duration < 0:
-        raise fail(f"field 'duration' must be finite and non-negative, found {duration!r}")
+    duration = check_duration(record["duration"], fail)
+    for key, value in record.items():
+        if not _unicode(value):
+            raise fail(f"field '{key}' holds text that is not Unicode (a lone surrogate, "
+                       "such as \\ud800)")
     atoms: dict[str, frozenset[Atom]] = {}
     for key in ("before", "after"):
         value = record[key]
@@ -161,7 +164,7 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
         if key != "domain" and value is not None and not isinstance(value, str):
             raise fail(f"field '{key}' must be a string or null, found {value!r}")
     obs = Observation(action.lower(), tuple(a.lower() for a in args), atoms["before"],
-                      atoms["after"], float(duration), record.get("time"),
+                      atoms["after"], duration, record.get("time"),
                       record.get("source") or "import", record.get("path") or "",
                       record.get("episode"), record.get("tag") or "train",
                       record.get("uid") or "", _tag_of(record.get("domain"), fail))
@@ -169,6 +172,36 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
         # A record of another domain is that domain's to check; it is kept, not learned from.
         check_against_domain(obs, domain, pos)
     return obs.with_uid()
+
+
+def check_duration(value: Any, fail: Callable[[str], ExperienceError]) -> float:
+    """A record's ``duration``: a number of seconds in [0, :data:`MAX_DURATION`]. An integer
+    is compared as it is, since one of 400 digits has no float."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise fail(f"field 'duration' must be a number of seconds, found {value!r}")
+    if (isinstance(value, float) and not math.isfinite(value)) or value < 0:
+        raise fail(f"field 'duration' must be finite and non-negative, found {value!r}")
+    if value > MAX_DURATION:
+        shown = f"{value:.6g}" if isinstance(value, float) or value < 10**20 else \
+            f"an integer of {len(str(value))} digits"
+        raise fail(f"field 'duration' must be at most {MAX_DURATION:g} seconds, found {shown}")
+    return float(value)
+
+
+def _unicode(value: Any) -> bool:
+    """Whether every string in a JSON value can be written as UTF-8 (JSON's ``\\ud800``
+    reads into a lone surrogate, which no database or file can hold)."""
+    if isinstance(value, str):
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            return False
+        return True
+    if isinstance(value, list):
+        return all(_unicode(v) for v in value)
+    if isinstance(value, dict):
+        return all(_unicode(k) and _unicode(v) for k, v in value.items())
+    return True
 
 
 def _tag_of(value: Any, fail: Callable[[str], ExperienceError]) -> DomainTag | None:
@@ -241,6 +274,12 @@ def parse_json_lines(text: str, name: str) -> Iterator[tuple[Position, Any]]:
             msg = re.sub(r"\s+(starting\s+)?at$", "", exc.msg)
             raise ExperienceError(f"not valid JSON: {msg}{hint}",
                                   Position(name, i, exc.colno)) from None
+        except ValueError:  # Python's bound on the digits of an integer (4,300)
+            raise ExperienceError(f"a number of more than {sys.get_int_max_str_digits():,} "
+                                  "digits", Position(name, i, 1)) from None
+        except RecursionError:
+            raise ExperienceError("lists or objects nested too deep for a record",
+                                  Position(name, i, 1)) from None
         yield Position(name, i, 1), record
 
 

@@ -159,3 +159,45 @@ def test_a_negative_seed_is_refused(command: list[str]) -> None:
     line = refused(*command, "--seed", "-1", "--db", "standin")
     assert f"selfassess {command[0]}: Invalid value for '--seed': -1 is not in the range " \
         "x>=0." in line
+
+
+# --- 5, 6. JSON edge cases in experience imports and runs files ---------------------------
+
+FIND = ('"action": "find", "args": ["robot", "largegear"], "before": [], '
+        '"after": ["see(robot, largegear)"]')
+JSON_CASES = {
+    "400-digit duration": ("{" + FIND + ', "duration": 1' + "0" * 400 + "}",
+                           "field 'duration' must be at most 1e+09 seconds, found an integer "
+                           "of 401 digits"),
+    "5000-digit duration": ("{" + FIND + ', "duration": 1' + "0" * 5000 + "}",
+                            "a number of more than 4,300 digits"),
+    "deep nesting": ("[" * 100_000, "lists or objects nested too deep for a record"),
+    "lone surrogate": ("{" + FIND + ', "duration": 1, "tag": "\\ud800"}',
+                       "field 'tag' holds text that is not Unicode (a lone surrogate, such as "
+                       "\\ud800)"),
+    "duration 1e308": ("{" + FIND + ', "duration": 1e308}',
+                       "field 'duration' must be at most 1e+09 seconds, found 1e+308"),
+}
+
+
+# Pins: each record is refused at its file:line:col, exit 2, and the new database is never
+# created (main: OverflowError, ValueError, RecursionError, UnicodeEncodeError; an empty
+# database file left behind; 1e308 accepted, then mean inf and std nan in reports).
+@pytest.mark.parametrize("case", list(JSON_CASES))
+def test_hostile_json_records_are_refused_on_import(tmp_path: Path, case: str) -> None:
+    line, message = JSON_CASES[case]
+    records, db = tmp_path / "records.jsonl", tmp_path / "new.db"
+    records.write_text(line + "\n")
+    assert refused("experience", "import", str(records), "--db", str(db)) == \
+        f"selfassess: {records}:1:1: {message}"
+    assert not db.exists()
+
+
+# Pins: a runs file for compare is held to the same bounds (main: OverflowError).
+@pytest.mark.parametrize("duration", ["1" + "0" * 400, "1e308"])
+def test_hostile_durations_in_a_runs_file_are_refused(tmp_path: Path, duration: str) -> None:
+    runs = tmp_path / "runs.jsonl"
+    runs.write_text('{"success": true, "duration": ' + duration + "}\n")
+    line = refused("compare", str(runs), str(runs))
+    assert line.startswith(f"selfassess: {runs}:1:1: field 'duration' must be at most 1e+09 "
+                           "seconds, found ")
