@@ -3,6 +3,7 @@ comparison honest (intervals, a documented duration divergence, a location dista
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -134,11 +135,15 @@ def noise_floor(expected: Sequence[RunRecord], n: int, *, draws: int = 1000,
         pe = np.bincount(cat[e], minlength=len(keys)) / (m - n)
         tv[i] = 0.5 * np.abs(pa - pe).sum()
         kls[i] = kl_gaussian(dur[a], dur[e])
-        knn[i] = kl_knn(dur[a], dur[e])
+        one = kl_knn(dur[a], dur[e])
+        knn[i] = math.nan if one is None else one
+    # The 1-NN estimate over the splits where it is defined (none: null).
+    defined = knn[~np.isnan(knn)]
     return {"runs": n, "draws": draws, "seed": seed,
             "tv_mean": float(tv.mean()), "tv_95": float(np.quantile(tv, 0.95)),
             "kl_mean": float(kls.mean()), "kl_95": float(np.quantile(kls, 0.95)),
-            "knn_mean": float(knn.mean()), "knn_95": float(np.quantile(knn, 0.95))}
+            "knn_mean": float(defined.mean()) if len(defined) else None,
+            "knn_95": float(np.quantile(defined, 0.95)) if len(defined) else None}
 
 
 def one_run(expected: Sequence[RunRecord], actual: RunRecord) -> dict[str, Any]:

@@ -24,6 +24,7 @@ from importlib import resources
 from typing import Any
 
 from selfassess.domains.errors import ExperienceError, Position, choices
+from selfassess.domains.files import atomic
 from selfassess.domains.identity import DomainTag, domain_tag
 from selfassess.domains.model import Atom, Domain
 
@@ -299,22 +300,15 @@ def write_jsonl(observations: Iterable[Observation], path: str | None) -> int:
             sys.stdout.write(json.dumps(obs.to_json(), sort_keys=True) + "\n")
             n += 1
         return n
-    tmp = f"{path}.tmp-{os.getpid()}"
-    try:
-        with open(tmp, "wb") as raw:
-            # mtime=0: the same observations give the same bytes, so shipped data is checkable.
-            sink: Any = gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) \
-                if path.endswith(".gz") else raw
-            for obs in observations:
-                sink.write((json.dumps(obs.to_json(), sort_keys=True) + "\n").encode())
-                n += 1
-            if sink is not raw:
-                sink.close()
-        os.replace(tmp, path)
-    except OSError as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise ExperienceError(f"cannot write: {exc.strerror}", Position(path, 1, 1)) from exc
+    with atomic(path, "the experience", binary=True) as raw:
+        # mtime=0: the same observations give the same bytes, so shipped data is checkable.
+        sink: Any = gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) \
+            if path.endswith(".gz") else raw
+        for obs in observations:
+            sink.write((json.dumps(obs.to_json(), sort_keys=True) + "\n").encode())
+            n += 1
+        if sink is not raw:
+            sink.close()
     return n
 
 

@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 
 from selfassess.assess.compare import RunRecord
+from selfassess.assess.stats import kl_text
+from selfassess.domains.files import make_dir, write_bytes
 
 MAX_LOCATIONS = 14  # the rest are summed into "other"
 EXPECTED_COLOUR, ACTUAL_COLOUR = "#4C72B0", "#DD8452"
@@ -95,11 +97,11 @@ def locations_figure(expected: Sequence[RunRecord], actual: Sequence[RunRecord],
             label=f"simulated ({len(expected)} runs)")
     ax.barh(y + h / 2, [a.get(k, 0.0) for k in keys], h, color=ACTUAL_COLOUR,
             label=f"actual ({len(actual)} runs)")
-    ax.set_yticks(y, [_short(k) for k in keys], fontsize=8)
+    ax.set_yticks(y, [_plain(_short(k)) for k in keys], fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("fraction of runs")
     title = f"Where runs of {task} ended"
-    ax.set_title(title, fontsize=10)
+    ax.set_title(_plain(title), fontsize=10)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     return _render(fig, "locations", title)
@@ -129,19 +131,16 @@ def durations_figure(expected: Sequence[RunRecord], actual: Sequence[RunRecord],
     ax.set_ylabel("density")
     title = f"Time to completion of {task}"
     if kl.get("value") is not None:
-        title += (f": D_KL(P_actual ‖ Q_expected) = {kl['value']:.3f} (normal fits), "
-                  f"{kl['knn']:.3f} (1-NN)")
-    ax.set_title(title, fontsize=10)
+        title += (f": D_KL(P_actual ‖ Q_expected) = {kl_text(kl['value'])} (normal fits), "
+                  f"{kl_text(kl['knn'])} (1-NN)")
+    ax.set_title(_plain(title), fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
     return _render(fig, "durations", title)
 
 
 def _atomic_write(path: str, data: bytes) -> None:
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
+    write_bytes(path, data, "a figure")
 
 
 def write_figures(figures: Sequence[Figure], out_dir: str) -> list[str]:
@@ -174,8 +173,7 @@ def _table(result: dict[str, Any]) -> str:
 
 def _measures(result: dict[str, Any]) -> str:
     kl = result["duration_kl"]
-    knn = "–" if kl["knn"] is None else f"{kl['knn']:.3f}"
-    normal = "–" if kl["value"] is None else f"{kl['value']:.3f}"
+    knn, normal = kl_text(kl["knn"]), kl_text(kl["value"])
     inside = "inside" if result["expected_inside_actual_interval"] else "outside"
     return ("<table id='table-iv'><caption>How far apart (Table IV)</caption>"
             f"<tr><th>duration D<sub>KL</sub>(P<sub>actual</sub> ‖ Q<sub>expected</sub>), "
@@ -196,9 +194,9 @@ def _noise_rows(noise: dict[str, Any] | None) -> str:
             "percentile)")
     return (f"<tr><th colspan='2'>{head}</th></tr>"
             f"<tr><th>duration D<sub>KL</sub>, normal fits</th>"
-            f"<td>{noise['kl_mean']:.3f}; {noise['kl_95']:.3f}</td></tr>"
+            f"<td>{kl_text(noise['kl_mean'])}; {kl_text(noise['kl_95'])}</td></tr>"
             f"<tr><th>duration D<sub>KL</sub>, 1-nearest-neighbour</th>"
-            f"<td>{noise['knn_mean']:.3f}; {noise['knn_95']:.3f}</td></tr>"
+            f"<td>{kl_text(noise['knn_mean'])}; {kl_text(noise['knn_95'])}</td></tr>"
             f"<tr><th>failure-location total variation</th>"
             f"<td>{noise['tv_mean']:.3f}; {noise['tv_95']:.3f}</td></tr>")
 
@@ -259,11 +257,15 @@ def write_report(result: dict[str, Any], expected: Sequence[RunRecord],
                  actual: Sequence[RunRecord], task: str, out_dir: str,
                  provenance: str) -> list[str]:
     """The figures (PNG and SVG) and ``report.html`` in ``out_dir``; returns the paths."""
+    # Everything is drawn before the directory is made: a figure that cannot be drawn
+    # leaves nothing behind.
     figures = [locations_figure(expected, actual, task),
                durations_figure(expected, actual, task, result["duration_kl"])]
+    html = report_html(result, task, figures, provenance).encode("utf-8")
+    make_dir(out_dir, "the report")
     paths = write_figures(figures, out_dir)
     page = os.path.join(out_dir, "report.html")
-    _atomic_write(page, report_html(result, task, figures, provenance).encode("utf-8"))
+    _atomic_write(page, html)
     return [*paths, page]
 
 
@@ -274,8 +276,9 @@ P_COLOUR, FINISH_COLOUR, DEVIATION_COLOUR = "#4C72B0", "#DD8452", "#C44E52"
 
 
 def _plain(text: str) -> str:
-    """Text for matplotlib drawn as written: a ``$`` would start mathtext."""
-    return text.replace("\\", "\\\\").replace("$", r"\$")
+    """Text for matplotlib drawn as written: a ``$`` would start mathtext. Only ``$`` is
+    escaped: outside mathtext matplotlib draws a backslash as it is, and ``\\$`` as ``$``."""
+    return text.replace("$", r"\$")
 
 
 def episodes(events: Sequence[dict[str, Any]]) -> list[list[dict[str, Any]]]:

@@ -54,25 +54,33 @@ def summarize(values: Sequence[float] | np.ndarray) -> Summary | None:
 def kl_gaussian(actual: npt.ArrayLike, expected: npt.ArrayLike) -> float:
     """D_KL(P‖Q) between normal fits of the actual (P) and expected (Q) samples.
 
-    Closed form: log(σ_Q/σ_P) + (σ_P² + (μ_P − μ_Q)²) / (2σ_Q²) − 1/2. A zero standard
-    deviation is floored at 1e-6 s so that identical constant samples give 0.
+    Closed form: log(σ_Q/σ_P) + (σ_P² + (μ_P − μ_Q)²) / (2σ_Q²) − 1/2. A side with no
+    spread is a point mass: two equal point masses give 0, anything else infinity (P is not
+    absolutely continuous with respect to Q), which JSON writes as null.
     """
     p = np.asarray(actual, dtype=float)
     q = np.asarray(expected, dtype=float)
     if len(p) < 2 or len(q) < 2:
         raise ValueError("the Gaussian KL estimate needs at least two runs on each side")
     mp, mq = p.mean(), q.mean()
-    sp, sq = max(p.std(ddof=1), 1e-6), max(q.std(ddof=1), 1e-6)
+    sp, sq = p.std(ddof=1), q.std(ddof=1)
+    if sp == 0 or sq == 0:
+        return 0.0 if sp == sq and mp == mq else math.inf
     return float(math.log(sq / sp) + (sp * sp + (mp - mq) ** 2) / (2 * sq * sq) - 0.5)
 
 
-def kl_knn(actual: npt.ArrayLike, expected: npt.ArrayLike) -> float:
+def kl_knn(actual: npt.ArrayLike, expected: npt.ArrayLike) -> float | None:
     """D_KL(P‖Q) by the 1-nearest-neighbour estimator of Wang, Kulkarni and Verdú (2009).
 
     For 1-D samples x (n from P) and y (m from Q):
     (1/n) Σ log(ν(i)/ρ(i)) + log(m/(n−1)), where ρ(i) is the distance from x_i to its nearest
-    other x and ν(i) to its nearest y. Ties are floored at 1e-9 s. Non-parametric: it sees the
-    bimodal shape that failed runs give a duration distribution, which the normal fit does not.
+    other x and ν(i) to its nearest y. Non-parametric: it sees the bimodal shape that failed
+    runs give a duration distribution, which the normal fit does not.
+
+    The estimator is for continuous samples: with a tie (a zero distance, as durations
+    logged to 0.1 s give) it is not defined, and None is returned rather than a value set by
+    whatever the zero is floored at. A KL divergence is never negative: an estimate below 0
+    (the estimator's noise when the two samples come from one distribution) is 0.
     """
     x = np.sort(np.asarray(actual, dtype=float))
     y = np.sort(np.asarray(expected, dtype=float))
@@ -86,9 +94,16 @@ def kl_knn(actual: npt.ArrayLike, expected: npt.ArrayLike) -> float:
     left = np.abs(x - y[np.clip(idx - 1, 0, m - 1)])
     right = np.abs(y[np.clip(idx, 0, m - 1)] - x)
     nu = np.minimum(left, right)
-    eps = 1e-9
-    return float(np.mean(np.log(np.maximum(nu, eps) / np.maximum(rho, eps)))
-                 + math.log(m / (n - 1)))
+    if not (rho > 0).all() or not (nu > 0).all():
+        return None
+    return max(0.0, float(np.mean(np.log(nu / rho)) + math.log(m / (n - 1))))
+
+
+def kl_text(value: float | None) -> str:
+    """A KL estimate for a report: to 3 decimals, "∞", or "not defined" (None, NaN)."""
+    if value is None or math.isnan(value):
+        return "not defined"
+    return "∞" if math.isinf(value) else f"{value:.3f}"
 
 
 def total_variation(p: Mapping[str, float], q: Mapping[str, float]) -> float:

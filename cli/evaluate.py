@@ -30,6 +30,7 @@ from selfassess.cli.common import (
     runs_type,
 )
 from selfassess.cli.execute import Episodes, task_or_plan
+from selfassess.domains.files import write_lines
 from selfassess.domains.identity import domain_tag
 
 EVAL_TAG = "eval"
@@ -100,11 +101,9 @@ def evaluate(task: str | None, plan_path: str | None, actual: int, simulations: 
                     seed=seed, mode=mode, engine=engine,  # type: ignore[arg-type]
                     posterior_draws=posterior_draws)
     expected = scored.simulation.records(label)
-    tmp = os.path.join(out_dir, f"expected.jsonl.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as f:
-        for one in expected:
-            f.write(json.dumps(one.to_json(), allow_nan=False) + "\n")
-    os.replace(tmp, os.path.join(out_dir, "expected.jsonl"))
+    write_lines(os.path.join(out_dir, "expected.jsonl"),
+                (json.dumps(one.to_json(), allow_nan=False) + "\n" for one in expected),
+                "the expected runs")
 
     runs_path = os.path.join(out_dir, "actual.jsonl")
     done = _read_runs(runs_path)

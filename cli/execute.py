@@ -27,6 +27,7 @@ from selfassess.cli.common import (
     load,
     runs_type,
 )
+from selfassess.domains.files import write_text
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Call, Domain, Problem, Script
 from selfassess.domains.tasks import Task, parse_task
@@ -71,10 +72,7 @@ class Replay:
         """Stop, and write the recording (Drake's StaticHtml: no network needed to view)."""
         station.visualizer.StopRecording()
         station.visualizer.PublishRecording()
-        tmp = f"{path}.tmp-{os.getpid()}"
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(self.meshcat.StaticHtml())
-        os.replace(tmp, path)
+        write_text(path, self.meshcat.StaticHtml(), "the replay")
 
 
 def trace_lines(node: Node, depth: int = 0) -> list[str]:

@@ -7,7 +7,6 @@ where there is a file, and exit status 2; nothing is half-written.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, cast
@@ -35,6 +34,7 @@ from selfassess.cli.run import run as run_command
 from selfassess.cli.timeline import timeline
 from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
+from selfassess.domains.files import check_writable, write_lines
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Problem
 from selfassess.domains.tasks import Task, parse_task
@@ -149,12 +149,8 @@ def _changed(problem: Problem, set_atoms: Sequence[str | Atom], unset: Sequence[
 
 
 def _save_runs(path: str, task: str, scored: Any) -> None:
-
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        for record in scored.simulation.records(task):
-            f.write(json.dumps(record.to_json(), allow_nan=False) + "\n")
-    os.replace(tmp, path)
+    write_lines(path, (json.dumps(record.to_json(), allow_nan=False) + "\n"
+                       for record in scored.simulation.records(task)), "the runs")
 
 
 # --- assess, ask, report ----------------------------------------------------------------------
@@ -182,6 +178,8 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
 
     if (task is None) == (plan_path is None):
         raise click.UsageError("give either a TASK or --plan FILE")
+    if save_runs:
+        check_writable(save_runs, "the runs")  # before the simulation, not after it
     _, problem = load(domain_path, problem_path)
     changed = _changed(problem, set_atoms, unset, without)
     label = None
@@ -275,7 +273,6 @@ def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -
     if report_dir:
         from selfassess.assess.figures import write_report
 
-        os.makedirs(report_dir, exist_ok=True)
         result["files"] = write_report(result, exp, act, task, report_dir,
                                        f"expected runs {expected}; actual runs {actual}")
     if as_json:

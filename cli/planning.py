@@ -20,6 +20,7 @@ from selfassess.cli.common import (
     load,
     runs_type,
 )
+from selfassess.domains.files import check_writable, write_text
 from selfassess.domains.model import Problem
 
 
@@ -202,6 +203,8 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 
     if by == "deadline" and deadline is None:
         raise click.UsageError("--by deadline needs --deadline SECONDS")
+    if out:
+        check_writable(out, "the ranking")  # before planning and ranking, not after them
     _, problem = load(domain_path, problem_path)
     found, info, experience = candidates_for(
         problem, db, k, PlannerChoice(planner, planner_options, grounder), method, optimize,
@@ -224,10 +227,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     else:
         text = render.text(result)
     if out:
-        tmp = f"{out}.tmp-{os.getpid()}"
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text if text.endswith("\n") else text + "\n")
-        os.replace(tmp, out)
+        write_text(out, text, "the ranking")
         click.echo(f"wrote the ranking of {len(result.entries)} plan(s) to {out}")
     else:
         click.echo(text)

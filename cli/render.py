@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from selfassess.assess.report import Assessment, Location
-from selfassess.assess.stats import Summary
+from selfassess.assess.stats import Summary, kl_text
 
 STANDIN_WARNING = ("! learned from a stand-in stochastic model of the FetchIt! actions, "
                    "not from a robot or a physical simulation")
@@ -105,15 +105,16 @@ def comparison_text(c: dict[str, Any], task: str) -> str:
     kl = c["duration_kl"]
     rows.append("")
     if kl["value"] is not None:
-        rows.append(f"Duration D_KL(P_actual ‖ Q_expected): {kl['value']:.3f} (normal fits); "
-                    f"{kl['knn']:.3f} (1-nearest-neighbour estimator)")
+        rows.append(f"Duration D_KL(P_actual ‖ Q_expected): {kl_text(kl['value'])} (normal "
+                    f"fits); {kl_text(kl['knn'])} (1-nearest-neighbour estimator)")
     rows.append(f"Failure-location distance (total variation): {c['failure_location_tv']:.3f}")
     noise = c.get("noise")
     if noise and "kl_95" in noise:
         rows.append(f"From sampling noise alone at {noise['runs']} actual runs (the model "
-                    f"right by construction, {noise['draws']} draws): D_KL {noise['kl_mean']:.3f} "
-                    f"(95% ≤ {noise['kl_95']:.3f}) normal, {noise['knn_mean']:.3f} "
-                    f"(95% ≤ {noise['knn_95']:.3f}) 1-NN; total variation "
+                    f"right by construction, {noise['draws']} draws): D_KL "
+                    f"{kl_text(noise['kl_mean'])} (95% ≤ {kl_text(noise['kl_95'])}) normal, "
+                    f"{kl_text(noise['knn_mean'])} (95% ≤ {kl_text(noise['knn_95'])}) 1-NN; "
+                    "total variation "
                     f"{noise['tv_mean']:.3f} (95% ≤ {noise['tv_95']:.3f})")
     post = c["expected"].get("posterior")
     if post:

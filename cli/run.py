@@ -34,6 +34,7 @@ from selfassess.cli.common import (
     runs_type,
 )
 from selfassess.cli.execute import recover_options
+from selfassess.domains.files import write_text
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Domain
 
@@ -45,10 +46,7 @@ def _say(step: int, text: str) -> None:
 
 
 def _atomic(path: str, text: str) -> None:
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text if text.endswith("\n") else text + "\n")
-    os.replace(tmp, path)
+    write_text(path, text, os.path.basename(path))
 
 
 def open_store(path: str, domain: Domain) -> tuple[Any, int]:

@@ -61,3 +61,7 @@ def choices(names: object) -> str:
     """List valid names for an error message, sorted, or say there are none."""
     items = sorted(str(n) for n in names)  # type: ignore[attr-defined]
     return ", ".join(items) if items else "(none)"
+
+
+class OutputError(SelfAssessError):
+    """An output file or directory cannot be written (missing directory, no permission)."""

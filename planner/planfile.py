@@ -14,6 +14,7 @@ import re
 from dataclasses import dataclass
 
 from selfassess.domains.errors import Position, TaskError
+from selfassess.domains.files import write_lines
 from selfassess.domains.model import (
     TRUE,
     Call,
@@ -72,13 +73,10 @@ def write_plan(plan: Plan, path: str, *, cost: int | None = None) -> None:
     """Write a plan in the common format with its ``; cost = N`` line (``cost``: under the
     domain's own action costs; None: unit cost, the number of steps), atomically (no
     half-written file on a crash)."""
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        for step in plan.steps:
-            f.write(f"({' '.join((step.name, *step.args))})\n")
-        f.write(f"; cost = {len(plan.steps)} (unit cost)\n" if cost is None else
-                f"; cost = {cost}\n")
-    os.replace(tmp, path)
+    lines = [f"({' '.join((step.name, *step.args))})\n" for step in plan.steps]
+    lines.append(f"; cost = {len(plan.steps)} (unit cost)\n" if cost is None else
+                 f"; cost = {cost}\n")
+    write_lines(path, lines, "the plan")
 
 
 def check_plan(plan: Plan, problem: Problem) -> None:

@@ -4,15 +4,29 @@ docs/semantics.md, "Limits"), with nothing written. Each test names what it pins
 
 from __future__ import annotations
 
+import math
+import os
 import shutil
+import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner, Result
 
+from selfassess.assess.compare import RunRecord, read_runs
+from selfassess.assess.compare import compare as compare_runs
+from selfassess.assess.figures import locations_figure
+from selfassess.assess.stats import kl_gaussian, kl_knn
+from selfassess.cli.common import json_text
 from selfassess.cli.main import cli
+from selfassess.cli.render import comparison_text
 from selfassess.domains import load_domain
+from selfassess.domains.errors import Position
 from selfassess.domains.limits import LimitError
+from selfassess.domains.model import Call
+from selfassess.planner import Plan, write_plan
 
 from conftest import SHUTTLE
 
@@ -201,3 +215,121 @@ def test_hostile_durations_in_a_runs_file_are_refused(tmp_path: Path, duration: 
     line = refused("compare", str(runs), str(runs))
     assert line.startswith(f"selfassess: {runs}:1:1: field 'duration' must be at most 1e+09 "
                            "seconds, found ")
+
+
+# --- 8. Unwritable output paths -------------------------------------------------------------
+
+@pytest.fixture
+def unwritable(tmp_path: Path) -> Iterator[Path]:
+    """A directory nothing can be written into: read-only by mode, or, for root (whom modes
+    do not stop), immutable (chattr +i)."""
+    where = tmp_path / "locked"
+    where.mkdir()
+    where.chmod(0o555)
+    immutable = False
+    if os.access(where, os.W_OK):
+        immutable = subprocess.run(["chattr", "+i", str(where)], capture_output=True,
+                                   check=False).returncode == 0
+        if not immutable:
+            pytest.skip("no way to make a directory unwritable for this user")
+    yield where
+    if immutable:
+        subprocess.run(["chattr", "-i", str(where)], check=True)
+    where.chmod(0o755)
+
+
+def standin_runs(tmp_path: Path) -> Path:
+    runs = tmp_path / "runs.jsonl"
+    runs.write_text("".join(f'{{"success": {str(i % 3 > 0).lower()}, "duration": {40 + i}, '
+                            f'"failure_location": "a / 1:b"}}\n' for i in range(12)))
+    return runs
+
+
+# Pins: every output path is checked before the work and refused in one line naming it and
+# why, exit 2, nothing written (main: FileNotFoundError / PermissionError tracebacks, after
+# the whole ranking or simulation was done).
+def test_unwritable_outputs_are_refused(tmp_path: Path, unwritable: Path) -> None:
+    cases = [
+        (["rank", "--db", "standin", "--out", "/nonexistent/r.html"], "/nonexistent/r.html",
+         "cannot write the ranking: No such file or directory (the directory /nonexistent "
+         "does not exist)"),
+        (["rank", "--db", "standin", "--out", str(unwritable / "r.html")],
+         str(unwritable / "r.html"), "cannot write the ranking: "),
+        (["assess", TASK, "--db", "standin", "--save-runs", str(unwritable / "runs.jsonl")],
+         str(unwritable / "runs.jsonl"), "cannot write the runs: "),
+        (["compare", str(standin_runs(tmp_path)), str(standin_runs(tmp_path)), "--report",
+          str(unwritable / "report")], str(unwritable / "report"),
+         "cannot make the directory for the report: "),
+    ]
+    for args, path, message in cases:
+        line = refused(*args)
+        assert line.startswith(f"selfassess: {path}:1:1: {message}"), line
+    assert list(unwritable.iterdir()) == []
+
+
+# --- 16. Temporary files --------------------------------------------------------------------
+
+# Pins: an output's temporary file is made by tempfile, not at the predictable
+# '{out}.tmp-PID': a symbolic link planted there is neither followed nor written through
+# (main wrote the plan into the link's target).
+def test_a_planted_temporary_name_is_not_followed(tmp_path: Path) -> None:
+    victim = tmp_path / "victim.txt"
+    victim.write_text("untouched\n")
+    out = tmp_path / "p.plan"
+    (tmp_path / f"p.plan.tmp-{os.getpid()}").symlink_to(victim)
+    step = Call("look", ("bot", "caddy"), Position(str(out), 1, 1))
+    write_plan(Plan((step,), str(out)), str(out))
+    assert victim.read_text() == "untouched\n"
+    assert out.read_text() == "(look bot caddy)\n; cost = 1 (unit cost)\n"
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".p.plan")] == []
+
+
+# --- 9. Math text ---------------------------------------------------------------------------
+
+# Pins: names given to matplotlib are drawn as written: '$\frac$' no longer raises
+# matplotlib's ParseSyntaxException (main left an empty report directory), '$5 and $6' is
+# not typeset as math, and a backslash is drawn once.
+def test_dollars_and_backslashes_in_names_are_drawn_as_written(tmp_path: Path) -> None:
+    import matplotlib
+
+    runs = tmp_path / "runs.jsonl"
+    runs.write_text("".join(f'{{"task": "$\\\\frac$ task", "success": {str(i % 2 > 0).lower()},'
+                            f' "duration": {10 + i}, "failure_location": "$5 and $6"}}\n'
+                            for i in range(8)))
+    report = tmp_path / "report"
+    result = CliRunner().invoke(cli, ["compare", str(runs), str(runs), "--report",
+                                      str(report)])
+    assert result.exit_code == 0, result.output + result.stderr
+    assert sorted(p.name for p in report.iterdir()) == [
+        "fig-durations.png", "fig-durations.svg", "fig-locations.png", "fig-locations.svg",
+        "report.html"]
+    exp = read_runs(str(runs))
+    with matplotlib.rc_context({"svg.fonttype": "none"}):  # text as text, to read it back
+        svg = locations_figure(exp, exp, exp[0].task).svg
+    assert "Where runs of $\\frac$ task ended" in svg
+    assert "$5 and $6" in svg
+
+
+# --- 12. KL estimates -----------------------------------------------------------------------
+
+# Pins: tied durations (logged to 0.1 s) make the 1-NN estimate "not defined" rather than a
+# value set by a 1e-9 floor (main: −13.6, and −20.6 for identical samples); an estimate is
+# never negative; a side with no spread gives an infinite normal-fit KL (main: 5e11).
+def test_kl_estimates_with_ties_and_no_spread() -> None:
+    rng = np.random.default_rng(7)
+    expected = np.round(rng.normal(60.0, 5.0, 1000), 1)
+    actual = np.round(rng.normal(60.0, 5.0, 15), 1)
+    assert kl_knn(actual, expected) is None
+    assert kl_knn(actual, actual) is None
+    for seed in range(20):  # one normal on both sides, continuous: noise around 0, never < 0
+        r = np.random.default_rng(seed)
+        assert kl_knn(r.normal(0.0, 1.0, 15), r.normal(0.0, 1.0, 1000)) >= 0.0  # type: ignore[operator]
+    assert kl_gaussian([5.0, 5.0], [4.0, 6.0]) == math.inf
+    assert kl_gaussian([5.0, 5.0], [5.0, 5.0]) == 0.0
+    runs = [RunRecord("t", True, 5.0, "success", "success")] * 4
+    result = compare_runs(runs, [RunRecord("t", True, d, "success", "success")
+                                 for d in (4.0, 6.0, 5.0, 5.5)])
+    text = json_text(result)
+    assert '"value": null' in text and '"knn": null' in text
+    assert "Duration D_KL(P_actual ‖ Q_expected): ∞ (normal fits); not defined" in \
+        comparison_text(result, "t")

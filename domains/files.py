@@ -1,0 +1,96 @@
+"""Writing output files: whole or not at all, never through a predictable name.
+
+Every file selfassess writes (reports, plans, runs, figures, exported experience) is written
+to a temporary file that :mod:`tempfile` creates, unpredictably named and readable by its
+owner only, in the target's own directory (so the final rename stays on one file system),
+and renamed over the target only once it is complete. A target that cannot be written is one
+:class:`OutputError` naming it and why.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterable, Iterator
+from typing import IO
+
+from selfassess.domains.errors import OutputError, Position
+
+
+def cannot_write(path: str, exc: OSError, what: str) -> OutputError:
+    """The error for ``path`` that the system refused with ``exc``."""
+    reason = exc.strerror or type(exc).__name__
+    parent = os.path.dirname(os.path.abspath(path))
+    if isinstance(exc, FileNotFoundError) and not os.path.isdir(parent):
+        reason += f" (the directory {parent} does not exist)"
+    return OutputError(f"cannot write {what}: {reason}", Position(path, 1, 1))
+
+
+def check_writable(path: str, what: str) -> None:
+    """Fail now, before any work, when ``path`` could not be written: its directory missing,
+    not a directory, or not writable (a temporary file is made and removed to find out)."""
+    with atomic(path, what, binary=True):
+        pass
+
+
+@contextlib.contextmanager
+def atomic(path: str, what: str, *, binary: bool = False,
+           replace: bool = True) -> Iterator[IO[bytes] | IO[str]]:
+    """A file to write ``path``'s new contents to; on leaving the block without an error it
+    becomes ``path`` (when ``replace``, else it is removed: a trial), else it is removed."""
+    directory = os.path.dirname(os.path.abspath(path))
+    name = os.path.basename(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        raise cannot_write(path, exc, what) from exc
+    try:
+        with open(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8"})) \
+                as f:
+            yield f
+        if replace:
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, path)
+    except OSError as exc:
+        raise cannot_write(path, exc, what) from exc
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+
+
+def write_text(path: str, text: str, what: str) -> None:
+    """Write ``text`` to ``path`` whole (see :func:`atomic`), ending it with a newline."""
+    with atomic(path, what) as f:
+        f.write(text if text.endswith("\n") else text + "\n")  # type: ignore[arg-type]
+
+
+def write_lines(path: str, lines: Iterable[str], what: str) -> None:
+    """Write ``lines`` (each ending in a newline) to ``path`` whole (see :func:`atomic`)."""
+    with atomic(path, what) as f:
+        for line in lines:
+            f.write(line)  # type: ignore[arg-type]
+
+
+def write_bytes(path: str, data: bytes, what: str) -> None:
+    """Write ``data`` to ``path`` whole (see :func:`atomic`)."""
+    with atomic(path, what, binary=True) as f:
+        f.write(data)  # type: ignore[arg-type]
+
+
+def _umask() -> int:
+    """The process's umask: mkstemp makes files 0600, the files written are as open() makes
+    them."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def make_dir(path: str, what: str) -> None:
+    """Make the directory ``path`` (and its parents) unless it exists; an error names it."""
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot make the directory for {what}: "
+                          f"{exc.strerror or type(exc).__name__}", Position(path, 1, 1)) \
+            from exc
