@@ -386,6 +386,11 @@ class ExperienceStore:
         exists = os.path.exists(path)
         if not create and not exists:
             raise ExperienceError(f"no experience database at '{path}'", Position(path, 1, 1))
+        if exists and not os.path.isfile(path):
+            # SQLite would take a device such as /dev/null for an empty database and make
+            # its journal beside it (/dev/null-journal).
+            raise ExperienceError("not an experience database: not a regular file",
+                                  Position(path, 1, 1))
         parent = os.path.dirname(os.path.abspath(path))
         try:
             os.makedirs(parent, exist_ok=True)
@@ -394,7 +399,17 @@ class ExperienceStore:
             raise ExperienceError(f"cannot open experience database: {exc}",
                                   Position(path, 1, 1)) from exc
         try:
-            self._setup()
+            try:
+                self._setup()
+            except sqlite3.OperationalError:
+                if not exists or _writable(path):
+                    raise
+                # A database on read-only storage: SQLite cannot make the WAL's shared
+                # memory beside it, so it is opened as the immutable file it is, and read.
+                self._db.close()
+                self._db = sqlite3.connect(f"{_uri(path)}?mode=ro&immutable=1", uri=True,
+                                           isolation_level=None)
+                self._setup()
         except sqlite3.DatabaseError as exc:
             self._db.close()
             raise ExperienceError(f"not a selfassess experience database ({exc})",
@@ -464,6 +479,9 @@ class ExperienceStore:
             if now >= SCHEMA_VERSION:
                 db.execute("COMMIT")
                 return
+            # A write before the backup: a database that cannot be written is refused
+            # here, before a backup is made of it (one more on every attempt).
+            db.execute(f"PRAGMA user_version = {now}")
             backup = _backup_path(self.path, now)
             part = f"{backup}.part"
             # A second connection reads the database as it is, which the lock this one
@@ -481,16 +499,26 @@ class ExperienceStore:
             db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
             db.execute("COMMIT")
         except (sqlite3.Error, OSError) as exc:
-            if db.in_transaction:
-                db.execute("ROLLBACK")
-            db.close()
-            if part and os.path.exists(part):
-                os.unlink(part)
+            self._abandon(part)
+            if isinstance(exc, sqlite3.OperationalError) and \
+                    ("readonly" in str(exc) or not _writable(self.path)):
+                raise ExperienceError(f"database schema version {now} needs migrating to "
+                                      f"version {SCHEMA_VERSION}, but the database cannot be "
+                                      f"written ({exc}); it is unchanged", where) from exc
             raise ExperienceError(f"cannot migrate the database from schema version {now} "
                                   f"to {SCHEMA_VERSION} ({exc}); it is unchanged", where) \
                 from exc
         notify(f"{self.path}: migrated the experience database from schema version {now} "
                f"to {SCHEMA_VERSION}; the version-{now} database is kept as {backup}")
+
+    def _abandon(self, part: str) -> None:
+        """Roll back a migration and close; remove its partial backup."""
+        db = self._db
+        if db.in_transaction:
+            db.execute("ROLLBACK")
+        db.close()
+        if part and os.path.exists(part):
+            os.unlink(part)
 
     def __enter__(self) -> ExperienceStore:
         return self
@@ -551,7 +579,7 @@ class ExperienceStore:
     def iter_observations(self, *, tag: str | None = None,
                           domain: DomainTag | None = None) -> Iterator[Observation]:
         """Observations one by one, oldest first (see :meth:`observations`)."""
-        sql = ("SELECT uid, action, args, before, after, duration, time, source, path, "
+        sql = ("SELECT id, uid, action, args, before, after, duration, time, source, path, "
                "episode, tag, domain, fingerprint FROM observations")
         where: list[str] = []
         params: tuple[str, ...] = ()
@@ -565,7 +593,7 @@ class ExperienceStore:
             sql += " WHERE " + " AND ".join(where)
         try:
             for row in self._db.execute(sql + " ORDER BY id", params):
-                yield _obs(row)
+                yield _obs(row, self.path)
         except sqlite3.DatabaseError as exc:
             raise ExperienceError(f"cannot read the experience database: {exc}",
                                   Position(self.path, 1, 1)) from exc
@@ -592,6 +620,20 @@ class ExperienceStore:
         return {r[0] for r in rows}
 
 
+def _writable(path: str) -> bool:
+    """Whether this process may write the database file and make files beside it (its
+    journal, the WAL's shared memory)."""
+    return os.access(path, os.W_OK) and os.access(os.path.dirname(os.path.abspath(path)),
+                                                  os.W_OK)
+
+
+def _uri(path: str) -> str:
+    """An SQLite ``file:`` URI of ``path``."""
+    from urllib.parse import quote
+
+    return "file:" + quote(os.path.abspath(path))
+
+
 def _backup_path(path: str, version: int) -> str:
     """``experience.db.v1.bak``, or with a number when that is taken: never overwritten."""
     out = f"{path}.v{version}.bak"
@@ -609,13 +651,45 @@ def _row(o: Observation) -> tuple[Any, ...]:
             o.domain.name if o.domain else None, o.domain.fingerprint if o.domain else None)
 
 
-def _obs(row: tuple[Any, ...]) -> Observation:
-    uid, action, args, before, after, duration, time, source, path, episode, tag, dom, fp = row
-    return Observation(action, tuple(json.loads(args)),
-                       frozenset(parse_atom(a) for a in json.loads(before)),
-                       frozenset(parse_atom(a) for a in json.loads(after)),
+def _obs(row: tuple[Any, ...], db_path: str) -> Observation:
+    """The observation of one database row; a row that no selfassess wrote (edited by hand,
+    damaged) is refused, naming its id and field, rather than half-read."""
+    rid, uid, action, args, before, after, duration, time, source, path, episode, tag, dom, \
+        fp = row
+    try:
+        names = _json_list(args, "args")
+        atoms = {k: _atoms(v, k) for k, v in (("before", before), ("after", after))}
+        if isinstance(duration, str | bytes) or not math.isfinite(float(duration)) \
+                or float(duration) < 0:
+            raise ValueError(f"field 'duration' is not a number of seconds ({duration!r})")
+    except (ValueError, TypeError) as exc:
+        raise ExperienceError(f"row {rid} of the observations table (uid {uid!r}) is corrupt: "
+                              f"{exc}; repair or delete that row (docs/experience.md)",
+                              Position(db_path, 1, 1)) from None
+    return Observation(action, tuple(names), atoms["before"], atoms["after"],
                        float(duration), time, source, path, episode, tag, uid,
                        DomainTag(dom, fp) if dom is not None else None)
+
+
+def _atoms(text: Any, field: str) -> frozenset[Atom]:
+    """A row's ``before`` or ``after``: a JSON list of atoms."""
+    try:
+        return frozenset(parse_atom(a) for a in _json_list(text, field))
+    except ValueError as exc:
+        message = str(exc)
+        raise ValueError(message if message.startswith("field") else
+                         f"field '{field}': {message}") from None
+
+
+def _json_list(text: Any, field: str) -> list[str]:
+    """A row's JSON list of strings (``args``, ``before``, ``after``)."""
+    try:
+        value = json.loads(text)
+    except (json.JSONDecodeError, TypeError):
+        raise ValueError(f"field '{field}' is not JSON ({text!r})") from None
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ValueError(f"field '{field}' is not a JSON list of strings ({text!r})")
+    return value
 
 
 # --- where assessments take their experience from ---------------------------------------------

@@ -34,7 +34,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from selfassess.assess.interpreter import Outcome
-from selfassess.domains.model import Action, Atom, Domain, apply, binding_of, ground_conj
+from selfassess.domains.errors import DomainError, choices
+from selfassess.domains.model import (
+    Action,
+    Atom,
+    Domain,
+    Script,
+    apply,
+    binding_of,
+    ground_conj,
+    primitives_of,
+)
 
 LABEL = "stand-in stochastic model of the FetchIt! actions (not a physical simulation)"
 
@@ -94,6 +104,23 @@ def drive_time(a: str, b: str, speed: float, detour: float, rng: np.random.Gener
     cruise = max(dist - speed * ramp, 0.0) / speed
     turn = math.pi / 1.5
     return 2 * ramp + cruise + turn + 5.0 + float(rng.gamma(4.0, 0.5))
+
+
+# The actions the stand-in model has parameters for: the FetchIt! domain's.
+ACTIONS = frozenset({"goto", "goto-perimeter", "carry", "carry-perimeter", "find",
+                     "opengripper", "closegripper", "grasp", "grasp-top", "pickup", "release",
+                     "place", "deliver", "load-caddy", "place-onboard", "deliver-onboard"})
+
+
+def check_task(domain: Domain, target: Action | Script, args: tuple[str, ...]) -> None:
+    """Fail before anything runs when ``target`` may run an action the stand-in model has
+    no parameters for (it models the FetchIt! actions only)."""
+    actions, _ = primitives_of(domain, target, args)
+    missing = sorted(actions - ACTIONS)
+    if missing:
+        raise DomainError(f"the stand-in model cannot execute {', '.join(missing)} (in "
+                          f"{target.name}): it models the FetchIt! actions only "
+                          f"({choices(ACTIONS)})")
 
 
 class StandinWorld:

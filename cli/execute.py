@@ -524,6 +524,10 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
         from selfassess.drake_arena.world import Arenas
 
         Arenas.check(domain, parsed.target, parsed.call.args)
+    else:
+        from selfassess.assess.standin import check_task
+
+        check_task(domain, parsed.target, parsed.call.args)
     label = f"plan {plan_path}" if plan_path else str(parsed)
     if events_path == "-" and as_json:
         raise click.UsageError("--events - and --json both write to standard output: give "

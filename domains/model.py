@@ -370,3 +370,30 @@ class Grounded:
             assert isinstance(step, Goto)
             c = self._gotos[key] = ground_dnf(step.condition, self.binding(script, args))
         return c
+
+
+def primitives_of(domain: Domain, target: Action | Script, args: tuple[str, ...]
+                  ) -> tuple[set[str], set[str]]:
+    """The primitive actions and the objects a ground task can reach, through every script
+    it calls."""
+    actions: set[str] = set()
+    objects: set[str] = set(args)
+    seen: set[tuple[str, tuple[str, ...]]] = set()
+    todo: list[tuple[Action | Script, tuple[str, ...]]] = [(target, args)]
+    while todo:
+        t, a = todo.pop()
+        if (t.name, a) in seen:
+            continue
+        seen.add((t.name, a))
+        objects.update(a)
+        if isinstance(t, Action):
+            actions.add(t.name)
+            continue
+        b = binding_of(t.params, a)
+        for step in t.body:
+            if isinstance(step, Goto):
+                continue
+            assert isinstance(step, Call)
+            inner = tuple(b.get(x, x) for x in step.args)
+            todo.append((domain.actions.get(step.name) or domain.scripts[step.name], inner))
+    return actions, objects

@@ -4,9 +4,11 @@ docs/semantics.md, "Limits"), with nothing written. Each test names what it pins
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import shutil
+import sqlite3
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,6 +19,7 @@ from click.testing import CliRunner, Result
 
 from selfassess.assess.compare import RunRecord, read_runs
 from selfassess.assess.compare import compare as compare_runs
+from selfassess.assess.experience import ExperienceStore, embedded
 from selfassess.assess.figures import locations_figure
 from selfassess.assess.stats import kl_gaussian, kl_knn
 from selfassess.cli.common import json_text
@@ -219,23 +222,36 @@ def test_hostile_durations_in_a_runs_file_are_refused(tmp_path: Path, duration: 
 
 # --- 8. Unwritable output paths -------------------------------------------------------------
 
+@contextlib.contextmanager
+def read_only(*paths: Path) -> Iterator[None]:
+    """``paths`` (files and directories) made unwritable while the block runs: by mode, or,
+    for root (whom modes do not stop), made immutable (chattr +i)."""
+    modes = {p: p.stat().st_mode for p in paths}
+    for p in paths:
+        p.chmod(0o555 if p.is_dir() else 0o444)
+    immutable = []
+    try:
+        if any(os.access(p, os.W_OK) for p in paths):
+            for p in paths:
+                if subprocess.run(["chattr", "+i", str(p)], capture_output=True,
+                                  check=False).returncode != 0:
+                    pytest.skip("no way to make a file unwritable for this user")
+                immutable.append(p)
+        yield
+    finally:
+        for p in immutable:
+            subprocess.run(["chattr", "-i", str(p)], check=True)
+        for p, mode in modes.items():
+            p.chmod(mode)
+
+
 @pytest.fixture
 def unwritable(tmp_path: Path) -> Iterator[Path]:
-    """A directory nothing can be written into: read-only by mode, or, for root (whom modes
-    do not stop), immutable (chattr +i)."""
+    """A directory nothing can be written into."""
     where = tmp_path / "locked"
     where.mkdir()
-    where.chmod(0o555)
-    immutable = False
-    if os.access(where, os.W_OK):
-        immutable = subprocess.run(["chattr", "+i", str(where)], capture_output=True,
-                                   check=False).returncode == 0
-        if not immutable:
-            pytest.skip("no way to make a directory unwritable for this user")
-    yield where
-    if immutable:
-        subprocess.run(["chattr", "-i", str(where)], check=True)
-    where.chmod(0o755)
+    with read_only(where):
+        yield where
 
 
 def standin_runs(tmp_path: Path) -> Path:
@@ -333,3 +349,96 @@ def test_kl_estimates_with_ties_and_no_spread() -> None:
     assert '"value": null' in text and '"knn": null' in text
     assert "Duration D_KL(P_actual ‖ Q_expected): ∞ (normal fits); not defined" in \
         comparison_text(result, "t")
+
+
+# --- 7. Corrupt rows ------------------------------------------------------------------------
+
+CORRUPT = {
+    "duration": ("'abc'", "field 'duration' is not a number of seconds ('abc')"),
+    "before": ("'not json'", "field 'before' is not JSON ('not json')"),
+    "args": ("'5'", "field 'args' is not a JSON list of strings ('5')"),
+    "after": ("'[\"at(robot\"]'", "field 'after': cannot read atom 'at(robot'"),
+}
+
+
+# Pins: a row no selfassess wrote is refused naming its id, uid and field (main: ValueError,
+# JSONDecodeError, TypeError tracebacks from every reading command).
+@pytest.mark.parametrize("column", list(CORRUPT))
+def test_a_corrupt_row_is_named_and_refused(tmp_path: Path, column: str) -> None:
+    db = tmp_path / "experience.db"
+    with ExperienceStore(str(db)) as store:
+        store.add_many(embedded("standin").observations[:3])
+    value, message = CORRUPT[column]
+    with sqlite3.connect(db) as raw:
+        raw.execute(f"UPDATE observations SET {column} = {value} WHERE id = 2")
+        uid = raw.execute("SELECT uid FROM observations WHERE id = 2").fetchone()[0]
+    line = refused("experience", "export", "--db", str(db))
+    assert line.startswith(f"selfassess: {db}:1:1: row 2 of the observations table "
+                           f"(uid '{uid}') is corrupt: ")
+    assert message in line
+    assert line.endswith("; repair or delete that row (docs/experience.md)")
+
+
+# --- 13, 14. Read-only storage, devices ------------------------------------------------------
+
+def v1_database(tmp_path: Path) -> Path:
+    where = tmp_path / "store"
+    where.mkdir()
+    shutil.copy(Path(SHUTTLE).parent.parent / "data" / "experience-v1.db", where / "v1.db")
+    return where / "v1.db"
+
+
+# Pins: a current database on read-only storage is read (main: "not a selfassess experience
+# database (attempt to write a readonly database)"); writing to it is one line.
+def test_a_read_only_database_can_be_read(tmp_path: Path) -> None:
+    where = tmp_path / "store"
+    where.mkdir()
+    db = where / "e.db"
+    with ExperienceStore(str(db)) as store:
+        store.add_many(embedded("standin").observations[:5])
+    with read_only(db, where):
+        result = CliRunner().invoke(cli, ["experience", "summary", "--db", str(db)])
+        assert result.exit_code == 0, result.output + result.stderr
+        assert "5 observation" in result.stdout
+        records = tmp_path / "more.jsonl"
+        records.write_text(db_free_record())
+        line = refused("experience", "import", str(records), "--db", str(db))
+        assert line.startswith(f"selfassess: {db}:1:1: cannot write to the experience database")
+        assert sorted(p.name for p in where.iterdir()) == ["e.db"]
+
+
+def db_free_record() -> str:
+    return ('{"action": "find", "args": ["robot", "largegear"], "before": [], '
+            '"after": ["see(robot, largegear)"], "duration": 4.0}\n')
+
+
+# Pins: a read-only version-1 database is refused before any backup is made, however often
+# it is tried (main: a new full backup, .v1.bak, .v1.2.bak, ..., on every attempt while the
+# message said "it is unchanged").
+def test_a_read_only_old_database_gets_no_backups(tmp_path: Path) -> None:
+    db = v1_database(tmp_path)
+    with read_only(db):
+        for _ in range(2):
+            line = refused("experience", "summary", "--db", str(db))
+            assert line == (f"selfassess: {db}:1:1: database schema version 1 needs migrating "
+                            "to version 3, but the database cannot be written (attempt to "
+                            "write a readonly database); it is unchanged")
+    assert sorted(p.name for p in db.parent.iterdir()) == ["v1.db"]
+
+
+# Pins: a device is not taken for an empty database (main, as root: /dev/null-journal made).
+def test_a_device_is_not_a_database() -> None:
+    assert refused("experience", "summary", "--db", "/dev/null") == \
+        "selfassess: /dev/null:1:1: not an experience database: not a regular file"
+    assert not os.path.exists("/dev/null-journal")
+
+
+# --- 11. The stand-in backend on another domain ---------------------------------------------
+
+# Pins: a task of a domain the stand-in model has no parameters for is refused before it
+# runs, naming the actions (main: KeyError "the stand-in world has no parameters for action").
+def test_the_standin_backend_refuses_another_domains_actions() -> None:
+    line = refused("execute", "shuttle(bot, caddy, desk)", "--backend", "standin", "--domain",
+                   SHUTTLE)
+    assert line.startswith("selfassess: the stand-in model cannot execute move-to, pick-up, "
+                           "put-down (in shuttle): it models the FetchIt! actions only (carry, ")
