@@ -15,6 +15,7 @@ training, so the first run already knows what the training taught.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from typing import Any, cast
@@ -34,7 +35,7 @@ from selfassess.cli.common import (
     runs_type,
 )
 from selfassess.cli.execute import recover_options
-from selfassess.domains.files import write_text
+from selfassess.domains.files import claim_dir, write_text
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Domain
 
@@ -66,7 +67,8 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="selfassess-run",
               show_default=True,
               help="Directory for ranking.html, plan.plan, replay.html, events.jsonl, "
-              "run.html and report.json.")
+              "run.html and report.json; held by this run while it runs (a second run into "
+              "it is refused).")
 @click.option("--db", type=click.Path(dir_okay=False),
               help="Experience database the run learns from and records into (default: "
               "$SELFASSESS_DB, else the user data directory's); a new one starts from the "
@@ -131,8 +133,16 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         raise click.BadParameter(f"the embedded experience '{path}' is read-only and the run "
                                  "records into its database: give a file (a new one starts "
                                  "from the embedded training)", param_hint="'--db'")
-    os.makedirs(out_dir, exist_ok=True)
-    store, seeded = open_store(path, domain)
+    # The directory is this run's until it ends: two runs into one --out would interleave
+    # their files (and a --no-replay run sit beside another run's replay).
+    claimed = contextlib.ExitStack()
+    claimed.enter_context(claim_dir(out_dir, "the run's files"))
+    try:
+        store, seeded = open_store(path, domain)
+    except BaseException:
+        claimed.close()
+        raise
+    claimed.callback(store.close)
     try:
         goal = f"the goal of {os.path.basename(problem.path)}"
         cannot = frozenset(a for a in domain.actions if a not in REGISTRY)
@@ -171,6 +181,8 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         script = plan_script(plan, problem)
         parsed = Task(Call(script.name, (), script.pos), script)
         replay_path = None if no_replay else os.path.join(out_dir, "replay.html")
+        if no_replay and os.path.exists(os.path.join(out_dir, "replay.html")):
+            os.unlink(os.path.join(out_dir, "replay.html"))  # an earlier run's, not this one's
         if not as_json:
             _say(3, f"executing plan {chosen.number} ({len(chosen.candidate.steps)} steps, "
                  f"written to {plan_path}) in the Drake arena, seed {seed}")
@@ -236,7 +248,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         p1 = again.assessment.success_probability
         if not as_json:
             _say(4, f"learning: {len(seen)} observation(s) recorded into {path} "
-                 f"(episode {episode}); {before_n} → {len(after.observations)} observations")
+                 f"(episode {episode}); {before_n} → {before_n + len(seen)} observations")
             echo(f"      plan {chosen.number}'s P(success), same random numbers: "
                  f"{p0:.4f} → {p1:.4f}")
 
@@ -262,7 +274,8 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
                           "steps": [o.to_json() for o in seen],
                           "switches": [sw.to_json() for sw in runner.switches]},
             "update": {"observations_before": before_n,
-                       "observations_after": len(after.observations),
+                       # This run's own records: another run's are not this one's doing.
+                       "observations_after": before_n + len(seen),
                        "success_probability_before": p0, "success_probability_after": p1},
             "comparison": cmp,
         }
@@ -272,7 +285,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int, 
         else:
             echo(f"      wrote {os.path.join(out_dir, 'report.json')}")
     finally:
-        store.close()
+        claimed.close()
 
 
 def _one_run_lines(cmp: dict[str, Any]) -> list[str]:

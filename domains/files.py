@@ -94,3 +94,35 @@ def make_dir(path: str, what: str) -> None:
         raise OutputError(f"cannot make the directory for {what}: "
                           f"{exc.strerror or type(exc).__name__}", Position(path, 1, 1)) \
             from exc
+
+
+LOCK_NAME = ".selfassess.lock"
+
+
+@contextlib.contextmanager
+def claim_dir(path: str, what: str) -> Iterator[None]:
+    """Make the directory ``path`` and hold it for this process while the block runs: a
+    second claim (another ``selfassess run --out`` of the same directory) is refused, not
+    interleaved file by file. The lock (``flock`` on ``.selfassess.lock`` in it) goes with
+    the process, so a run killed with SIGKILL leaves nothing to clean up."""
+    import fcntl
+
+    make_dir(path, what)
+    lock = os.path.join(path, LOCK_NAME)
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise cannot_write(lock, exc, what) from exc
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            raise OutputError(f"another selfassess (pid {holder}) is writing {what} here; "
+                              "wait for it to finish, or give another directory",
+                              Position(path, 1, 1)) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)

@@ -26,7 +26,8 @@ from selfassess.cli.common import json_text
 from selfassess.cli.main import cli
 from selfassess.cli.render import comparison_text
 from selfassess.domains import load_domain
-from selfassess.domains.errors import Position
+from selfassess.domains.errors import OutputError, Position
+from selfassess.domains.files import claim_dir
 from selfassess.domains.limits import LimitError
 from selfassess.domains.model import Call
 from selfassess.planner import Plan, write_plan
@@ -442,3 +443,19 @@ def test_the_standin_backend_refuses_another_domains_actions() -> None:
                    SHUTTLE)
     assert line.startswith("selfassess: the stand-in model cannot execute move-to, pick-up, "
                            "put-down (in shuttle): it models the FetchIt! actions only (carry, ")
+
+
+# --- 15. Two runs into one --out ------------------------------------------------------------
+
+# Pins: the output directory of `selfassess run` is held by one process at a time: a second
+# claim is refused naming the holder (main: both runs wrote into it, the last writer winning
+# file by file); the claim ends with its block.
+def test_a_claimed_output_directory_is_refused_to_a_second_claim(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    busy = (rf"another selfassess \(pid {os.getpid()}\) is writing the run's files here; wait "
+            r"for it to finish, or give another directory")
+    with claim_dir(str(out), "the run's files"), pytest.raises(OutputError, match=busy), \
+            claim_dir(str(out), "the run's files"):
+        pass
+    with claim_dir(str(out), "the run's files"):
+        assert (out / ".selfassess.lock").exists()
