@@ -5,6 +5,7 @@ docs/semantics.md, "Limits"), with nothing written. Each test names what it pins
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import shutil
@@ -16,20 +17,32 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner, Result
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from unified_planning.model import Fluent
+from unified_planning.model.walkers import Simplifier
 
 from selfassess.assess.compare import RunRecord, read_runs
 from selfassess.assess.compare import compare as compare_runs
-from selfassess.assess.experience import ExperienceStore, embedded
+from selfassess.assess.experience import (
+    ExperienceStore,
+    embedded,
+    observation_from_json,
+    parse_json_lines,
+)
 from selfassess.assess.figures import locations_figure
 from selfassess.assess.stats import kl_gaussian, kl_knn
 from selfassess.cli.common import json_text
 from selfassess.cli.main import cli
 from selfassess.cli.render import comparison_text
 from selfassess.domains import load_domain
-from selfassess.domains.errors import OutputError, Position
+from selfassess.domains.errors import ExperienceError, OutputError, Position
 from selfassess.domains.files import claim_dir
+from selfassess.domains.formulas import dnf_of, dnf_size
 from selfassess.domains.limits import LimitError
 from selfassess.domains.model import Call
+from selfassess.domains.pddl import up_environment
+from selfassess.domains.sexp import parse as sexp_parse
 from selfassess.planner import Plan, write_plan
 
 from conftest import SHUTTLE
@@ -459,3 +472,95 @@ def test_a_claimed_output_directory_is_refused_to_a_second_claim(tmp_path: Path)
         pass
     with claim_dir(str(out), "the run's files"):
         assert (out / ".selfassess.lock").exists()
+
+
+# --- Strategies that reach these regions (hypothesis, derandomized as the CI profile is) ---
+
+HOSTILE = settings(derandomize=True, database=None, deadline=None, max_examples=60,
+                   suppress_health_check=[HealthCheck.too_slow])
+
+DURATIONS = st.one_of(
+    st.integers(min_value=-(10**30), max_value=10**400),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([1e308, 5e-324, 1e9, 1e9 + 1, -0.0, 10**9, 10**9 + 1]))
+TEXT = st.one_of(st.text(max_size=3), st.text(min_size=2000, max_size=3000),
+                 st.text(alphabet=st.characters(min_codepoint=0xD800, max_codepoint=0xDFFF),
+                         min_size=1, max_size=3))
+
+
+# Pins: whatever the duration (huge, tiny, negative, infinite, NaN) and whatever the text
+# (long, lone surrogates), a record is an observation the store can hold, or our error.
+@HOSTILE
+@given(duration=DURATIONS, source=TEXT, tag=TEXT, uid=TEXT)
+def test_hostile_records_are_observations_or_our_errors(duration: float, source: str,
+                                                        tag: str, uid: str) -> None:
+    record = {"action": "find", "args": ["robot", "largegear"], "before": [],
+              "after": ["see(robot, largegear)"], "duration": duration, "source": source,
+              "tag": tag, "uid": uid}
+    try:
+        line = json.dumps(record)
+    except ValueError:  # a number of more than 4,300 digits has no JSON text in Python
+        return
+    try:
+        [(pos, parsed)] = list(parse_json_lines(line, "records.jsonl"))
+        obs = observation_from_json(parsed, None, pos)
+    except ExperienceError:
+        return
+    assert math.isfinite(obs.duration) and 0 <= obs.duration <= 1e9
+    for text in (obs.source, obs.tag, obs.uid):
+        text.encode("utf-8")
+
+
+# Pins: JSON nested to any depth is a record or our error, never a RecursionError.
+@HOSTILE
+@given(depth=st.integers(min_value=1, max_value=200_000), kind=st.sampled_from("[{"))
+def test_deeply_nested_json_is_our_error(depth: int, kind: str) -> None:
+    text = ("[" * depth + "]" * depth) if kind == "[" else ('{"a":' * depth + "1" + "}" * depth)
+    try:
+        list(parse_json_lines(text, "records.jsonl"))
+    except ExperienceError as exc:
+        assert "nested too deep" in exc.message
+
+
+# Pins: any nesting of lists is read or refused at the limit, never a RecursionError.
+@HOSTILE
+@given(depth=st.integers(min_value=1, max_value=5000))
+def test_any_nesting_of_lists_is_read_or_refused(depth: int) -> None:
+    text = "(a " * depth + ")" * depth
+    if depth <= 40:
+        assert len(sexp_parse(text, "f.pddl")) == 1
+    else:
+        with pytest.raises(LimitError, match="lists nest more than 40 deep"):
+            sexp_parse(text, "f.pddl")
+
+
+def conjunctive_formulas() -> st.SearchStrategy[list[list[int]]]:
+    """A conjunction of disjunctions of atoms p0..p39: 2 to 4 atoms each, up to 40 of them
+    (up to 4^40 disjuncts in DNF)."""
+    return st.lists(st.lists(st.integers(0, 39), min_size=1, max_size=4), min_size=1,
+                    max_size=40)
+
+
+# Pins: dnf_size bounds the disjuncts of every such formula, and dnf_of refuses exactly the
+# formulas beyond the limit (here lowered to 64, so that the expansions stay cheap).
+@settings(parent=HOSTILE, max_examples=30)
+@given(formula=conjunctive_formulas(), negated=st.booleans())
+def test_the_disjunct_bound_bounds_and_refuses(formula: list[list[int]],
+                                               negated: bool) -> None:
+    env = up_environment()
+    em = env.expression_manager
+    atoms = [em.FluentExp(Fluent(f"hostile-p{i}", environment=env)) for i in range(40)]
+    exp = em.And([em.Or([atoms[i] for i in ors]) for ors in formula])
+    if negated:
+        exp = em.Not(exp)
+    simple = Simplifier(env).simplify(exp)
+    bound = dnf_size(simple)
+    os.environ["SELFASSESS_MAX_DISJUNCTS"] = "64"
+    try:
+        if bound > 64:
+            with pytest.raises(LimitError, match=r"disjuncts, beyond the limit of 64"):
+                dnf_of(exp, env)
+        else:
+            assert 1 <= len(dnf_of(exp, env)) <= bound
+    finally:
+        del os.environ["SELFASSESS_MAX_DISJUNCTS"]
