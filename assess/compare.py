@@ -7,6 +7,7 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -53,7 +54,7 @@ def read_runs(path: str) -> list[RunRecord]:
                     (key == "duration" and isinstance(rec[key], bool)):
                 raise ExperienceError(f"field '{key}' is missing or not a "
                                       f"{'boolean' if typ is bool else 'number'}", pos)
-        dur = check_duration(rec["duration"], lambda msg, at=pos: ExperienceError(msg, at))
+        dur = check_duration(rec["duration"], partial(ExperienceError, position=pos))
         loc = rec.get("failure_location") or ("success" if rec["success"] else "unknown")
         out.append(RunRecord(str(rec.get("task", "")), rec["success"], dur, str(loc),
                              str(rec.get("root_cause") or loc)))

@@ -300,7 +300,7 @@ def write_jsonl(observations: Iterable[Observation], path: str | None) -> int:
             sys.stdout.write(json.dumps(obs.to_json(), sort_keys=True) + "\n")
             n += 1
         return n
-    with atomic(path, "the experience", binary=True) as raw:
+    with atomic(path, "the experience") as raw:
         # mtime=0: the same observations give the same bytes, so shipped data is checkable.
         sink: Any = gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) \
             if path.endswith(".gz") else raw

@@ -22,7 +22,13 @@ def domain_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      "(default: the domain's default problem).")(f)
     f = click.option("--domain", "domain_path", type=click.Path(),
                      help="Domain directory (domain.pddl and domain.assess) or domain .pddl "
-                     "file (default: the bundled FetchIt! domain).")(f)
+                     "file (default: the bundled FetchIt! domain). Read within documented "
+                     f"limits (docs/semantics.md): a formula's DNF at most "
+                     f"{limits.DISJUNCTS.default:,} disjuncts (${limits.DISJUNCTS.env}), "
+                     f":max-steps at most {limits.SCRIPT_STEPS.default:,} "
+                     f"(${limits.SCRIPT_STEPS.env}), :max-depth at most "
+                     f"{limits.SCRIPT_DEPTH.default}, lists nested at most "
+                     f"{limits.NESTING.default} deep.")(f)
     return f
 
 

@@ -30,15 +30,15 @@ def cannot_write(path: str, exc: OSError, what: str) -> OutputError:
 def check_writable(path: str, what: str) -> None:
     """Fail now, before any work, when ``path`` could not be written: its directory missing,
     not a directory, or not writable (a temporary file is made and removed to find out)."""
-    with atomic(path, what, binary=True):
+    with atomic(path, what, replace=False):
         pass
 
 
 @contextlib.contextmanager
-def atomic(path: str, what: str, *, binary: bool = False,
-           replace: bool = True) -> Iterator[IO[bytes] | IO[str]]:
-    """A file to write ``path``'s new contents to; on leaving the block without an error it
-    becomes ``path`` (when ``replace``, else it is removed: a trial), else it is removed."""
+def atomic(path: str, what: str, *, replace: bool = True) -> Iterator[IO[bytes]]:
+    """A binary file to write ``path``'s new contents to; on leaving the block without an
+    error it becomes ``path`` (when ``replace``, else it is removed: a trial), else it is
+    removed."""
     directory = os.path.dirname(os.path.abspath(path))
     name = os.path.basename(path)
     try:
@@ -46,8 +46,7 @@ def atomic(path: str, what: str, *, binary: bool = False,
     except OSError as exc:
         raise cannot_write(path, exc, what) from exc
     try:
-        with open(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8"})) \
-                as f:
+        with open(fd, "wb") as f:
             yield f
         if replace:
             os.chmod(tmp, 0o666 & ~_umask())
@@ -62,20 +61,20 @@ def atomic(path: str, what: str, *, binary: bool = False,
 def write_text(path: str, text: str, what: str) -> None:
     """Write ``text`` to ``path`` whole (see :func:`atomic`), ending it with a newline."""
     with atomic(path, what) as f:
-        f.write(text if text.endswith("\n") else text + "\n")  # type: ignore[arg-type]
+        f.write((text if text.endswith("\n") else text + "\n").encode("utf-8"))
 
 
 def write_lines(path: str, lines: Iterable[str], what: str) -> None:
     """Write ``lines`` (each ending in a newline) to ``path`` whole (see :func:`atomic`)."""
     with atomic(path, what) as f:
         for line in lines:
-            f.write(line)  # type: ignore[arg-type]
+            f.write(line.encode("utf-8"))
 
 
 def write_bytes(path: str, data: bytes, what: str) -> None:
     """Write ``data`` to ``path`` whole (see :func:`atomic`)."""
-    with atomic(path, what, binary=True) as f:
-        f.write(data)  # type: ignore[arg-type]
+    with atomic(path, what) as f:
+        f.write(data)
 
 
 def _umask() -> int:
