@@ -49,7 +49,7 @@ class LimitError(SelfAssessError):
 
 
 # Disjuncts of one formula's DNF (the product of its disjunctions' sizes).
-DISJUNCTS = Limit("disjuncts", 4096, "SELFASSESS_MAX_DISJUNCTS")
+DISJUNCTS = Limit("disjuncts", 1024, "SELFASSESS_MAX_DISJUNCTS")
 # Lists nested in one domain, companion or problem file: every reader walks them
 # recursively, unified-planning's PDDL reader (pyparsing) deepest, out of stack beyond 60.
 NESTING = Limit("nesting", 40, None)

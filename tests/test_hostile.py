@@ -101,7 +101,7 @@ def test_an_exponential_dnf_is_refused_before_it_is_expanded(tmp_path: Path, fil
     else:
         where = with_places(tmp_path, file, PRECONDITION, f":precondition {formula}")
     with pytest.raises(LimitError, match=r"DNF has up to 1,073,741,824 disjuncts, beyond the "
-                       r"limit of 4,096 \(set \$SELFASSESS_MAX_DISJUNCTS to raise it\)"):
+                       r"limit of 1,024 \(set \$SELFASSESS_MAX_DISJUNCTS to raise it\)"):
         load_domain(str(where))
     line = refused("check", "--domain", str(where), status=4)
     assert line.startswith(f"selfassess: {where / file}:")
