@@ -7,11 +7,12 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
 
-from selfassess.assess.experience import json_lines
+from selfassess.assess.experience import check_duration, json_lines
 from selfassess.assess.interpreter import Run, location
 from selfassess.assess.stats import kl_gaussian, kl_knn, summarize, total_variation, wilson
 from selfassess.domains.errors import ExperienceError, Position
@@ -53,10 +54,7 @@ def read_runs(path: str) -> list[RunRecord]:
                     (key == "duration" and isinstance(rec[key], bool)):
                 raise ExperienceError(f"field '{key}' is missing or not a "
                                       f"{'boolean' if typ is bool else 'number'}", pos)
-        dur = float(rec["duration"])
-        if not math.isfinite(dur) or dur < 0:
-            raise ExperienceError(f"field 'duration' must be finite and non-negative, found "
-                                  f"{rec['duration']!r}", pos)
+        dur = check_duration(rec["duration"], partial(ExperienceError, position=pos))
         loc = rec.get("failure_location") or ("success" if rec["success"] else "unknown")
         out.append(RunRecord(str(rec.get("task", "")), rec["success"], dur, str(loc),
                              str(rec.get("root_cause") or loc)))
@@ -138,11 +136,15 @@ def noise_floor(expected: Sequence[RunRecord], n: int, *, draws: int = 1000,
         pe = np.bincount(cat[e], minlength=len(keys)) / (m - n)
         tv[i] = 0.5 * np.abs(pa - pe).sum()
         kls[i] = kl_gaussian(dur[a], dur[e])
-        knn[i] = kl_knn(dur[a], dur[e])
+        one = kl_knn(dur[a], dur[e])
+        knn[i] = math.nan if one is None else one
+    # The 1-NN estimate over the splits where it is defined (none: null).
+    defined = knn[~np.isnan(knn)]
     return {"runs": n, "draws": draws, "seed": seed,
             "tv_mean": float(tv.mean()), "tv_95": float(np.quantile(tv, 0.95)),
             "kl_mean": float(kls.mean()), "kl_95": float(np.quantile(kls, 0.95)),
-            "knn_mean": float(knn.mean()), "knn_95": float(np.quantile(knn, 0.95))}
+            "knn_mean": float(defined.mean()) if len(defined) else None,
+            "knn_95": float(np.quantile(defined, 0.95)) if len(defined) else None}
 
 
 def one_run(expected: Sequence[RunRecord], actual: RunRecord) -> dict[str, Any]:

@@ -16,6 +16,7 @@ import math
 import os
 import re
 import sqlite3
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -23,6 +24,7 @@ from importlib import resources
 from typing import Any
 
 from selfassess.domains.errors import ExperienceError, Position, choices
+from selfassess.domains.files import atomic
 from selfassess.domains.identity import DomainTag, domain_tag
 from selfassess.domains.model import Atom, Domain
 
@@ -34,6 +36,8 @@ ENV_ACK_FD = "SELFASSESS_ACK_FD"
 _ATOM = re.compile(r"^\s*([A-Za-z][\w-]*)\s*(?:\((.*)\))?\s*$")
 REQUIRED = ("action", "args", "before", "after", "duration")
 OPTIONAL = ("time", "source", "path", "episode", "tag", "uid", "domain")
+# The longest duration a record may give, in seconds: the bound of a companion prior's mean.
+MAX_DURATION = 1e9
 
 
 @dataclass(frozen=True)
@@ -142,11 +146,11 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
     args = record["args"]
     if not isinstance(args, list) or not all(isinstance(a, str) and a for a in args):
         raise fail(f"field 'args' must be a list of names, found {args!r}")
-    duration = record["duration"]
-    if isinstance(duration, bool) or not isinstance(duration, int | float):
-        raise fail(f"field 'duration' must be a number of seconds, found {duration!r}")
-    if not math.isfinite(duration) or duration < 0:
-        raise fail(f"field 'duration' must be finite and non-negative, found {duration!r}")
+    duration = check_duration(record["duration"], fail)
+    for key, value in record.items():
+        if not _unicode(value):
+            raise fail(f"field '{key}' holds text that is not Unicode (a lone surrogate, "
+                       "such as \\ud800)")
     atoms: dict[str, frozenset[Atom]] = {}
     for key in ("before", "after"):
         value = record[key]
@@ -161,7 +165,7 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
         if key != "domain" and value is not None and not isinstance(value, str):
             raise fail(f"field '{key}' must be a string or null, found {value!r}")
     obs = Observation(action.lower(), tuple(a.lower() for a in args), atoms["before"],
-                      atoms["after"], float(duration), record.get("time"),
+                      atoms["after"], duration, record.get("time"),
                       record.get("source") or "import", record.get("path") or "",
                       record.get("episode"), record.get("tag") or "train",
                       record.get("uid") or "", _tag_of(record.get("domain"), fail))
@@ -169,6 +173,36 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
         # A record of another domain is that domain's to check; it is kept, not learned from.
         check_against_domain(obs, domain, pos)
     return obs.with_uid()
+
+
+def check_duration(value: Any, fail: Callable[[str], ExperienceError]) -> float:
+    """A record's ``duration``: a number of seconds in [0, :data:`MAX_DURATION`]. An integer
+    is compared as it is, since one of 400 digits has no float."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise fail(f"field 'duration' must be a number of seconds, found {value!r}")
+    if (isinstance(value, float) and not math.isfinite(value)) or value < 0:
+        raise fail(f"field 'duration' must be finite and non-negative, found {value!r}")
+    if value > MAX_DURATION:
+        shown = f"{value:.6g}" if isinstance(value, float) or value < 10**20 else \
+            f"an integer of {len(str(value))} digits"
+        raise fail(f"field 'duration' must be at most {MAX_DURATION:g} seconds, found {shown}")
+    return float(value)
+
+
+def _unicode(value: Any) -> bool:
+    """Whether every string in a JSON value can be written as UTF-8 (JSON's ``\\ud800``
+    reads into a lone surrogate, which no database or file can hold)."""
+    if isinstance(value, str):
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            return False
+        return True
+    if isinstance(value, list):
+        return all(_unicode(v) for v in value)
+    if isinstance(value, dict):
+        return all(_unicode(k) and _unicode(v) for k, v in value.items())
+    return True
 
 
 def _tag_of(value: Any, fail: Callable[[str], ExperienceError]) -> DomainTag | None:
@@ -241,6 +275,12 @@ def parse_json_lines(text: str, name: str) -> Iterator[tuple[Position, Any]]:
             msg = re.sub(r"\s+(starting\s+)?at$", "", exc.msg)
             raise ExperienceError(f"not valid JSON: {msg}{hint}",
                                   Position(name, i, exc.colno)) from None
+        except ValueError:  # Python's bound on the digits of an integer (4,300)
+            raise ExperienceError(f"a number of more than {sys.get_int_max_str_digits():,} "
+                                  "digits", Position(name, i, 1)) from None
+        except RecursionError:
+            raise ExperienceError("lists or objects nested too deep for a record",
+                                  Position(name, i, 1)) from None
         yield Position(name, i, 1), record
 
 
@@ -260,22 +300,15 @@ def write_jsonl(observations: Iterable[Observation], path: str | None) -> int:
             sys.stdout.write(json.dumps(obs.to_json(), sort_keys=True) + "\n")
             n += 1
         return n
-    tmp = f"{path}.tmp-{os.getpid()}"
-    try:
-        with open(tmp, "wb") as raw:
-            # mtime=0: the same observations give the same bytes, so shipped data is checkable.
-            sink: Any = gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) \
-                if path.endswith(".gz") else raw
-            for obs in observations:
-                sink.write((json.dumps(obs.to_json(), sort_keys=True) + "\n").encode())
-                n += 1
-            if sink is not raw:
-                sink.close()
-        os.replace(tmp, path)
-    except OSError as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise ExperienceError(f"cannot write: {exc.strerror}", Position(path, 1, 1)) from exc
+    with atomic(path, "the experience") as raw:
+        # mtime=0: the same observations give the same bytes, so shipped data is checkable.
+        sink: Any = gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) \
+            if path.endswith(".gz") else raw
+        for obs in observations:
+            sink.write((json.dumps(obs.to_json(), sort_keys=True) + "\n").encode())
+            n += 1
+        if sink is not raw:
+            sink.close()
     return n
 
 
@@ -353,6 +386,11 @@ class ExperienceStore:
         exists = os.path.exists(path)
         if not create and not exists:
             raise ExperienceError(f"no experience database at '{path}'", Position(path, 1, 1))
+        if exists and not os.path.isfile(path):
+            # SQLite would take a device such as /dev/null for an empty database and make
+            # its journal beside it (/dev/null-journal).
+            raise ExperienceError("not an experience database: not a regular file",
+                                  Position(path, 1, 1))
         parent = os.path.dirname(os.path.abspath(path))
         try:
             os.makedirs(parent, exist_ok=True)
@@ -361,7 +399,17 @@ class ExperienceStore:
             raise ExperienceError(f"cannot open experience database: {exc}",
                                   Position(path, 1, 1)) from exc
         try:
-            self._setup()
+            try:
+                self._setup()
+            except sqlite3.OperationalError:
+                if not exists or _writable(path):
+                    raise
+                # A database on read-only storage: SQLite cannot make the WAL's shared
+                # memory beside it, so it is opened as the immutable file it is, and read.
+                self._db.close()
+                self._db = sqlite3.connect(f"{_uri(path)}?mode=ro&immutable=1", uri=True,
+                                           isolation_level=None)
+                self._setup()
         except sqlite3.DatabaseError as exc:
             self._db.close()
             raise ExperienceError(f"not a selfassess experience database ({exc})",
@@ -431,6 +479,9 @@ class ExperienceStore:
             if now >= SCHEMA_VERSION:
                 db.execute("COMMIT")
                 return
+            # A write before the backup: a database that cannot be written is refused
+            # here, before a backup is made of it (one more on every attempt).
+            db.execute(f"PRAGMA user_version = {now}")
             backup = _backup_path(self.path, now)
             part = f"{backup}.part"
             # A second connection reads the database as it is, which the lock this one
@@ -448,16 +499,26 @@ class ExperienceStore:
             db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
             db.execute("COMMIT")
         except (sqlite3.Error, OSError) as exc:
-            if db.in_transaction:
-                db.execute("ROLLBACK")
-            db.close()
-            if part and os.path.exists(part):
-                os.unlink(part)
+            self._abandon(part)
+            if isinstance(exc, sqlite3.OperationalError) and \
+                    ("readonly" in str(exc) or not _writable(self.path)):
+                raise ExperienceError(f"database schema version {now} needs migrating to "
+                                      f"version {SCHEMA_VERSION}, but the database cannot be "
+                                      f"written ({exc}); it is unchanged", where) from exc
             raise ExperienceError(f"cannot migrate the database from schema version {now} "
                                   f"to {SCHEMA_VERSION} ({exc}); it is unchanged", where) \
                 from exc
         notify(f"{self.path}: migrated the experience database from schema version {now} "
                f"to {SCHEMA_VERSION}; the version-{now} database is kept as {backup}")
+
+    def _abandon(self, part: str) -> None:
+        """Roll back a migration and close; remove its partial backup."""
+        db = self._db
+        if db.in_transaction:
+            db.execute("ROLLBACK")
+        db.close()
+        if part and os.path.exists(part):
+            os.unlink(part)
 
     def __enter__(self) -> ExperienceStore:
         return self
@@ -518,7 +579,7 @@ class ExperienceStore:
     def iter_observations(self, *, tag: str | None = None,
                           domain: DomainTag | None = None) -> Iterator[Observation]:
         """Observations one by one, oldest first (see :meth:`observations`)."""
-        sql = ("SELECT uid, action, args, before, after, duration, time, source, path, "
+        sql = ("SELECT id, uid, action, args, before, after, duration, time, source, path, "
                "episode, tag, domain, fingerprint FROM observations")
         where: list[str] = []
         params: tuple[str, ...] = ()
@@ -532,7 +593,7 @@ class ExperienceStore:
             sql += " WHERE " + " AND ".join(where)
         try:
             for row in self._db.execute(sql + " ORDER BY id", params):
-                yield _obs(row)
+                yield _obs(row, self.path)
         except sqlite3.DatabaseError as exc:
             raise ExperienceError(f"cannot read the experience database: {exc}",
                                   Position(self.path, 1, 1)) from exc
@@ -565,6 +626,20 @@ class ExperienceStore:
         return {r[0] for r in rows}
 
 
+def _writable(path: str) -> bool:
+    """Whether this process may write the database file and make files beside it (its
+    journal, the WAL's shared memory)."""
+    return os.access(path, os.W_OK) and os.access(os.path.dirname(os.path.abspath(path)),
+                                                  os.W_OK)
+
+
+def _uri(path: str) -> str:
+    """An SQLite ``file:`` URI of ``path``."""
+    from urllib.parse import quote
+
+    return "file:" + quote(os.path.abspath(path))
+
+
 def _backup_path(path: str, version: int) -> str:
     """``experience.db.v1.bak``, or with a number when that is taken: never overwritten."""
     out = f"{path}.v{version}.bak"
@@ -582,13 +657,45 @@ def _row(o: Observation) -> tuple[Any, ...]:
             o.domain.name if o.domain else None, o.domain.fingerprint if o.domain else None)
 
 
-def _obs(row: tuple[Any, ...]) -> Observation:
-    uid, action, args, before, after, duration, time, source, path, episode, tag, dom, fp = row
-    return Observation(action, tuple(json.loads(args)),
-                       frozenset(parse_atom(a) for a in json.loads(before)),
-                       frozenset(parse_atom(a) for a in json.loads(after)),
+def _obs(row: tuple[Any, ...], db_path: str) -> Observation:
+    """The observation of one database row; a row that no selfassess wrote (edited by hand,
+    damaged) is refused, naming its id and field, rather than half-read."""
+    rid, uid, action, args, before, after, duration, time, source, path, episode, tag, dom, \
+        fp = row
+    try:
+        names = _json_list(args, "args")
+        atoms = {k: _atoms(v, k) for k, v in (("before", before), ("after", after))}
+        if isinstance(duration, str | bytes) or not math.isfinite(float(duration)) \
+                or float(duration) < 0:
+            raise ValueError(f"field 'duration' is not a number of seconds ({duration!r})")
+    except (ValueError, TypeError) as exc:
+        raise ExperienceError(f"row {rid} of the observations table (uid {uid!r}) is corrupt: "
+                              f"{exc}; repair or delete that row (docs/experience.md)",
+                              Position(db_path, 1, 1)) from None
+    return Observation(action, tuple(names), atoms["before"], atoms["after"],
                        float(duration), time, source, path, episode, tag, uid,
                        DomainTag(dom, fp) if dom is not None else None)
+
+
+def _atoms(text: Any, field: str) -> frozenset[Atom]:
+    """A row's ``before`` or ``after``: a JSON list of atoms."""
+    try:
+        return frozenset(parse_atom(a) for a in _json_list(text, field))
+    except ValueError as exc:
+        message = str(exc)
+        raise ValueError(message if message.startswith("field") else
+                         f"field '{field}': {message}") from None
+
+
+def _json_list(text: Any, field: str) -> list[str]:
+    """A row's JSON list of strings (``args``, ``before``, ``after``)."""
+    try:
+        value = json.loads(text)
+    except (json.JSONDecodeError, TypeError):
+        raise ValueError(f"field '{field}' is not JSON ({text!r})") from None
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ValueError(f"field '{field}' is not a JSON list of strings ({text!r})")
+    return value
 
 
 # --- where assessments take their experience from ---------------------------------------------

@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.domains import bundled_domain_dir, limits, load_domain, load_problem
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.names import check_task
 
@@ -23,7 +23,13 @@ def domain_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      "(default: the domain's default problem).")(f)
     f = click.option("--domain", "domain_path", type=click.Path(),
                      help="Domain directory (domain.pddl and domain.assess) or domain .pddl "
-                     "file (default: the bundled FetchIt! domain).")(f)
+                     "file (default: the bundled FetchIt! domain). Read within documented "
+                     f"limits (docs/semantics.md): a formula's DNF at most "
+                     f"{limits.DISJUNCTS.default:,} disjuncts (${limits.DISJUNCTS.env}), "
+                     f":max-steps at most {limits.SCRIPT_STEPS.default:,} "
+                     f"(${limits.SCRIPT_STEPS.env}), :max-depth at most "
+                     f"{limits.SCRIPT_DEPTH.default}, lists nested at most "
+                     f"{limits.NESTING.default} deep.")(f)
     return f
 
 
@@ -34,6 +40,32 @@ def db_option(f: Callable[..., Any]) -> Callable[..., Any]:
                         "directory's, else the embedded default experience, the Drake arena's "
                         "training; 'default' or 'arena' force it, 'standin' names the "
                         "stand-in model's training).")(f)
+
+
+class Runs(click.IntRange):
+    """A number of Monte-Carlo runs: at least ``min``, and at most the documented limit
+    (:data:`limits.RUNS`; every run's outcome, duration and location are kept), checked
+    here, before any run is made."""
+
+    name = "runs"
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        n = super().convert(value, param, ctx)
+        flag = param.opts[0] if param is not None and param.opts else "runs"
+        limits.check(limits.RUNS, n, flag)
+        return n
+
+
+def runs_type(at_least: int = 1) -> Runs:
+    """The type of a --runs option (see :class:`Runs`)."""
+    return Runs(min=at_least)
+
+
+RUNS_HELP = (f" At most {limits.RUNS.default:,} (${limits.RUNS.env} raises it).")
+
+# numpy's generators take non-negative seeds only.
+SEED = click.IntRange(min=0)
 
 
 def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -50,12 +82,12 @@ def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      show_default=True,
                      help="strict: Algorithm 1; monitor: section III-D, go on while the next "
                      "step can start.")(f)
-    f = click.option("--seed", type=int, default=0, show_default=True,
+    f = click.option("--seed", type=SEED, default=0, show_default=True,
                      help="Random seed: same seed, same numbers (a fixed default, so that an "
                      "assessment repeats; 'run' draws one, as each run is a new episode).")(f)
-    f = click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True,
+    f = click.option("--runs", type=runs_type(), default=1000, show_default=True,
                      help="Monte-Carlo runs (1,000 give one task's P(success) to about ±0.03; "
-                     "'run' simulates 10,000 to separate plans a few points apart).")(f)
+                     "'run' simulates 10,000 to separate plans a few points apart)." + RUNS_HELP)(f)
     return f
 
 

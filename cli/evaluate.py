@@ -21,8 +21,18 @@ import click
 import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
-from selfassess.cli.common import domain_options, emit_json, engine_option, load, pooling_option
+from selfassess.cli.common import (
+    RUNS_HELP,
+    SEED,
+    domain_options,
+    emit_json,
+    engine_option,
+    load,
+    pooling_option,
+    runs_type,
+)
 from selfassess.cli.execute import Episodes, task_or_plan
+from selfassess.domains.files import write_lines
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import Task
@@ -62,11 +72,9 @@ class ExpectedSide:
 
 
 def _write_expected(out_dir: str, expected: list[Any]) -> None:
-    tmp = os.path.join(out_dir, f"expected.jsonl.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as f:
-        for one in expected:
-            f.write(json.dumps(one.to_json(), allow_nan=False) + "\n")
-    os.replace(tmp, os.path.join(out_dir, "expected.jsonl"))
+    write_lines(os.path.join(out_dir, "expected.jsonl"),
+                (json.dumps(one.to_json(), allow_nan=False) + "\n" for one in expected),
+                "the expected runs")
 
 
 def _execute(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs: int,
@@ -161,10 +169,11 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
               "not the suite).")
 @click.option("--runs", "actual", type=click.IntRange(min=1), default=15, show_default=True,
               help="Episodes executed in the arena (the paper's 15).")
-@click.option("--simulations", type=click.IntRange(min=2), default=10_000, show_default=True,
+@click.option("--simulations", type=runs_type(2), default=10_000, show_default=True,
               help="Runs simulated from the learned model (10,000, as 'run' ranks with: the "
-              "expected side's outcome probabilities are compared down to a few points).")
-@click.option("--seed", type=int, default=0, show_default=True)
+              "expected side's outcome probabilities are compared down to a few points)."
+              + RUNS_HELP)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True)
 @click.option("--db", default="arena", show_default=True,

@@ -18,7 +18,17 @@ import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Node, Run, location
-from selfassess.cli.common import domain_options, emit_json, finite, load, pooling_option
+from selfassess.cli.common import (
+    RUNS_HELP,
+    SEED,
+    domain_options,
+    emit_json,
+    finite,
+    load,
+    pooling_option,
+    runs_type,
+)
+from selfassess.domains.files import write_text
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Call, Domain, Problem, Script
 from selfassess.domains.tasks import Task, parse_task
@@ -66,10 +76,7 @@ class Replay:
         """Stop, and write the recording (Drake's StaticHtml: no network needed to view)."""
         station.visualizer.StopRecording()
         station.visualizer.PublishRecording()
-        tmp = f"{path}.tmp-{os.getpid()}"
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(self.meshcat.StaticHtml())
-        os.replace(tmp, path)
+        write_text(path, self.meshcat.StaticHtml(), "the replay")
 
 
 def trace_lines(node: Node, depth: int = 0) -> list[str]:
@@ -343,8 +350,9 @@ def monitor_options(f: Any) -> Any:
                      help="Experience the re-assessments learn from (default: --db, else "
                      "the default experience; 'standin' and 'default' name the embedded "
                      "ones)."),
-        click.option("--monitor-runs", type=click.IntRange(min=100), default=10_000,
-                     show_default=True, help="Monte-Carlo runs of each re-assessment."),
+        click.option("--monitor-runs", type=runs_type(100), default=10_000,
+                     show_default=True,
+                     help="Monte-Carlo runs of each re-assessment." + RUNS_HELP),
         click.option("--surprise", type=click.FloatRange(0, 1), default=0.01,
                      show_default=True,
                      help="Alert on an outcome the model gave a probability under this."),
@@ -482,7 +490,7 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
 @click.option("--backend", type=click.Choice(BACKENDS), default="drake", show_default=True,
               help="drake: the physical FetchIt! arena; standin: the documented stochastic "
               "model.")
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Seed of the episodes: where the parts lie, the robot's errors (fixed, "
               "so that the same options give the same episodes: with --db, give a new seed "
               "for new episodes; 'run' draws one each time).")
@@ -527,6 +535,10 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
         from selfassess.drake_arena.world import Arenas
 
         Arenas.check(domain, parsed.target, parsed.call.args)
+    else:
+        from selfassess.assess.standin import check_task
+
+        check_task(domain, parsed.target, parsed.call.args)
     label = f"plan {plan_path}" if plan_path else str(parsed)
     if events_path == "-" and as_json:
         raise click.UsageError("--events - and --json both write to standard output: give "

@@ -10,6 +10,8 @@ from typing import Any, cast
 import click
 
 from selfassess.cli.common import (
+    RUNS_HELP,
+    SEED,
     db_option,
     domain_options,
     emit_json,
@@ -17,7 +19,9 @@ from selfassess.cli.common import (
     json_text,
     load,
     pooling_option,
+    runs_type,
 )
+from selfassess.domains.files import check_writable, write_text
 from selfassess.domains.model import Problem
 
 
@@ -171,11 +175,11 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
               help="Reward of a success, for --by reward.")
 @click.option("--time-cost", type=float, default=0.1, show_default=True,
               help="Reward lost per second, for --by reward.")
-@click.option("--runs", type=click.IntRange(min=2), default=1000, show_default=True,
+@click.option("--runs", type=runs_type(2), default=1000, show_default=True,
               help="Monte-Carlo runs per plan (1,000 for a look, about ±0.03 on each "
               "P(success); 'run' simulates 10,000 since the robot acts on its choice; --race "
-              "separates close plans with fewer).")
-@click.option("--seed", type=int, default=0, show_default=True,
+              "separates close plans with fewer)." + RUNS_HELP)
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Seed of the simulations (a fixed default, so that a ranking repeats; "
               "'run' draws one, as each run is a new episode).")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
@@ -206,6 +210,8 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 
     if by == "deadline" and deadline is None:
         raise click.UsageError("--by deadline needs --deadline SECONDS")
+    if out:
+        check_writable(out, "the ranking")  # before planning and ranking, not after them
     _, problem = load(domain_path, problem_path)
     found, info, experience = candidates_for(
         problem, db, k, PlannerChoice(planner, planner_options, grounder), method, optimize,
@@ -228,10 +234,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     else:
         text = render.text(result)
     if out:
-        tmp = f"{out}.tmp-{os.getpid()}"
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text if text.endswith("\n") else text + "\n")
-        os.replace(tmp, out)
+        write_text(out, text, "the ranking")
         click.echo(f"wrote the ranking of {len(result.entries)} plan(s) to {out}")
     else:
         click.echo(text)

@@ -21,6 +21,7 @@ episode once. Each run's outputs go to a directory of their own under ``--out``,
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import json
@@ -33,6 +34,8 @@ import click
 import numpy as np
 
 from selfassess.cli.common import (
+    RUNS_HELP,
+    SEED,
     domain_options,
     emit_json,
     engine_option,
@@ -40,8 +43,10 @@ from selfassess.cli.common import (
     load,
     pooling_option,
     progress,
+    runs_type,
 )
 from selfassess.cli.execute import recover_options
+from selfassess.domains.files import claim_dir, write_text
 from selfassess.domains.identity import DomainTag, domain_tag
 from selfassess.domains.model import Atom, Domain
 
@@ -53,10 +58,7 @@ def _say(step: int, text: str) -> None:
 
 
 def _atomic(path: str, text: str) -> None:
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text if text.endswith("\n") else text + "\n")
-    os.replace(tmp, path)
+    write_text(path, text, os.path.basename(path))
 
 
 def episode_id(seed: int, steps: list[str], *, mode: str, recovery: tuple[Any, ...],
@@ -115,7 +117,8 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
               show_default=True,
               help="Directory of the runs: each writes ranking.html, plan.plan, replay.html, "
               "events.jsonl, run.html and report.json into OUT/EPISODE/ (EPISODE-2, ... for "
-              "a repeat), and OUT/latest points at the last one.")
+              "a repeat), and OUT/latest points at the last one; OUT is held by the run "
+              "while it runs (a second run into it is refused).")
 @click.option("--db", type=click.Path(dir_okay=False),
               help="Experience database the run learns from and records into (default: "
               "$SELFASSESS_DB, else the user data directory's); a new one starts from the "
@@ -126,11 +129,11 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
               help="unified-planning engine (see 'selfassess plan --help').")
 @click.option("--by", type=click.Choice(["success", "time", "reward"]), default="success",
               show_default=True, help="What the ranking maximises.")
-@click.option("--runs", type=click.IntRange(min=2), default=10_000, show_default=True,
+@click.option("--runs", type=runs_type(2), default=10_000, show_default=True,
               help="Monte-Carlo runs per plan (10,000, not the 1,000 of 'rank' and "
               "'assess': the robot acts on the ranking, which has to separate plans a few "
-              "points apart; the vectorized engine makes that cheap).")
-@click.option("--seed", type=click.IntRange(min=0),
+              "points apart; the vectorized engine makes that cheap)." + RUNS_HELP)
+@click.option("--seed", type=SEED,
               help="Seed of the simulations and of the arena episode (default: a fresh one "
               "each run, printed; give it to repeat a run exactly, which records nothing "
               "the experience already holds).")
@@ -187,7 +190,16 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
         raise click.BadParameter(f"the embedded experience '{path}' is read-only and the run "
                                  "records into its database: give a file (a new one starts "
                                  "from the embedded training)", param_hint="'--db'")
-    store, seeded = open_store(path, domain)
+    # OUT is this run's until it ends: two runs into one --out at once could claim one
+    # episode twice (a repeated seed) before either has recorded it.
+    claimed = contextlib.ExitStack()
+    claimed.enter_context(claim_dir(out_dir, "the run's files"))
+    try:
+        store, seeded = open_store(path, domain)
+    except BaseException:
+        claimed.close()
+        raise
+    claimed.callback(store.close)
     try:
         goal = f"the goal of {os.path.basename(problem.path)}"
         cannot = frozenset(a for a in domain.actions if a not in REGISTRY)
@@ -300,7 +312,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
         p1 = again.assessment.success_probability
         if not as_json:
             _say(4, f"learning: {len(seen)} observation(s) recorded into {path} "
-                 f"(episode {episode}); {before_n} → {len(after.observations)} observations"
+                 f"(episode {episode}); {before_n} → {before_n + len(seen)} observations"
                  if recording else f"learning: nothing recorded into {path}, "
                  f"{len(after.observations)} observations: {_repeat(episode)}")
             echo(f"      plan {chosen.number}'s P(success), same random numbers: "
@@ -329,7 +341,8 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
                           "steps": [o.to_json() for o in seen],
                           "switches": [sw.to_json() for sw in runner.switches]},
             "update": {"observations_before": before_n,
-                       "observations_after": len(after.observations),
+                       # This run's own records: another run's are not this one's doing.
+                       "observations_after": before_n + len(seen),
                        "success_probability_before": p0, "success_probability_after": p1},
             "comparison": cmp,
         }
@@ -340,7 +353,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
         else:
             echo(f"      wrote {os.path.join(run_dir, 'report.json')}; {latest} points there")
     finally:
-        store.close()
+        claimed.close()
 
 
 def _repeat(episode: str) -> str:

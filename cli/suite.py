@@ -22,6 +22,7 @@ from selfassess.cli.evaluate import ExpectedSide, evaluate_task
 from selfassess.cli.execute import task_or_plan
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.errors import Position, SelfAssessError
+from selfassess.domains.files import write_text
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import Task
 
@@ -71,10 +72,7 @@ def _stored(path: str, settings: dict[str, Any]) -> dict[str, Any] | None:
 
 
 def _write_json(path: str, data: Any) -> None:
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(json_text(data) + "\n")
-    os.replace(tmp, path)
+    write_text(path, json_text(data), os.path.basename(path))
 
 
 def _evaluate_entry(domain: Domain, prepared: Prepared, runs: int, out_dir: str,
