@@ -12,7 +12,8 @@ if TYPE_CHECKING:
     from selfassess.assess.diagnose import SplitTest
 
 
-@click.command("diagnose")
+@click.command("diagnose", short_help="What the conditions miss: atoms, contexts and drift "
+               "that split outcomes.")
 @db_option
 @domain_options
 @click.option("--alpha", type=click.FloatRange(min=0, max=1, min_open=True, max_open=True),

@@ -103,6 +103,7 @@ def test_a_drawn_seed_repeated_is_executed_but_not_recorded(tmp_path: Path) -> N
     runs = tmp_path / "selfassess-run"
     assert os.path.isfile(str(first["directory"]).replace("selfassess-run", str(runs), 1)
                           + "/report.json")
-    assert sorted(os.listdir(runs)) == sorted(["latest", str(first["episode"]),
-                                               f"{first['episode']}-2"])
+    # Beside the runs, the lock the runs held while they ran (cli/run.py).
+    assert sorted(os.listdir(runs)) == sorted([".selfassess.lock", "latest",
+                                               str(first["episode"]), f"{first['episode']}-2"])
     assert json.loads((runs / str(first["episode"]) / "report.json").read_text())["recorded"]
