@@ -12,8 +12,7 @@ if TYPE_CHECKING:
     from selfassess.assess.diagnose import SplitTest
 
 
-@click.command("diagnose", short_help="What the conditions miss: atoms, contexts and drift "
-               "that split outcomes.")
+@click.command("diagnose", short_help="Find what splits outcomes beyond chance.")
 @db_option
 @domain_options
 @click.option("--alpha", type=click.FloatRange(min=0, max=1, min_open=True, max_open=True),
