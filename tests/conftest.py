@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import importlib
 import os
+import shutil
+import subprocess
 from collections.abc import Mapping
 from pathlib import Path
 from types import ModuleType
@@ -36,6 +38,21 @@ def required() -> frozenset[str]:
         raise pytest.UsageError(f"{REQUIRE}: unknown part {', '.join(map(repr, bad))}; "
                                 f"valid: {', '.join(PARTS)}")
     return names
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def chromium(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
+    """Run headless chromium (Debian's package) on ``args`` with a profile under ``tmp``, as
+    the report tests read the pages a user opens."""
+    assert CHROMIUM is not None
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+             "--no-first-run", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync", f"--user-data-dir={tmp}",
+             "--virtual-time-budget=5000"]
+    return subprocess.run([CHROMIUM, *flags, *args], capture_output=True, text=True,
+                          timeout=120, check=True)
 
 
 def tag(part: str, reason: str) -> str:

@@ -10,8 +10,6 @@ from __future__ import annotations
 import html
 import json
 import re
-import shutil
-import subprocess
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -20,10 +18,9 @@ from click.testing import CliRunner
 
 from selfassess.cli.main import cli
 
-from conftest import tag
+from conftest import CHROMIUM, chromium, tag
 
 TASK = "fetch(robot, largegear, caddy)"
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 # CI installs Debian's chromium and requires it (SELFASSESS_REQUIRE, tests/conftest.py):
 # there a missing browser fails rather than skips.
 needs_browser = pytest.mark.skipif(
@@ -74,20 +71,10 @@ def test_report_is_self_contained(report_dir: Path) -> None:
     assert (report_dir / "report.html").read_text(encoding="utf-8") == first
 
 
-def _chromium(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
-    assert CHROMIUM is not None
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-             "--no-first-run", "--disable-background-networking",
-             "--disable-component-update", "--disable-sync", f"--user-data-dir={tmp}",
-             "--virtual-time-budget=5000"]
-    return subprocess.run([CHROMIUM, *flags, *args], capture_output=True, text=True,
-                          timeout=120, check=True)
-
-
 @needs_browser
 def test_report_renders_in_a_headless_browser(report_dir: Path, tmp_path: Path) -> None:
     url = (report_dir / "report.html").as_uri()
-    dom = _chromium("--dump-dom", url, tmp=tmp_path / "profile").stdout
+    dom = chromium("--dump-dom", url, tmp=tmp_path / "profile").stdout
     # The page's own check, run by the browser after load: both PNGs decoded, both inline
     # SVGs laid out with a size, and the tables' rows there.
     body = re.search(r"<body[^>]*>", dom)
@@ -102,7 +89,7 @@ def test_report_renders_in_a_headless_browser(report_dir: Path, tmp_path: Path) 
 
     # And it is drawn: a screenshot of the page has the figures' colours in it.
     shot = tmp_path / "shot.png"
-    _chromium(f"--screenshot={shot}", "--window-size=1100,2600", url,
+    chromium(f"--screenshot={shot}", "--window-size=1100,2600", url,
               tmp=tmp_path / "profile2")
     import matplotlib.image as mpimg
     import numpy as np
@@ -170,7 +157,7 @@ def test_timeline_refuses_a_bad_events_file(tmp_path: Path) -> None:
 @needs_browser
 def test_timeline_renders_in_a_headless_browser(timeline_dir: Path, tmp_path: Path) -> None:
     events = (timeline_dir / "events.jsonl").read_text(encoding="utf-8").splitlines()
-    dom = _chromium("--dump-dom", (timeline_dir / "run.html").as_uri(),
+    dom = chromium("--dump-dom", (timeline_dir / "run.html").as_uri(),
                     tmp=tmp_path / "profile").stdout
     body = re.search(r"<body[^>]*>", dom)
     assert body is not None, dom[:500]

@@ -8,8 +8,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +24,11 @@ from selfassess.domains.errors import SelfAssessError
 from selfassess.domains.model import Domain
 from selfassess.drake_arena.world import Arenas
 
-from conftest import document
+from conftest import CHROMIUM, chromium, document, tag
 
 SUITE = load_suite("calibration")
 PARTS = ("screw1", "screw2", "smallgear", "largegear", "gearboxtop", "gearboxbottom")
 DOCS = Path(__file__).parent.parent / "docs" / "evaluation.md"
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-REQUIRED = os.environ.get("SELFASSESS_REQUIRE_BROWSER") == "1"
 
 
 def _goal_parts(fetchit: Domain, entry: Entry) -> set[str]:
@@ -192,23 +188,13 @@ def test_the_suite_report_is_self_contained(suite_result: tuple[Path, dict[str, 
         "fig-reliability.png", "fig-reliability.svg", "report.html"}
 
 
-def _chromium(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
-    assert CHROMIUM is not None
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-             "--no-first-run", "--disable-background-networking",
-             "--disable-component-update", "--disable-sync", f"--user-data-dir={tmp}",
-             "--virtual-time-budget=5000"]
-    return subprocess.run([CHROMIUM, *flags, *args], capture_output=True, text=True,
-                          timeout=120, check=True)
-
-
-@pytest.mark.skipif(CHROMIUM is None and not REQUIRED,
-                    reason="no chromium (Debian's chromium package); CI requires it")
+@pytest.mark.skipif(CHROMIUM is None,
+                    reason=tag("browser", "no chromium (Debian's chromium package)"))
 def test_the_suite_report_renders_in_a_headless_browser(
         suite_result: tuple[Path, dict[str, Any]], tmp_path: Path) -> None:
     d, result = suite_result
     url = (d / "report.html").as_uri()
-    dom = _chromium("--dump-dom", url, tmp=tmp_path / "profile").stdout
+    dom = chromium("--dump-dom", url, tmp=tmp_path / "profile").stdout
     body = re.search(r"<body[^>]*>", dom)
     assert body is not None, dom[:500]
     tag = body.group(0)
@@ -219,7 +205,7 @@ def test_the_suite_report_renders_in_a_headless_browser(
     assert "Expected against actual, by entry" in dom and "Pooled calibration" in dom
 
     shot = tmp_path / "shot.png"
-    _chromium(f"--screenshot={shot}", "--window-size=1100,1800", url,
+    chromium(f"--screenshot={shot}", "--window-size=1100,1800", url,
               tmp=tmp_path / "profile2")
     import matplotlib.image as mpimg
     import numpy as np
