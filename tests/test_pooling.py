@@ -221,3 +221,27 @@ def test_pooling_is_closer_to_known_rates_at_small_n(stations: tuple[Domain, Pro
         assert d.mean() > 3 * se
     else:
         assert d.mean() > -0.1 * float(np.mean(plain)) - 3 * se
+
+
+def test_an_only_key_takes_its_types_pooled_estimate(fetchit: Domain,
+                                                     fetchit_problem: Problem) -> None:
+    """One part of each type picked up: each ground key is its type's only key, so it takes
+    the type's estimate, and the types shrink toward the action's (pickup's declared prior,
+    0.8 worth 2 observations, at the top)."""
+    counts = {"screw1": 10, "largegear": 5, "gearboxtop": 8}  # successes of 10 each
+    obs: list[Observation] = []
+    for part, ok in counts.items():
+        held = frozenset({Atom("grasping", ("robot", part))})
+        obs += [observe(fetchit, "pickup", ("robot", part), held, {"success": i < ok})
+                for i in range(10)]
+    model = LearnedModel(fetchit, obs, fetchit_problem.objects)
+    m = (23 + 1.6) / (30 + 2)  # the action's rate under the prior's pseudo-counts
+    kappa = _grid_kappa(list(counts.values()), [10, 10, 10], [m] * 3, 2.0)
+    for part, ok in counts.items():
+        held = frozenset({Atom("grasping", ("robot", part))})
+        got = model.model(fetchit.actions["pickup"], ("robot", part), held)
+        assert got.level == "ground"
+        assert got.success_probability == pytest.approx((ok + kappa * m) / (10 + kappa),
+                                                        rel=2e-3)
+        if part != "gearboxtop":  # the two far from the action's rate: visibly moved
+            assert got.success_probability != pytest.approx((ok + 1.6) / 12, rel=0.02)
