@@ -565,9 +565,8 @@ class LearnedModel:
             backoffs.append(Backoff(call, pre, "outcomes", "the prior declared in the domain"))
         reported = level  # the level of the key's own data, as the report names it
         if level != "prior":  # the level whose estimate the key takes (see _effective)
-            eff_level, eff_key = self._effective(level, keys[level])
-            keys = {**keys, eff_level: eff_key}
-            level, counts = eff_level, self._counts_at(eff_level, eff_key)
+            level = self._effective(level, keys[level])[0]
+            counts = self._counts_at(level, keys[level])
         up = self._parent(level, keys[level]) if level != "prior" else None
         parent_text = self._parent_text(*up) if up is not None else ""
         if counts is None:

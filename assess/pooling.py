@@ -23,7 +23,7 @@ become "always succeeds"), the upper end is complete pooling for practical purpo
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -59,11 +59,12 @@ class Borrow:
                 f"{self.parent} (κ {k}, {self.n} observation(s) of its own)")
 
 
-def _search(f: object, lo: float, hi: float) -> float:
-    """The maximiser of a smooth function of log κ on [lo, hi] (bounded Brent)."""
+def _search(f: Callable[[float], float], lo: float, hi: float) -> float:
+    """The maximiser of a smooth function of κ on [lo, hi], searched in log κ (bounded
+    Brent)."""
     from scipy.optimize import minimize_scalar
 
-    res = minimize_scalar(lambda x: -f(float(np.exp(x))),  # type: ignore[operator]
+    res = minimize_scalar(lambda x: -f(float(np.exp(x))),
                           bounds=(np.log(lo), np.log(hi)), method="bounded",
                           options={"xatol": 1e-4})
     return float(np.exp(res.x))
