@@ -23,7 +23,7 @@ from selfassess.domains.errors import DomainError, choices
 from selfassess.domains.model import Domain
 from selfassess.drake_arena.models import caddy_layout
 from selfassess.drake_arena.motion import P_GQ, top_grasp_rotation
-from selfassess.drake_arena.observe import Observer
+from selfassess.drake_arena.observe import FLOOR, Observer
 from selfassess.drake_arena.scenario import Part
 from selfassess.drake_arena.skills import FINGERS, SkillError, Skills
 from selfassess.drake_arena.station import Station
@@ -44,6 +44,7 @@ STEP_IN = 0.12  # m: the base steps this far in towards a table to reach over it
 RELEASE = 0.04  # m: the grasp point above the caddy's rim where a part is let go: the pads
 # and the palm (2.5 cm below it) clear the walls
 ABOVE = 0.06  # m: the approach to a slot or a table passes this far above where it ends
+TILTED = math.radians(20)  # a caddy tilted more than this is not standing on its floor
 
 
 class Arena:
@@ -299,10 +300,32 @@ def carry_perimeter(arena: Arena, args: tuple[str, ...]) -> None:
 # --- the caddy -------------------------------------------------------------------------------
 
 def _caddy_frame(arena: Arena) -> tuple[np.ndarray, float]:
-    """Where the robot believes the caddy is: on its table, as the map has it."""
-    c = arena.scenario.caddy
-    t = arena.scenario.table(c.table)
-    return np.array([t.x, t.y, t.height]), t.yaw
+    """Where the robot perceives the caddy (the centre of its floor, and its heading): one
+    perception of its pose in the robot's own frame, with the perception noise, put where
+    the robot believes its base is (so, as for ``find``, the base's localisation error
+    cancels, and a caddy that was moved is found where it is). A caddy out of the head
+    camera's view, or off its table, is not perceived, and the motion is not attempted."""
+    st, s = arena.station, arena.scenario.sensing
+    arena.think_perceiving()
+    X_WC = st.pose(arena.scenario.caddy.name)
+    p_W = X_WC.translation()
+    R = X_WC.rotation().matrix()
+    q = st.robot_positions()
+    c, sn = math.cos(q[2]), math.sin(q[2])
+    d = p_W[:2] - q[:2]
+    p_B = np.array([c * d[0] + sn * d[1], -sn * d[0] + c * d[1], p_W[2]])
+    if abs(math.atan2(p_B[1], p_B[0])) > s.fov / 2 or math.hypot(p_B[0], p_B[1]) > s.range \
+            or p_W[2] < FLOOR or R[2, 2] < math.cos(TILTED):
+        raise SkillError("the robot does not perceive the caddy upright in front of it")
+    noisy = p_B + arena.rng.normal(0.0, [s.perception_caddy_xy, s.perception_caddy_xy,
+                                         s.perception_z])
+    yaw_B = math.atan2(R[1, 0], R[0, 0]) - q[2] + float(arena.rng.normal(0.0,
+                                                                         s.perception_yaw))
+    bx, by, byaw = arena.skills.believed(q)[:3]
+    cb, sb = math.cos(byaw), math.sin(byaw)
+    origin = np.array([bx + cb * noisy[0] - sb * noisy[1], by + sb * noisy[0] + cb * noisy[1],
+                       noisy[2]])
+    return origin, float(byaw + yaw_B)
 
 
 @executor("place")
@@ -334,7 +357,24 @@ def place(arena: Arena, args: tuple[str, ...]) -> None:
 def _handle(arena: Arena) -> tuple[np.ndarray, float]:
     """The caddy handle's grasp point as the robot believes it, and the caddy's heading."""
     origin, yaw = _caddy_frame(arena)
-    return origin + np.array(caddy_layout(arena.scenario.caddy).handle), yaw
+    hx, hy, hz = caddy_layout(arena.scenario.caddy).handle
+    c, s = math.cos(yaw), math.sin(yaw)
+    return origin + np.array([c * hx - s * hy, s * hx + c * hy, hz]), yaw
+
+
+def _step_to(arena: Arena, target: np.ndarray) -> float:
+    """How far to step in to reach ``target`` (perceived) from above as from the caddy on
+    its place on the map: STEP_IN, plus however much farther ahead the target is than the
+    caddy's table from its station. The handle is grasped near the arm's reach, and a caddy
+    set down a centimetre farther away than the map has it would be out of it."""
+    st, sc = arena.station, arena.scenario
+    here = arena.skills.believed(st.commanded())
+    station = sc.station(arena.caddy)
+    table = sc.table(station.table)
+    nominal = abs((table.x - station.x) * math.cos(station.yaw)
+                  + (table.y - station.y) * math.sin(station.yaw))
+    along = (target[0] - here[0]) * math.cos(here[2]) + (target[1] - here[1]) * math.sin(here[2])
+    return float(np.clip(STEP_IN + along - nominal, 0.0, 2 * STEP_IN))
 
 
 @executor("deliver")
@@ -344,7 +384,7 @@ def deliver(arena: Arena, args: tuple[str, ...]) -> None:
     skills, st = arena.skills, arena.station
     handle, _ = _handle(arena)
     arena.think_planning()
-    skills.step(STEP_IN)
+    skills.step(_step_to(arena, handle))
     here = skills.believed(st.commanded())
     R = top_grasp_rotation(float(here[2]))
     skills.set_fingers(arena.scenario.robot.finger_travel)

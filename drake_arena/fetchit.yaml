@@ -67,6 +67,10 @@ caddy:
   wall: 0.006
   mass: 0.6
   handle_height: 0.08
+  # set down by hand: within 1 cm and 0.05 rad of its place on the map, which the robot
+  # perceives before it places into the caddy or delivers it
+  jitter: 0.01
+  yaw_jitter: 0.05
 sensing:
   # Errors of the robot's perception (a head RGB-D camera at about 1 m) and localisation
   # (a laser localiser on a mapped floor), as standard deviations; and the mean times of a
@@ -74,6 +78,9 @@ sensing:
   # (docs/arena.md).
   perception_xy: 0.01
   perception_z: 0.005
+  # the caddy, a 23 cm box fitted to the depth image, more closely than a 3 cm part
+  perception_caddy_xy: 0.005
+  perception_yaw: 0.02
   fov: 1.2
   range: 1.3
   localization_xy: 0.02

@@ -49,6 +49,9 @@ class Observer:
         self.agent = agent
         self.caddy = caddy
         self.beliefs = Beliefs()
+        # Every part seen in the caddy so far this episode: one that is not in it any more,
+        # and not in the hand, has spilled out of it.
+        self.was_in: set[str] = set()
         # Where the robot believes its base is (x, y, yaw), None where it really is.
         self.base_belief = base_belief or (lambda: None)
 
@@ -129,6 +132,9 @@ class Observer:
                 out.add(Atom("knocked-over", (part.name,)))
             if part.name not in grasped and self._in_caddy(p):
                 out.add(Atom("in", (part.name, self.caddy)))
+                self.was_in.add(part.name)
+            elif part.name in self.was_in and part.name not in grasped:
+                out.add(Atom("spilled", (self.caddy,)))
         if self._caddy_on("inspection_table"):
             out.add(Atom("on", (self.caddy, "inspection")))
         return frozenset(out)

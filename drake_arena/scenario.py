@@ -107,6 +107,10 @@ class Caddy:
     wall: float = 0.006
     mass: float = 0.6
     handle_height: float = 0.08
+    # How far from its place on the map a run sets the caddy down (m, across and along its
+    # table; rad): the robot perceives the caddy before it places into it or delivers it.
+    jitter: float = 0.01
+    yaw_jitter: float = 0.05
 
 
 @dc.dataclass
@@ -114,15 +118,20 @@ class Sensing:
     """The robot's errors and fixed costs where a real robot spends time thinking.
 
     ``perception_xy``/``perception_z``: standard deviation (m) of a part's position as
-    ``find`` perceives it, in the robot's frame; ``fov``/``range``: what the head camera
-    sees (rad across, m); ``localization_xy``/``localization_yaw``: standard deviation of
-    where the base really stops against where it believes it is; ``perception_time`` and
-    ``planning_time``: mean seconds of a perception and of planning one motion, each drawn
-    from a gamma distribution of shape ``time_shape`` (standard deviation: mean divided by
-    its square root)."""
+    ``find`` perceives it, in the robot's frame; ``perception_caddy_xy`` and ``perception_yaw``:
+    of the caddy's position (m) and heading (rad) as the robot perceives it before placing
+    into it or delivering it (a box of 23 cm fitted to the depth image, more closely than a
+    part of 3 cm);
+    ``fov``/``range``: what the head camera sees (rad across, m);
+    ``localization_xy``/``localization_yaw``: standard deviation of where the base really
+    stops against where it believes it is; ``perception_time`` and ``planning_time``: mean
+    seconds of a perception and of planning one motion, each drawn from a gamma distribution
+    of shape ``time_shape`` (standard deviation: mean divided by its square root)."""
 
     perception_xy: float = 0.01
     perception_z: float = 0.005
+    perception_caddy_xy: float = 0.005
+    perception_yaw: float = 0.02
     fov: float = 1.2
     range: float = 1.3
     localization_xy: float = 0.02

@@ -260,10 +260,8 @@ class Station:
         plant.SetVelocities(pc, np.zeros(plant.num_velocities()))
         for p in self.parts:
             plant.SetFreeBodyPose(pc, plant.GetBodyByName(p.name), self.part_start(p, rng))
-        t = self.scenario.table(self.scenario.caddy.table)
         plant.SetFreeBodyPose(pc, plant.GetBodyByName(self.scenario.caddy.name),
-                              RigidTransform(RotationMatrix.MakeZRotation(t.yaw),
-                                             [t.x, t.y, t.height + SETTLE]))
+                              self.caddy_start(rng))
         self.commander.trajectory = None
         self.commander.hold = q
         for body in list(self._frozen):
@@ -274,6 +272,15 @@ class Station:
         self.simulator.AdvanceTo(SETTLE_TIME)
         self._last_pose = {b.name: self.pose(b.name) for b in self.parts}
         self._last_pose[self.scenario.caddy.name] = self.pose(self.scenario.caddy.name)
+
+    def caddy_start(self, rng: np.random.Generator) -> RigidTransform:
+        """X_WC at the start: on its table, within its jitter of its place on the map."""
+        c = self.scenario.caddy
+        t = self.scenario.table(c.table)
+        dx, dy = rng.uniform(-c.jitter, c.jitter, size=2)
+        yaw = t.yaw + float(rng.uniform(-c.yaw_jitter, c.yaw_jitter))
+        return RigidTransform(RotationMatrix.MakeZRotation(yaw),
+                              [t.x + dx, t.y + dy, t.height + SETTLE])
 
     def part_start(self, p: Part, rng: np.random.Generator) -> RigidTransform:
         """X_WP at the start: on its table, offset within its jitter, turned at random."""

@@ -28,7 +28,9 @@
     (on ?c - container ?s - station)
     (caddy-loaded ?a - agent ?c - container)
     (dropped ?p - part)
-    (knocked-over ?p - part))
+    (knocked-over ?p - part)
+    ; a part that was in the container is not any more (it fell out on the way)
+    (spilled ?c - container))
 
   ; find(agent, object): perceive the part at the station the robot stands at.
   (:action find
@@ -104,13 +106,28 @@
     :precondition (and (holding ?a ?p) (at ?a ?p))
     :effect (and (at ?a ?l) (not (at ?a ?p)) (holding ?a ?p)))
 
-  ; place(agent, object, caddy): put the held part into its caddy compartment.
+  ; place(agent, object, caddy): put the held part into its caddy compartment. Four
+  ; pre-conditions: the part held in a side or a top grasp, and of each the case where the
+  ; caddy holds no part yet. A part lowered beside others meets their tops and the fingers'
+  ; room is theirs too, so the robot learns the empty caddy apart: a place into an empty
+  ; caddy holds two disjuncts (the grasp's, and the grasp's with the caddy empty), into an
+  ; occupied one the grasp's alone.
   (:action place
     :parameters (?a - agent ?p - part ?c - container)
     :precondition (or (and (holding ?a ?p) (at ?a ?c) (not (caddy-loaded ?a ?c))
                            (not (grasp-from-top ?a ?p)))
                       (and (holding ?a ?p) (at ?a ?c) (not (caddy-loaded ?a ?c))
-                           (grasp-from-top ?a ?p)))
+                           (grasp-from-top ?a ?p))
+                      (and (holding ?a ?p) (at ?a ?c) (not (caddy-loaded ?a ?c))
+                           (not (grasp-from-top ?a ?p))
+                           (not (in screw1 ?c)) (not (in screw2 ?c)) (not (in smallgear ?c))
+                           (not (in largegear ?c)) (not (in gearboxtop ?c))
+                           (not (in gearboxbottom ?c)))
+                      (and (holding ?a ?p) (at ?a ?c) (not (caddy-loaded ?a ?c))
+                           (grasp-from-top ?a ?p)
+                           (not (in screw1 ?c)) (not (in screw2 ?c)) (not (in smallgear ?c))
+                           (not (in largegear ?c)) (not (in gearboxtop ?c))
+                           (not (in gearboxbottom ?c))))
     :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p))
                  (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)))
 
@@ -133,8 +150,15 @@
     :effect (and (on ?c inspection) (at ?a inspection) (not (at ?a ?from))
                  (not (caddy-loaded ?a ?c))))
 
-  ; deliver(agent, caddy): grasp the caddy and carry it onto the inspection station.
+  ; deliver(agent, caddy): grasp the caddy and carry it onto the inspection station. Two
+  ; pre-conditions: any caddy, and a full one (every part in it), which weighs twice as much
+  ; and is balanced otherwise; a full caddy's deliver holds both. The caddy arrives with
+  ; what it held (not spilled).
   (:action deliver
     :parameters (?a - agent ?c - container)
-    :precondition (and (at ?a ?c) (hand-empty ?a) (not (caddy-loaded ?a ?c)))
-    :effect (and (on ?c inspection) (at ?a inspection) (not (at ?a ?c)))))
+    :precondition (or (and (at ?a ?c) (hand-empty ?a) (not (caddy-loaded ?a ?c)))
+                      (and (at ?a ?c) (hand-empty ?a) (not (caddy-loaded ?a ?c))
+                           (in screw1 ?c) (in screw2 ?c) (in smallgear ?c) (in largegear ?c)
+                           (in gearboxtop ?c) (in gearboxbottom ?c)))
+    :effect (and (on ?c inspection) (at ?a inspection) (not (at ?a ?c))
+                 (not (spilled ?c)))))
