@@ -168,6 +168,47 @@ def test_a_part_moved_after_find_is_a_missed_grasp(arenas: Arenas, fetchit: Doma
     assert np.linalg.norm(tip[:2] - st.pose("largegear").translation()[:2]) > 0.08
 
 
+def test_place_and_deliver_perceive_where_the_caddy_is(arenas: Arenas, fetchit: Domain,
+                                                      fetchit_problem: Problem) -> None:
+    """The caddy is perceived before a place, not taken from the map: moved 5 cm along its
+    table and turned after the robot left it, it still receives the part in its slot and is
+    delivered; a part that then leaves it reads as spilled."""
+    from pydrake.all import RigidTransform, RotationMatrix
+
+    ep = _episode(arenas, fetchit_problem, FETCH, 5)
+    world, arena = ep.world, ep.world.arena
+    st, sc = arena.station, arena.scenario
+    state = ep.state
+    steps = (("goto", ("robot", "largegear", "caddy")), ("find", ("robot", "largegear")),
+             ("opengripper", ("robot",)), ("grasp", ("robot", "largegear")),
+             ("pickup", ("robot", "largegear")), ("carry", ("robot", "largegear", "caddy")))
+    for name, args in steps:
+        out = world.execute(fetchit.actions[name], args, state, name)
+        assert out.success, name
+        state = out.state
+    body = st.plant.GetBodyByName("caddy")
+    X = st.pose("caddy")
+    moved = RigidTransform(RotationMatrix.MakeZRotation(0.1).multiply(X.rotation()),
+                           X.translation() + np.array([0.05, 0.0, 0.0]))
+    st.plant.SetFreeBodyPose(st.plant_context, body, moved)
+    # The slot the map would give is 5 cm off: a part let go there lands on a wall.
+    out = world.execute(fetchit.actions["place"], ("robot", "largegear", "caddy"), state,
+                        "place")
+    assert out.success and Atom("in", ("largegear", "caddy")) in out.state
+    assert np.linalg.norm(st.pose("caddy").translation()[:2] - moved.translation()[:2]) < 0.02
+    out = world.execute(fetchit.actions["deliver"], ("robot", "caddy"), out.state, "deliver")
+    assert out.success and Atom("on", ("caddy", "inspection")) in out.state
+    assert Atom("spilled", ("caddy",)) not in out.state
+    # The gear taken out of the caddy and put on the inspection table beside it: spilled.
+    gear = st.plant.GetBodyByName("largegear")
+    t = sc.table("inspection_table")
+    st.plant.SetFreeBodyPose(st.plant_context, gear, RigidTransform(
+        [t.x + 0.3, t.y, t.height + 0.06]))
+    atoms = arena.observer.atoms()
+    assert Atom("spilled", ("caddy",)) in atoms and Atom("in", ("largegear", "caddy")) \
+        not in atoms
+
+
 def test_a_seeded_fetch_is_recorded_and_reproducible(arenas: Arenas, fetchit: Domain,
                                                      fetchit_problem: Problem,
                                                      tmp_path: Path) -> None:
