@@ -170,8 +170,8 @@ def test_a_part_moved_after_find_is_a_missed_grasp(arenas: Arenas, fetchit: Doma
 
 def test_place_and_deliver_perceive_where_the_caddy_is(arenas: Arenas, fetchit: Domain,
                                                       fetchit_problem: Problem) -> None:
-    """The caddy is perceived before a place, not taken from the map: moved 5 cm along its
-    table and turned after the robot left it, it still receives the part in its slot and is
+    """The caddy is perceived before a place, not taken from the map: moved 5 cm away from
+    the robot and turned after the robot left it, it still receives the part in its slot and is
     delivered; a part that then leaves it reads as spilled."""
     from pydrake.all import RigidTransform, RotationMatrix
 
@@ -189,9 +189,9 @@ def test_place_and_deliver_perceive_where_the_caddy_is(arenas: Arenas, fetchit: 
     body = st.plant.GetBodyByName("caddy")
     X = st.pose("caddy")
     moved = RigidTransform(RotationMatrix.MakeZRotation(0.1).multiply(X.rotation()),
-                           X.translation() + np.array([0.05, 0.0, 0.0]))
+                           X.translation() + np.array([0.03, -0.05, 0.0]))
     st.plant.SetFreeBodyPose(st.plant_context, body, moved)
-    # The slot the map would give is 5 cm off: a part let go there lands on a wall.
+    # The slot the map would give is 5 cm off, beyond the caddy's near wall.
     out = world.execute(fetchit.actions["place"], ("robot", "largegear", "caddy"), state,
                         "place")
     assert out.success and Atom("in", ("largegear", "caddy")) in out.state
