@@ -10,4 +10,4 @@ contact and the joint PD control that trajectories drive.
 # The arena's behaviour version: experience recorded in the arena names it in its
 # provenance, and a change to the physics, the models or the executors that changes what an
 # episode does increments it.
-ARENA_VERSION = 3
+ARENA_VERSION = 4

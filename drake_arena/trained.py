@@ -6,7 +6,15 @@ runs (or resumes: the database keeps every episode done) the paper's training pr
 the arena, seed 2019: fetch each part 25 times, then assemble 25 times; then, so that the
 alternatives a planner chooses between have experience of their own, 25 fetches of each
 part by each fetch variant the arena can execute (top grasp, long routes, the pickup that
-grasps by itself). It writes
+grasps by itself); then 25 more fetches of each part and 25 assemblies with the caddy on
+the tray (arena 4). Two or more processes share it with ``--shard K/N`` (each into its own
+database; run again, a shard resumes), then ``--merge`` the finished shards:
+
+    python -m selfassess.drake_arena.trained --db a.db --shard 0/2 &
+    python -m selfassess.drake_arena.trained --db b.db --shard 1/2
+    python -m selfassess.drake_arena.trained --db a.db --merge b.db --out-dir assess/data
+
+It writes
 ``arena_experience.jsonl.gz`` with ``arena_experience.json`` beside it (seed, protocol,
 arena version, command, observation count, the simulated and wall time the episodes took,
 SHA-256 of the data). Episodes are seeded one by one, so the same code gives the same data.
@@ -32,6 +40,11 @@ FETCHES = 25
 ASSEMBLES = 25
 PROTOCOL = "paper"
 VARIANTS = ("fetch-top", "fetch-long", "fetch-direct")
+# Arena 4: more side-grasp fetches, where the evaluation showed a tail the first 25 did not
+# (the small gear dropped from a side grasp 9 times in 73 carries against 1 in 70 in
+# training), and the caddy taken along on the tray.
+MORE_FETCHES = 25
+ONBOARD = 25
 DATA = "arena_experience.jsonl.gz"
 PROVENANCE = "arena_experience.json"
 COMMAND = "python -m selfassess.drake_arena.trained --db DB --out-dir assess/data"
@@ -48,8 +61,12 @@ def episodes() -> list[Episode]:
                      episode_prefix=f"{PROTOCOL}-drake-{SEED}")
     tasks = [f"{script}(robot, {part}, caddy)" for script in VARIANTS for part in KIT
              for _ in range(FETCHES)]
-    return paper + [Episode(f"variants-drake-{SEED}-{i:05d}", len(paper) + i, t)
-                    for i, t in enumerate(tasks)]
+    out = paper + [Episode(f"variants-drake-{SEED}-{i:05d}", len(paper) + i, t)
+                   for i, t in enumerate(tasks)]
+    more = [f"fetch(robot, {part}, caddy)" for part in KIT for _ in range(MORE_FETCHES)]
+    more += ["assemble-onboard(robot, caddy)"] * ONBOARD
+    return out + [Episode(f"arena4-drake-{SEED}-{i:05d}", len(out) + i, t)
+                  for i, t in enumerate(more)]
 
 
 def _progress(total: int) -> Any:
@@ -62,6 +79,47 @@ def _progress(total: int) -> Any:
             print(f"episode {count[0]}/{total} {ep.task}: {verdict}, {run.duration:.1f} s",
                   file=sys.stderr, flush=True)
     return tick
+
+
+def shard(spec: str) -> tuple[int, int]:
+    """``K/N`` as (K, N): the episodes whose index is K modulo N."""
+    try:
+        k, n = (int(x) for x in spec.split("/"))
+    except ValueError:
+        raise SystemExit(f"--shard takes K/N (such as 0/2), not {spec!r}") from None
+    if not 0 <= k < n:
+        raise SystemExit(f"--shard {spec}: K must be between 0 and N - 1")
+    return k, n
+
+
+def train_shard(db: str, k: int, n: int) -> int:
+    """Train only the episodes of shard K of N into ``db`` (resumable like the whole), so
+    that N processes share the protocol; a shard is merged (``--merge``) once its command
+    has finished, since only then is its last episode known to be complete."""
+    from selfassess.drake_arena.world import Arenas
+
+    domain = load_domain(bundled_domain_dir())
+    problem = load_problem(domain, domain.default_problem or "")
+    todo = [ep for ep in episodes() if ep.index % n == k]
+    arenas = Arenas(domain)
+    with ExperienceStore(db, domain=domain_tag(domain)) as store:
+        return train(problem, todo, store,
+                     lambda rng, task: arenas.episode(task.target, task.call.args,
+                                                      problem.init, rng).world,
+                     seed=SEED, source="drake", progress=_progress(len(todo)))
+
+
+def merge(db: str, others: list[str]) -> int:
+    """Copy every observation of the finished shards ``others`` into ``db`` (content uids:
+    nothing is stored twice); how many were new."""
+    domain = load_domain(bundled_domain_dir())
+    added = 0
+    with ExperienceStore(db, domain=domain_tag(domain)) as store:
+        for other in others:
+            with ExperienceStore(other, domain=domain_tag(domain)) as src:
+                for obs in src.observations():
+                    added += store.add(obs)
+    return added
 
 
 def generate(db: str, out_dir: str) -> dict[str, Any]:
@@ -81,16 +139,19 @@ def generate(db: str, out_dir: str) -> dict[str, Any]:
         observations = store.observations()
     wall = time.perf_counter() - t0
     provenance: dict[str, Any] = {
-        "label": f"the Drake FetchIt! arena (version {ARENA_VERSION}), paper protocol "
-                 "and fetch variants",
+        "label": f"the Drake FetchIt! arena (version {ARENA_VERSION}), paper protocol, "
+                 "fetch variants, more fetches and assemblies on the tray",
         "standin": False,
         "world": "selfassess.drake_arena.world.ArenaWorld",
         "arena_version": ARENA_VERSION,
         # The records carry no domain of their own: the whole file is this domain's.
         "domain": domain_tag(domain).to_json(),
-        "protocol": {"name": f"{PROTOCOL}, then fetch variants", "fetches_per_part": FETCHES,
-                     "assemblies": ASSEMBLES,
-                     "variants": list(VARIANTS), "variant_fetches_per_part": FETCHES},
+        "protocol": {"name": f"{PROTOCOL}, then fetch variants, then more fetches and the "
+                             "assemblies on the tray",
+                     "fetches_per_part": FETCHES, "assemblies": ASSEMBLES,
+                     "variants": list(VARIANTS), "variant_fetches_per_part": FETCHES,
+                     "more_fetches_per_part": MORE_FETCHES,
+                     "onboard_assemblies": ONBOARD},
         "seed": SEED,
         "episodes": len(todo),
         "observations": len(observations),
@@ -107,7 +168,18 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--db", required=True, help="training database (resumes what it holds)")
     ap.add_argument("--out-dir", default=os.path.join("assess", "data"))
+    ap.add_argument("--shard", metavar="K/N",
+                    help="train only the episodes whose index is K modulo N, write no data file")
+    ap.add_argument("--merge", nargs="+", metavar="SHARD_DB",
+                    help="copy the observations of finished shard databases into --db first")
     args = ap.parse_args(argv)
+    if args.shard:
+        k, n = shard(args.shard)
+        print(f"shard {k}/{n}: {train_shard(args.db, k, n)} episode(s) added observations")
+        return 0
+    if args.merge:
+        print(f"merged {merge(args.db, args.merge)} new observation(s) into {args.db}",
+              file=sys.stderr)
     prov = generate(args.db, args.out_dir)
     print(json.dumps(prov, indent=2))
     return 0

@@ -91,3 +91,32 @@ def test_every_fetchit_problem_loads(fetchit: Domain) -> None:
     assert len(paths) == 9
     for p in paths:
         assert load_problem(fetchit, p).goal
+
+
+def test_place_and_deliver_are_learned_by_what_the_caddy_holds(fetchit: Domain) -> None:
+    """place's pre-condition tells an empty caddy from an occupied one, and deliver's a full
+    caddy from any other, so that each case is learned from its own observations."""
+    from selfassess.assess.learning import pre_set
+
+    def atoms(*text: str) -> frozenset[Atom]:
+        out = set()
+        for t in text:
+            pred, rest = t.split("(")
+            out.add(Atom(pred, tuple(a.strip() for a in rest.rstrip(")").split(","))))
+        return frozenset(out)
+
+    place, deliver = fetchit.actions["place"], fetchit.actions["deliver"]
+    held = ("holding(robot, smallgear)", "at(robot, caddy)")
+    args = ("robot", "smallgear", "caddy")
+    empty = pre_set(place, args, atoms(*held))
+    occupied = pre_set(place, args, atoms(*held, "in(screw1, caddy)"))
+    top = pre_set(place, args, atoms(*held, "grasp-from-top(robot, smallgear)"))
+    assert empty > occupied and len(occupied) == 1 and len(empty) == 2
+    assert top.isdisjoint(empty) and len(top) == 2
+    parts = ("screw1", "screw2", "smallgear", "largegear", "gearboxtop", "gearboxbottom")
+    ready = ("at(robot, caddy)", "hand-empty(robot)")
+    full = pre_set(deliver, ("robot", "caddy"), atoms(*ready, *(f"in({p}, caddy)" for p in parts)))
+    some = pre_set(deliver, ("robot", "caddy"), atoms(*ready, "in(screw1, caddy)"))
+    assert full > some and len(some) == 1 and len(full) == 2
+    assert {f.name for f in deliver.failures} == {"caddy-grasp", "off-station",
+                                                  "caddy-off-table", "spilled"}
