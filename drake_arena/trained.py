@@ -7,14 +7,8 @@ the arena, seed 2019: fetch each part 25 times, then assemble 25 times; then, so
 alternatives a planner chooses between have experience of their own, 25 fetches of each
 part by each fetch variant the arena can execute (top grasp, long routes, the pickup that
 grasps by itself); then 25 more fetches of each part and 25 assemblies with the caddy on
-the tray (arena 4). Two or more processes share it with ``--shard K/N`` (each into its own
-database; run again, a shard resumes), then ``--merge`` the finished shards:
-
-    python -m selfassess.drake_arena.trained --db a.db --shard 0/2 &
-    python -m selfassess.drake_arena.trained --db b.db --shard 1/2
-    python -m selfassess.drake_arena.trained --db a.db --merge b.db --out-dir assess/data
-
-It writes
+the tray (arena 4). ``--workers N`` runs episodes in N processes (the same observations,
+uid for uid). It writes
 ``arena_experience.jsonl.gz`` with ``arena_experience.json`` beside it (seed, protocol,
 arena version, command, observation count, the simulated and wall time the episodes took,
 SHA-256 of the data). Episodes are seeded one by one, so the same code gives the same data.
@@ -30,8 +24,7 @@ import time
 from typing import Any
 
 from selfassess.assess.experience import ExperienceStore, write_experience
-from selfassess.assess.training import KIT, Episode, protocol, train
-from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.assess.training import KIT, Episode, Worlds, protocol, train
 from selfassess.domains.identity import domain_tag
 from selfassess.drake_arena import ARENA_VERSION
 
@@ -81,61 +74,18 @@ def _progress(total: int) -> Any:
     return tick
 
 
-def shard(spec: str) -> tuple[int, int]:
-    """``K/N`` as (K, N): the episodes whose index is K modulo N."""
-    try:
-        k, n = (int(x) for x in spec.split("/"))
-    except ValueError:
-        raise SystemExit(f"--shard takes K/N (such as 0/2), not {spec!r}") from None
-    if not 0 <= k < n:
-        raise SystemExit(f"--shard {spec}: K must be between 0 and N - 1")
-    return k, n
-
-
-def train_shard(db: str, k: int, n: int) -> int:
-    """Train only the episodes of shard K of N into ``db`` (resumable like the whole), so
-    that N processes share the protocol; a shard is merged (``--merge``) once its command
-    has finished, since only then is its last episode known to be complete."""
-    from selfassess.drake_arena.world import Arenas
-
-    domain = load_domain(bundled_domain_dir())
-    problem = load_problem(domain, domain.default_problem or "")
-    todo = [ep for ep in episodes() if ep.index % n == k]
-    arenas = Arenas(domain)
-    with ExperienceStore(db, domain=domain_tag(domain)) as store:
-        return train(problem, todo, store,
-                     lambda rng, task: arenas.episode(task.target, task.call.args,
-                                                      problem.init, rng).world,
-                     seed=SEED, source="drake", progress=_progress(len(todo)))
-
-
-def merge(db: str, others: list[str]) -> int:
-    """Copy every observation of the finished shards ``others`` into ``db`` (content uids:
-    nothing is stored twice); how many were new."""
-    domain = load_domain(bundled_domain_dir())
-    added = 0
-    with ExperienceStore(db, domain=domain_tag(domain)) as store:
-        for other in others:
-            with ExperienceStore(other, domain=domain_tag(domain)) as src:
-                for obs in src.observations():
-                    added += store.add(obs)
-    return added
-
-
-def generate(db: str, out_dir: str) -> dict[str, Any]:
-    """Train (resuming what ``db`` holds), then write the data file and its provenance."""
-    from selfassess.drake_arena.world import Arenas
-
-    domain = load_domain(bundled_domain_dir())
-    problem = load_problem(domain, domain.default_problem or "")
+def generate(db: str, out_dir: str, workers: int = 1) -> dict[str, Any]:
+    """Train (resuming what ``db`` holds, in ``workers`` processes), then write the data
+    file and its provenance."""
+    worlds = Worlds("drake")
+    problem = worlds.load()
+    domain = problem.domain
     todo = episodes()
-    arenas = Arenas(domain)
     t0 = time.perf_counter()
     with ExperienceStore(db, domain=domain_tag(domain)) as store:
-        ran = train(problem, todo, store,
-                    lambda rng, task: arenas.episode(task.target, task.call.args,
-                                                     problem.init, rng).world,
-                    seed=SEED, source="drake", progress=_progress(len(todo)))
+        ran = train(problem, todo, store, None if workers > 1 else worlds.maker(problem),
+                    seed=SEED, source="drake", progress=_progress(len(todo)),
+                    workers=workers, worlds=worlds)
         observations = store.observations()
     wall = time.perf_counter() - t0
     provenance: dict[str, Any] = {
@@ -168,19 +118,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--db", required=True, help="training database (resumes what it holds)")
     ap.add_argument("--out-dir", default=os.path.join("assess", "data"))
-    ap.add_argument("--shard", metavar="K/N",
-                    help="train only the episodes whose index is K modulo N, write no data file")
-    ap.add_argument("--merge", nargs="+", metavar="SHARD_DB",
-                    help="copy the observations of finished shard databases into --db first")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="episodes in this many processes at once (default 1)")
     args = ap.parse_args(argv)
-    if args.shard:
-        k, n = shard(args.shard)
-        print(f"shard {k}/{n}: {train_shard(args.db, k, n)} episode(s) added observations")
-        return 0
-    if args.merge:
-        print(f"merged {merge(args.db, args.merge)} new observation(s) into {args.db}",
-              file=sys.stderr)
-    prov = generate(args.db, args.out_dir)
+    if args.workers < 1:
+        ap.error(f"--workers must be at least 1, not {args.workers}")
+    prov = generate(args.db, args.out_dir, args.workers)
     print(json.dumps(prov, indent=2))
     return 0
 
