@@ -25,6 +25,11 @@ robot:
   finger_speed: 0.05
   finger_force: 60.0
   start: {x: -0.4, y: -0.45, yaw: -1.5708}
+  # The tray the caddy rides on (load-caddy, place-onboard, deliver-onboard): low, ahead of
+  # the base and beside it (the pocket clears the base's side), under the tabletops at a
+  # station, where the arm reaches into every slot of the caddy with a part held level in
+  # its usual posture (nearer in or higher, it would have to turn its upper arm over).
+  tray: {x: 0.48, y: 0.0, z: 0.10, yaw: 1.5708, pocket: 0.285, lip: 0.012, thickness: 0.02}
 tables:
   # Six tables around the perimeter leave about 2 m x 2 m to drive in.
   - {name: caddy_table, x: -0.4, y: -1.245, yaw: 0.0, length: 0.92, width: 0.46, height: 0.785}

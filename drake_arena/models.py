@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from selfassess.drake_arena.scenario import Arena, Caddy, Part, Robot, Table
+from selfassess.drake_arena.scenario import Arena, Caddy, Part, Robot, Table, Tray
 
 PART_MODULUS = 5e6  # Pa: a stiff plastic part, soft enough for a smooth contact patch
 PAD_MODULUS = 2e6  # Pa: rubber finger pads
@@ -181,6 +181,7 @@ FINGER_JOINTS = ("left_finger", "right_finger")
 SHOULDER_FORWARD = 0.117  # the shoulder's offset ahead of the base's centre, as on Fetch
 PALM = 0.06  # wrist roll joint to the palm face
 FINGER = (0.05, 0.012, 0.03)  # length (reach), thickness, height of a finger pad
+LIP_WALL = 0.01  # m: thickness of the tray's lip
 
 
 def _joint(name: str, kind: str, parent: str, child: str, axis: str, lower: float,
@@ -223,8 +224,10 @@ def robot_sdf(r: Robot) -> str:
                 f"<diffuse>{grey}</diffuse></material></visual>"
                 f"<collision name='base'><pose>{lifted}</pose>{base_geom}"
                 f"{_rigid(FRICTION_TABLE, 0.05)}</collision>")
-    body += _link("base", r.base_mass, base_inertia, base_vis, inertial_pose=base_pose,
-                  relative_to="base_yaw")
+    body += _link("base", r.base_mass, base_inertia, base_vis + _tray(r.tray),
+                  inertial_pose=base_pose, relative_to="base_yaw")
+    body += (f"<frame name='tray' attached_to='base'><pose relative_to='base'>"
+             f"{_fmt(r.tray.x, r.tray.y, r.tray.z)} 0 0 {r.tray.yaw:.6g}</pose></frame>")
     torso_h = r.shoulder_height - r.base_height
     torso_vis = _box("torso", (0.18, 0.3, torso_h), f"-0.05 0 {torso_h / 2:.6g} 0 0 0", grey,
                      None)
@@ -280,3 +283,26 @@ def robot_sdf(r: Robot) -> str:
                pose=f"0.04 {-FINGER[1] / 2:.6g} 0 0 0 0"),
     ]
     return _sdf("robot", body + "".join(joints))
+
+
+def _tray(t: Tray) -> str:
+    """The tray, as geometry of the base's own link (rigidly part of it; its mass is
+    counted in the base's): a plate ahead of the base whose top is the frame ``tray`` (at the
+    pocket's centre, turned as the caddy stands on it), and a low lip around the pocket.
+    Rigid, like the tables: the caddy on it is two rigid bodies touching, point contact."""
+    side = t.pocket + 2 * LIP_WALL
+    colour = "0.35 0.35 0.4 1"
+    c, s = math.cos(t.yaw), math.sin(t.yaw)
+
+    def at(x: float, y: float, z: float) -> str:  # a pose in the tray's frame, in the base's
+        return f"{_fmt(t.x + c * x - s * y, t.y + s * x + c * y, t.z + z)} 0 0 {t.yaw:.6g}"
+
+    out = _box("tray_plate", (side, side, t.thickness), at(0, 0, -t.thickness / 2), colour,
+               _rigid(FRICTION_TABLE))
+    edge = t.pocket / 2 + LIP_WALL / 2
+    for name, x, y, sx, sy in (("tray_lip_px", edge, 0, LIP_WALL, side),
+                               ("tray_lip_nx", -edge, 0, LIP_WALL, side),
+                               ("tray_lip_py", 0, edge, t.pocket, LIP_WALL),
+                               ("tray_lip_ny", 0, -edge, t.pocket, LIP_WALL)):
+        out += _box(name, (sx, sy, t.lip), at(x, y, t.lip / 2), colour, _rigid(FRICTION_TABLE))
+    return out

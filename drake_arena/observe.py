@@ -14,8 +14,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.all import RigidTransform
 
 from selfassess.domains.model import Atom
+from selfassess.drake_arena.models import LIP_WALL
 from selfassess.drake_arena.station import ROBOT_JOINTS, Station
 
 AT_TOLERANCE = (0.05, 0.1)  # m, rad: the base is "at" a station within these
@@ -26,6 +28,8 @@ SEE_TOLERANCE = 0.04  # m: a perceived part that moved farther is no longer wher
 # seen (four standard deviations of the perception noise: a part that has not moved is)
 TIPPED = math.radians(45)  # a part tilted more than this is knocked over
 FLOOR = 0.3  # m: a part below this height has fallen to the floor
+LOADED = (0.01, 0.1)  # m, rad: a caddy this close to the tray's top and this level rests on it
+RIDE = 0.25  # m: what lies over the tray up to this high rides on it (the caddy, its parts)
 
 
 @dataclass
@@ -123,7 +127,7 @@ class Observer:
                     self.as_believed(p) - seen) <= SEE_TOLERANCE):
                 out.add(Atom("see", (a, part.name)))
             tilt = math.acos(max(-1.0, min(1.0, X.rotation().matrix()[2, 2])))
-            if p[2] < FLOOR:
+            if p[2] < FLOOR and not self.riding(part.name):
                 out.add(Atom("dropped", (part.name,)))
             elif tilt > TIPPED and part.name not in grasped and part.shape == "cylinder":
                 out.add(Atom("knocked-over", (part.name,)))
@@ -131,6 +135,8 @@ class Observer:
                 out.add(Atom("in", (part.name, self.caddy)))
         if self._caddy_on("inspection_table"):
             out.add(Atom("on", (self.caddy, "inspection")))
+        if self.caddy_loaded():
+            out.add(Atom("caddy-loaded", (a, self.caddy)))
         return frozenset(out)
 
     def _in_caddy(self, p_W: np.ndarray) -> bool:
@@ -149,3 +155,34 @@ class Observer:
         along, across = c * dx + s * dy, -s * dx + c * dy
         return bool(abs(along) < t.length / 2 and abs(across) < t.width / 2
                     and abs(p[2] - t.height) < 0.02)
+
+    # --- the tray on the base ------------------------------------------------------------
+    def tray_pose(self) -> RigidTransform:
+        """X_WT: the tray's frame, on its top at the pocket's centre, turned as the caddy
+        stands on it."""
+        st = self.station
+        return st.plant.GetFrameByName("tray").CalcPoseInWorld(st.plant_context)
+
+    def riding(self, body: str) -> bool:
+        """Whether ``body`` lies over the tray, on it or in the caddy on it: it rides with
+        the base wherever the robot drives."""
+        p = self.tray_pose().inverse().multiply(self.station.pose(body).translation())
+        half = self.station.scenario.robot.tray.pocket / 2 + LIP_WALL
+        return bool(abs(p[0]) <= half and abs(p[1]) <= half and -LIP_WALL <= p[2] <= RIDE)
+
+    def caddy_held(self) -> bool:
+        """Both finger pads touch the caddy."""
+        return self._touching("left_finger", f"{self.station.scenario.caddy.name}::") and \
+            self._touching("right_finger", f"{self.station.scenario.caddy.name}::")
+
+    def caddy_loaded(self) -> bool:
+        """The caddy rests on the tray, in its pocket and level, and is not held."""
+        st = self.station
+        c = st.scenario.caddy.name
+        X_TC = self.tray_pose().InvertAndCompose(st.pose(c))
+        p = X_TC.translation()
+        tilt = math.acos(max(-1.0, min(1.0, X_TC.rotation().matrix()[2, 2])))
+        half = st.scenario.robot.tray.pocket / 2
+        height, level = LOADED
+        return bool(abs(p[0]) <= half and abs(p[1]) <= half and abs(p[2]) <= height
+                    and tilt <= level and not self.caddy_held())

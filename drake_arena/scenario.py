@@ -7,6 +7,7 @@ declare, the way Drake's own scenario files are read.
 # No `from __future__ import annotations` here: Drake's YAML reader needs the field types
 # themselves, not their names.
 import dataclasses as dc
+import math
 import os
 from importlib import resources
 
@@ -32,6 +33,25 @@ class Pose2:
 
 
 @dc.dataclass
+class Tray:
+    """The tray on the robot's base that the caddy rides on, welded to the base.
+
+    ``x``, ``y``: where the caddy's centre stands on it, in the base's frame (x ahead);
+    ``z``: the height of its top above the floor; ``yaw``: the caddy's heading on it
+    against the base's (a quarter turn: the caddy's +y, where its gears and screws go, faces
+    the robot as at the caddy table); ``pocket``: the inner side of the square its lip
+    encloses; ``lip``: the lip's height; ``thickness``: the plate's; ``mass`` (kg)."""
+
+    x: float = 0.48
+    y: float = 0.0
+    z: float = 0.10
+    yaw: float = 1.5708
+    pocket: float = 0.285
+    lip: float = 0.012
+    thickness: float = 0.02
+
+
+@dc.dataclass
 class Robot:
     """A Fetch-like mobile manipulator: dimensions, limits, starting pose."""
 
@@ -53,6 +73,7 @@ class Robot:
     finger_speed: float = 0.05
     finger_force: float = 60.0
     start: Pose2 = dc.field(default_factory=Pose2)
+    tray: Tray = dc.field(default_factory=Tray)
 
 
 @dc.dataclass
@@ -212,3 +233,16 @@ def _check(s: Scenario, path: str) -> None:
         if len(p.size) != 3 or min(p.size) <= 0 or p.mass <= 0:
             raise DomainError(f"part '{p.name}' needs three positive extents and a positive "
                               "mass", where)
+    _check_tray(s, where)
+
+
+def _check_tray(s: Scenario, where: Position) -> None:
+    tray, r = s.robot.tray, s.robot
+    if tray.pocket <= max(s.caddy.size[:2]):
+        raise DomainError(f"the tray's pocket ({tray.pocket:g} m) must be wider than the "
+                          f"caddy ({max(s.caddy.size[:2]):g} m)", where)
+    # The caddy stands below the base's top: beside the base, not in it.
+    if math.hypot(tray.x, tray.y) - tray.pocket / 2 < r.base_radius:
+        raise DomainError(f"the tray's pocket reaches into the base: its near side must lie "
+                          f"at least {r.base_radius:g} m (the base's radius) from the base's "
+                          "centre", where)

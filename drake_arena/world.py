@@ -75,11 +75,13 @@ class ArenaWorld:
         what lies at that station's table. A resting part or caddy out of reach would stay
         where it is; frozen, it costs the contact solver nothing. Deliver carries the caddy
         with what is in it: those stay live from the caddy station to the inspection table.
+        What rides on the tray (the caddy loaded on it, the parts in it) moves with the
+        base: it stays live wherever the robot is, while it drives too.
         """
         here = self.arena.beliefs.location
         if action in DRIVES:
             places: set[str] = set()
-        elif action == "deliver":
+        elif action in ("deliver", "deliver-onboard"):
             places = {p for p in (here, "inspection") if p}
         else:
             places = {here} if here else set()
@@ -96,7 +98,7 @@ class ArenaWorld:
         for body in [p.name for p in st.parts] + [sc.caddy.name]:
             x, y, _ = st.pose(body).translation()
             near = any(math.hypot(x - t.x, y - t.y) < t.length / 2 + NEAR for t in tables)
-            if near or body in held:
+            if near or body in held or self.arena.observer.riding(body):
                 st.thaw(body)
             elif freeze and (body in st.frozen or st.resting(body)):
                 st.freeze(body)

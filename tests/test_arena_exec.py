@@ -46,7 +46,8 @@ def _episode(arenas: Arenas, problem: Problem, task: str, seed: int):  # type: i
 def test_registry_matches_the_domain_both_ways(fetchit: Domain, shuttle: Domain,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
     check_registry(fetchit)
-    assert set(TABLE_I) <= set(REGISTRY) <= set(fetchit.actions)
+    # Every action of the domain runs in the arena, the onboard ones too.
+    assert set(TABLE_I) <= set(REGISTRY) == set(fetchit.actions)
     # A domain without the executors' actions: every executor must name one of its actions.
     with pytest.raises(DomainError, match=r"the arena's executors .* name no action of domain "
                        r"'shuttle'"):
@@ -57,11 +58,16 @@ def test_registry_matches_the_domain_both_ways(fetchit: Domain, shuttle: Domain,
         check_registry(fetchit)
 
 
-def test_a_task_the_arena_cannot_execute_is_refused(fetchit: Domain,
-                                                    fetchit_problem: Problem) -> None:
+def test_a_task_using_an_action_without_an_executor_is_refused(
+        fetchit: Domain, fetchit_problem: Problem, monkeypatch: pytest.MonkeyPatch) -> None:
     t = parse_task("assemble-onboard(robot, caddy)", fetchit_problem)
+    assert Arenas.check(fetchit, t.target, t.call.args) >= {"caddy", "screw1", "gearboxbottom"}
+    # Without its executors (a domain the arena only partly executes), the task is refused
+    # before anything runs, naming what is missing.
+    for name in ("load-caddy", "deliver-onboard"):
+        monkeypatch.delitem(REGISTRY, name)
     with pytest.raises(DomainError, match=r"the arena cannot execute deliver-onboard, "
-                       r"load-caddy, place-onboard \(in assemble-onboard\)"):
+                       r"load-caddy \(in assemble-onboard\)"):
         Arenas.check(fetchit, t.target, t.call.args)
 
 
@@ -120,6 +126,126 @@ def test_each_executor_does_what_the_plant_shows(arenas: Arenas,
     assert abs(p[2] - table.height) < 0.01  # resting on the inspection table
     assert {Atom("on", ("caddy", "inspection")), Atom("at", ("robot", "inspection")),
             Atom("in", ("largegear", "caddy"))} <= atoms  # the gear rode along in it
+
+
+def test_the_tray_rides_on_the_base_within_reach_of_the_arm(arenas: Arenas,
+                                                            fetchit_problem: Problem) -> None:
+    """The tray is part of the base (it moves with it), clear of the base and below every
+    tabletop, and the arm reaches every point the onboard executors take the hand to in its
+    usual posture (the upper arm not turned over)."""
+    from pydrake.all import RollPitchYaw
+
+    from selfassess.drake_arena import executors as ex
+    from selfassess.drake_arena.models import caddy_layout
+    from selfassess.drake_arena.motion import side_grasp_rotation, top_grasp_rotation
+    from selfassess.drake_arena.station import ROBOT_JOINTS
+
+    ep = _episode(arenas, fetchit_problem, FETCH, 5)
+    arena = ep.world.arena
+    st, sc, tray = arena.station, arena.scenario, arena.scenario.robot.tray
+    for x, y, yaw in ((-0.4, -0.45, -1.5708), (0.3, 0.2, 0.7)):
+        q = st.robot_positions()
+        q[:3] = (x, y, yaw)
+        st.set_robot_positions(q)
+        X_BT = st.pose("base").InvertAndCompose(arena.observer.tray_pose())
+        assert np.allclose(X_BT.translation(), (tray.x, tray.y, tray.z))
+        assert RollPitchYaw(X_BT.rotation()).vector() == pytest.approx((0, 0, tray.yaw))
+    inspector = st.scene_graph.model_inspector()
+    base = st.plant.GetBodyByName("base")
+    names = {inspector.GetName(g) for g in st.plant.GetCollisionGeometriesForBody(base)}
+    assert {"robot::tray_plate", "robot::tray_lip_px"} <= names  # it collides, as the base
+    # Beside the base, and the caddy on it (handle and all) below every tabletop.
+    assert math.hypot(tray.x, tray.y) - tray.pocket / 2 >= sc.robot.base_radius
+    top = tray.z + sc.caddy.size[2] + sc.caddy.handle_height
+    assert top < min(t.height for t in sc.tables) - 0.4
+    # Reach, from the start (at the caddy station, the arm raised): the tray's pose relative
+    # to the base is all that counts.
+    q0 = st.commanded()
+    st.set_robot_positions(q0)
+    origin, cyaw = ex._tray_caddy_frame(arena)
+    byaw = float(q0[2])
+    roll = ROBOT_JOINTS.index("upperarm_roll")
+
+    def reach(R: object, *points: np.ndarray) -> None:
+        """As the executors move: to the first point from the raised arm, then in straight
+        lines on the same branch (straight_path raises when it cannot)."""
+        q = arena.skills.ik.solve(q0, points[0], R, angle=0.15)
+        assert q is not None, points[0]
+        path = ex.straight_path(arena.skills, q, points[0], R, *points[1:])
+        assert max(abs(p[roll]) for p in [q, *path]) < math.pi / 2
+
+    handle = origin + np.array(caddy_layout(sc.caddy).handle)
+    pre = handle + np.array([0.0, 0.0, ex.ABOVE])
+    reach(top_grasp_rotation(byaw), ex._column(arena, pre, 1.05),
+          ex._column(arena, pre, float(pre[2])), pre, handle)
+    c, s_ = math.cos(cyaw), math.sin(cyaw)
+    for part in sc.parts:
+        sx, sy, _ = part.slot
+        at = origin + np.array([c * sx - s_ * sy, s_ * sx + c * sy, 0.0])
+        if part.shape == "box":  # held by its near end
+            at -= (max(part.size[:2]) / 2 - ex.END_GRASP) * np.array(
+                [math.cos(byaw), math.sin(byaw), 0.0])
+        at[2] = origin[2] + sc.caddy.size[2] + sc.caddy.handle_height + ex.CLEAR + \
+            part.size[2] / 2
+        release = at.copy()
+        release[2] = origin[2] + sc.caddy.size[2] + ex.RELEASE
+        reach(side_grasp_rotation(byaw), ex._column(arena, at, ex.CARRY_BOTTOM + 0.05),
+              ex._column(arena, at, float(at[2])), at, release)
+
+
+def test_onboard_actions_do_what_the_plant_shows(arenas: Arenas, fetchit: Domain,
+                                                fetchit_problem: Problem) -> None:
+    """load-caddy, a fetch of the large gear into the caddy on the tray, deliver-onboard: on a
+    fixed seed each succeeds, and the atoms are what the plant's poses show."""
+    ep = _episode(arenas, fetchit_problem, FETCH, 3)
+    world, arena = ep.world, ep.world.arena
+    st, sc = arena.station, arena.scenario
+    state = ep.state
+
+    def run(name: str, *args: str) -> frozenset[Atom]:
+        nonlocal state
+        out = world.execute(fetchit.actions[name], ("robot", *args), state, name)
+        assert out.success, (name, out.modes, world.errors)
+        state = out.state
+        return state
+
+    def on_tray() -> np.ndarray:
+        return np.asarray(arena.observer.tray_pose().InvertAndCompose(st.pose("caddy"))
+                          .translation())
+
+    def in_caddy(part: str) -> bool:
+        p_C = st.pose("caddy").inverse().multiply(st.pose(part).translation())
+        inner = sc.caddy.size[0] / 2 - sc.caddy.wall
+        return bool(abs(p_C[0]) < inner and abs(p_C[1]) < inner and 0 < p_C[2] < sc.caddy.size[2])
+
+    atoms = run("load-caddy", "caddy")
+    p = on_tray()
+    pocket = sc.robot.tray.pocket / 2 - sc.caddy.size[0] / 2
+    assert abs(p[0]) <= pocket and abs(p[1]) <= pocket and abs(p[2]) < 0.005  # in the pocket
+    assert st.touching("caddy", "caddy_table") is None
+    assert {Atom("caddy-loaded", ("robot", "caddy")), Atom("at", ("robot", "caddy")),
+            Atom("hand-empty", ("robot",))} <= atoms
+    atoms = run("goto", "largegear", "caddy")
+    # It rode along: live (not left frozen at the caddy station), on the tray at the station.
+    assert "caddy" not in st.frozen and abs(on_tray()[2]) < 0.005
+    assert Atom("caddy-loaded", ("robot", "caddy")) in atoms
+    for name, args in (("find", ("largegear",)), ("opengripper", ()), ("grasp", ("largegear",)),
+                       ("pickup", ("largegear",))):
+        atoms = run(name, *args)
+    assert Atom("holding", ("robot", "largegear")) in atoms
+    atoms = run("place-onboard", "largegear", "caddy")
+    assert in_caddy("largegear") and st.touching("left_finger", "largegear") is None
+    assert {Atom("in", ("largegear", "caddy")), Atom("caddy-loaded", ("robot", "caddy")),
+            Atom("hand-empty", ("robot",)), Atom("at", ("robot", "largegear"))} <= atoms
+    assert Atom("dropped", ("largegear",)) not in atoms  # low on the tray, not on the floor
+    atoms = run("deliver-onboard", "caddy", "largegear")
+    table = sc.table("inspection_table")
+    p = st.pose("caddy").translation()
+    assert abs(p[0] - table.x) < table.length / 2 and abs(p[1] - table.y) < table.width / 2
+    assert abs(p[2] - table.height) < 0.01 and in_caddy("largegear")
+    assert {Atom("on", ("caddy", "inspection")), Atom("at", ("robot", "inspection")),
+            Atom("in", ("largegear", "caddy"))} <= atoms
+    assert Atom("caddy-loaded", ("robot", "caddy")) not in atoms
 
 
 def test_top_grasp_release_and_the_long_route(arenas: Arenas, fetchit_problem: Problem) -> None:
@@ -209,11 +335,14 @@ def test_execute_command_records_and_writes_a_replay(tmp_path: Path) -> None:
     assert "animation" in text  # the recorded episode, not a still scene
 
 
-def test_execute_refuses_what_the_arena_cannot_do(tmp_path: Path) -> None:
+def test_execute_refuses_what_the_arena_cannot_do(tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delitem(REGISTRY, "deliver-onboard")
     result = CliRunner().invoke(cli, ["execute", "assemble-onboard(robot, caddy)",
                                       "--db", str(tmp_path / "x.db")])
     assert result.exit_code == 2
-    assert result.stderr.startswith("selfassess: the arena cannot execute deliver-onboard")
+    assert result.stderr.startswith("selfassess: the arena cannot execute deliver-onboard "
+                                    "(in assemble-onboard)")
     assert not (tmp_path / "x.db").exists()  # nothing written
 
 
