@@ -722,7 +722,8 @@ class Experience:
 # Experience shipped with selfassess, by the name ``--db`` takes. The default is the training
 # in the Drake arena (python -m selfassess.drake_arena.trained); ``arena`` names it too. The
 # stand-in model's training (python -m selfassess.assess.standin_data) is there for tests and
-# for what the arena cannot execute, and is used only when asked for by name.
+# for what the arena's training has no episodes of (the caddy on board), and is used only when
+# asked for by name.
 EMBEDDED = {"default": ("arena_experience", "embedded default"),
             "arena": ("arena_experience", "embedded arena training"),
             "standin": ("standin_experience", "embedded stand-in experience")}

@@ -13,7 +13,7 @@ shipped file against a fresh run.
 
 The stand-in is not the default (that is the training in the Drake arena): it is the fast,
 documented world the tests and examples use where a physical episode would be too slow, and
-it covers what the arena cannot execute (the caddy on board).
+it covers the caddy on board, which the arena's training has no episodes of.
 """
 
 from __future__ import annotations

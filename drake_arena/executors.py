@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 from pydrake.all import RotationMatrix
@@ -463,11 +463,13 @@ def straight_path(skills: Skills, q: np.ndarray, start: np.ndarray, R_WG: Rotati
     for p in points:
         n = max(1, math.ceil(float(np.linalg.norm(p - start)) / SOLVE_STEP))
         for k in range(1, n + 1):
-            solved = skills.solve(q, start + (p - start) * k / n, R_WG, angle=0.15)
+            point = start + (p - start) * k / n
+            solved = skills.solve(q, point, R_WG, angle=0.15)
+            where = ", ".join(f"{x:.3f}" for x in point)
             if solved is None:
-                raise SkillError("no arm pose reaches there from here")
+                raise SkillError(f"no arm pose reaches ({where}) from here")
             if float(np.max(np.abs(solved[3:10] - q[3:10]))) > JUMP:
-                raise SkillError("the arm would have to turn over to get there")
+                raise SkillError(f"the arm would have to turn over to reach ({where})")
             q = solved
             if k % every == 0 or k == n:
                 path.append(q)
@@ -500,6 +502,24 @@ def _retrace(arena: Arena, path: list[np.ndarray]) -> None:
     arena.skills.move_joints(*back)
 
 
+def _square_to(arena: Arena, p_WQ: np.ndarray, R_WG: RotationMatrix, *,
+               squeeze: bool) -> np.ndarray:
+    """Move the grasp point to ``p_WQ`` in the arm's usual posture, solved from the arm
+    squared up (shoulder pan, upper arm roll and wrist roll at zero) rather than from where it
+    is: a grasp can leave the arm turned, and the straight lines from here on keep whatever
+    posture they start in. Returns the joint positions it moved to."""
+    skills, st = arena.skills, arena.station
+    square = st.commanded()
+    square[[ROBOT_JOINTS.index(j) for j in SQUARE]] = 0.0
+    solved = skills.solve(square, p_WQ, R_WG, angle=0.15)
+    if solved is None:
+        raise SkillError("no arm pose reaches ({}) from here".format(
+            ", ".join(f"{x:.3f}" for x in p_WQ)))
+    solved[FINGERS] = 0.0 if squeeze else st.commander.hold[FINGERS]
+    skills.move_joints(solved)
+    return solved
+
+
 def _take_handle(arena: Arena, handle: np.ndarray, *via: np.ndarray) -> bool:
     """Grasp the caddy's handle post at ``handle`` from above and close on it; whether the
     fingers closed on something (the robot feels it in their joints). When they did not,
@@ -512,12 +532,7 @@ def _take_handle(arena: Arena, handle: np.ndarray, *via: np.ndarray) -> bool:
     pre = handle + np.array([0.0, 0.0, ABOVE])
     skills.set_fingers(arena.scenario.robot.finger_travel)
     if via:
-        square = st.commanded()
-        square[[ROBOT_JOINTS.index(j) for j in SQUARE]] = 0.0
-        first = skills.solve(square, via[0], R)
-        if first is None:
-            raise SkillError("no arm pose reaches there from here")
-        skills.move_joints(first)
+        _square_to(arena, via[0], R, squeeze=False)
         _move_straight(arena, R, *via[1:], pre, handle, squeeze=False)
     else:
         skills.move_to(pre, R, squeeze=False)
@@ -534,6 +549,16 @@ def _low(arena: Arena) -> float:
     """The height of the handle's grasp point while the caddy passes over the tray's lip."""
     tray, layout = arena.scenario.robot.tray, caddy_layout(arena.scenario.caddy)
     return tray.z + tray.lip + CLEAR + layout.handle[2]
+
+
+@contextlib.contextmanager
+def _returning(arena: Arena, forward: float = BACK_OFF) -> Iterator[None]:
+    """Step ``forward`` when the body is done, backed off from the table, also when a
+    motion in it cannot be planned: the robot ends at its station."""
+    try:
+        yield
+    finally:
+        arena.skills.step(forward)
 
 
 @executor("load-caddy")
@@ -553,81 +578,84 @@ def load_caddy(arena: Arena, args: tuple[str, ...]) -> None:
     R = skills.gripper_pose().rotation()
     lifted = skills.gripper_pose().multiply(P_GQ)
     skills.step(-(STEP_IN + BACK_OFF))
-    origin, _ = _tray_caddy_frame(arena)
-    top = origin + np.array(caddy_layout(arena.scenario.caddy).handle)
-    high, low = _column(arena, top, float(lifted[2])), _column(arena, top, _low(arena))
-    over = top.copy()
-    over[2] = low[2]
-    path = _move_straight(arena, R, high, low, over, squeeze=True)
-    _move_straight(arena, R, top + np.array([0.0, 0.0, DROP]), squeeze=True)
-    skills.set_fingers(arena.scenario.robot.finger_travel)
-    _retrace(arena, path)
-    skills.raise_arm()
-    skills.step(BACK_OFF)
+    with _returning(arena):
+        origin, _ = _tray_caddy_frame(arena)
+        top = origin + np.array(caddy_layout(arena.scenario.caddy).handle)
+        high, low = _column(arena, top, float(lifted[2])), _column(arena, top, _low(arena))
+        over = top.copy()
+        over[2] = low[2]
+        path = [_square_to(arena, high, R, squeeze=True)]
+        path += _move_straight(arena, R, low, over, squeeze=True)
+        _move_straight(arena, R, top + np.array([0.0, 0.0, DROP]), squeeze=True)
+        skills.set_fingers(arena.scenario.robot.finger_travel)
+        _retrace(arena, path)
+        skills.raise_arm()
 
 
 @executor("place-onboard")
 def place_onboard(arena: Arena, args: tuple[str, ...]) -> None:
     """At the part's station holding it, put it into its slot of the caddy on the tray, as
-    place does into the caddy on its table: back off from the table, lower the part in front
-    until it clears the caddy's handle post, bring it over its slot, down until the fingers
-    and the palm are just above the caddy's walls, open, withdraw the way the hand came,
-    raise the arm and return to the station. The slot is where the robot believes it: in
-    the caddy as it sits in the tray's pocket."""
+    place does into the caddy on its table: back off from the table, look at the caddy on
+    the tray, lower the part in front until it clears the caddy's handle post, bring it over
+    its slot, down until the fingers and the palm are just above the caddy's walls, open,
+    withdraw the way the hand came, raise the arm and return to the station."""
     _, name, _ = args
     part = arena.part(name)
     skills, caddy = arena.skills, arena.scenario.caddy
     _back_to_station(arena)
     arena.think_planning()
     skills.step(-BACK_OFF)
-    origin, yaw = _see_caddy_on_tray(arena)
-    c, s = math.cos(yaw), math.sin(yaw)
-    sx, sy, _ = part.slot
-    offset = _offset(arena, name)
-    R = skills.gripper_pose().rotation()
-    at = origin + np.array([c * sx - s * sy, s * sx + c * sy, 0.0]) - offset
-    # The part's underside CLEAR above the post's top (it hangs below the grasp point by
-    # the offset's height and half its own).
-    at[2] = origin[2] + caddy.size[2] + caddy.handle_height + CLEAR + part.size[2] / 2 \
-        - offset[2]
-    carried = float(skills.gripper_pose().multiply(P_GQ)[2])
-    high, low = _column(arena, at, carried), _column(arena, at, float(at[2]))
-    release = at.copy()
-    release[2] = origin[2] + caddy.size[2] + RELEASE
-    path = _move_straight(arena, R, high, low, at, squeeze=True)
-    down = _move_straight(arena, R, release, squeeze=True)
-    # Just wide enough to let go, as release does.
-    skills.set_fingers(min(arena.scenario.robot.finger_travel, min(part.size[:2]) / 2 + LET_GO))
-    _retrace(arena, path + down[:-1])
-    skills.raise_arm()
-    arena.beliefs.grasp_offset.pop(name, None)
-    arena.beliefs.top_grasp.discard(name)
-    skills.step(BACK_OFF)
+    with _returning(arena):
+        origin, yaw = _see_caddy_on_tray(arena)
+        c, s = math.cos(yaw), math.sin(yaw)
+        sx, sy, _ = part.slot
+        offset = _offset(arena, name)
+        R = skills.gripper_pose().rotation()
+        at = origin + np.array([c * sx - s * sy, s * sx + c * sy, 0.0]) - offset
+        # The part's underside CLEAR above the post's top (it hangs below the grasp point
+        # by the offset's height and half its own).
+        at[2] = origin[2] + caddy.size[2] + caddy.handle_height + CLEAR + part.size[2] / 2 \
+            - offset[2]
+        carried = float(skills.gripper_pose().multiply(P_GQ)[2])
+        high, low = _column(arena, at, carried), _column(arena, at, float(at[2]))
+        release = at.copy()
+        release[2] = origin[2] + caddy.size[2] + RELEASE
+        path = [_square_to(arena, high, R, squeeze=True)]
+        path += _move_straight(arena, R, low, at, squeeze=True)
+        down = _move_straight(arena, R, release, squeeze=True)
+        # Just wide enough to let go, as release does.
+        skills.set_fingers(min(arena.scenario.robot.finger_travel,
+                               min(part.size[:2]) / 2 + LET_GO))
+        _retrace(arena, path + down[:-1])
+        skills.raise_arm()
+        arena.beliefs.grasp_offset.pop(name, None)
+        arena.beliefs.top_grasp.discard(name)
 
 
 @executor("deliver-onboard")
 def deliver_onboard(arena: Arena, args: tuple[str, ...]) -> None:
     """Drive to the inspection station with the caddy riding on the tray, back off from the
-    table, grasp the handle post from above, bring the caddy out in front of the tray and
-    lift it above the tabletop, step in and set it down on the inspection table, let go."""
+    table, look at the caddy, grasp its handle post from above, bring the caddy out in front
+    of the tray and lift it above the tabletop, step in and set it down on the inspection
+    table, let go."""
     skills = arena.skills
     _drive(arena, "inspection", "short")
     arena.think_planning()
     skills.step(-BACK_OFF)
     layout = np.array(caddy_layout(arena.scenario.caddy).handle)
-    origin, _ = _see_caddy_on_tray(arena)
-    top = origin + layout
     t = arena.scenario.table(arena.scenario.station("inspection").table)
     lifted = t.height + layout[2] + DROP + ABOVE
-    over = top.copy()
-    over[2] = _low(arena)
-    high, low = _column(arena, top, lifted), _column(arena, top, float(top[2]) + ABOVE)
-    if not _take_handle(arena, top, high, low):
-        skills.step(BACK_OFF)
-        return
-    R = skills.gripper_pose().rotation()
-    _move_straight(arena, R, over, _column(arena, top, over[2]), high, squeeze=True)
-    skills.step(BACK_OFF + STEP_IN)
+    with _returning(arena):
+        origin, _ = _see_caddy_on_tray(arena)
+        top = origin + layout
+        over = top.copy()
+        over[2] = _low(arena)
+        high, low = _column(arena, top, lifted), _column(arena, top, float(top[2]) + ABOVE)
+        if not _take_handle(arena, top, high, low):
+            return
+        R = skills.gripper_pose().rotation()
+        _move_straight(arena, R, over, _column(arena, top, over[2]), high, squeeze=True)
+    skills.step(STEP_IN)
     # Down onto the table's centre line in front, as deliver sets it down.
     here = skills.believed(arena.station.commanded())
     ahead = np.array([math.cos(here[2]), math.sin(here[2]), 0.0])

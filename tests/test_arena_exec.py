@@ -248,6 +248,32 @@ def test_onboard_actions_do_what_the_plant_shows(arenas: Arenas, fetchit: Domain
     assert Atom("caddy-loaded", ("robot", "caddy")) not in atoms
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["strict", "monitor"])
+def test_an_assemble_onboard_episode_ends_as_the_plant_shows(arenas: Arenas, fetchit: Domain,
+                                                            fetchit_problem: Problem,
+                                                            mode: str) -> None:
+    """The onboard way to assemble (the caddy on the tray, all six parts) runs in the arena
+    under either semantics, and its outcome is what the plant shows at its end."""
+    t = parse_task("assemble-onboard(robot, caddy)", fetchit_problem)
+    ep = arenas.episode(t.target, t.call.args, fetchit_problem.init,
+                        np.random.default_rng([41, 0]))
+    run = Interpreter(fetchit, ep.world, mode=mode).run(t.target, t.call.args,  # type: ignore[arg-type]
+                                                        ep.state)
+    observed = ep.world.arena.observer.atoms()
+    goal = {Atom("in", (p.name, "caddy")) for p in ep.world.arena.scenario.parts} | \
+        {Atom("on", ("caddy", "inspection"))}
+    assert run.trace.children[0].label == "1:load-caddy(robot, caddy)"
+    assert len(run.trace.children) >= 2  # it went on from loading the caddy
+    if mode == "monitor":
+        # Failed steps do not stop it; it succeeds iff the plant shows the effect at its end.
+        assert run.state == observed and run.success == (goal <= observed)
+    elif run.success:  # its effect applied (strict) is what the plant shows
+        assert goal <= observed and run.state == observed | goal
+    else:  # it stopped at the step that failed: the state is the plant's there
+        assert run.stop is not None and run.state == observed and not goal <= observed
+
+
 def test_top_grasp_release_and_the_long_route(arenas: Arenas, fetchit_problem: Problem) -> None:
     ep = _episode(arenas, fetchit_problem, "fetch(robot, screw1, caddy)", 5)
     arena = ep.world.arena
