@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +64,20 @@ def test_a_typo_fails_at_load(tmp_path: Path) -> None:
                                                                      "heigth: 0.785", 1))
     with pytest.raises(DomainError, match=r"arena.yaml:1:1: cannot read the scenario: The "
                        r"fields \['heigth'\] were unknown"):
+        load_scenario(str(bad))
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    ("pocket: 0.285", "the tray's pocket (0.2 m) must be wider than the caddy (0.235 m)"),
+    ("x: 0.48", "the tray's pocket reaches into the base: its near side must lie at least "
+                "0.2795 m"),
+])
+def test_a_tray_that_cannot_hold_the_caddy_fails_at_load(tmp_path: Path, edit: str,
+                                                         message: str) -> None:
+    bad = tmp_path / "arena.yaml"
+    wrong = {"pocket: 0.285": "pocket: 0.2", "x: 0.48": "x: 0.3"}[edit]
+    bad.write_text(Path(default_scenario_path()).read_text().replace(edit, wrong, 1))
+    with pytest.raises(DomainError, match=rf"arena.yaml:1:1: {re.escape(message)}"):
         load_scenario(str(bad))
 
 

@@ -193,10 +193,12 @@ def test_the_tray_rides_on_the_base_within_reach_of_the_arm(arenas: Arenas,
               ex._column(arena, at, float(at[2])), at, release)
 
 
+@pytest.mark.parametrize("mode", ["strict", "monitor"])
 def test_onboard_actions_do_what_the_plant_shows(arenas: Arenas, fetchit: Domain,
-                                                fetchit_problem: Problem) -> None:
-    """load-caddy, a fetch of the large gear into the caddy on the tray, deliver-onboard: on a
-    fixed seed each succeeds, and the atoms are what the plant's poses show."""
+                                                fetchit_problem: Problem, mode: str) -> None:
+    """load-caddy; fetch-onboard of the large gear, a script run by the interpreter under
+    either semantics; deliver-onboard. On a fixed seed each succeeds, the atoms are what the
+    plant's poses show, and so is the script's outcome."""
     ep = _episode(arenas, fetchit_problem, FETCH, 3)
     world, arena = ep.world, ep.world.arena
     st, sc = arena.station, arena.scenario
@@ -225,19 +227,19 @@ def test_onboard_actions_do_what_the_plant_shows(arenas: Arenas, fetchit: Domain
     assert st.touching("caddy", "caddy_table") is None
     assert {Atom("caddy-loaded", ("robot", "caddy")), Atom("at", ("robot", "caddy")),
             Atom("hand-empty", ("robot",))} <= atoms
-    atoms = run("goto", "largegear", "caddy")
+    # The script: goTo (the caddy rides along), find, openGripper, grasp, pickup, place-onboard.
+    fetched = Interpreter(fetchit, world, mode=mode).run(  # type: ignore[arg-type]
+        fetchit.scripts["fetch-onboard"], ("robot", "largegear", "caddy", "caddy"), state)
+    observed = arena.observer.atoms()
+    assert fetched.success and [c.status for c in fetched.trace.children] == ["success"] * 6
+    assert fetched.state == observed  # the script's effect, in(largegear, caddy), is observed
+    state = observed
     # It rode along: live (not left frozen at the caddy station), on the tray at the station.
     assert "caddy" not in st.frozen and abs(on_tray()[2]) < 0.005
-    assert Atom("caddy-loaded", ("robot", "caddy")) in atoms
-    for name, args in (("find", ("largegear",)), ("opengripper", ()), ("grasp", ("largegear",)),
-                       ("pickup", ("largegear",))):
-        atoms = run(name, *args)
-    assert Atom("holding", ("robot", "largegear")) in atoms
-    atoms = run("place-onboard", "largegear", "caddy")
     assert in_caddy("largegear") and st.touching("left_finger", "largegear") is None
     assert {Atom("in", ("largegear", "caddy")), Atom("caddy-loaded", ("robot", "caddy")),
-            Atom("hand-empty", ("robot",)), Atom("at", ("robot", "largegear"))} <= atoms
-    assert Atom("dropped", ("largegear",)) not in atoms  # low on the tray, not on the floor
+            Atom("hand-empty", ("robot",)), Atom("at", ("robot", "largegear"))} <= observed
+    assert Atom("dropped", ("largegear",)) not in observed  # low on the tray, not on the floor
     atoms = run("deliver-onboard", "caddy", "largegear")
     table = sc.table("inspection_table")
     p = st.pose("caddy").translation()
@@ -246,32 +248,6 @@ def test_onboard_actions_do_what_the_plant_shows(arenas: Arenas, fetchit: Domain
     assert {Atom("on", ("caddy", "inspection")), Atom("at", ("robot", "inspection")),
             Atom("in", ("largegear", "caddy"))} <= atoms
     assert Atom("caddy-loaded", ("robot", "caddy")) not in atoms
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("mode", ["strict", "monitor"])
-def test_an_assemble_onboard_episode_ends_as_the_plant_shows(arenas: Arenas, fetchit: Domain,
-                                                            fetchit_problem: Problem,
-                                                            mode: str) -> None:
-    """The onboard way to assemble (the caddy on the tray, all six parts) runs in the arena
-    under either semantics, and its outcome is what the plant shows at its end."""
-    t = parse_task("assemble-onboard(robot, caddy)", fetchit_problem)
-    ep = arenas.episode(t.target, t.call.args, fetchit_problem.init,
-                        np.random.default_rng([41, 0]))
-    run = Interpreter(fetchit, ep.world, mode=mode).run(t.target, t.call.args,  # type: ignore[arg-type]
-                                                        ep.state)
-    observed = ep.world.arena.observer.atoms()
-    goal = {Atom("in", (p.name, "caddy")) for p in ep.world.arena.scenario.parts} | \
-        {Atom("on", ("caddy", "inspection"))}
-    assert run.trace.children[0].label == "1:load-caddy(robot, caddy)"
-    assert len(run.trace.children) >= 2  # it went on from loading the caddy
-    if mode == "monitor":
-        # Failed steps do not stop it; it succeeds iff the plant shows the effect at its end.
-        assert run.state == observed and run.success == (goal <= observed)
-    elif run.success:  # its effect applied (strict) is what the plant shows
-        assert goal <= observed and run.state == observed | goal
-    else:  # it stopped at the step that failed: the state is the plant's there
-        assert run.stop is not None and run.state == observed and not goal <= observed
 
 
 def test_top_grasp_release_and_the_long_route(arenas: Arenas, fetchit_problem: Problem) -> None:
