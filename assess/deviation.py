@@ -60,8 +60,8 @@ class StepScore:
     ``probability`` is the model's probability of the joint outcome seen (each success
     group's result and failure mode); ``duration_percentile`` (0–100) places the duration
     among the model's durations of that outcome, None when the model has no such outcome.
-    ``level`` and ``observations`` say what the estimate rests on (``ground``, ``typed``
-    or ``prior``, and how many observations); ``durations_from`` what the durations were:
+    ``level`` and ``observations`` say what the estimate rests on (``ground``, ``typed``,
+    ``action`` or ``prior``, and how many observations); ``durations_from`` what the durations were:
     ``observed`` (of this key and outcome), or where the model backed off to.
     """
 
