@@ -21,6 +21,7 @@ from selfassess.assess.learning import LearnedModel
 from selfassess.assess.report import Assessment, build, summarise
 from selfassess.assess.simulate import Simulation, VectorSimulation, simulate, simulate_vector
 from selfassess.assess.uncertainty import posterior
+from selfassess.assess.warm import keep, learned
 from selfassess.domains import limits
 from selfassess.domains.errors import ModelError
 from selfassess.domains.model import Atom, Problem, Script, binding_of
@@ -73,7 +74,8 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
     limits.check(limits.RUNS, runs, "runs")
-    model = model or LearnedModel(problem.domain, experience.observations, problem.objects)
+    fresh = model is None
+    model = model or learned(problem.domain, experience, problem.objects)
     require_estimates(model, target, experience)
     ex = ExactEvaluator(model, mode).evaluate(target, args, problem.init) if exact else None
     script = target if isinstance(target, Script) else None
@@ -87,12 +89,16 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
             model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
             progress=progress)
         assert isinstance(sim, Simulation)
+        if fresh:
+            keep(model)  # warmer now: the next command takes these estimates as they are
         a = build(task, script, binding, problem.init, sim.runs, sim.backoffs, mode=mode,
                   seed=seed, experience=experience.description, standin=standin, exact=ex)
         return Scored(replace(a, posterior=post, pooling=model.pooling,
                               borrowed=sim.borrowed), sim)
     vs = simulate_vector(model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
                          progress=progress, common_random_numbers=common_random_numbers)
+    if fresh:
+        keep(model)
     v = vs.vector
     failed = ~v.success
     stops: Counter[tuple[tuple[str, ...], str | None]] = Counter()

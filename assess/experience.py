@@ -717,6 +717,9 @@ class Experience:
     provenance: dict[str, Any] | None = None
     domain: DomainTag | None = None
     elsewhere: tuple[tuple[str, int], ...] = ()
+    # A digest of exactly these observations where one is known without reading them all
+    # (shipped experience: its file's): what a learned model of them is cached under.
+    digest: str | None = None
 
 
 # Experience shipped with selfassess, by the name ``--db`` takes. The default is the training
@@ -758,10 +761,38 @@ def embedded(name: str = "default", domain: Domain | None = None) -> Experience:
                               f"observations of domain {recorded}, not used)", prov, mine,
                               ((str(recorded), n),))
     with resources.as_file(data / f"{stem}.jsonl.gz") as path:
-        obs = read_jsonl(str(path), None)
+        obs, digest = _shipped(str(path), recorded)
+    return Experience(obs, label, prov, recorded, digest=digest)
+
+
+def _shipped(path: str, recorded: DomainTag | None) -> tuple[tuple[Observation, ...], str]:
+    """The records of shipped experience, stamped with the domain they were recorded for;
+    kept in the cache (:mod:`selfassess.domains.cache`) under the file's content, as
+    reading and checking its thousands of lines takes most of a second. Returns them and
+    the key, a digest of them."""
+    from selfassess.domains import cache
+
+    with open(path, "rb") as f:
+        data = f.read()
+    k = cache.key("experience", cache.code_digest("selfassess.assess.experience",
+                                                  "selfassess.domains"), data, recorded)
+    hit = cache.load("experience", k)
+    if isinstance(hit, tuple):
+        return hit, k
+    obs = read_jsonl(path, None)
     if recorded is not None:
         obs = [stamped(o, recorded) for o in obs]
-    return Experience(tuple(obs), label, prov, recorded)
+    # Equal atoms and states made one object each: pickle then writes (and reads back) each
+    # once, not once a record.
+    atoms: dict[Atom, Atom] = {}
+    states: dict[frozenset[Atom], frozenset[Atom]] = {}
+
+    def shared(state: frozenset[Atom]) -> frozenset[Atom]:
+        return states.setdefault(state, frozenset(atoms.setdefault(a, a) for a in state))
+
+    out = tuple(replace(o, before=shared(o.before), after=shared(o.after)) for o in obs)
+    cache.store("experience", k, out)
+    return out, k
 
 
 def embedded_default() -> Experience:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -66,10 +67,42 @@ Key = tuple[str, tuple[str, ...], frozenset[int]]
 PoolKey = tuple[Any, ...]
 
 
+@dataclass(frozen=True)
+class _Forms:
+    """The ground formulas of one ground action that learning reads observations with: its
+    pre-condition's disjuncts, each success group's literals and each group's failure
+    modes."""
+
+    pre: tuple[Conj, ...]
+    groups: tuple[Conj, ...]
+    failures: tuple[tuple[tuple[str, Conj], ...], ...]
+
+
+# Ground once per ground action, not once per observation: thousands of observations share
+# a few dozen ground actions. Keyed by the action object's identity, which the entry keeps
+# alive (so the identity cannot be reused while the entry stands).
+_FORMS: dict[tuple[int, tuple[str, ...]], tuple[Action, _Forms]] = {}
+
+
+def _forms(action: Action, args: tuple[str, ...]) -> _Forms:
+    k = (id(action), args)
+    hit = _FORMS.get(k)
+    if hit is not None and hit[0] is action:
+        return hit[1]
+    if len(_FORMS) >= 4096:
+        _FORMS.clear()
+    b = binding_of(action.params, args)
+    forms = _Forms(tuple(ground_conj(c, b) for c in action.pre),
+                   tuple(ground_conj(g.literals, b) for g in action.groups),
+                   tuple(tuple((f.name, ground_conj(f.literals, b))
+                               for f in action.failures_of(g.name)) for g in action.groups))
+    _FORMS[k] = (action, forms)
+    return forms
+
+
 def pre_set(action: Action, args: tuple[str, ...], state: frozenset[Atom]) -> frozenset[int]:
     """Indices of the pre-condition disjuncts Π_i that hold in ``state``."""
-    b = binding_of(action.params, args)
-    return frozenset(i for i, c in enumerate(action.pre) if conj_holds(ground_conj(c, b), state))
+    return frozenset(i for i, c in enumerate(_forms(action, args).pre) if conj_holds(c, state))
 
 
 def pre_set_text(action: Action, piset: frozenset[int]) -> str:
@@ -99,17 +132,17 @@ def outcome_label(ok: tuple[bool, ...], modes: tuple[str | None, ...],
 
 def classify(action: Action, args: tuple[str, ...], after: frozenset[Atom]) -> Classified:
     """Read each group's success and the failure mode off the state after the action."""
-    b = binding_of(action.params, args)
+    forms = _forms(action, args)
     ok: list[bool] = []
     modes: list[str | None] = []
-    for g in action.groups:
-        good = conj_holds(ground_conj(g.literals, b), after)
+    for lits, failures in zip(forms.groups, forms.failures, strict=True):
+        good = conj_holds(lits, after)
         ok.append(good)
         mode = None
         if not good:
-            for f in action.failures_of(g.name):
-                if conj_holds(ground_conj(f.literals, b), after):
-                    mode = f.name
+            for name, flits in failures:
+                if conj_holds(flits, after):
+                    mode = name
                     break
         modes.append(mode)
     return Classified(tuple(ok), tuple(modes))
@@ -264,6 +297,14 @@ class LearnedModel:
                     counts.modes[gi][cls.modes[gi]] += 1
             counts.durations[label].append(obs.duration)
             counts.all_durations.append(obs.duration)
+
+    def estimates(self) -> int:
+        """How many estimates (and the quantities they are made from) the model has made so
+        far: it makes each when first asked for."""
+        tables: tuple[Mapping[Any, Any], ...] = (
+            self._cache, self._spread, self._rates, self._freqs, self._durs, self._lits,
+            self._pisets)
+        return sum(len(t) for t in tables)
 
     def for_domain(self, domain: Domain) -> LearnedModel:
         """This model, sharing everything it learned, for a domain with the same actions and
@@ -475,7 +516,10 @@ class LearnedModel:
             elif parent is None or lam is None:
                 out = ({m: k / f for m, k in seen.items()}, None)
             else:
-                modes = set(seen) | set(parent)
+                # In a fixed order (the key's own modes as seen, then the parent's): a set's
+                # order of strings changes with the process's hash seed, and with it the
+                # sums that place the draws and the likelihood that λ is searched on.
+                modes = list(dict.fromkeys([*seen, *parent]))
                 out = ({m: (seen.get(m, 0) + lam * parent.get(m, 0.0)) / (f + lam)
                         for m in modes}, lam)
             self._freqs[memo] = out
@@ -731,7 +775,7 @@ class LearnedModel:
         for combo in itertools.product(*per_group):
             ok = tuple(c[0] for c in combo)
             ms = tuple(c[1] for c in combo)
-            prob = float(np.prod([c[2] for c in combo]))
+            prob = math.prod(c[2] for c in combo)  # left to right, as np.prod of so few
             out.append(Branch(prob, ok, ms, outcome_label(ok, ms, names),
                               tuple(c[3] for c in combo)))
         return out
@@ -769,7 +813,17 @@ def _resampled(d: Durations, rng: np.random.Generator | None) -> Durations:
         arr = d.samples[d.pick(rng.random(len(d.samples)))]
     else:
         arr = d.samples[rng.integers(len(d.samples), size=len(d.samples))]
-    return Durations(arr, float(arr.mean()), float(arr.std()))
+    return Durations(arr, *_moments(arr))
+
+
+def _moments(arr: np.ndarray) -> tuple[float, float]:
+    """``arr.mean()`` and ``arr.std()``, to the last bit (the same reductions in the same
+    order), without numpy's dispatch around them: a posterior draw resamples every
+    duration distribution it reaches, and the dispatch was most of that time."""
+    n = len(arr)
+    mean = arr.sum() / n
+    d = arr - mean
+    return float(mean), math.sqrt((d * d).sum() / n)
 
 
 class PosteriorModel:
@@ -809,4 +863,4 @@ class PosteriorModel:
 
 def _empirical(values: list[float]) -> Durations:
     arr = np.asarray(values, dtype=float)
-    return Durations(arr, float(arr.mean()), float(arr.std()))
+    return Durations(arr, *_moments(arr))

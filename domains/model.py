@@ -241,6 +241,35 @@ class Script:
     goal: Dnf | None = None
 
 
+class Deferred:
+    """A value made on first use and kept: unified-planning's reading of a file, which a
+    domain or problem taken from the cache does without until something asks for it.
+    ``source`` is what it is made from (see :class:`selfassess.domains.pddl.UpSource`)."""
+
+    __slots__ = ("_made", "_value", "source")
+
+    def __init__(self, source: Any, value: Any = None) -> None:
+        self.source = source
+        self._value = value
+        self._made = value is not None
+
+    def get(self) -> Any:
+        """The value, made now if it has not been."""
+        if not self._made:
+            self._value = self.source.read()
+            self._made = True
+        return self._value
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # The source travels (to a forked or spawned worker), the value is made again there.
+        return (Deferred, (self.source,))
+
+
+def resolve(reading: Any) -> Any:
+    """``reading`` itself, or the value of a :class:`Deferred` one."""
+    return reading.get() if isinstance(reading, Deferred) else reading
+
+
 def ancestors(types: Mapping[str, str | None], typ: str) -> list[str]:
     """``typ`` and its super-types in the hierarchy ``types`` (type → parent), nearest
     first."""
@@ -265,7 +294,14 @@ class Domain:
     domain_path: str
     companion_path: str | None
     default_problem: str | None = None
-    up_problem: Any = field(default=None, compare=False, repr=False)
+    # unified-planning's reading of the domain file (its Problem), or a Deferred one: a
+    # domain taken from the cache (domains/cache.py) reads it only when a planner needs it.
+    up_reading: Any = field(default=None, compare=False, repr=False)
+
+    @property
+    def up_problem(self) -> Any:
+        """unified-planning's reading of the domain file (None where there is none)."""
+        return resolve(self.up_reading)
 
     def ancestors(self, typ: str) -> list[str]:
         """``typ`` and its super-types, nearest first."""
@@ -290,7 +326,14 @@ class Problem:
     init: frozenset[Atom]
     goal: Dnf
     path: str
-    up_problem: Any = field(default=None, compare=False, repr=False)
+    # unified-planning's reading of the domain and problem files, or a Deferred one.
+    up_reading: Any = field(default=None, compare=False, repr=False)
+
+    @property
+    def up_problem(self) -> Any:
+        """unified-planning's reading of the domain and problem files (None where there is
+        none, as for a what-if's changed problem)."""
+        return resolve(self.up_reading)
 
 
 def binding_of(params: tuple[Param, ...], args: tuple[str, ...]) -> dict[str, str]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from selfassess.domains.errors import DomainError, Position
@@ -82,6 +82,28 @@ def _up_read(domain_path: str, problem_path: str | None) -> Any:
         # name: PDDL allows it, so the warning says nothing to act on.
         warnings.filterwarnings("ignore", message="Name .* already defined")
         return PDDLReader(env).parse_problem(domain_path, problem_path)
+
+
+@dataclass(frozen=True)
+class UpSource:
+    """The texts unified-planning reads a domain (and one of its problems) from: what a
+    domain or problem taken from the cache is read from again when a planner needs
+    unified-planning's problem (:class:`selfassess.domains.model.Deferred`). They are the
+    very bytes the cache's key was made of, so the reading is of what was cached."""
+
+    domain_text: str
+    problem_text: str | None = None
+    key: str | None = None  # the domain's cache key (domains/cache.py)
+    domain_bytes: bytes | None = field(default=None, repr=False)  # the file, as read
+
+    def read(self) -> Any:
+        """unified-planning's reading of the texts."""
+        from unified_planning.io import PDDLReader
+
+        env = up_environment()
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Name .* already defined")
+            return PDDLReader(env).parse_problem_string(self.domain_text, self.problem_text)
 
 
 def _refused(exc: Exception, where: str) -> DomainError:

@@ -127,7 +127,7 @@ def what_if(problem: Problem, *, set: Iterable[str | Atom] = (),
         texts.append(f"without {what} (removed {len(dropped)} atom"
                      f"{'' if len(dropped) == 1 else 's'}"
                      + (f" and {lits} goal literal{'' if lits == 1 else 's'})" if lits else ")"))
-    changed = replace(problem, objects=objects, init=init, goal=goal, up_problem=None)
+    changed = replace(problem, objects=objects, init=init, goal=goal, up_reading=None)
     ups = [_checked(a, changed, "set", removed) for a in set]
     downs = [_checked(a, changed, "unset", removed) for a in unset]
     both = sorted(map(str, frozenset(ups) & frozenset(downs)))

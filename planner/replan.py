@@ -35,7 +35,7 @@ def problem_at(problem: Problem, state: frozenset[Atom]) -> Problem:
             raise PlanningError(f"the state holds '{atom}', but the problem has no object "
                                 f"'{missing[0]}'")
         up.set_initial_value(fluent(*(objects[a] for a in atom.args)), atom in state)
-    return replace(problem, init=state, up_problem=up)
+    return replace(problem, init=state, up_reading=up)
 
 
 @dataclass(frozen=True)

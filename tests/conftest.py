@@ -6,6 +6,7 @@ import importlib
 import os
 import shutil
 import subprocess
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from types import ModuleType
@@ -16,6 +17,7 @@ import pytest
 from selfassess import schemas
 from selfassess.assess.experience import Experience, Observation, embedded
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.domains.cache import ENV as CACHE_ENV
 from selfassess.domains.model import Atom, Domain, Problem, apply, binding_of, ground_conj
 
 HERE = os.path.dirname(__file__)
@@ -102,6 +104,13 @@ def pytest_make_collect_report(collector: pytest.Collector) -> Any:
 
 def pytest_configure(config: pytest.Config) -> None:
     required()  # a misspelt part fails at once, not as a skip that passes
+    # The readings cache (selfassess/domains/cache.py) of this run, each process its own (a
+    # pytest-xdist worker included): none in the user's cache directory, and the commands
+    # the tests start inherit it. A run that names one keeps it.
+    if not os.environ.get(CACHE_ENV):
+        folder = tempfile.mkdtemp(prefix="selfassess-test-cache-")
+        os.environ[CACHE_ENV] = folder
+        config.add_cleanup(lambda: shutil.rmtree(folder, ignore_errors=True))
 
 
 def fetch_plan(fetchit: Domain, folder: Path) -> tuple[Path, str]:
