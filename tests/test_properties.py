@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from selfassess.assess import assess
 from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import Experience, embedded, observation_from_json
+from selfassess.assess.experience import Experience, observation_from_json
 from selfassess.assess.learning import LearnedModel
 from selfassess.cli.main import cli
 from selfassess.domains import load_domain
@@ -32,6 +32,9 @@ from selfassess.domains.tasks import parse_task
 
 from conftest import SHUTTLE as _SHUTTLE
 
+# The CI profile is sized to a budget of about half a minute for this file on a loaded
+# 2-core machine: each example of a reader's test reads a domain through unified-planning
+# (a tenth of a second and more), so those run tens of examples, the record reader hundreds.
 settings.register_profile("ci", derandomize=True, database=None, deadline=None,
                           print_blob=True,
                           suppress_health_check=[HealthCheck.too_slow,
@@ -197,7 +200,7 @@ def mangled(draw: st.DrawFn) -> tuple[str, str]:
 
 
 @given(mangled())
-@settings(max_examples=150 * SCALE)
+@settings(max_examples=75 * SCALE)
 def test_mangled_domain_files_get_one_line_errors(case: tuple[str, str]) -> None:
     name, text = case
     with tempfile.TemporaryDirectory() as tmp:
@@ -253,8 +256,8 @@ TASKS = ("fetch(robot, largegear, caddy)", "fetch-retry(robot, screw1, caddy)",
 @settings(max_examples=30 * SCALE)
 def test_assessments_are_distributions_and_repeat_with_their_seed(
         task: str, n_obs: int, mode: str, engine: str, seed: int,
-        fetchit_problem: Problem) -> None:
-    obs = embedded("standin").observations[:n_obs]
+        fetchit_problem: Problem, standin_experience: Experience) -> None:
+    obs = standin_experience.observations[:n_obs]
     exp = Experience(obs, f"the first {n_obs} observations")
     t = parse_task(task, fetchit_problem)
     runs = 300 if engine == "vector" else 60

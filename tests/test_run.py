@@ -62,13 +62,35 @@ def test_the_store_knows_its_episodes(tmp_path: Path) -> None:
         assert store.has_episode("run-s3-abc") and not store.has_episode("run-s3-ab")
 
 
-@pytest.mark.slow
+# One step (the CI share of the drawn-seed test below: two whole runs of the main job, the
+# Drake arena's set-up each time, but a one-action episode).
+OPEN_GRIPPER = """; One step: open the gripper.
+(define (problem open-gripper)
+  (:domain fetchit)
+  (:objects robot - agent caddy - container)
+  (:init (at robot caddy) (hand-empty robot))
+  (:goal (gripper-open robot)))
+"""
+
+
 def test_a_drawn_seed_repeated_is_executed_but_not_recorded(tmp_path: Path) -> None:
     """A run without --seed draws one and says how to repeat it; the repeat executes the
     same episode, records nothing, and leaves the first run's outputs where they were."""
+    problem = tmp_path / "open-gripper.pddl"
+    problem.write_text(OPEN_GRIPPER, encoding="utf-8")
+    _drawn_seed_repeated(tmp_path, str(problem))
+
+
+@pytest.mark.slow
+def test_a_drawn_seed_repeated_is_executed_but_not_recorded_fetch(tmp_path: Path) -> None:
+    """The same, for the seven steps of fetching the large gear."""
+    _drawn_seed_repeated(tmp_path, os.path.join(bundled_domain_dir(), "problems",
+                                                "fetch-largegear.pddl"))
+
+
+def _drawn_seed_repeated(tmp_path: Path, problem: str) -> None:
     exe = os.path.join(os.path.dirname(sys.executable), "selfassess")
     db = tmp_path / "experience.db"
-    problem = os.path.join(bundled_domain_dir(), "problems", "fetch-largegear.pddl")
     argv = [exe, "run", "--problem", problem, "-k", "2", "--runs", "200", "--no-replay",
             "--db", str(db)]
 
