@@ -27,7 +27,6 @@ from __future__ import annotations
 import importlib
 import os
 from collections.abc import Iterable, Sequence
-from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any, Literal, TypeAlias
 
 from selfassess.domains.errors import (
@@ -50,10 +49,6 @@ if TYPE_CHECKING:
     from selfassess.planner.candidates import Candidate, Candidates
     from selfassess.planner.rank import Ranking
 
-try:
-    __version__ = version("selfassess")
-except PackageNotFoundError:  # run from a source tree that was never installed
-    __version__ = "0+unknown"
 
 __all__ = [
     "Alerts", "Assessment", "Atom", "Candidate", "Candidates", "Domain", "DomainError",
@@ -83,6 +78,16 @@ Mode: TypeAlias = Literal["strict", "monitor"]
 
 
 def __getattr__(name: str) -> Any:
+    if name == "__version__":
+        # importlib.metadata takes a tenth of a second to import: only when asked for.
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            found = version("selfassess")
+        except PackageNotFoundError:  # run from a source tree that was never installed
+            found = "0+unknown"
+        globals()["__version__"] = found
+        return found
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'selfassess' has no attribute '{name}'")

@@ -1,124 +1,39 @@
 """Learning from experience, simulating tasks, and scoring them.
 
-The public entry point is :func:`assess`: from a problem's initial state, simulate a task (an
-action, a script or a plan) over the model learned from the
-given experience (by the vectorized engine, or by the reference interpreter), and summarise
-the runs into an :class:`Assessment`.
+The public entry point is :func:`assess` (:mod:`selfassess.assess.scoring`): from a
+problem's initial state, simulate a task (an action, a script or a plan) over the model
+learned from the given experience (by the vectorized engine, or by the reference
+interpreter), and summarise the runs into an :class:`Assessment`.
+
+The names below are imported when first used (PEP 562), so that importing a module of this
+package, or a command that never simulates, does not import numpy and the engines.
 """
 
 from __future__ import annotations
 
-from collections import Counter
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+import importlib
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import Experience, load_experience
-from selfassess.assess.interpreter import MODES, Mode, Target
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.report import Assessment, build, summarise
-from selfassess.assess.simulate import Simulation, VectorSimulation, simulate, simulate_vector
-from selfassess.assess.uncertainty import posterior
-from selfassess.assess.warm import keep, learned
-from selfassess.domains import limits
-from selfassess.domains.errors import ModelError
-from selfassess.domains.model import Atom, Problem, Script, binding_of
+if TYPE_CHECKING:
+    from selfassess.assess.experience import Experience, load_experience
+    from selfassess.assess.interpreter import MODES, Mode
+    from selfassess.assess.learning import LearnedModel
+    from selfassess.assess.report import Assessment
+    from selfassess.assess.scoring import ENGINES, Scored, assess, require_estimates
 
 __all__ = ["ENGINES", "MODES", "Assessment", "Experience", "LearnedModel", "Mode",
            "Scored", "assess", "load_experience", "require_estimates"]
 
-
-@dataclass(frozen=True)
-class Scored:
-    """An assessment together with the runs it summarises."""
-
-    assessment: Assessment
-    simulation: Simulation | VectorSimulation
+_HOME = {"ENGINES": "scoring", "Scored": "scoring", "assess": "scoring",
+         "require_estimates": "scoring", "MODES": "interpreter", "Mode": "interpreter",
+         "Assessment": "report", "Experience": "experience",
+         "load_experience": "experience", "LearnedModel": "learning"}
 
 
-ENGINES = ("vector", "reference")
-
-
-def require_estimates(model: LearnedModel, target: Target, experience: Experience) -> None:
-    """Fail, naming every one of them at once, when some action ``target`` may run has
-    neither experience nor a declared prior: nothing can be assessed without them."""
-    missing = model.lacking(target)
-    if not missing:
-        return
-    domain = model.domain
-    where = domain.companion_path or "a companion file beside the domain (selfassess init " \
-        f"{domain.domain_path} writes one)"
-    raise ModelError(
-        f"cannot assess {target.name}: no experience of {len(missing)} action(s) it may run "
-        f"and no ':prior' declared for them: {', '.join(missing)} (experience: "
-        f"{experience.description}); record executions of them, or declare a prior for each "
-        f"in {where}")
-
-
-def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: Experience,
-           *, runs: int = 1000, seed: int = 0, mode: Mode = "strict", exact: bool = False,
-           label: str | None = None, model: LearnedModel | None = None,
-           progress: Callable[[int], None] | None = None,
-           engine: str = "vector", posterior_draws: int = 0,
-           common_random_numbers: bool = False) -> Scored:
-    """Assess ``target(args)`` from the problem's initial state. Same seed, same numbers.
-
-    ``engine``: ``vector`` (the default; many runs at once, :mod:`selfassess.assess.vector`)
-    or ``reference`` (the reference interpreter, one run at a time, with each run's trace).
-    The two agree in distribution, not draw for draw. ``posterior_draws`` > 0 adds the
-    interval the experience itself allows (:mod:`selfassess.assess.uncertainty`).
-    ``common_random_numbers`` pairs the runs of plans that are compared (a ranking).
-    """
-    if engine not in ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
-    limits.check(limits.RUNS, runs, "runs")
-    fresh = model is None
-    model = model or learned(problem.domain, experience, problem.objects)
-    require_estimates(model, target, experience)
-    ex = ExactEvaluator(model, mode).evaluate(target, args, problem.init) if exact else None
-    script = target if isinstance(target, Script) else None
-    binding = binding_of(target.params, args)
-    task = label or f"{target.name}({', '.join(args)})"
-    standin = bool(experience.provenance and experience.provenance.get("standin"))
-    post = posterior(model, target, args, problem.init, mode=mode, draws=posterior_draws,
-                     seed=seed) if posterior_draws else None
-    if engine == "reference":
-        sim: Simulation | VectorSimulation = simulate(
-            model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
-            progress=progress)
-        assert isinstance(sim, Simulation)
-        if fresh:
-            keep(model)  # warmer now: the next command takes these estimates as they are
-        a = build(task, script, binding, problem.init, sim.runs, sim.backoffs, mode=mode,
-                  seed=seed, experience=experience.description, standin=standin, exact=ex)
-        return Scored(replace(a, posterior=post, pooling=model.pooling,
-                              borrowed=sim.borrowed), sim)
-    vs = simulate_vector(model, target, args, problem.init, runs=runs, seed=seed, mode=mode,
-                         progress=progress, common_random_numbers=common_random_numbers)
-    if fresh:
-        keep(model)
-    v = vs.vector
-    failed = ~v.success
-    stops: Counter[tuple[tuple[str, ...], str | None]] = Counter()
-    roots: Counter[tuple[tuple[str, ...], str | None]] = Counter()
-    pairs_s = np.stack([v.stop[failed], v.reason[failed]], axis=1)
-    pairs_r = np.stack([v.root[failed], v.reason[failed]], axis=1)
-    for pairs, out in ((pairs_s, stops), (pairs_r, roots)):
-        if len(pairs):
-            keys, counts = np.unique(pairs, axis=0, return_counts=True)
-            for (pid, rid), c in zip(keys.tolist(), counts.tolist(), strict=True):
-                out[(v.paths[pid], v.reasons[rid])] += c
-    width = len(v.atoms)
-    states: Counter[frozenset[Atom]] = Counter()
-    for key, c in v.failure_states.items():
-        bits = np.unpackbits(np.frombuffer(key, dtype=np.uint8))[:width].astype(bool)
-        states[frozenset(a for a, on in zip(v.atoms, bits, strict=True) if on)] += c
-    a = summarise(task, script, binding, problem.init, success=v.success,
-                  durations=v.duration, stops=stops, roots=roots, states=states,
-                  backoffs=vs.backoffs, mode=mode, seed=seed,
-                  experience=experience.description, standin=standin, exact=ex,
-                  engine="vector")
-    return Scored(replace(a, posterior=post, pooling=model.pooling, borrowed=vs.borrowed),
-                  vs)
+def __getattr__(name: str) -> Any:
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value

@@ -27,6 +27,7 @@ from selfassess.assess.pooling import (
     Borrow,
     Pooling,
     beta_binomial_kappa,
+    default_pooling,
     dirichlet_multinomial_lambda,
     duration_kappa,
     mixture,
@@ -43,24 +44,6 @@ from selfassess.domains.model import (
     conj_holds,
     ground_conj,
 )
-
-_POOLING: list[Pooling] = ["partial"]
-
-
-def default_pooling() -> Pooling:
-    """The pooling a :class:`LearnedModel` uses when none is given: ``"partial"``, or what
-    a command's ``--pooling`` set for the command's duration (:func:`use_pooling`)."""
-    return _POOLING[0]
-
-
-def use_pooling(pooling: Pooling) -> Pooling:
-    """Make ``pooling`` the default of models built from now on; returns the previous one
-    (the commands restore it when they finish)."""
-    if pooling not in POOLINGS:
-        raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, not {pooling!r}")
-    previous, _POOLING[0] = _POOLING[0], pooling
-    return previous
-
 
 Key = tuple[str, tuple[str, ...], frozenset[int]]
 # A key at one pooling level: (action, args, Π set), (action, types, Π set), (action, Π set).
@@ -187,11 +170,40 @@ class Durations:
         assert self.weights is not None
         return np.cumsum(self.weights)
 
+    @cached_property
+    def _guide(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """A guide table for :meth:`pick`: for each of ``k`` equal buckets of [0, 1), the
+        first index whose cumulative weight exceeds a point just below the bucket's start
+        (so never past the answer of a ``u`` in it); and the cumulative weights with +∞
+        after the last."""
+        c = self.cumulative
+        k = 2 * len(c)
+        # Below each bucket's start by more than the rounding of u·k can err, so that a u
+        # whose u·k rounds up into a bucket is still not below its guide.
+        starts = np.arange(k) / k * (1 - 2.0 ** -50)
+        return np.searchsorted(c, starts, side="right"), np.append(c, np.inf), k
+
     def pick(self, u: np.ndarray | float) -> np.ndarray:
-        """The samples' indices that uniform numbers ``u`` select under ``weights``."""
+        """The samples' indices that uniform numbers ``u`` select under ``weights``:
+        ``searchsorted(cumulative, u, side="right")`` (capped at the last index), to the
+        index. Many at once go through a guide table, a constant time each where the
+        binary search takes a dozen steps (most of a partial-pooling draw otherwise)."""
         assert self.samples is not None
-        idx = np.searchsorted(self.cumulative, u, side="right")
-        return np.minimum(idx, len(self.samples) - 1)
+        last = len(self.samples) - 1
+        uu = np.asarray(u, dtype=float)
+        if uu.ndim == 0 or uu.size < 4096:
+            return np.minimum(np.searchsorted(self.cumulative, uu, side="right"), last)
+        guide, c, k = self._guide
+        b = (uu * k).astype(np.intp)
+        np.minimum(b, k - 1, out=b)
+        idx = guide[b]
+        # Forward to the first cumulative weight above u: a step or none for most.
+        ahead = np.flatnonzero(c[idx] <= uu)
+        while ahead.size:
+            idx[ahead] += 1
+            ahead = ahead[c[idx[ahead]] <= uu[ahead]]
+        np.minimum(idx, last, out=idx)
+        return idx
 
     def draw(self, rng: np.random.Generator) -> float:
         """One duration in seconds."""

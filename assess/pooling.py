@@ -25,12 +25,30 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import numpy as np
+if TYPE_CHECKING:  # imported where used: the commands read --pooling before any numpy
+    import numpy as np
 
 Pooling = Literal["partial", "none"]
 POOLINGS: tuple[Pooling, ...] = ("partial", "none")
+
+_POOLING: list[Pooling] = ["partial"]
+
+
+def default_pooling() -> Pooling:
+    """The pooling a learned model uses when none is given: ``"partial"``, or what a
+    command's ``--pooling`` set for the command's duration (:func:`use_pooling`)."""
+    return _POOLING[0]
+
+
+def use_pooling(pooling: Pooling) -> Pooling:
+    """Make ``pooling`` the default of models built from now on; returns the previous one
+    (the commands restore it when they finish)."""
+    if pooling not in POOLINGS:
+        raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, not {pooling!r}")
+    previous, _POOLING[0] = _POOLING[0], pooling
+    return previous
 
 KAPPA_MAX = 1e6
 
@@ -62,6 +80,7 @@ class Borrow:
 def _search(f: Callable[[float], float], lo: float, hi: float) -> float:
     """The maximiser of a smooth function of κ on [lo, hi], searched in log κ (bounded
     Brent)."""
+    import numpy as np
     from scipy.optimize import minimize_scalar
 
     res = minimize_scalar(lambda x: -f(float(np.exp(x))),
@@ -76,6 +95,7 @@ def beta_binomial_kappa(successes: Sequence[int], trials: Sequence[int],
     key i drawn from Beta(κ·m_i, κ·(1 − m_i)) around its parent's mean m_i; None with
     fewer than two keys with data. At the upper bound the keys are as alike as binomial
     noise allows (complete pooling)."""
+    import numpy as np
     from scipy.special import betaln
 
     s = np.asarray(successes, dtype=float)
@@ -124,6 +144,8 @@ def duration_kappa(groups: Sequence[Sequence[float]]) -> float | None:
     variance of the true means (DerSimonian–Laird's moment estimate); a key's own
     durations then weigh n / (n + σ²/τ²). None with fewer than two keys of two or more
     durations; KAPPA_MAX where the means differ no more than noise (τ² = 0)."""
+    import numpy as np
+
     arrays = [np.asarray(g, dtype=float) for g in groups if len(g) >= 2]
     if len(arrays) < 2:
         return None
@@ -147,6 +169,8 @@ def mixture(own: np.ndarray, parent: np.ndarray, parent_weights: np.ndarray | No
             own_share: float) -> tuple[np.ndarray, np.ndarray]:
     """Samples and their probabilities for a draw that is one of ``own`` (uniformly) with
     probability ``own_share`` and one of the parent's distribution otherwise."""
+    import numpy as np
+
     pw = np.full(len(parent), 1.0 / len(parent)) if parent_weights is None else parent_weights
     samples = np.concatenate([own, parent])
     weights = np.concatenate([np.full(len(own), own_share / len(own)), (1 - own_share) * pw])

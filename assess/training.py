@@ -18,10 +18,10 @@ import numpy as np
 
 from selfassess.assess.experience import ExperienceStore, Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Run, World
+from selfassess.assess.kit import KIT
 from selfassess.domains.model import Atom, Problem
 from selfassess.domains.tasks import Task, parse_task
 
-KIT = ("screw1", "screw2", "smallgear", "largegear", "gearboxtop", "gearboxbottom")
 EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
 
 

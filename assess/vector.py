@@ -260,6 +260,36 @@ class VectorRuns:
     def __len__(self) -> int:
         return len(self.success)
 
+    def located(self, where: np.ndarray) -> Counter[tuple[tuple[str, ...], str | None]]:
+        """How many failed rollouts ended at each (path, reason): ``where`` is
+        :attr:`stop` (where they stopped) or :attr:`root` (their root causes). Counted,
+        not sorted: a code a pair, and one ``bincount`` over the failed rollouts."""
+        failed = ~self.success
+        width = max(1, len(self.reasons))
+        codes = where[failed] * width + self.reason[failed]
+        out: Counter[tuple[tuple[str, ...], str | None]] = Counter()
+        if not len(codes):
+            return out
+        if len(self.paths) * width <= 4 * len(codes) + 65536:
+            counts = np.bincount(codes, minlength=0)
+            found = np.flatnonzero(counts)
+            pairs = zip(found.tolist(), counts[found].tolist(), strict=True)
+        else:  # too many possible pairs for a table: the few there are, sorted
+            keys, n = np.unique(codes, return_counts=True)
+            pairs = zip(keys.tolist(), n.tolist(), strict=True)
+        for code, c in pairs:
+            out[(self.paths[code // width], self.reasons[code % width])] += c
+        return out
+
+    def states(self) -> Counter[frozenset[Atom]]:
+        """How many failed rollouts ended in each state."""
+        width = len(self.atoms)
+        out: Counter[frozenset[Atom]] = Counter()
+        for key, c in self.failure_states.items():
+            bits = np.unpackbits(np.frombuffer(key, dtype=np.uint8))[:width].astype(bool)
+            out[frozenset(a for a, on in zip(self.atoms, bits, strict=True) if on)] += c
+        return out
+
 
 class VectorEngine:
     """Rollouts of ``target(args)`` from ``init`` under ``model``, many at a time."""
@@ -1304,8 +1334,8 @@ def _draw(d: Durations, rng: np.random.Generator, n: int,
     ``n`` (the stream is the same, the work on the rest is skipped where it can be)."""
     if d.samples is not None and d.weights is not None:
         log.append(("random", n, 0.0))
-        idx = d.pick(rng.random(n))
-        out_w: np.ndarray = np.take(d.samples, idx if rows is None else idx[rows])
+        u = rng.random(n)
+        out_w: np.ndarray = np.take(d.samples, d.pick(u if rows is None else u[rows]))
         return out_w
     if d.samples is not None:
         log.append(("integers", n, float(len(d.samples))))

@@ -19,7 +19,8 @@ import weakref
 from collections.abc import Mapping
 
 from selfassess.assess.experience import Experience
-from selfassess.assess.learning import LearnedModel, default_pooling
+from selfassess.assess.learning import LearnedModel
+from selfassess.assess.pooling import default_pooling
 from selfassess.domains import cache
 from selfassess.domains.model import Deferred, Domain
 

@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from selfassess.assess.report import Assessment
 from selfassess.domains.errors import Position, TaskError, choices
 from selfassess.domains.model import Atom, Param, Problem
 from selfassess.domains.tasks import Task, ground_call, objects_of, parse_task
 from selfassess.domains.whatif import check_atom, read_atom
+
+if TYPE_CHECKING:
+    from selfassess.assess.report import Assessment
 
 _CALL = re.compile(r"[A-Za-z][\w-]*\s*\([^()]*\)")
 _WORD = re.compile(r"[A-Za-z0-9][\w-]*")

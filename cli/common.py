@@ -95,7 +95,7 @@ def pooling_option(f: Callable[..., Any]) -> Callable[..., Any]:
     """--pooling: how the learned model pools estimates, for this command (every model it
     builds: the assessments, the rankings, the re-assessments during execution)."""
     def use(ctx: click.Context, _param: click.Parameter, value: str) -> None:
-        from selfassess.assess.learning import use_pooling
+        from selfassess.assess.pooling import use_pooling
 
         previous = use_pooling(value)  # type: ignore[arg-type]
         ctx.call_on_close(lambda: use_pooling(previous))

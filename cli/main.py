@@ -6,6 +6,7 @@ where there is a file, and exit status 2; nothing is half-written.
 
 from __future__ import annotations
 
+import importlib
 import json
 import sys
 from collections.abc import Callable, Sequence
@@ -13,7 +14,7 @@ from typing import Any, cast
 
 import click
 
-from selfassess.assess.training import KIT
+from selfassess.assess.kit import KIT
 from selfassess.cli.ask import answer, parse_question
 from selfassess.cli.common import (
     SEED,
@@ -24,15 +25,6 @@ from selfassess.cli.common import (
     progress,
     sim_options,
 )
-from selfassess.cli.diagnose import diagnose
-from selfassess.cli.evaluate import evaluate
-from selfassess.cli.execute import execute
-from selfassess.cli.explain import explain
-from selfassess.cli.init import init
-from selfassess.cli.planning import plan, rank
-from selfassess.cli.render import assessment_text, comparison_text
-from selfassess.cli.run import run as run_command
-from selfassess.cli.timeline import timeline
 from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
 from selfassess.domains.files import check_writable, write_lines
@@ -45,7 +37,27 @@ PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
 
 
 class Group(click.Group):
-    """A click group that turns our errors, and click's, into one line and exit status 2."""
+    """A click group that turns our errors, and click's, into one line and exit status 2.
+
+    The commands named in ``lazy`` (name -> "module:attribute") are imported when they are
+    run or listed, not when the group is: most of them import numpy, the planners or Drake,
+    which a command that never needs them (an assessment, a mistake in the input) should
+    not wait for."""
+
+    def __init__(self, *args: Any, lazy: dict[str, str] | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.lazy = dict(lazy or {})
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted({*super().list_commands(ctx), *self.lazy})
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name in self.lazy and cmd_name not in self.commands:
+            module, attr = self.lazy[cmd_name].split(":")
+            command = getattr(importlib.import_module(module), attr)
+            assert isinstance(command, click.Command)
+            self.add_command(command, cmd_name)
+        return super().get_command(ctx, cmd_name)
 
     def main(self, *args: Any, **kwargs: Any) -> Any:
         kwargs["standalone_mode"] = False
@@ -69,7 +81,15 @@ class Group(click.Group):
             sys.exit(exc.exit_code)
 
 
-@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]},
+             lazy={"plan": "selfassess.cli.planning:plan",
+                   "rank": "selfassess.cli.planning:rank",
+                   "execute": "selfassess.cli.execute:execute",
+                   "evaluate": "selfassess.cli.evaluate:evaluate",
+                   "run": "selfassess.cli.run:run",
+                   "init": "selfassess.cli.init:init",
+                   "explain": "selfassess.cli.explain:explain",
+                   "timeline": "selfassess.cli.timeline:timeline"})
 @click.version_option(package_name="selfassess")
 def cli() -> None:
     """Robot self-assessment of expected task performance.
@@ -86,14 +106,6 @@ def _notice(message: str) -> None:
     click.echo(f"selfassess: {message}", err=True)
 
 
-cli.add_command(plan)
-cli.add_command(rank)
-cli.add_command(execute)
-cli.add_command(evaluate)
-cli.add_command(run_command)
-cli.add_command(init)
-cli.add_command(explain)
-cli.add_command(timeline)
 
 
 def main() -> None:
@@ -199,6 +211,8 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
     if as_json:
         emit_json(scored.assessment.to_json())
     else:
+        from selfassess.cli.render import assessment_text
+
         click.echo(assessment_text(scored.assessment))
 
 
@@ -241,6 +255,8 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
            seed: int, mode: str, exact: bool, engine: str, posterior_draws: int,
            as_json: bool) -> None:
     """The FetchIt! report: assess fetch(robot, largegear, caddy) and assemble(robot, caddy)."""
+    from selfassess.cli.render import assessment_text
+
     _, problem = load(domain_path, problem_path)
     results = []
     for text in PAPER_TASKS:
@@ -267,6 +283,7 @@ def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -
     written by 'assess --save-runs' or by a robot."""
     from selfassess.assess.compare import compare as do_compare
     from selfassess.assess.compare import read_runs
+    from selfassess.cli.render import comparison_text
 
     exp, act = read_runs(expected), read_runs(actual)
     result = do_compare(exp, act)
@@ -286,12 +303,9 @@ def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -
 
 # --- experience -------------------------------------------------------------------------------
 
-@cli.group()
+@cli.group(cls=Group, lazy={"diagnose": "selfassess.cli.diagnose:diagnose"})
 def experience() -> None:
     """Import, export, summarise and diagnose the robot's experience."""
-
-
-experience.add_command(diagnose)
 
 
 def _store_path(db: str | None) -> str:

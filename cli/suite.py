@@ -50,7 +50,7 @@ def _prepare(domain: Domain, suite: Suite) -> list[Prepared]:
 
 def _settings(entry: Entry, runs: int, side: ExpectedSide) -> dict[str, Any]:
     """What an entry's evaluation depends on: a stored one with other settings runs again."""
-    from selfassess.assess.learning import default_pooling
+    from selfassess.assess.pooling import default_pooling
 
     return {"task": entry.label, "problem": entry.problem, "runs": runs, "seed": entry.seed,
             "mode": entry.mode, "simulations": side.simulations, "db": side.db,

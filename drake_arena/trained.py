@@ -22,7 +22,8 @@ import time
 from typing import Any
 
 from selfassess.assess.experience import ExperienceStore, write_experience
-from selfassess.assess.training import KIT, Episode, protocol, train
+from selfassess.assess.kit import KIT
+from selfassess.assess.training import Episode, protocol, train
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.identity import domain_tag
 from selfassess.drake_arena import ARENA_VERSION
