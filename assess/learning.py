@@ -170,40 +170,45 @@ class Durations:
         assert self.weights is not None
         return np.cumsum(self.weights)
 
-    @cached_property
-    def _guide(self) -> tuple[np.ndarray, np.ndarray, int]:
-        """A guide table for :meth:`pick`: for each of ``k`` equal buckets of [0, 1), the
-        first index whose cumulative weight exceeds a point just below the bucket's start
-        (so never past the answer of a ``u`` in it); and the cumulative weights with +∞
-        after the last."""
-        c = self.cumulative
-        k = 2 * len(c)
-        # Below each bucket's start by more than the rounding of u·k can err, so that a u
-        # whose u·k rounds up into a bucket is still not below its guide.
-        starts = np.arange(k) / k * (1 - 2.0 ** -50)
-        return np.searchsorted(c, starts, side="right"), np.append(c, np.inf), k
-
     def pick(self, u: np.ndarray | float) -> np.ndarray:
-        """The samples' indices that uniform numbers ``u`` select under ``weights``:
-        ``searchsorted(cumulative, u, side="right")`` (capped at the last index), to the
-        index. Many at once go through a guide table, a constant time each where the
-        binary search takes a dozen steps (most of a partial-pooling draw otherwise)."""
+        """The samples' indices that uniform numbers ``u`` select under ``weights``."""
         assert self.samples is not None
-        last = len(self.samples) - 1
-        uu = np.asarray(u, dtype=float)
-        if uu.ndim == 0 or uu.size < 4096:
-            return np.minimum(np.searchsorted(self.cumulative, uu, side="right"), last)
-        guide, c, k = self._guide
-        b = (uu * k).astype(np.intp)
-        np.minimum(b, k - 1, out=b)
-        idx = guide[b]
-        # Forward to the first cumulative weight above u: a step or none for most.
-        ahead = np.flatnonzero(c[idx] <= uu)
-        while ahead.size:
-            idx[ahead] += 1
-            ahead = ahead[c[idx[ahead]] <= uu[ahead]]
-        np.minimum(idx, last, out=idx)
-        return idx
+        idx = np.searchsorted(self.cumulative, u, side="right")
+        return np.minimum(idx, len(self.samples) - 1)
+
+    @cached_property
+    def _buckets(self) -> tuple[np.ndarray, int]:
+        """For :meth:`sample`: ``k`` equal buckets of [0, 1) (and one for a ``u·k`` that
+        rounds up to ``k``) and the sample every ``u`` in a bucket selects, or NaN where a
+        cumulative weight falls inside the bucket (there ``u`` must be looked up;
+        durations are never NaN). The bounds are widened by more than the rounding of
+        ``u·k`` can err."""
+        assert self.samples is not None
+        c = self.cumulative
+        k = min(max(32 * len(c), 1024), 1 << 20)
+        edges = np.arange(k + 1) / k
+        below = np.searchsorted(c, edges * (1 - 2.0 ** -50), side="right")
+        above = np.searchsorted(c, (edges + 1 / k) * (1 + 2.0 ** -50), side="right")
+        table = self.samples[np.minimum(below, len(c) - 1)].astype(float)
+        table[above != below] = np.nan
+        return table, k
+
+    def sample(self, u: np.ndarray) -> np.ndarray:
+        """``samples[pick(u)]``, to the value. Many at once go through buckets of [0, 1):
+        most ``u`` fall in a bucket no cumulative weight crosses, whose sample is known, so
+        only the rest are searched (the binary search of every draw was most of a
+        partial-pooling draw's time)."""
+        assert self.samples is not None
+        if len(u) < 4096:
+            return np.take(self.samples, self.pick(u))
+        table, k = self._buckets
+        b = np.empty(len(u), dtype=np.intp)
+        np.multiply(u, float(k), out=b, casting="unsafe")  # floor(u·k): u·k ≥ 0
+        out = table[b]
+        look = np.flatnonzero(np.isnan(out))
+        if look.size:
+            out[look] = np.take(self.samples, self.pick(u[look]))
+        return out
 
     def draw(self, rng: np.random.Generator) -> float:
         """One duration in seconds."""
@@ -822,7 +827,7 @@ def _resampled(d: Durations, rng: np.random.Generator | None) -> Durations:
     if rng is None or d.samples is None:
         return d
     if d.weights is not None:
-        arr = d.samples[d.pick(rng.random(len(d.samples)))]
+        arr = d.sample(rng.random(len(d.samples)))
     else:
         arr = d.samples[rng.integers(len(d.samples), size=len(d.samples))]
     return Durations(arr, *_moments(arr))

@@ -92,14 +92,29 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str | Plan
     from selfassess.domains.errors import PlanningError
     from selfassess.planner.candidates import candidates
     from selfassess.planner.costs import action_costs
-    from selfassess.planner.engines import engine_spec, no_plan, parse_options, prepare
+    from selfassess.planner.engines import (
+        cached_prepared,
+        engine_spec,
+        known_spec,
+        no_plan,
+        parse_options,
+        prepare_cached,
+    )
 
     choice = planner if isinstance(planner, PlannerChoice) else PlannerChoice(planner)
-    spec = engine_spec(choice.name, costs=optimize != "none", topk=method == "topk",
-                       options=parse_options(choice.options))
+    flags = {"costs": optimize != "none", "topk": method == "topk",
+             "options": parse_options(choice.options)}
     experience = load_experience(db, problem.domain)
-    prepared = prepare(problem, spec, split_disjuncts=optimize != "none",
-                       grounder=choice.grounder)
+    # A problem prepared before is taken from the cache without loading unified-planning's
+    # engines (seconds); otherwise the engine is checked and the problem prepared.
+    spec = known_spec(choice.name, **flags)  # type: ignore[arg-type]
+    prepared = cached_prepared(problem, spec, split_disjuncts=optimize != "none",
+                               grounder=choice.grounder) if spec is not None else None
+    if prepared is None:
+        spec = engine_spec(choice.name, **flags)  # type: ignore[arg-type]
+        prepared = prepare_cached(problem, spec, split_disjuncts=optimize != "none",
+                                  grounder=choice.grounder)
+    assert spec is not None
     for note in prepared.notes:
         click.echo(f"selfassess: {note}", err=True)
     if without:

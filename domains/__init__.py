@@ -143,14 +143,17 @@ def load_problem(domain: Domain, path: str) -> Problem:
         hit = cache.load("problem", k)
         if isinstance(hit, Problem):
             return replace(hit, domain=domain, up_reading=Deferred(
-                UpSource(source.domain_text, _text(data))))
+                UpSource(source.domain_text, _text(data), k)))
     sig = Signature(domain.types, domain.predicates, domain.constants)
     pp = read_problem_file(path, domain.domain_path, domain.name, sig)
     problem = Problem(pp.name, domain, pp.objects, pp.init, pp.goal, path, pp.up_problem)
     # Stored only if both files still hold what was read: unified-planning read the domain
     # file again, and it must be the one the domain came from.
-    if k is not None and source is not None and _bytes(path) == data and \
-            _bytes(domain.domain_path) == source.domain_bytes:
+    if k is not None and source is not None and data is not None and \
+            _bytes(path) == data and _bytes(domain.domain_path) == source.domain_bytes:
         cache.store("problem", k, replace(problem, domain=cast(Domain, None),
                                           up_reading=None))
+        # The key travels with the problem: what is prepared from it is cached under it.
+        return replace(problem, up_reading=Deferred(
+            UpSource(source.domain_text, _text(data), k), pp.up_problem))
     return problem

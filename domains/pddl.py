@@ -93,7 +93,7 @@ class UpSource:
 
     domain_text: str
     problem_text: str | None = None
-    key: str | None = None  # the domain's cache key (domains/cache.py)
+    key: str | None = None  # the cache key of what was read (domains/cache.py)
     domain_bytes: bytes | None = field(default=None, repr=False)  # the file, as read
 
     def read(self) -> Any:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import (
     Atom,
+    Grounded,
     Problem,
     apply,
     binding_of,
@@ -34,7 +35,14 @@ from selfassess.domains.model import (
     ground_conj,
     ground_dnf,
 )
-from selfassess.planner.engines import EngineSpec, Prepared, Solved, Step, solve_here
+from selfassess.planner.engines import (
+    EngineSpec,
+    Prepared,
+    Solved,
+    Step,
+    solve_here,
+    solve_task,
+)
 from selfassess.planner.isolate import WorkerTimeout, run_isolated
 
 METHODS = ("eliminate", "topk", "diverse")
@@ -60,21 +68,23 @@ class Candidates:
     costs: tuple[int | None, ...] = ()  # each plan's cost under the domain's own costs
 
 
-def trace(steps: Sequence[Step], problem: Problem) -> list[frozenset[int]] | None:
+def trace(steps: Sequence[Step], problem: Problem,
+          ground: Grounded | None = None) -> list[frozenset[int]] | None:
     """The set of Π disjuncts that holds at each step in the deterministic model, or None
-    when the plan does not run or does not reach the goal."""
+    when the plan does not run or does not reach the goal. ``ground`` keeps the ground
+    formulas of the steps between calls (reducing a plan traces it once a step)."""
     from selfassess.assess.learning import pre_set
 
+    ground = ground if ground is not None else Grounded()
     state = problem.init
     out = []
     for name, args in steps:
         action = problem.domain.actions[name]
-        b = binding_of(action.params, args)
         piset = pre_set(action, args, state)
-        if not piset or not dnf_holds(ground_dnf(action.operating, b), state):
+        if not piset or not dnf_holds(ground.conditions(action, args)[1], state):
             return None
         out.append(piset)
-        state = apply(state, ground_conj(action.effects, b))
+        state = apply(state, ground.effect(action, args))
     return out if dnf_holds(problem.goal, state) else None
 
 
@@ -88,13 +98,14 @@ def reduce(steps: Sequence[Step], problem: Problem) -> tuple[Step, ...]:
     under the same pre-condition disjuncts (a grasp before a pickup is not redundant: without
     it the pickup must grasp by itself, another way of acting)."""
     out = list(steps)
-    base = trace(out, problem)
+    ground = Grounded()
+    base = trace(out, problem, ground)
     if base is None:
         return tuple(out)
     i = len(out) - 1
     while i >= 0:
         trial = out[:i] + out[i + 1:]
-        t = trace(trial, problem)
+        t = trace(trial, problem, ground)
         if t is not None and t == base[:i] + base[i + 1:]:
             out, base = trial, t
         i -= 1
@@ -181,7 +192,9 @@ def _eliminate(spec: EngineSpec, prepared: Prepared, problem: Problem, k: int,
         if forbidden in tried:
             continue
         tried.add(forbidden)
-        if forbidden:
+        if prepared.task is not None and costs is None:
+            res = solve_task(prepared, forbidden)  # the same plans, searched on one task
+        elif forbidden:
             try:  # a lifted problem forbids by equality, which some engines refuse
                 res = solve_here(spec, prepared.without_compiled(forbidden), timeout, costs,
                                  1)

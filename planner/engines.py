@@ -21,12 +21,20 @@ from typing import Any
 
 from selfassess.domains.errors import PlanningError, Position, choices
 from selfassess.domains.model import Call
-from selfassess.planner.grounding import Prepared, instance_key, prepare, up_factory
+from selfassess.planner.grounding import (
+    Prepared,
+    cached_prepared,
+    instance_key,
+    prepare,
+    prepare_cached,
+    up_factory,
+)
 from selfassess.planner.isolate import WorkerTimeout, run_isolated
 from selfassess.planner.planfile import Plan
 
 __all__ = ["ENGINES", "EngineSpec", "LimitReached", "NoPlan", "Prepared", "Solved",
-           "engine_spec", "installed_engines", "no_plan", "prepare", "solve", "to_plan"]
+           "cached_prepared", "engine_spec", "installed_engines", "known_spec", "no_plan",
+           "prepare", "prepare_cached", "solve", "solve_task", "to_plan"]
 
 Step = tuple[str, tuple[str, ...]]
 
@@ -71,6 +79,19 @@ def installed_engines() -> list[str]:
     """Names of the installed unified-planning engines that plan in one shot."""
     factory = _factory()
     return sorted(n for n in factory.engines if factory.engine(n).is_oneshot_planner())
+
+
+def known_spec(name: str, *, costs: bool = False, topk: bool = False,
+               options: Mapping[str, Any] | None = None) -> EngineSpec | None:
+    """The spec :func:`engine_spec` gives for an engine of :data:`ENGINES` that does what
+    is asked, without asking unified-planning whether it is installed (which loads every
+    engine): for finding a prepared problem in the cache, whose key holds the engine's code.
+    None where only :func:`engine_spec` can tell."""
+    spec = ENGINES.get(name)
+    if spec is None or (costs and not spec.costs) or (topk and not spec.topk):
+        return None
+    return replace(spec, params=tuple({**dict(spec.params), **options}.items())) \
+        if options else spec
 
 
 def engine_spec(name: str, *, costs: bool = False, topk: bool = False,
@@ -205,6 +226,19 @@ def solve_here(spec: EngineSpec, prepared: Prepared, timeout: float | None,
                 back[_name(prepared, a)] = _step_of(prepared, a)
     steps = tuple(tuple(back[n] for n in plan) for plan in names)
     return Solved(status, steps, time.perf_counter() - t0, names, back)
+
+
+def solve_task(prepared: Prepared, forbidden: frozenset[str] = frozenset()) -> Solved:
+    """What :func:`solve_here` returns for pyperplan on ``prepared`` without ``forbidden``,
+    searched on its ground task (:mod:`selfassess.planner.ground_task`): the same plan,
+    without unified-planning's clone, kind and conversion of the problem each time."""
+    assert prepared.task is not None
+    t0 = time.perf_counter()
+    names = prepared.task.solve(forbidden)
+    if names is None:  # greedy best-first search is complete: no plan exists
+        return Solved("UNSOLVABLE_PROVEN", (), time.perf_counter() - t0)
+    return Solved("SOLVED_SATISFICING", (tuple(prepared.original[n] for n in names),),
+                  time.perf_counter() - t0, (names,), dict(prepared.original))
 
 
 def _name(prepared: Prepared, inst: Any) -> str:

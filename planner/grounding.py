@@ -17,17 +17,20 @@ of the problem the engine sees, since no engine of STRIPS takes them.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from selfassess.domains import cache
 from selfassess.domains.errors import PlanningError, choices
-from selfassess.domains.model import Problem
+from selfassess.domains.model import Deferred, Problem, resolve
 from selfassess.domains.pddl import up_environment
 
 if TYPE_CHECKING:
     from selfassess.planner.engines import EngineSpec
+    from selfassess.planner.ground_task import GroundTask
 
 Step = tuple[str, tuple[str, ...]]
 GROUNDERS = ("up_grounder", "fast-downward-grounder", "engine")
@@ -43,7 +46,9 @@ def up_factory() -> Any:
 class Prepared:
     """A problem ready for an engine, with the way back to the domain's actions."""
 
-    up_problem: Any
+    # unified-planning's compiled problem, or a Deferred one (prepared again on first use:
+    # a Prepared taken from the cache has only its task, see prepare_cached).
+    up_reading: Any
     original: Mapping[str, Step]  # compiled action name -> (domain action, arguments)
     disjunct: Mapping[str, int] = field(default_factory=dict)  # compiled name -> Π_i index
     source: str = ""
@@ -51,6 +56,12 @@ class Prepared:
     costs: Mapping[str, int] | None = None  # the domain's own cost per compiled action
     notes: tuple[str, ...] = ()  # what was done differently from the usual (fallbacks)
     lifted: tuple[Any, ...] | None = None  # compilations to map back, when not grounded
+    task: GroundTask | None = None  # the problem as pyperplan's, for the eliminate method
+
+    @property
+    def up_problem(self) -> Any:
+        """unified-planning's compiled problem."""
+        return resolve(self.up_reading)
 
     def problem_pre(self, action: str) -> range:
         """The indices of a domain action's pre-condition disjuncts."""
@@ -63,22 +74,16 @@ class Prepared:
         by_step = {self.original[n]: c for n, c in self.costs.items()}
         return sum(by_step.get(s, 1) for s in steps)
 
-    def _copy(self, problem: Any) -> Prepared:
+    def _copy(self, problem: Any, task: GroundTask | None = None) -> Prepared:
         return Prepared(problem, self.original, self.disjunct, self.source, self.disjuncts,
-                        self.costs, self.notes, self.lifted)
+                        self.costs, self.notes, self.lifted, task)
 
     def without_compiled(self, forbidden: frozenset[str]) -> Prepared:
         """The same problem without some compiled actions (by their names; for a lifted
         problem, ground instances named ``action arg ...``)."""
-        q = self.up_problem.clone()
-        if self.lifted is not None:
-            for key in forbidden:
-                _forbid_instance(q, key)
-            return self._copy(q)
-        keep = [a for a in q.actions if a.name not in forbidden]
-        q.clear_actions()
-        q.add_actions(keep)
-        return self._copy(q)
+        if self.task is not None:  # unified-planning's problem made only if asked for
+            return self._copy(Deferred(_Without(self, forbidden)), self.task.without(forbidden))
+        return self._copy(_without(self, forbidden))
 
     def without_actions(self, actions: frozenset[str]) -> Prepared:
         """The same problem without any ground instance of some domain actions (by name):
@@ -89,9 +94,32 @@ class Prepared:
             q.clear_actions()
             q.add_actions(keep)
             return self._copy(q)
+        # Every compiled action is in ``original`` (it is made from the compiled problem).
         return self.without_compiled(frozenset(
-            a.name for a in self.up_problem.actions
-            if a.name in self.original and self.original[a.name][0] in actions))
+            name for name, step in self.original.items() if step[0] in actions))
+
+
+def _without(prepared: Prepared, forbidden: frozenset[str]) -> Any:
+    q = prepared.up_problem.clone()
+    if prepared.lifted is not None:
+        for key in forbidden:
+            _forbid_instance(q, key)
+        return q
+    keep = [a for a in q.actions if a.name not in forbidden]
+    q.clear_actions()
+    q.add_actions(keep)
+    return q
+
+
+@dataclass(frozen=True)
+class _Without:
+    """unified-planning's problem of ``prepared`` without ``forbidden``, made on first use."""
+
+    prepared: Prepared
+    forbidden: frozenset[str]
+
+    def read(self) -> Any:
+        return _without(self.prepared, self.forbidden)
 
 
 def _forbid_instance(q: Any, key: str) -> None:
@@ -134,6 +162,69 @@ def prepare(problem: Problem, spec: EngineSpec, *, split_disjuncts: bool = False
         return _prepared(problem, spec, compiled, g == "engine", notes)
     raise PlanningError(f"unified-planning could not compile the problem for "
                         f"'{spec.name}': {'; '.join(failed)}")
+
+
+def _prepared_key(problem: Problem, spec: EngineSpec, split_disjuncts: bool,
+                  grounder: str) -> str | None:
+    """What a prepared problem is cached under: the problem's own cache key (its files, its
+    domain's, the reading code), the engine and its parameters, the preparation asked for,
+    and the code that prepares and converts it."""
+    source = problem.up_reading.source if isinstance(problem.up_reading, Deferred) else None
+    key = getattr(source, "key", None)
+    if key is None:
+        return None
+    return cache.key("prepared", key, spec.name, spec.up_name, spec.params, split_disjuncts,
+                     grounder, cache.code_digest("selfassess.planner", "unified_planning",
+                                                 "up_pyperplan", "pyperplan"))
+
+
+def cached_prepared(problem: Problem, spec: EngineSpec, *, split_disjuncts: bool = False,
+                    grounder: str = "auto") -> Prepared | None:
+    """The prepared problem of :func:`prepare_cached` if the cache holds it, else None;
+    neither unified-planning nor the engine is loaded to find out."""
+    k = _prepared_key(problem, spec, split_disjuncts, grounder)
+    hit = cache.load("prepared", k) if k is not None else None
+    if not isinstance(hit, Prepared) or hit.task is None or hit.task.key != k:
+        return None
+    hit.up_reading = Deferred(_Again(problem, spec, split_disjuncts, grounder,
+                                     tuple(hit.original)))
+    return hit
+
+
+def prepare_cached(problem: Problem, spec: EngineSpec, *, split_disjuncts: bool = False,
+                   grounder: str = "auto") -> Prepared:
+    """:func:`prepare`, kept in the cache where the engine searches a ground task
+    (:mod:`selfassess.planner.ground_task`): the task, the way back to the domain and the
+    notes; unified-planning's problem is prepared again only if something asks for it."""
+    found = cached_prepared(problem, spec, split_disjuncts=split_disjuncts, grounder=grounder)
+    if found is not None:
+        return found
+    prepared = prepare(problem, spec, split_disjuncts=split_disjuncts, grounder=grounder)
+    k = _prepared_key(problem, spec, split_disjuncts, grounder)
+    if k is not None and prepared.task is not None:
+        prepared.task = dataclasses.replace(prepared.task, key=k)
+        cache.store("prepared", k, dataclasses.replace(prepared, up_reading=None))
+    return prepared
+
+
+@dataclass(frozen=True)
+class _Again:
+    """unified-planning's problem of a cached prepared problem, prepared again on first use
+    (it must come out with the same compiled actions, which the cached one maps back)."""
+
+    problem: Problem
+    spec: EngineSpec
+    split_disjuncts: bool
+    grounder: str
+    names: tuple[str, ...]
+
+    def read(self) -> Any:
+        again = prepare(self.problem, self.spec, split_disjuncts=self.split_disjuncts,
+                        grounder=self.grounder)
+        if tuple(again.original) != self.names:
+            raise PlanningError("the problem prepared again differs from the one in the "
+                                f"cache; run again with ${cache.ENV}=off")
+        return again.up_problem
 
 
 @dataclass
@@ -207,7 +298,22 @@ def _prepared(problem: Problem, spec: EngineSpec, compiled: _Compiled, lifted: b
     elif metric is not None:
         notes.append(_ignored(spec))
     return Prepared(p, original, disjunct, problem.path, counts,
-                    costs if metric is not None else None, tuple(notes))
+                    costs if metric is not None else None, tuple(notes),
+                    task=_task(p, spec))
+
+
+def _task(p: Any, spec: EngineSpec) -> GroundTask | None:
+    """The ground problem as pyperplan's, where the engine is up-pyperplan's searching with
+    a heuristic (planner/ground_task.py); None otherwise, or where it does not convert."""
+    from selfassess.planner import ground_task
+
+    params = dict(spec.params)
+    if spec.up_name != "pyperplan" or not ground_task.searchable(params):
+        return None
+    try:
+        return ground_task.convert(p, params)
+    except Exception:  # whatever up-pyperplan's converter refuses goes through its engine
+        return None
 
 
 def _ignored(spec: EngineSpec) -> str:

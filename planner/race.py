@@ -34,8 +34,8 @@ from scipy.stats import norm
 
 from selfassess.assess.experience import Experience
 from selfassess.assess.interpreter import Mode
-from selfassess.assess.learning import LearnedModel
 from selfassess.assess.vector import VectorEngine
+from selfassess.assess.warm import keep, learned
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Problem
 from selfassess.planner.candidates import Candidate
@@ -85,7 +85,7 @@ def race(problem: Problem, plans: list[Candidate], experience: Experience, *, op
         raise PlanningError(f"unknown criterion '{opts.by}'; valid: {', '.join(CRITERIA)}")
     if len(plans) < 1:
         raise PlanningError("no candidate plans to race")
-    model = LearnedModel(problem.domain, experience.observations, problem.objects)
+    model = learned(problem.domain, experience, problem.objects)  # warm from the cache
     lanes = [Lane(i, c) for i, c in enumerate(plans, start=1)]
     engines = [VectorEngine(model, plan_script(to_plan(c.steps, f"candidate {i}"), problem),
                             (), problem.init, mode, common_random_numbers=True)
@@ -113,4 +113,5 @@ def race(problem: Problem, plans: list[Candidate], experience: Experience, *, op
                 alive.remove(i)
     total = sum(lane.n for lane in lanes)
     winner = lanes[alive[0]].number if len(alive) == 1 else None
+    keep(model)
     return Race(tuple(lanes), winner, rounds, total, z, batch)

@@ -20,8 +20,8 @@ import numpy as np
 from selfassess.assess import Scored, assess
 from selfassess.assess.experience import Experience
 from selfassess.assess.interpreter import Mode
-from selfassess.assess.learning import LearnedModel
 from selfassess.assess.stats import Z95, wilson
+from selfassess.assess.warm import keep, learned
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Problem
 from selfassess.planner.candidates import Candidate
@@ -103,7 +103,7 @@ def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, op
         raise PlanningError("ranking by deadline needs --deadline SECONDS")
     if not plans:
         raise PlanningError("no candidate plans to rank")
-    model = LearnedModel(problem.domain, experience.observations, problem.objects)
+    model = learned(problem.domain, experience, problem.objects)  # warm from the cache
     scored = []
     for i, cand in enumerate(plans, start=1):
         script = plan_script(to_plan(cand.steps, f"candidate {i}"), problem)
@@ -114,6 +114,7 @@ def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, op
         scored.append((i, cand, s, score, interval))
         if progress is not None:
             progress(i)
+    keep(model)
     lower_better = opts.by == "time"
     scored.sort(key=lambda t: (t[3] if lower_better else -t[3], t[0]))
     entries = tuple(Entry(r, i, c, s, score, iv)

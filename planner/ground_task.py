@@ -1,0 +1,109 @@
+"""A prepared problem as pyperplan's own problem, converted once and searched many times.
+
+The ``eliminate`` method (:mod:`selfassess.planner.candidates`) plans again and again with
+compiled actions taken out. Through unified-planning each of those searches clones the
+ground problem, works out its kind, converts it to pyperplan's classes action by action,
+and only then grounds and searches: most of a search's time, where the search itself is
+pyperplan's greedy best-first with hFF. A :class:`GroundTask` is the prepared problem
+converted once (by up-pyperplan's own converter, so what pyperplan reads is what it reads
+through unified-planning); a search with some actions forbidden drops them from its
+actions and grounds and searches as up-pyperplan's engine does (``_ground``, the
+heuristic, ``_search``), so every plan is the one the engine returns for the problem with
+those actions removed. It holds no unified-planning object, so it is kept in the cache
+(:func:`selfassess.planner.grounding.prepare_cached`) and searched without
+unified-planning loaded at all; and since a search's plan depends on nothing but the task
+and what it forbids, each is kept in the cache too, under those.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from selfassess.domains import cache
+
+# The engine parameters a task searches with (up-pyperplan's EngineImpl takes these two).
+PARAMETERS = ("search", "heuristic")
+
+
+@dataclass(frozen=True)
+class GroundTask:
+    """A prepared ground problem in pyperplan's classes, and how to search it."""
+
+    name: str
+    types: Any
+    predicates: Mapping[str, Any]
+    actions: Mapping[str, Any]  # compiled action name -> pyperplan Action, in order
+    objects: Mapping[str, Any]
+    init: tuple[Any, ...]
+    goal: tuple[Any, ...]
+    search: str
+    heuristic: str
+    # The cache key of exactly this task (None: not kept): each search's plan is kept in
+    # the cache under it and the forbidden actions, since it is a function of the two.
+    key: str | None = None
+
+    def without(self, names: frozenset[str]) -> GroundTask:
+        """The task without the compiled actions ``names``."""
+        kept = {n: a for n, a in self.actions.items() if n not in names}
+        key = None if self.key is None else cache.key("without", self.key, sorted(names))
+        return GroundTask(self.name, self.types, self.predicates, kept, self.objects,
+                          self.init, self.goal, self.search, self.heuristic, key)
+
+    def solve(self, forbidden: frozenset[str] = frozenset()) -> tuple[str, ...] | None:
+        """The compiled action names of the plan pyperplan finds without ``forbidden``
+        (None: none exists, which greedy best-first search proves)."""
+        k = None if self.key is None else cache.key("search", self.key, sorted(forbidden))
+        hit = cache.load("search", k) if k is not None else None
+        if isinstance(hit, tuple) and hit and hit[0] == "found":
+            return tuple(hit[1])
+        if hit == ("none",):
+            return None
+        found = self._search(forbidden)
+        if k is not None:
+            cache.store("search", k, ("none",) if found is None else ("found", found))
+        return found
+
+    def _search(self, forbidden: frozenset[str]) -> tuple[str, ...] | None:
+        from pyperplan.pddl.pddl import Domain, Problem
+        from pyperplan.planner import HEURISTICS, SEARCHES, _ground, _search
+
+        domain = Domain(f"domain_{self.name}", self.types, dict(self.predicates),
+                        {n: a for n, a in self.actions.items() if n not in forbidden})
+        # Fresh containers: pyperplan's grounding adds the constants to the objects.
+        problem = Problem(self.name, domain, dict(self.objects), list(self.init),
+                          list(self.goal))
+        task = _ground(problem)
+        found = _search(task, SEARCHES[self.search], HEURISTICS[self.heuristic](task))
+        if found is None:
+            return None
+        return tuple(op.name[1:-1].split(" ")[0] for op in found)
+
+
+def searchable(params: Mapping[str, Any]) -> bool:
+    """Whether a pyperplan engine with these parameters searches as a task does: a known
+    search with a heuristic (the blind searches and anything else go through
+    unified-planning)."""
+    from pyperplan.planner import HEURISTICS, SEARCHES
+
+    return set(params) <= set(PARAMETERS) and params.get("search") in SEARCHES and \
+        params.get("search") not in ("bfs", "ids", "sat") and \
+        params.get("heuristic") in HEURISTICS
+
+
+def convert(up_problem: Any, params: Mapping[str, Any]) -> GroundTask:
+    """The ground unified-planning problem ``up_problem`` as a task, converted by
+    up-pyperplan's engine (its converters, which its ``_solve`` calls on every search)."""
+    from up_pyperplan.engine import EngineImpl
+
+    engine = EngineImpl(**dict(params))
+    engine.pyp_types = {}
+    domain = engine._convert_domain(up_problem)
+    problem = engine._convert_problem(domain, up_problem)
+    # The types as a list (up-pyperplan gives pyperplan a view of its dict, which pickle
+    # cannot write; pyperplan's grounding reads the types off the objects and parameters).
+    return GroundTask(problem.name, list(engine.pyp_types.values()), domain.predicates,
+                      domain.actions,
+                      problem.objects, tuple(problem.initial_state), tuple(problem.goal),
+                      str(params["search"]), str(params["heuristic"]))
