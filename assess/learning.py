@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ from selfassess.assess.pooling import (
     Borrow,
     Pooling,
     beta_binomial_kappa,
+    default_pooling,
     dirichlet_multinomial_lambda,
     duration_kappa,
     mixture,
@@ -43,33 +45,47 @@ from selfassess.domains.model import (
     ground_conj,
 )
 
-_POOLING: list[Pooling] = ["partial"]
-
-
-def default_pooling() -> Pooling:
-    """The pooling a :class:`LearnedModel` uses when none is given: ``"partial"``, or what
-    a command's ``--pooling`` set for the command's duration (:func:`use_pooling`)."""
-    return _POOLING[0]
-
-
-def use_pooling(pooling: Pooling) -> Pooling:
-    """Make ``pooling`` the default of models built from now on; returns the previous one
-    (the commands restore it when they finish)."""
-    if pooling not in POOLINGS:
-        raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, not {pooling!r}")
-    previous, _POOLING[0] = _POOLING[0], pooling
-    return previous
-
-
 Key = tuple[str, tuple[str, ...], frozenset[int]]
 # A key at one pooling level: (action, args, Π set), (action, types, Π set), (action, Π set).
 PoolKey = tuple[Any, ...]
 
 
+@dataclass(frozen=True)
+class _Forms:
+    """The ground formulas of one ground action that learning reads observations with: its
+    pre-condition's disjuncts, each success group's literals and each group's failure
+    modes."""
+
+    pre: tuple[Conj, ...]
+    groups: tuple[Conj, ...]
+    failures: tuple[tuple[tuple[str, Conj], ...], ...]
+
+
+# Ground once per ground action, not once per observation: thousands of observations share
+# a few dozen ground actions. Keyed by the action object's identity, which the entry keeps
+# alive (so the identity cannot be reused while the entry stands).
+_FORMS: dict[tuple[int, tuple[str, ...]], tuple[Action, _Forms]] = {}
+
+
+def _forms(action: Action, args: tuple[str, ...]) -> _Forms:
+    k = (id(action), args)
+    hit = _FORMS.get(k)
+    if hit is not None and hit[0] is action:
+        return hit[1]
+    if len(_FORMS) >= 4096:
+        _FORMS.clear()
+    b = binding_of(action.params, args)
+    forms = _Forms(tuple(ground_conj(c, b) for c in action.pre),
+                   tuple(ground_conj(g.literals, b) for g in action.groups),
+                   tuple(tuple((f.name, ground_conj(f.literals, b))
+                               for f in action.failures_of(g.name)) for g in action.groups))
+    _FORMS[k] = (action, forms)
+    return forms
+
+
 def pre_set(action: Action, args: tuple[str, ...], state: frozenset[Atom]) -> frozenset[int]:
     """Indices of the pre-condition disjuncts Π_i that hold in ``state``."""
-    b = binding_of(action.params, args)
-    return frozenset(i for i, c in enumerate(action.pre) if conj_holds(ground_conj(c, b), state))
+    return frozenset(i for i, c in enumerate(_forms(action, args).pre) if conj_holds(c, state))
 
 
 def pre_set_text(action: Action, piset: frozenset[int]) -> str:
@@ -99,17 +115,17 @@ def outcome_label(ok: tuple[bool, ...], modes: tuple[str | None, ...],
 
 def classify(action: Action, args: tuple[str, ...], after: frozenset[Atom]) -> Classified:
     """Read each group's success and the failure mode off the state after the action."""
-    b = binding_of(action.params, args)
+    forms = _forms(action, args)
     ok: list[bool] = []
     modes: list[str | None] = []
-    for g in action.groups:
-        good = conj_holds(ground_conj(g.literals, b), after)
+    for lits, failures in zip(forms.groups, forms.failures, strict=True):
+        good = conj_holds(lits, after)
         ok.append(good)
         mode = None
         if not good:
-            for f in action.failures_of(g.name):
-                if conj_holds(ground_conj(f.literals, b), after):
-                    mode = f.name
+            for name, flits in failures:
+                if conj_holds(flits, after):
+                    mode = name
                     break
         modes.append(mode)
     return Classified(tuple(ok), tuple(modes))
@@ -159,6 +175,40 @@ class Durations:
         assert self.samples is not None
         idx = np.searchsorted(self.cumulative, u, side="right")
         return np.minimum(idx, len(self.samples) - 1)
+
+    @cached_property
+    def _buckets(self) -> tuple[np.ndarray, int]:
+        """For :meth:`sample`: ``k`` equal buckets of [0, 1) (and one for a ``u·k`` that
+        rounds up to ``k``) and the sample every ``u`` in a bucket selects, or NaN where a
+        cumulative weight falls inside the bucket (there ``u`` must be looked up;
+        durations are never NaN). The bounds are widened by more than the rounding of
+        ``u·k`` can err."""
+        assert self.samples is not None
+        c = self.cumulative
+        k = min(max(32 * len(c), 1024), 1 << 20)
+        edges = np.arange(k + 1) / k
+        below = np.searchsorted(c, edges * (1 - 2.0 ** -50), side="right")
+        above = np.searchsorted(c, (edges + 1 / k) * (1 + 2.0 ** -50), side="right")
+        table = self.samples[np.minimum(below, len(c) - 1)].astype(float)
+        table[above != below] = np.nan
+        return table, k
+
+    def sample(self, u: np.ndarray) -> np.ndarray:
+        """``samples[pick(u)]``, to the value. Many at once go through buckets of [0, 1):
+        most ``u`` fall in a bucket no cumulative weight crosses, whose sample is known, so
+        only the rest are searched (the binary search of every draw was most of a
+        partial-pooling draw's time)."""
+        assert self.samples is not None
+        if len(u) < 4096:
+            return np.take(self.samples, self.pick(u))
+        table, k = self._buckets
+        b = np.empty(len(u), dtype=np.intp)
+        np.multiply(u, float(k), out=b, casting="unsafe")  # floor(u·k): u·k ≥ 0
+        out = table[b]
+        look = np.flatnonzero(np.isnan(out))
+        if look.size:
+            out[look] = np.take(self.samples, self.pick(u[look]))
+        return out
 
     def draw(self, rng: np.random.Generator) -> float:
         """One duration in seconds."""
@@ -264,6 +314,14 @@ class LearnedModel:
                     counts.modes[gi][cls.modes[gi]] += 1
             counts.durations[label].append(obs.duration)
             counts.all_durations.append(obs.duration)
+
+    def estimates(self) -> int:
+        """How many estimates (and the quantities they are made from) the model has made so
+        far: it makes each when first asked for."""
+        tables: tuple[Mapping[Any, Any], ...] = (
+            self._cache, self._spread, self._rates, self._freqs, self._durs, self._lits,
+            self._pisets)
+        return sum(len(t) for t in tables)
 
     def for_domain(self, domain: Domain) -> LearnedModel:
         """This model, sharing everything it learned, for a domain with the same actions and
@@ -475,7 +533,10 @@ class LearnedModel:
             elif parent is None or lam is None:
                 out = ({m: k / f for m, k in seen.items()}, None)
             else:
-                modes = set(seen) | set(parent)
+                # In a fixed order (the key's own modes as seen, then the parent's): a set's
+                # order of strings changes with the process's hash seed, and with it the
+                # sums that place the draws and the likelihood that λ is searched on.
+                modes = list(dict.fromkeys([*seen, *parent]))
                 out = ({m: (seen.get(m, 0) + lam * parent.get(m, 0.0)) / (f + lam)
                         for m in modes}, lam)
             self._freqs[memo] = out
@@ -731,7 +792,7 @@ class LearnedModel:
         for combo in itertools.product(*per_group):
             ok = tuple(c[0] for c in combo)
             ms = tuple(c[1] for c in combo)
-            prob = float(np.prod([c[2] for c in combo]))
+            prob = math.prod(c[2] for c in combo)  # left to right, as np.prod of so few
             out.append(Branch(prob, ok, ms, outcome_label(ok, ms, names),
                               tuple(c[3] for c in combo)))
         return out
@@ -766,10 +827,20 @@ def _resampled(d: Durations, rng: np.random.Generator | None) -> Durations:
     if rng is None or d.samples is None:
         return d
     if d.weights is not None:
-        arr = d.samples[d.pick(rng.random(len(d.samples)))]
+        arr = d.sample(rng.random(len(d.samples)))
     else:
         arr = d.samples[rng.integers(len(d.samples), size=len(d.samples))]
-    return Durations(arr, float(arr.mean()), float(arr.std()))
+    return Durations(arr, *_moments(arr))
+
+
+def _moments(arr: np.ndarray) -> tuple[float, float]:
+    """``arr.mean()`` and ``arr.std()``, to the last bit (the same reductions in the same
+    order), without numpy's dispatch around them: a posterior draw resamples every
+    duration distribution it reaches, and the dispatch was most of that time."""
+    n = len(arr)
+    mean = arr.sum() / n
+    d = arr - mean
+    return float(mean), math.sqrt((d * d).sum() / n)
 
 
 class PosteriorModel:
@@ -809,4 +880,4 @@ class PosteriorModel:
 
 def _empirical(values: list[float]) -> Durations:
     arr = np.asarray(values, dtype=float)
-    return Durations(arr, float(arr.mean()), float(arr.std()))
+    return Durations(arr, *_moments(arr))
