@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime, timedelta
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -89,10 +89,39 @@ def start_state(world: World, init: frozenset[Atom]) -> frozenset[Atom]:
     return start(init) if callable(start) else init
 
 
+def run_episode(problem: Problem, ep: Episode, world: World, record: Callable[[Observation],
+                Any], *, source: str, mode: Mode = "strict", tag: str = "train") -> Run:
+    """Execute one episode in ``world``, giving ``record`` each observation as it finishes,
+    timed on the episode's simulated clock. Observations from a step during which the
+    simulator failed (drake_arena.world.FAULT) are the simulator's, not the robot's, and are
+    not given."""
+    task = parse_task(ep.task, problem)
+    clock = SimClock(EPOCH + timedelta(hours=ep.index))
+
+    def timed(obs: Observation) -> None:
+        clock.advance(obs.duration)
+        if getattr(world, "fault", None) is None:
+            record(replace(obs, time=clock.iso()))
+
+    interp = Interpreter(problem.domain, world, mode=mode, record=timed, source=source,
+                         episode=ep.id, tag=tag)
+    return interp.run(task.target, task.call.args, start_state(world, problem.init))
+
+
+def to_run(episodes: list[Episode], store: ExperienceStore) -> list[Episode]:
+    """The episodes of a protocol still to run: those with no observation in ``store``, and
+    the last one (in protocol order) that has some, which may have been cut short."""
+    present = store.episodes()
+    started = [ep.id for ep in episodes if ep.id in present]
+    done = set(started[:-1])
+    return [ep for ep in episodes if ep.id not in done]
+
+
 def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
-          make_world: Callable[[np.random.Generator, Task], World], *, seed: int,
-          source: str, mode: Mode = "strict", tag: str = "train",
-          progress: Callable[[Episode, Run | None], None] | None = None) -> int:
+          make_world: Callable[[np.random.Generator, Task], World] | None = None, *,
+          seed: int, source: str, mode: Mode = "strict", tag: str = "train",
+          progress: Callable[[Episode, Run | None], None] | None = None,
+          workers: int = 1, worlds: Worlds | None = None) -> int:
     """Execute the episodes not yet in ``store``, committing each observation as it comes.
 
     Returns how many episodes added observations now. Episode ``i`` uses the generator
@@ -103,35 +132,142 @@ def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
     Episodes run in order, so only the last one in the store can have been cut short (by
     Ctrl-C or a crash): it runs again. Being seeded it repeats its observations exactly, and
     those already stored are recognised by their content and not stored twice.
-    """
-    present = store.episodes()
-    started = [ep.id for ep in episodes if ep.id in present]
-    done = set(started[:-1])
-    ran = 0
-    for ep in episodes:
-        if ep.id in done:
-            if progress is not None:
-                progress(ep, None)
-            continue
-        rng = np.random.default_rng([seed, ep.index])
-        task = parse_task(ep.task, problem)
-        clock = SimClock(EPOCH + timedelta(hours=ep.index))
 
+    With ``workers`` > 1, ``worlds`` says how each of that many processes makes its worlds
+    (it builds them once, a Drake arena's stations included) and episodes run in parallel;
+    each episode's observations are committed in one transaction as it ends, so a store
+    never holds part of an episode from a worker, and any number of workers gives the same
+    observations, uid for uid, as one process.
+    """
+    todo = to_run(episodes, store)
+    todo_ids = {ep.id for ep in todo}
+    if progress is not None:
+        for ep in episodes:
+            if ep.id not in todo_ids:
+                progress(ep, None)
+    if workers > 1:
+        if worlds is None:
+            raise ValueError("parallel training needs the worlds each worker makes")
+        return _train_parallel(todo, store, worlds, workers, seed=seed, source=source,
+                               mode=mode, tag=tag, progress=progress)
+    if make_world is None:
+        if worlds is None:
+            raise ValueError("training needs make_world or worlds")
+        make_world = worlds.maker()
+    ran = 0
+    for ep in todo:
+        rng = np.random.default_rng([seed, ep.index])
+        world = make_world(rng, parse_task(ep.task, problem))
         added = [0]
 
-        world = make_world(rng, task)
+        def record(obs: Observation, added: list[int] = added) -> None:
+            added[0] += store.add(obs)
 
-        def record(obs: Observation, clock: SimClock = clock, added: list[int] = added,
-                   world: Any = world) -> None:
-            clock.advance(obs.duration)
-            if getattr(world, "fault", None) is not None:
-                return  # the simulator's failure (drake_arena.world.FAULT), not the robot's
-            added[0] += store.add(replace(obs, time=clock.iso()))
-
-        interp = Interpreter(problem.domain, world, mode=mode, record=record,
-                             source=source, episode=ep.id, tag=tag)
-        run = interp.run(task.target, task.call.args, start_state(world, problem.init))
+        run = run_episode(problem, ep, world, record, source=source, mode=mode, tag=tag)
         ran += added[0] > 0
         if progress is not None:
             progress(ep, run)
+    return ran
+
+
+@dataclass(frozen=True)
+class Worlds:
+    """How a process makes the worlds of its episodes, by name only (so that it can be sent
+    to a worker process): ``backend`` 'drake' (the arena) or 'standin', and the domain and
+    problem files (None: the bundled FetchIt! domain and its default problem). A process
+    builds what its worlds need once (:meth:`maker`), not once an episode."""
+
+    backend: str
+    domain_path: str | None = None
+    problem_path: str | None = None
+
+    def load(self) -> Problem:
+        """The problem (and through it the domain) the episodes run on."""
+        from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+
+        domain = load_domain(self.domain_path or bundled_domain_dir())
+        path = self.problem_path or domain.default_problem
+        if path is None:
+            raise ValueError("the domain names no default problem; give a problem file")
+        return load_problem(domain, path)
+
+    def maker(self, problem: Problem | None = None
+              ) -> Callable[[np.random.Generator, Task], World]:
+        """``make_world(rng, task)`` for this process: a Drake arena's stations are built
+        on first use and reused for every later episode."""
+        problem = problem or self.load()
+        domain = problem.domain
+        if self.backend == "drake":
+            from selfassess.drake_arena.world import Arenas
+
+            arenas = Arenas(domain)
+            init = problem.init
+
+            def drake_world(rng: np.random.Generator, task: Task) -> World:
+                return cast(World, arenas.episode(task.target, task.call.args, init,
+                                                  rng).world)
+            return drake_world
+        from selfassess.assess.standin import StandinWorld
+
+        def standin_world(rng: np.random.Generator, _task: Task) -> World:
+            return StandinWorld(domain, rng)
+        return standin_world
+
+
+# One worker process's state: its problem and world maker, built once by _init_worker.
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(worlds: Worlds, seed: int, source: str, mode: Mode, tag: str) -> None:
+    problem = worlds.load()
+    _WORKER.update(problem=problem, make=worlds.maker(problem), seed=seed, source=source,
+                   mode=mode, tag=tag)
+
+
+def _work(ep: Episode) -> tuple[Episode, list[Observation], Run]:
+    w = _WORKER
+    problem: Problem = w["problem"]
+    rng = np.random.default_rng([w["seed"], ep.index])
+    world = w["make"](rng, parse_task(ep.task, problem))
+    out: list[Observation] = []
+    run = run_episode(problem, ep, world, out.append, source=w["source"], mode=w["mode"],
+                      tag=w["tag"])
+    return ep, out, run
+
+
+def _train_parallel(todo: list[Episode], store: ExperienceStore, worlds: Worlds,
+                    workers: int, *, seed: int, source: str, mode: Mode, tag: str,
+                    progress: Callable[[Episode, Run | None], None] | None) -> int:
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+
+    # Spawned, not forked: a fork would copy a parent's Drake and its threads mid-state.
+    ctx = multiprocessing.get_context("spawn")
+    ran = 0
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                             initargs=(worlds, seed, source, mode, tag)) as pool:
+        # A few episodes queued per worker: enough to keep each busy, few enough that an
+        # interruption loses little queued work.
+        queue = iter(todo)
+        pending: set[Future[tuple[Episode, list[Observation], Run]]] = set()
+        for ep in queue:
+            pending.add(pool.submit(_work, ep))
+            if len(pending) >= 2 * workers:
+                break
+        try:
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    ep, observations, run = fut.result()
+                    inserted, _ = store.add_many(observations)
+                    ran += inserted > 0
+                    if progress is not None:
+                        progress(ep, run)
+                    nxt = next(queue, None)
+                    if nxt is not None:
+                        pending.add(pool.submit(_work, nxt))
+        except BaseException:
+            # What finished is committed; what is queued is dropped, not waited for.
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
     return ran

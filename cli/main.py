@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, cast
@@ -423,16 +424,22 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
 @click.option("--seed", type=SEED, default=2019, show_default=True)
 @click.option("--db", type=click.Path(dir_okay=False), required=True,
               help="Experience database to record into (resumes what is there).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Episodes in this many local processes at once, each building its own "
+              "arena once; the observations are the same, uid for uid, as in one process, "
+              "each episode's committed as it ends.")
 @domain_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str, seed: int,
-          db: str, domain_path: str | None, problem_path: str | None, as_json: bool) -> None:
+          db: str, workers: int, domain_path: str | None, problem_path: str | None,
+          as_json: bool) -> None:
     """Execute a training protocol and record every observation as it finishes.
 
     Interrupted, it resumes where it stopped when run again with the same options.
     """
     from selfassess.assess.experience import ExperienceStore
     from selfassess.assess.standin import StandinWorld
+    from selfassess.assess.training import Worlds
     from selfassess.assess.training import protocol as make_protocol
     from selfassess.assess.training import train as run_training
     from selfassess.domains.tasks import parse_task
@@ -470,7 +477,9 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
             step(count[0])
 
         ran = run_training(problem, episodes, store, make_world, seed=seed,
-                           source=f"{backend}", progress=tick)
+                           source=f"{backend}", progress=tick, workers=workers,
+                           worlds=Worlds(backend, domain_path and os.path.abspath(domain_path),
+                                         problem_path and os.path.abspath(problem_path)))
         total = store.count()
     if as_json:
         emit_json({"schema": "selfassess.training/1", "backend": backend,

@@ -6,7 +6,8 @@ runs (or resumes: the database keeps every episode done) the paper's training pr
 the arena, seed 2019: fetch each part 25 times, then assemble 25 times; then, so that the
 alternatives a planner chooses between have experience of their own, 25 fetches of each
 part by each fetch variant the arena can execute (top grasp, long routes, the pickup that
-grasps by itself). It writes
+grasps by itself). ``--workers N`` runs episodes in N processes (the same
+observations, uid for uid). It writes
 ``arena_experience.jsonl.gz`` with ``arena_experience.json`` beside it (seed, protocol,
 arena version, command, observation count, the simulated and wall time the episodes took,
 SHA-256 of the data). Episodes are seeded one by one, so the same code gives the same data.
@@ -23,8 +24,7 @@ from typing import Any
 
 from selfassess.assess.experience import ExperienceStore, write_experience
 from selfassess.assess.kit import KIT
-from selfassess.assess.training import Episode, protocol, train
-from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.assess.training import Episode, Worlds, protocol, train
 from selfassess.domains.identity import domain_tag
 from selfassess.drake_arena import ARENA_VERSION
 
@@ -65,20 +65,18 @@ def _progress(total: int) -> Any:
     return tick
 
 
-def generate(db: str, out_dir: str) -> dict[str, Any]:
-    """Train (resuming what ``db`` holds), then write the data file and its provenance."""
-    from selfassess.drake_arena.world import Arenas
-
-    domain = load_domain(bundled_domain_dir())
-    problem = load_problem(domain, domain.default_problem or "")
+def generate(db: str, out_dir: str, workers: int = 1) -> dict[str, Any]:
+    """Train (resuming what ``db`` holds, in ``workers`` processes), then write the data
+    file and its provenance."""
+    worlds = Worlds("drake")
+    problem = worlds.load()
+    domain = problem.domain
     todo = episodes()
-    arenas = Arenas(domain)
     t0 = time.perf_counter()
     with ExperienceStore(db, domain=domain_tag(domain)) as store:
-        ran = train(problem, todo, store,
-                    lambda rng, task: arenas.episode(task.target, task.call.args,
-                                                     problem.init, rng).world,
-                    seed=SEED, source="drake", progress=_progress(len(todo)))
+        ran = train(problem, todo, store, None if workers > 1 else worlds.maker(problem),
+                    seed=SEED, source="drake", progress=_progress(len(todo)),
+                    workers=workers, worlds=worlds)
         observations = store.observations()
     wall = time.perf_counter() - t0
     provenance: dict[str, Any] = {
@@ -108,8 +106,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--db", required=True, help="training database (resumes what it holds)")
     ap.add_argument("--out-dir", default=os.path.join("assess", "data"))
+    ap.add_argument("--workers", type=int, default=1,
+                    help="episodes in this many processes at once (default 1)")
     args = ap.parse_args(argv)
-    prov = generate(args.db, args.out_dir)
+    if args.workers < 1:
+        ap.error(f"--workers must be at least 1, not {args.workers}")
+    prov = generate(args.db, args.out_dir, args.workers)
     print(json.dumps(prov, indent=2))
     return 0
 

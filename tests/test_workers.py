@@ -1,0 +1,87 @@
+"""Training in several worker processes: the same observations, uid for uid, as one
+process, each episode committed whole as it ends, and a cut-short store completed."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from conftest import need
+
+
+def _uids(db: Path) -> set[str]:
+    with sqlite3.connect(db) as con:
+        return {r[0] for r in con.execute("SELECT uid FROM observations")}
+
+
+def _episodes(db: Path) -> dict[str, int]:
+    with sqlite3.connect(db) as con:
+        return dict(con.execute("SELECT episode, count(*) FROM observations GROUP BY episode"))
+
+
+def test_workers_give_the_sequential_observations(fetchit, fetchit_problem,  # type: ignore[no-untyped-def]
+                                                   tmp_path: Path) -> None:
+    from selfassess.assess.experience import ExperienceStore
+    from selfassess.assess.standin import StandinWorld
+    from selfassess.assess.training import Worlds, paper_protocol, train
+
+    episodes = paper_protocol(fetches=3, assembles=2, parts=("screw1", "largegear"),
+                              name="w")
+    one = tmp_path / "one.db"
+    with ExperienceStore(str(one)) as store:
+        train(fetchit_problem, episodes, store, lambda rng, _t: StandinWorld(fetchit, rng),
+              seed=3, source="standin")
+    # A store holding part of the protocol (the first episodes, the last of them cut short
+    # after one observation), completed by two workers: the same observations, each
+    # episode whole.
+    part = tmp_path / "part.db"
+    with ExperienceStore(str(part)) as store, ExperienceStore(str(one)) as src:
+        obs = sorted(src.observations(), key=lambda o: (o.episode, o.time))
+        first = [o for o in obs if o.episode in {episodes[0].id, episodes[1].id}]
+        cut = [o for o in obs if o.episode == episodes[2].id][:1]
+        store.add_many(first + cut)
+    seen: list[str] = []
+    with ExperienceStore(str(part)) as store:
+        ran = train(fetchit_problem, episodes, store, seed=3, source="standin", workers=2,
+                    worlds=Worlds("standin"), progress=lambda ep, _r: seen.append(ep.id))
+    assert sorted(seen) == sorted(ep.id for ep in episodes)  # each episode told once
+    assert ran == len(episodes) - 2  # the cut-short one ran again
+    assert _uids(part) == _uids(one)
+    assert _episodes(part) == _episodes(one)
+
+
+def test_train_command_takes_workers(tmp_path: Path) -> None:
+    from selfassess.cli.main import cli
+
+    args = ["train", "--backend", "standin", "--fetches", "2", "--assembles", "1",
+            "--parts", "screw2", "--seed", "4"]
+    one = CliRunner().invoke(cli, [*args, "--db", str(tmp_path / "a.db")])
+    two = CliRunner().invoke(cli, [*args, "--db", str(tmp_path / "b.db"), "--workers", "2"])
+    assert one.exit_code == 0 and two.exit_code == 0, (one.output, two.output)
+    assert _uids(tmp_path / "a.db") == _uids(tmp_path / "b.db")
+    bad = CliRunner().invoke(cli, [*args, "--db", str(tmp_path / "c.db"), "--workers", "0"])
+    assert bad.exit_code == 2 and "'--workers'" in bad.output
+    assert not (tmp_path / "c.db").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.drake
+def test_drake_workers_give_the_sequential_observations(fetchit, fetchit_problem,  # type: ignore[no-untyped-def]
+                                                        tmp_path: Path) -> None:
+    need("drake", "pydrake")
+    from selfassess.assess.experience import ExperienceStore
+    from selfassess.assess.training import Episode, Worlds, train
+
+    episodes = [Episode(f"d-{i}", i, "fetch(robot, screw1, caddy)") for i in range(3)]
+    one, two = tmp_path / "one.db", tmp_path / "two.db"
+    worlds = Worlds("drake")
+    with ExperienceStore(str(one)) as store:
+        train(fetchit_problem, episodes, store, worlds.maker(fetchit_problem), seed=8,
+              source="drake")
+    with ExperienceStore(str(two)) as store:
+        train(fetchit_problem, episodes, store, seed=8, source="drake", workers=2,
+              worlds=worlds)
+    assert _uids(one) == _uids(two) and len(_uids(one)) >= 3
