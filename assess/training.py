@@ -121,7 +121,7 @@ def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
           make_world: Callable[[np.random.Generator, Task], World] | None = None, *,
           seed: int, source: str, mode: Mode = "strict", tag: str = "train",
           progress: Callable[[Episode, Run | None], None] | None = None,
-          workers: int = 1, worlds: Worlds | None = None) -> int:
+          workers: int = 1, worlds: Worlds | None = None, ray: str | None = None) -> int:
     """Execute the episodes not yet in ``store``, committing each observation as it comes.
 
     Returns how many episodes added observations now. Episode ``i`` uses the generator
@@ -137,7 +137,10 @@ def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
     (it builds them once, a Drake arena's stations included) and episodes run in parallel;
     each episode's observations are committed in one transaction as it ends, so a store
     never holds part of an episode from a worker, and any number of workers gives the same
-    observations, uid for uid, as one process.
+    observations, uid for uid, as one process. ``ray`` runs them on a Ray cluster instead
+    (``auto``: the cluster ``$RAY_ADDRESS`` names, else a local one on this machine; or the
+    cluster's address), in ``workers`` actors (1: one a CPU the cluster has), each building
+    its worlds once; the store stays in this process.
     """
     todo = to_run(episodes, store)
     todo_ids = {ep.id for ep in todo}
@@ -145,6 +148,11 @@ def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
         for ep in episodes:
             if ep.id not in todo_ids:
                 progress(ep, None)
+    if ray is not None:
+        if worlds is None:
+            raise ValueError("training on Ray needs the worlds each worker makes")
+        return _train_ray(todo, store, worlds, workers, ray, seed=seed, source=source,
+                          mode=mode, tag=tag, progress=progress)
     if workers > 1:
         if worlds is None:
             raise ValueError("parallel training needs the worlds each worker makes")
@@ -271,3 +279,54 @@ def _train_parallel(todo: list[Episode], store: ExperienceStore, worlds: Worlds,
             pool.shutdown(wait=False, cancel_futures=True)
             raise
     return ran
+
+
+class _EpisodeRunner:
+    """A Ray actor's state: one worker's worlds, built once, and the episodes it runs."""
+
+    def __init__(self, worlds: Worlds, seed: int, source: str, mode: Mode, tag: str) -> None:
+        _init_worker(worlds, seed, source, mode, tag)
+
+    def run(self, ep: Episode) -> tuple[Episode, list[Observation], Run]:
+        """Execute one episode; its observations and its run."""
+        return _work(ep)
+
+
+def _train_ray(todo: list[Episode], store: ExperienceStore, worlds: Worlds, workers: int,
+               address: str, *, seed: int, source: str, mode: Mode, tag: str,
+               progress: Callable[[Episode, Run | None], None] | None) -> int:
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("--ray needs Ray: pip install 'selfassess[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        # auto: the cluster $RAY_ADDRESS names, or a new local one; else that address.
+        ray.init(address=None if address == "auto" else address, log_to_driver=False,
+                 include_dashboard=False)
+    try:
+        n = workers if workers > 1 else max(1, int(ray.cluster_resources().get("CPU", 1)))
+        actor = ray.remote(num_cpus=1)(_EpisodeRunner)
+        runners: list[Any] = [actor.remote(worlds, seed, source, mode, tag) for _ in range(n)]
+        queue = iter(todo)
+        pending: dict[Any, Any] = {}
+        for runner in runners:  # one episode in flight an actor, the next sent as it ends
+            ep = next(queue, None)
+            if ep is not None:
+                pending[runner.run.remote(ep)] = runner
+        ran = 0
+        while pending:
+            [ref], _ = ray.wait(list(pending), num_returns=1)
+            runner = pending.pop(ref)
+            ep, observations, run = ray.get(ref)
+            inserted, _ = store.add_many(observations)
+            ran += inserted > 0
+            if progress is not None:
+                progress(ep, run)
+            nxt = next(queue, None)
+            if nxt is not None:
+                pending[runner.run.remote(nxt)] = runner
+        return ran
+    finally:
+        if started:
+            ray.shutdown()

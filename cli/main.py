@@ -425,14 +425,18 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
 @click.option("--db", type=click.Path(dir_okay=False), required=True,
               help="Experience database to record into (resumes what is there).")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Episodes in this many local processes at once, each building its own "
-              "arena once; the observations are the same, uid for uid, as in one process, "
-              "each episode's committed as it ends.")
+              help="Episodes in this many local processes at once (or Ray actors with "
+              "--ray), each building its own arena once; the observations are the same, uid "
+              "for uid, as in one process, each episode's committed as it ends.")
+@click.option("--ray", "ray_address", metavar="auto|ADDRESS",
+              help="Run the episodes on a Ray cluster: 'auto' joins the one $RAY_ADDRESS "
+              "names or starts one on this machine; ADDRESS joins that cluster (its nodes "
+              "need selfassess installed; the database stays here). docs/scale.md.")
 @domain_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str, seed: int,
-          db: str, workers: int, domain_path: str | None, problem_path: str | None,
-          as_json: bool) -> None:
+          db: str, workers: int, ray_address: str | None, domain_path: str | None,
+          problem_path: str | None, as_json: bool) -> None:
     """Execute a training protocol and record every observation as it finishes.
 
     Interrupted, it resumes where it stopped when run again with the same options.
@@ -477,7 +481,7 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
             step(count[0])
 
         ran = run_training(problem, episodes, store, make_world, seed=seed,
-                           source=f"{backend}", progress=tick, workers=workers,
+                           source=f"{backend}", progress=tick, workers=workers, ray=ray_address,
                            worlds=Worlds(backend, domain_path and os.path.abspath(domain_path),
                                          problem_path and os.path.abspath(problem_path)))
         total = store.count()

@@ -30,7 +30,7 @@ SHUTTLE = os.path.join(HERE, "domains", "shuttle")
 # prints its reason, so a package that installs but does not import fails CI. The hooks
 # below run wherever a test runs, pytest-xdist's workers included.
 REQUIRE = "SELFASSESS_REQUIRE"
-PARTS = ("drake", "planner", "browser")
+PARTS = ("drake", "planner", "browser", "ray")
 
 
 def required() -> frozenset[str]:

@@ -67,6 +67,22 @@ def test_train_command_takes_workers(tmp_path: Path) -> None:
     assert not (tmp_path / "c.db").exists()
 
 
+def test_episodes_on_a_local_ray_cluster(tmp_path: Path) -> None:
+    """--ray auto with no cluster named starts one on this machine (Ray's own local
+    cluster, two actors): the same observations as one process."""
+    need("ray", "ray")
+    from selfassess.cli.main import cli
+
+    args = ["train", "--backend", "standin", "--fetches", "2", "--assembles", "1",
+            "--parts", "smallgear", "--seed", "6"]
+    one = CliRunner().invoke(cli, [*args, "--db", str(tmp_path / "a.db")])
+    ray = CliRunner().invoke(cli, [*args, "--db", str(tmp_path / "b.db"), "--ray", "auto",
+                                   "--workers", "2", "--json"])
+    assert one.exit_code == 0 and ray.exit_code == 0, (one.output, ray.output)
+    assert _uids(tmp_path / "a.db") == _uids(tmp_path / "b.db")
+    assert len(_uids(tmp_path / "a.db")) >= 10
+
+
 @pytest.mark.slow
 @pytest.mark.drake
 def test_drake_workers_give_the_sequential_observations(fetchit, fetchit_problem,  # type: ignore[no-untyped-def]
