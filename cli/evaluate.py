@@ -77,45 +77,104 @@ def _write_expected(out_dir: str, expected: list[Any]) -> None:
                 "the expected runs")
 
 
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """What a worker process needs to execute an evaluation's episodes, by name only: the
+    domain and problem files, the task or the plan file, the semantics."""
+
+    domain_path: str
+    problem_path: str
+    task: str | None
+    plan: str | None
+    mode: str
+    label: str
+
+
+# A worker process's episode runner, built once (its stations with it) by _init_worker.
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(spec: EpisodeSpec) -> None:
+    domain, problem = load(spec.domain_path, spec.problem_path)
+    parsed = task_or_plan(spec.task, spec.plan, problem)
+    _WORKER.update(spec=spec, runner=Episodes(domain, problem, parsed, backend="drake",
+                                              mode=spec.mode,  # type: ignore[arg-type]
+                                              tag=EVAL_TAG))
+
+
+def _work(seed: int, i: int, episode: str) -> tuple[int, str, list[Observation], Any, float]:
+    from selfassess.assess.compare import RunRecord
+
+    out: list[Observation] = []
+    run, wall, _ = _WORKER["runner"].run(np.random.default_rng([seed, i]), record=out.append,
+                                         episode=episode)
+    return i, episode, out, RunRecord.of(_WORKER["spec"].label, run).to_json(), wall
+
+
 def _execute(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs: int,
-             seed: int, mode: str, out_dir: str, quiet: bool) -> list[dict[str, Any]]:
+             seed: int, mode: str, out_dir: str, quiet: bool, workers: int = 1,
+             spec: EpisodeSpec | None = None) -> list[dict[str, Any]]:
     """The actual side: ``runs`` episodes in the arena, each stored as it finishes; those a
-    previous call stored are not run again. Returns the runs' records, in order."""
+    previous call stored are not run again. Returns the runs' records, in order. With
+    ``workers`` > 1 (and the ``spec`` they rebuild the task from), that many processes
+    execute episodes at once, each building its stations once; an episode's observations
+    are committed together as it ends, and the records are those of one process."""
     from selfassess.assess.compare import RunRecord
 
     runs_path = os.path.join(out_dir, "actual.jsonl")
     done = _read_runs(runs_path)
-    runner = Episodes(domain, problem, parsed, backend="drake", mode=mode,  # type: ignore[arg-type]
-                      tag=EVAL_TAG)
     prefix = f"eval-{_slug(label)}-{mode}-{seed}"
+    todo = [i for i in range(runs) if f"{prefix}-{i:04d}" not in done]
+
+    def finished(i: int, episode: str, rec: dict[str, Any]) -> None:
+        with open(runs_path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(rec, allow_nan=False) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        done[episode] = rec
+        if not quiet:
+            verdict = "success" if rec["success"] else f"failure at {rec['failure_location']}"
+            click.echo(f"actual run {i + 1}/{runs}: {verdict}, {rec['duration']:.1f} s",
+                       err=True)
+
     with ExperienceStore(os.path.join(out_dir, "eval.db"), domain=domain_tag(domain)) as store:
-        for i in range(runs):
+        if workers > 1 and spec is not None and len(todo) > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            # Spawned, not forked: a fork would copy this process's Drake mid-state.
+            with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
+                                     mp_context=multiprocessing.get_context("spawn"),
+                                     initializer=_init_worker, initargs=(spec,)) as pool:
+                futures = [pool.submit(_work, seed, i, f"{prefix}-{i:04d}") for i in todo]
+                try:
+                    for fut in as_completed(futures):
+                        i, episode, observations, rec, wall = fut.result()
+                        store.add_many(observations)  # the episode's, all or none
+                        finished(i, episode, {**rec, "episode": episode, "wall_seconds": wall})
+                except BaseException:
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
+            return [done[f"{prefix}-{i:04d}"] for i in range(runs)]
+        runner = Episodes(domain, problem, parsed, backend="drake", mode=mode,  # type: ignore[arg-type]
+                          tag=EVAL_TAG)
+        for i in todo:
             episode = f"{prefix}-{i:04d}"
-            if episode in done:
-                continue
 
             def record(obs: Observation) -> None:
                 store.add(obs)  # a re-run repeats what a cut-short episode stored: no twins
 
             run, wall, _ = runner.run(np.random.default_rng([seed, i]), record=record,
                                       episode=episode)
-            rec = {**RunRecord.of(label, run).to_json(), "episode": episode,
-                   "wall_seconds": wall}
-            with open(runs_path, "a", encoding="utf-8") as f:
-                f.write(json.dumps(rec, allow_nan=False) + "\n")
-                f.flush()
-                os.fsync(f.fileno())
-            done[episode] = rec
-            if not quiet:
-                verdict = "success" if run.success else f"failure at {rec['failure_location']}"
-                click.echo(f"actual run {i + 1}/{runs}: {verdict}, {run.duration:.1f} s",
-                           err=True)
+            finished(i, episode, {**RunRecord.of(label, run).to_json(), "episode": episode,
+                                  "wall_seconds": wall})
     return [done[f"{prefix}-{i:04d}"] for i in range(runs)]
 
 
 def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs: int,
                   seed: int, mode: str, out_dir: str, side: ExpectedSide,
-                  quiet: bool) -> tuple[dict[str, Any], str]:
+                  quiet: bool, workers: int = 1, task: str | None = None,
+                  plan: str | None = None) -> tuple[dict[str, Any], str]:
     """Evaluate one task (or plan) into ``out_dir``, resuming: simulate it from experience,
     execute it ``runs`` times in the arena, compare, and write the figures and report.html.
     Returns the evaluation (``selfassess.evaluation/1``) and where its two sides came from."""
@@ -133,8 +192,10 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
                     posterior_draws=side.posterior_draws)
     expected = scored.simulation.records(label)
     _write_expected(out_dir, expected)
+    spec = EpisodeSpec(os.path.abspath(domain.domain_path), os.path.abspath(problem.path),
+                       task, plan and os.path.abspath(plan), mode, label)
     mine = _execute(domain, problem, parsed, label, runs=runs, seed=seed, mode=mode,
-                    out_dir=out_dir, quiet=quiet)
+                    out_dir=out_dir, quiet=quiet, workers=workers, spec=spec)
     actual_runs = [RunRecord(label, r["success"], float(r["duration"]), r["failure_location"],
                              r["root_cause"]) for r in mine]
     result = compare(expected, actual_runs)
@@ -188,6 +249,9 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
 @click.option("--posterior", "posterior_draws", type=click.IntRange(min=0), default=100,
               show_default=True,
               help="Posterior draws for the interval the experience allows (0: none).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Execute the arena episodes in this many processes at once, each building "
+              "its stations once (the same runs as one process).")
 @engine_option
 @pooling_option
 @domain_options
@@ -195,7 +259,7 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
 def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
              suite_name: str | None, suite_runs: int | None, actual: int, simulations: int,
              seed: int, mode: str, db: str, out_dir: str, as_json: bool,
-             posterior_draws: int, engine: str,
+             posterior_draws: int, workers: int, engine: str,
              domain_path: str | None, problem_path: str | None) -> None:
     """Simulate TASK from experience and execute it in the Drake arena; compare the two as
     the paper's Tables III and IV do. With --suite, every task of a calibration suite."""
@@ -207,7 +271,7 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
 
         _suite_alone(ctx)
         run_suite(suite_name, out_dir=out_dir, side=side, cap=suite_runs,
-                  domain_path=domain_path, as_json=as_json)
+                  domain_path=domain_path, as_json=as_json, workers=workers)
         return
     if suite_runs is not None:
         raise click.UsageError("--suite-runs goes with --suite")
@@ -215,7 +279,9 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
     parsed = task_or_plan(task, plan_path, problem)
     label = f"plan {plan_path}" if plan_path else str(parsed)
     result, where = evaluate_task(domain, problem, parsed, label, runs=actual, seed=seed,
-                                  mode=mode, out_dir=out_dir, side=side, quiet=as_json)
+                                  mode=mode, out_dir=out_dir, side=side, quiet=as_json,
+                                  workers=workers, task=None if plan_path else task,
+                                  plan=plan_path)
     if as_json:
         emit_json(result)
     else:

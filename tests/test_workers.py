@@ -101,3 +101,34 @@ def test_drake_workers_give_the_sequential_observations(fetchit, fetchit_problem
         train(fetchit_problem, episodes, store, seed=8, source="drake", workers=2,
               worlds=worlds)
     assert _uids(one) == _uids(two) and len(_uids(one)) >= 3
+
+
+@pytest.mark.slow
+@pytest.mark.drake
+def test_evaluate_in_workers_gives_the_runs_of_one_process(tmp_path: Path) -> None:
+    need("drake", "pydrake")
+    import json
+
+    from selfassess.cli.main import cli
+
+    args = ["evaluate", "fetch(robot, screw1, caddy)", "--runs", "3", "--simulations", "200",
+            "--posterior", "0", "--db", "standin", "--seed", "5", "--json"]
+    one = CliRunner().invoke(cli, [*args, "--out", str(tmp_path / "one")])
+    two = CliRunner().invoke(cli, [*args, "--out", str(tmp_path / "two"), "--workers", "2"])
+    assert one.exit_code == 0 and two.exit_code == 0, (one.output, two.output)
+
+    def runs(d: str) -> dict[str, dict[str, object]]:
+        with open(tmp_path / d / "actual.jsonl", encoding="utf-8") as f:
+            return {r["episode"]: {k: v for k, v in r.items() if k != "wall_seconds"}
+                    for r in map(json.loads, f)}
+
+    assert runs("one") == runs("two") and len(runs("one")) == 3
+
+    def observed(d: str) -> set[tuple[object, ...]]:
+        # An evaluation's observations carry the wall-clock time they were made (and their
+        # uids with it): everything else must be the same.
+        with sqlite3.connect(tmp_path / d / "eval.db") as con:
+            return set(con.execute("SELECT action, args, before, after, duration, path, "
+                                   "episode FROM observations"))
+
+    assert observed("one") == observed("two") and len(observed("one")) >= 3
