@@ -43,9 +43,11 @@ from selfassess.domains.whatif import WhatIf
 from selfassess.planner.planfile import Plan
 
 if TYPE_CHECKING:
-    from selfassess.assess.experience import Experience, ExperienceStore, Observation
+    from selfassess.assess.experience import Experience, Observation
     from selfassess.assess.monitor import Alerts, Monitor, Reassessment
     from selfassess.assess.report import Assessment
+    from selfassess.assess.store import Store
+    from selfassess.assess.store_sqlite import ExperienceStore
     from selfassess.planner.candidates import Candidate, Candidates
     from selfassess.planner.rank import Ranking
 
@@ -53,7 +55,8 @@ if TYPE_CHECKING:
 __all__ = [
     "Alerts", "Assessment", "Atom", "Candidate", "Candidates", "Domain", "DomainError",
     "Experience", "ExperienceError", "ExperienceStore", "ModelError", "Monitor", "Observation",
-    "Plan", "PlanningError", "Problem", "Ranking", "Reassessment", "SelfAssessError", "Task",
+    "Plan", "PlanningError", "Problem", "Ranking", "Reassessment", "SelfAssessError", "Store",
+    "Task",
     "TaskError", "WhatIf", "__version__", "assess_plan", "assess_task", "load_domain",
     "load_experience", "load_problem", "monitor", "open_store", "plan_candidates",
     "problem_from_up", "rank_candidates", "record", "what_if",
@@ -66,7 +69,8 @@ _LAZY = {
     "Reassessment": "selfassess.assess.monitor",
     "Assessment": "selfassess.assess.report",
     "Experience": "selfassess.assess.experience",
-    "ExperienceStore": "selfassess.assess.experience",
+    "ExperienceStore": "selfassess.assess.store_sqlite",
+    "Store": "selfassess.assess.store",
     "Observation": "selfassess.assess.experience",
     "Candidate": "selfassess.planner.candidates",
     "Candidates": "selfassess.planner.candidates",
@@ -139,14 +143,16 @@ def what_if(problem: Problem, *, set: Iterable[str | Atom] = (),
 
 # --- experience -------------------------------------------------------------------------------
 
-def open_store(path: Path, *, create: bool = True) -> ExperienceStore:
-    """Open (or create) an experience database; use it as a context manager."""
-    from selfassess.assess.experience import ExperienceStore
+def open_store(path: Path | str, *, create: bool = True) -> Store:
+    """Open (or create) an experience database: a file, or a PostgreSQL server's database
+    named by ``postgresql://USER@HOST:PORT/DB`` (docs/scale.md); use it as a context
+    manager."""
+    from selfassess.assess.store import open_store as opened
 
-    return ExperienceStore(os.fspath(path), create=create)
+    return opened(os.fspath(path), create=create)
 
 
-def record(store: ExperienceStore, domain: Domain, action: str, args: Sequence[str], *,
+def record(store: Store, domain: Domain, action: str, args: Sequence[str], *,
            before: Iterable[str | Atom], after: Iterable[str | Atom], duration: float,
            source: str = "api", path: str = "", episode: str | None = None,
            tag: str = "train", time: str | None = None) -> Observation:
@@ -260,7 +266,7 @@ def _assess(problem: Problem | WhatIf, task: Task, label: str | None,
     if changed is not None:
         check_uses(changed, task.target, task.call.args, label or str(task))
         # Learned with the types the experience was gathered with (docs/semantics.md).
-        model = LearnedModel(base.domain, exp.observations, changed.types)
+        model = LearnedModel(base.domain, exp.statistics, changed.types)
     scored = assess(changed.problem if changed else base, task.target, task.call.args, exp,
                     runs=runs, seed=seed, mode=mode, exact=exact, label=label, engine=engine,
                     posterior_draws=posterior_draws, model=model)
@@ -283,7 +289,7 @@ def monitor(problem: Problem, task: str | Task, *,
 
     parsed = parse_task(task, problem) if isinstance(task, str) else task
     exp = _experience(experience, problem.domain)
-    model = LearnedModel(problem.domain, exp.observations, problem.objects)
+    model = LearnedModel(problem.domain, exp.statistics, problem.objects)
     require_estimates(model, parsed.target, exp)
     return Monitor(problem, parsed.target, parsed.call.args, model, mode=mode, runs=runs,
                    seed=seed, alerts=alerts)
@@ -318,7 +324,7 @@ def plan_candidates(problem: Problem, *, k: int = 5, planner: str = "pyperplan",
         from selfassess.assess.learning import LearnedModel
         from selfassess.planner.costs import action_costs
 
-        observed = _experience(experience, problem.domain).observations
+        observed = _experience(experience, problem.domain).statistics
         model = LearnedModel(problem.domain, observed, problem.objects)
         costs = action_costs(prepared, model, optimize).costs
     return candidates(problem, spec, prepared, k=k, method=method, timeout=timeout,

@@ -8,27 +8,31 @@ exchange format (``docs/experience.md``); an import takes the whole file or noth
 
 from __future__ import annotations
 
-import contextlib
+import functools
 import gzip
 import hashlib
+import io
 import json
 import math
 import os
 import re
-import sqlite3
 import sys
+from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
+from functools import cached_property
 from importlib import resources
-from typing import Any
+from typing import TYPE_CHECKING, Any, overload
 
 from selfassess.domains.errors import ExperienceError, Position, choices
 from selfassess.domains.files import atomic
 from selfassess.domains.identity import DomainTag, domain_tag
 from selfassess.domains.model import Atom, Domain
 
-SCHEMA_VERSION = 3
+if TYPE_CHECKING:
+    from selfassess.assess.statistics import Statistics
+
 ENV_DB = "SELFASSESS_DB"
 # A file descriptor to which the store writes the uid of every observation it has committed,
 # a line each, once it is committed: the acknowledgement channel a supervising process reads.
@@ -36,6 +40,7 @@ ENV_ACK_FD = "SELFASSESS_ACK_FD"
 _ATOM = re.compile(r"^\s*([A-Za-z][\w-]*)\s*(?:\((.*)\))?\s*$")
 REQUIRED = ("action", "args", "before", "after", "duration")
 OPTIONAL = ("time", "source", "path", "episode", "tag", "uid", "domain")
+_FIELDS = frozenset(REQUIRED + OPTIONAL)
 # The longest duration a record may give, in seconds: the bound of a companion prior's mean.
 MAX_DURATION = 1e9
 
@@ -91,13 +96,22 @@ def content_uid(obs: Observation) -> str:
     """A hash of everything an observation says: the same record imported twice is one.
     The domain counts where the record has one (the same execution recorded for two domains
     is two records); a record without one hashes as it did before domains were kept."""
-    fields: list[Any] = [obs.action, list(obs.args), sorted(map(str, obs.before)),
-                         sorted(map(str, obs.after)), repr(obs.duration), obs.time, obs.source,
-                         obs.path, obs.episode, obs.tag]
-    if obs.domain is not None:
-        fields.append([obs.domain.name, obs.domain.fingerprint])
-    body = json.dumps(fields, separators=(",", ":"))
-    return hashlib.sha256(body.encode()).hexdigest()[:32]
+    return _content_hash(obs.action, obs.args, obs.before, obs.after, obs.duration, obs.time,
+                         obs.source, obs.path, obs.episode, obs.tag, obs.domain)
+
+
+def _content_hash(action: str, args: tuple[str, ...], before: frozenset[Atom],
+                  after: frozenset[Atom], duration: float, time: str | None, source: str,
+                  path: str, episode: str | None, tag: str, domain: DomainTag | None) -> str:
+    fields: list[Any] = [action, list(args), list(state_text(before)), list(state_text(after)),
+                         repr(duration), time, source, path, episode, tag]
+    if domain is not None:
+        fields.append([domain.name, domain.fingerprint])
+    return hashlib.sha256(_COMPACT.encode(fields).encode()).hexdigest()[:32]
+
+
+# json.dumps(..., separators=(",", ":")), made once (dumps makes an encoder every call).
+_COMPACT = json.JSONEncoder(separators=(",", ":"))
 
 
 def stamped(obs: Observation, domain: DomainTag) -> Observation:
@@ -113,8 +127,20 @@ def now_iso() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
+@functools.lru_cache(maxsize=1 << 16)
+def state_text(atoms: frozenset[Atom]) -> tuple[str, ...]:
+    """A state's atoms as text, sorted: as records and rows write them (states repeat, so
+    each is written once)."""
+    return tuple(sorted(map(str, atoms)))
+
+
 def parse_atom(text: str) -> Atom:
     """Read ``pred(a, b)`` (paper notation) into an atom."""
+    return _parse_atom(text)
+
+
+@functools.lru_cache(maxsize=1 << 16)  # the same atoms, record after record
+def _parse_atom(text: str) -> Atom:
     m = _ATOM.match(text)
     if not m:
         raise ValueError(f"cannot read atom '{text}'; write it as pred(arg, ...)")
@@ -126,8 +152,11 @@ def parse_atom(text: str) -> Atom:
 
 # --- validation -------------------------------------------------------------------------------
 
-def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> Observation:
-    """Check one JSON record and build its observation; errors name the field."""
+def observation_from_json(record: Any, domain: Domain | None, pos: Position, *,
+                          recorded_for: DomainTag | None = None) -> Observation:
+    """Check one JSON record and build its observation; errors name the field. With
+    ``recorded_for``, a record that names no domain is that domain's (:func:`stamped`, at
+    the cost of one hash)."""
     def fail(msg: str) -> ExperienceError:
         return ExperienceError(msg, pos)
 
@@ -136,8 +165,8 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
     missing = [k for k in REQUIRED if k not in record]
     if missing:
         raise fail(f"missing field(s) {', '.join(missing)}; required: {', '.join(REQUIRED)}")
-    unknown = [k for k in record if k not in REQUIRED + OPTIONAL]
-    if unknown:
+    if not _FIELDS.issuperset(record):
+        unknown = [k for k in record if k not in _FIELDS]
         raise fail(f"unknown field(s) {', '.join(unknown)}; valid: "
                    f"{', '.join(REQUIRED + OPTIONAL)}")
     action = record["action"]
@@ -148,7 +177,7 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
         raise fail(f"field 'args' must be a list of names, found {args!r}")
     duration = check_duration(record["duration"], fail)
     for key, value in record.items():
-        if not _unicode(value):
+        if not _ascii(value) and not _unicode(value):
             raise fail(f"field '{key}' holds text that is not Unicode (a lone surrogate, "
                        "such as \\ud800)")
     atoms: dict[str, frozenset[Atom]] = {}
@@ -164,15 +193,22 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position) -> 
         value = record.get(key)
         if key != "domain" and value is not None and not isinstance(value, str):
             raise fail(f"field '{key}' must be a string or null, found {value!r}")
-    obs = Observation(action.lower(), tuple(a.lower() for a in args), atoms["before"],
-                      atoms["after"], duration, record.get("time"),
-                      record.get("source") or "import", record.get("path") or "",
-                      record.get("episode"), record.get("tag") or "train",
-                      record.get("uid") or "", _tag_of(record.get("domain"), fail))
-    if domain is not None and (obs.domain is None or obs.domain.name == domain.name):
+    own = _tag_of(record.get("domain"), fail)
+    content = (action.lower(), tuple(a.lower() for a in args), atoms["before"], atoms["after"],
+               duration, record.get("time"), record.get("source") or "import",
+               record.get("path") or "", record.get("episode"), record.get("tag") or "train")
+    uid = record.get("uid") or ""
+    if domain is not None and (own is None or own.name == domain.name):
         # A record of another domain is that domain's to check; it is kept, not learned from.
-        check_against_domain(obs, domain, pos)
-    return obs.with_uid()
+        check_against_domain(Observation(*content), domain, pos)
+    mine = own
+    if own is None and recorded_for is not None:
+        # As stamped() decides: a uid that was its content's hash is hashed with the domain.
+        mine = recorded_for
+        if uid and uid == _content_hash(*content, None):
+            uid = ""
+    # Built once, with its uid (a record is read a million times in a large import).
+    return Observation(*content, uid or _content_hash(*content, mine), mine)
 
 
 def check_duration(value: Any, fail: Callable[[str], ExperienceError]) -> float:
@@ -189,10 +225,22 @@ def check_duration(value: Any, fail: Callable[[str], ExperienceError]) -> float:
     return float(value)
 
 
+def _ascii(value: Any) -> bool:
+    """Whether a JSON value is plain ASCII text, or a list of it: most fields of most
+    records, told apart at the cost of a flag each (no encoding tried)."""
+    if isinstance(value, str):
+        return value.isascii()
+    if isinstance(value, list):
+        return all(type(v) is str and v.isascii() for v in value)
+    return not isinstance(value, dict)
+
+
 def _unicode(value: Any) -> bool:
     """Whether every string in a JSON value can be written as UTF-8 (JSON's ``\\ud800``
     reads into a lone surrogate, which no database or file can hold)."""
     if isinstance(value, str):
+        if value.isascii():  # a flag of the string's: no encoding to try
+            return True
         try:
             value.encode("utf-8")
         except UnicodeEncodeError:
@@ -262,14 +310,20 @@ def json_lines(path: str, what: str) -> Iterator[tuple[Position, Any]]:
 
 def parse_json_lines(text: str, name: str) -> Iterator[tuple[Position, Any]]:
     """The records of JSON Lines text read from ``name``, as :func:`json_lines` gives."""
-    lines = text.split("\n")
-    for i, line in enumerate(lines, start=1):
+    return json_records(io.StringIO(text), name)
+
+
+def json_records(lines: Iterable[str], name: str) -> Iterator[tuple[Position, Any]]:
+    """The records of JSON Lines read line by line from ``name`` (a file or a stream, never
+    held whole), with their positions; blank lines are skipped."""
+    source = iter(lines)
+    for i, line in enumerate(source, start=1):
         if not line.strip():
             continue
         try:
             record = json.loads(line)
         except json.JSONDecodeError as exc:
-            last = i == len(lines) or (i == len(lines) - 1 and not lines[-1])
+            last = next(source, None) is None  # nothing after it, not even a blank line
             hint = " (the last line is cut short: was the log truncated?)" if last else ""
             # json's messages end "... at" (the position, which the error gives itself).
             msg = re.sub(r"\s+(starting\s+)?at$", "", exc.msg)
@@ -312,51 +366,7 @@ def write_jsonl(observations: Iterable[Observation], path: str | None) -> int:
     return n
 
 
-# --- the SQLite store -------------------------------------------------------------------------
-
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS observations (
-    id INTEGER PRIMARY KEY,
-    uid TEXT NOT NULL UNIQUE,
-    action TEXT NOT NULL,
-    args TEXT NOT NULL,
-    before TEXT NOT NULL,
-    after TEXT NOT NULL,
-    duration REAL NOT NULL CHECK (duration >= 0),
-    time TEXT,
-    source TEXT NOT NULL,
-    path TEXT NOT NULL,
-    episode TEXT,
-    tag TEXT NOT NULL,
-    domain TEXT,
-    fingerprint TEXT
-);
-CREATE INDEX IF NOT EXISTS observations_action ON observations (action);
-CREATE INDEX IF NOT EXISTS observations_episode ON observations (episode);
-CREATE INDEX IF NOT EXISTS observations_tag ON observations (tag);
-CREATE INDEX IF NOT EXISTS observations_domain ON observations (domain, fingerprint);
-"""
-
-# The statements that take a database from version k to k + 1, in order. Every version a
-# selfassess ever wrote has its step here, so any older database can be brought forward.
-MIGRATIONS: dict[int, tuple[str, ...]] = {
-    # 2: assessments read one tag (train) of the experience: index it.
-    1: ("CREATE INDEX IF NOT EXISTS observations_tag ON observations (tag)",),
-    # 3: every record knows the domain it was recorded for (NULL: recorded before this).
-    2: ("ALTER TABLE observations ADD COLUMN domain TEXT",
-        "ALTER TABLE observations ADD COLUMN fingerprint TEXT",
-        "CREATE INDEX IF NOT EXISTS observations_domain ON observations (domain, fingerprint)"),
-}
-
-
-def _say_nothing(message: str) -> None:
-    """The default for :data:`notify`."""
-
-
-# Where the store says what it did on the user's behalf (a migration); the CLI prints it.
-notify: Callable[[str], None] = _say_nothing
-
+# --- where the store lives ----------------------------------------------------------------
 
 def default_db_path() -> str:
     """Where the robot's experience lives when no ``--db`` is given: ``$SELFASSESS_DB``,
@@ -369,339 +379,72 @@ def default_db_path() -> str:
     return os.path.join(platformdirs.user_data_dir("selfassess"), "experience.db")
 
 
-class ExperienceStore:
-    """An experience database file. Use as a context manager, or call :meth:`close`.
-
-    ``domain``: the domain this store records for; :meth:`add` and :meth:`add_many` give it
-    to every observation that does not name one itself. ``create``: make the file when it
-    does not exist (and say so through :data:`notify`), else an error.
-    """
-
-    def __init__(self, path: str, *, create: bool = True,
-                 domain: DomainTag | None = None) -> None:
-        self.path = path
-        self.domain = domain
-        ack = os.environ.get(ENV_ACK_FD, "")
-        self._ack_fd: int | None = int(ack) if ack.isdigit() else None
-        exists = os.path.exists(path)
-        if not create and not exists:
-            raise ExperienceError(f"no experience database at '{path}'", Position(path, 1, 1))
-        if exists and not os.path.isfile(path):
-            # SQLite would take a device such as /dev/null for an empty database and make
-            # its journal beside it (/dev/null-journal).
-            raise ExperienceError("not an experience database: not a regular file",
-                                  Position(path, 1, 1))
-        parent = os.path.dirname(os.path.abspath(path))
-        try:
-            os.makedirs(parent, exist_ok=True)
-            self._db = sqlite3.connect(path, timeout=60.0, isolation_level=None)
-        except (OSError, sqlite3.Error) as exc:
-            raise ExperienceError(f"cannot open experience database: {exc}",
-                                  Position(path, 1, 1)) from exc
-        try:
-            try:
-                self._setup()
-            except sqlite3.OperationalError:
-                if not exists or _writable(path):
-                    raise
-                # A database on read-only storage: SQLite cannot make the WAL's shared
-                # memory beside it, so it is opened as the immutable file it is, and read.
-                self._db.close()
-                self._db = sqlite3.connect(f"{_uri(path)}?mode=ro&immutable=1", uri=True,
-                                           isolation_level=None)
-                self._setup()
-        except sqlite3.DatabaseError as exc:
-            self._db.close()
-            raise ExperienceError(f"not a selfassess experience database ({exc})",
-                                  Position(path, 1, 1)) from exc
-        if not exists:
-            notify(f"{path}: created a new experience database")
-
-    def _setup(self) -> None:
-        db = self._db
-        db.execute("PRAGMA busy_timeout = 60000")
-        version = db.execute("PRAGMA user_version").fetchone()[0]
-        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-        if version > SCHEMA_VERSION:
-            db.close()
-            raise ExperienceError(
-                f"database schema version {version} is newer than this selfassess supports "
-                f"(version {SCHEMA_VERSION}); upgrade selfassess", Position(self.path, 1, 1))
-        if tables and "observations" not in tables:
-            db.close()
-            raise ExperienceError("an SQLite database, but not a selfassess experience "
-                                  f"database (tables: {', '.join(sorted(tables))})",
-                                  Position(self.path, 1, 1))
-        if tables and version < 1:
-            db.close()
-            raise ExperienceError(f"database schema version {version} is not one selfassess "
-                                  f"wrote (versions 1 to {SCHEMA_VERSION})",
-                                  Position(self.path, 1, 1))
-        # A read-only file cannot switch to WAL: reads still work, and writes report the error.
-        with contextlib.suppress(sqlite3.OperationalError):
-            db.execute("PRAGMA journal_mode = WAL")
-        db.execute("PRAGMA synchronous = FULL")
-        if tables and version < SCHEMA_VERSION:
-            self._migrate(version)
-        if not tables:
-            try:
-                db.execute("BEGIN IMMEDIATE")
-                for stmt in _SCHEMA.split(";"):
-                    if stmt.strip():
-                        db.execute(stmt)
-                db.execute("INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)",
-                           (str(SCHEMA_VERSION),))
-                db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-                db.execute("COMMIT")
-            except sqlite3.Error as exc:
-                if db.in_transaction:
-                    db.execute("ROLLBACK")
-                raise ExperienceError(f"cannot create the experience database: {exc}",
-                                      Position(self.path, 1, 1)) from exc
-
-    def _migrate(self, version: int) -> None:
-        """Bring a version-``version`` database forward to :data:`SCHEMA_VERSION`: a backup
-        first, then every step in one transaction, so that it is either all done or not
-        at all (and the backup is kept either way)."""
-        db = self._db
-        where = Position(self.path, 1, 1)
-        try:
-            db.execute("BEGIN IMMEDIATE")
-        except sqlite3.Error as exc:
-            db.close()
-            raise ExperienceError(f"database schema version {version} needs migrating to "
-                                  f"version {SCHEMA_VERSION}, but the database cannot be "
-                                  f"written ({exc})", where) from exc
-        now, part = version, ""
-        try:
-            # Another process may have migrated it while this one waited for the lock.
-            now = db.execute("PRAGMA user_version").fetchone()[0]
-            if now >= SCHEMA_VERSION:
-                db.execute("COMMIT")
-                return
-            # A write before the backup: a database that cannot be written is refused
-            # here, before a backup is made of it (one more on every attempt).
-            db.execute(f"PRAGMA user_version = {now}")
-            backup = _backup_path(self.path, now)
-            part = f"{backup}.part"
-            # A second connection reads the database as it is, which the lock this one
-            # holds keeps still, into the backup; only a whole backup gets its name.
-            with contextlib.closing(sqlite3.connect(self.path)) as src, \
-                    contextlib.closing(sqlite3.connect(part)) as dst:
-                src.backup(dst)
-            os.replace(part, backup)
-            part = ""
-            for step in range(now, SCHEMA_VERSION):
-                for stmt in MIGRATIONS[step]:
-                    db.execute(stmt)
-            db.execute("INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)",
-                       (str(SCHEMA_VERSION),))
-            db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-            db.execute("COMMIT")
-        except (sqlite3.Error, OSError) as exc:
-            self._abandon(part)
-            if isinstance(exc, sqlite3.OperationalError) and \
-                    ("readonly" in str(exc) or not _writable(self.path)):
-                raise ExperienceError(f"database schema version {now} needs migrating to "
-                                      f"version {SCHEMA_VERSION}, but the database cannot be "
-                                      f"written ({exc}); it is unchanged", where) from exc
-            raise ExperienceError(f"cannot migrate the database from schema version {now} "
-                                  f"to {SCHEMA_VERSION} ({exc}); it is unchanged", where) \
-                from exc
-        notify(f"{self.path}: migrated the experience database from schema version {now} "
-               f"to {SCHEMA_VERSION}; the version-{now} database is kept as {backup}")
-
-    def _abandon(self, part: str) -> None:
-        """Roll back a migration and close; remove its partial backup."""
-        db = self._db
-        if db.in_transaction:
-            db.execute("ROLLBACK")
-        db.close()
-        if part and os.path.exists(part):
-            os.unlink(part)
-
-    def __enter__(self) -> ExperienceStore:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Close the database."""
-        self._db.close()
-
-    def add(self, obs: Observation) -> bool:
-        """Store one observation and commit it; False when it was already stored."""
-        inserted, _ = self.add_many([obs])
-        return inserted == 1
-
-    def add_many(self, observations: Iterable[Observation]) -> tuple[int, int]:
-        """Store observations in one transaction: all of them or, on an error, none.
-
-        Returns (inserted, already present).
-        """
-        rows = [_row(self._stamped(o).with_uid()) for o in observations]
-        try:
-            self._db.execute("BEGIN IMMEDIATE")
-            before = self._db.total_changes
-            self._db.executemany(
-                "INSERT OR IGNORE INTO observations (uid, action, args, before, after, "
-                "duration, time, source, path, episode, tag, domain, fingerprint) "
-                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)", rows)
-            inserted = self._db.total_changes - before
-            self._db.execute("COMMIT")
-        except sqlite3.Error as exc:
-            if self._db.in_transaction:
-                self._db.execute("ROLLBACK")
-            raise ExperienceError(f"cannot write to the experience database: {exc}",
-                                  Position(self.path, 1, 1)) from exc
-        if self._ack_fd is not None and rows:
-            data = "".join(f"{r[0]}\n" for r in rows).encode()
-            try:
-                while data:
-                    data = data[os.write(self._ack_fd, data):]
-            except OSError:
-                # The records are committed whoever listens; a reader gone stops the acks,
-                # not the recording.
-                self._ack_fd = None
-        return inserted, len(rows) - inserted
-
-    def _stamped(self, obs: Observation) -> Observation:
-        return stamped(obs, self.domain) if obs.domain is None and self.domain else obs
-
-    def observations(self, *, tag: str | None = None,
-                     domain: DomainTag | None = None) -> list[Observation]:
-        """Every observation, oldest first; only those with ``tag`` when given, and only
-        those of ``domain`` and those recorded before records kept their domain when
-        given (the caller decides whether those older ones fit)."""
-        return list(self.iter_observations(tag=tag, domain=domain))
-
-    def iter_observations(self, *, tag: str | None = None,
-                          domain: DomainTag | None = None) -> Iterator[Observation]:
-        """Observations one by one, oldest first (see :meth:`observations`)."""
-        sql = ("SELECT id, uid, action, args, before, after, duration, time, source, path, "
-               "episode, tag, domain, fingerprint FROM observations")
-        where: list[str] = []
-        params: tuple[str, ...] = ()
-        if tag is not None:
-            where.append("tag = ?")
-            params += (tag,)
-        if domain is not None:
-            where.append("((domain = ? AND fingerprint = ?) OR domain IS NULL)")
-            params += (domain.name, domain.fingerprint)
-        if where:
-            sql += " WHERE " + " AND ".join(where)
-        try:
-            for row in self._db.execute(sql + " ORDER BY id", params):
-                yield _obs(row, self.path)
-        except sqlite3.DatabaseError as exc:
-            raise ExperienceError(f"cannot read the experience database: {exc}",
-                                  Position(self.path, 1, 1)) from exc
-
-    def count(self) -> int:
-        """How many observations are stored."""
-        return int(self._db.execute("SELECT COUNT(*) FROM observations").fetchone()[0])
-
-    def domains(self, *, tag: str | None = None) -> dict[DomainTag | None, int]:
-        """How many observations each domain has (None: recorded before records kept
-        their domain); only those with ``tag`` when given."""
-        sql = "SELECT domain, fingerprint, COUNT(*) FROM observations"
-        params: tuple[str, ...] = ()
-        if tag is not None:
-            sql += " WHERE tag = ?"
-            params = (tag,)
-        rows = self._db.execute(sql + " GROUP BY domain, fingerprint", params).fetchall()
-        return {(DomainTag(d, f) if d is not None else None): int(n) for d, f, n in rows}
-
-    def has_episode(self, episode: str) -> bool:
-        """Whether any observation of ``episode`` is stored (one indexed look-up)."""
-        row = self._db.execute("SELECT 1 FROM observations WHERE episode = ? LIMIT 1",
-                               (episode,)).fetchone()
-        return row is not None
-
-    def episodes(self) -> set[str]:
-        """The episode identifiers present, for resuming long runs."""
-        rows = self._db.execute("SELECT DISTINCT episode FROM observations "
-                                "WHERE episode IS NOT NULL")
-        return {r[0] for r in rows}
+# The stores live in selfassess.assess.store (the interface), store_sqlite and
+# store_postgres, which build on this module; their names are here too, read when asked for.
+_STORE_NAMES = {"ExperienceStore": "store_sqlite", "MIGRATIONS": "store_sqlite",
+                "SCHEMA_VERSION": "store", "Store": "store", "open_store": "store"}
 
 
-def _writable(path: str) -> bool:
-    """Whether this process may write the database file and make files beside it (its
-    journal, the WAL's shared memory)."""
-    return os.access(path, os.W_OK) and os.access(os.path.dirname(os.path.abspath(path)),
-                                                  os.W_OK)
+def __getattr__(name: str) -> Any:
+    if name in _STORE_NAMES:
+        import importlib
 
-
-def _uri(path: str) -> str:
-    """An SQLite ``file:`` URI of ``path``."""
-    from urllib.parse import quote
-
-    return "file:" + quote(os.path.abspath(path))
-
-
-def _backup_path(path: str, version: int) -> str:
-    """``experience.db.v1.bak``, or with a number when that is taken: never overwritten."""
-    out = f"{path}.v{version}.bak"
-    k = 1
-    while os.path.exists(out):
-        k += 1
-        out = f"{path}.v{version}.{k}.bak"
-    return out
-
-
-def _row(o: Observation) -> tuple[Any, ...]:
-    return (o.uid, o.action, json.dumps(list(o.args)),
-            json.dumps(sorted(map(str, o.before))), json.dumps(sorted(map(str, o.after))),
-            o.duration, o.time, o.source, o.path, o.episode, o.tag,
-            o.domain.name if o.domain else None, o.domain.fingerprint if o.domain else None)
-
-
-def _obs(row: tuple[Any, ...], db_path: str) -> Observation:
-    """The observation of one database row; a row that no selfassess wrote (edited by hand,
-    damaged) is refused, naming its id and field, rather than half-read."""
-    rid, uid, action, args, before, after, duration, time, source, path, episode, tag, dom, \
-        fp = row
-    try:
-        names = _json_list(args, "args")
-        atoms = {k: _atoms(v, k) for k, v in (("before", before), ("after", after))}
-        if isinstance(duration, str | bytes) or not math.isfinite(float(duration)) \
-                or float(duration) < 0:
-            raise ValueError(f"field 'duration' is not a number of seconds ({duration!r})")
-    except (ValueError, TypeError) as exc:
-        raise ExperienceError(f"row {rid} of the observations table (uid {uid!r}) is corrupt: "
-                              f"{exc}; repair or delete that row (docs/experience.md)",
-                              Position(db_path, 1, 1)) from None
-    return Observation(action, tuple(names), atoms["before"], atoms["after"],
-                       float(duration), time, source, path, episode, tag, uid,
-                       DomainTag(dom, fp) if dom is not None else None)
-
-
-def _atoms(text: Any, field: str) -> frozenset[Atom]:
-    """A row's ``before`` or ``after``: a JSON list of atoms."""
-    try:
-        return frozenset(parse_atom(a) for a in _json_list(text, field))
-    except ValueError as exc:
-        message = str(exc)
-        raise ValueError(message if message.startswith("field") else
-                         f"field '{field}': {message}") from None
-
-
-def _json_list(text: Any, field: str) -> list[str]:
-    """A row's JSON list of strings (``args``, ``before``, ``after``)."""
-    try:
-        value = json.loads(text)
-    except (json.JSONDecodeError, TypeError):
-        raise ValueError(f"field '{field}' is not JSON ({text!r})") from None
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ValueError(f"field '{field}' is not a JSON list of strings ({text!r})")
-    return value
+        return getattr(importlib.import_module(f"selfassess.assess.{_STORE_NAMES[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # --- where assessments take their experience from ---------------------------------------------
 
 DEFAULT_DATA = "arena_experience.jsonl.gz"
 DEFAULT_PROVENANCE = "arena_experience.json"
+
+
+class StoredObservations(Sequence[Observation]):
+    """A store's observations for one selection, read from the store only when first used;
+    their sufficient statistics (read at once) are what assessments learn from, so an
+    assessment never reads every record."""
+
+    def __init__(self, statistics: Statistics, read: Callable[[], Sequence[Observation]],
+                 sources: Callable[[], dict[str, int]] | None = None) -> None:
+        self.statistics = statistics
+        self._read = read
+        self._sources = sources
+        self._got: tuple[Observation, ...] | None = None
+
+    def sources(self) -> dict[str, int]:
+        """How many of these observations came from each source, first seen first."""
+        if self._sources is not None and self._got is None:
+            return self._sources()
+        return dict(Counter(o.source for o in self._all()))
+
+    def _all(self) -> tuple[Observation, ...]:
+        if self._got is None:
+            self._got = tuple(self._read())
+        return self._got
+
+    def __len__(self) -> int:
+        return self.statistics.count if self._got is None else len(self._got)
+
+    @overload
+    def __getitem__(self, i: int) -> Observation: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> Sequence[Observation]: ...
+
+    def __getitem__(self, i: int | slice) -> Observation | Sequence[Observation]:
+        return self._all()[i]
+
+    def __iter__(self) -> Iterator[Observation]:
+        return iter(self._all())
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Sequence) and self._all() == tuple(other)
+
+    def __hash__(self) -> int:
+        return hash(self._all())
+
+    def __repr__(self) -> str:
+        return f"<{len(self)} stored observations>"
 
 
 @dataclass(frozen=True)
@@ -712,7 +455,7 @@ class Experience:
     counts what the source holds for other domains, which is kept but not learned from.
     """
 
-    observations: tuple[Observation, ...]
+    observations: Sequence[Observation]
     description: str
     provenance: dict[str, Any] | None = None
     domain: DomainTag | None = None
@@ -720,6 +463,22 @@ class Experience:
     # A digest of exactly these observations where one is known without reading them all
     # (shipped experience: its file's): what a learned model of them is cached under.
     digest: str | None = None
+
+    @cached_property
+    def statistics(self) -> Statistics:
+        """The learner's sufficient statistics of :attr:`observations`: a store's own, or
+        counted from the observations."""
+        if isinstance(self.observations, StoredObservations):
+            return self.observations.statistics
+        from selfassess.assess.statistics import Statistics
+
+        return Statistics.of(self.observations)
+
+    def sources(self) -> dict[str, int]:
+        """How many observations came from each source, first seen first."""
+        if isinstance(self.observations, StoredObservations):
+            return self.observations.sources()
+        return dict(Counter(o.source for o in self.observations))
 
 
 # Experience shipped with selfassess, by the name ``--db`` takes. The default is the training
@@ -807,30 +566,57 @@ def load_experience(db: str | None, domain: Domain | None = None, *,
     predicates. With no ``db``: ``$SELFASSESS_DB``, else the user data directory's database
     if it exists, else the embedded default. A database that was named but does not exist
     is an error (a typo must not silently assess from other data)."""
+    from selfassess.assess.store import is_url, open_store, redact
+
     if db in EMBEDDED:
         return embedded(db, domain)
     env = os.environ.get(ENV_DB)
     path = db or default_db_path()
     if db is None and not env and not os.path.exists(path):
         return embedded("default", domain)
-    if not os.path.exists(path):
+    if not is_url(path) and not os.path.exists(path):
         named = f"${ENV_DB} names '{path}'" if db is None else f"no experience database at " \
             f"'{path}'"
         raise ExperienceError(f"{named}, which does not exist" if db is None else named,
                               Position(path, 1, 1))
     mine = domain_tag(domain) if domain is not None else None
-    with ExperienceStore(path, create=False) as store:
-        found = store.observations(tag=tag, domain=mine)
+    with open_store(path, create=False) as store:
+        stats = store.statistics(tag=tag, domain=mine)
         counts = store.domains(tag=tag) if mine is not None else {}
-    obs, legacy = _fitting(found, domain)
-    what = f"database {path}" + (f", tag '{tag}'" if tag else "")
+    whole = stats.count
+    if domain is not None:
+        stats = stats.select(lambda s: s.domain is not None or _fits(s.observation(), domain))
+    legacy = sum(s.n for s in stats.signatures if s.domain is None) if domain else 0
+
+    def read() -> list[Observation]:
+        with open_store(path, create=False) as again:
+            return _fitting(again.observations(tag=tag, domain=mine), domain)[0]
+
+    def sources() -> dict[str, int]:
+        with open_store(path, create=False) as again:
+            return again.sources(tag=tag, domain=mine)
+
+    where = redact(path)
+    what = f"database {where}" + (f", tag '{tag}'" if tag else "")
     elsewhere = tuple(sorted((str(d) if d else "unknown", n) for d, n in counts.items()
                              if d != mine and d is not None))
     skipped = counts.get(None, 0) - legacy
     if skipped:
         elsewhere += (("no domain recorded, not this domain's actions", skipped),)
-    return Experience(tuple(obs), f"{what} ({_held(len(obs), mine, legacy, elsewhere)})",
-                      None, mine, elsewhere)
+    # The store counts sources by its selection; where records without a domain were left
+    # out as not this domain's, they are counted from the records themselves.
+    return Experience(StoredObservations(stats, read, sources if stats.count == whole else None),
+                      f"{what} ({_held(stats.count, mine, legacy, elsewhere)})", None, mine,
+                      elsewhere)
+
+
+def _fits(obs: Observation, domain: Domain) -> bool:
+    """Whether a record without a domain names the domain's actions and predicates."""
+    try:
+        check_against_domain(obs, domain, None)
+    except ExperienceError:
+        return False
+    return True
 
 
 def _fitting(found: list[Observation], domain: Domain | None
@@ -843,9 +629,7 @@ def _fitting(found: list[Observation], domain: Domain | None
     legacy = 0
     for o in found:
         if o.domain is None:
-            try:
-                check_against_domain(o, domain, None)
-            except ExperienceError:
+            if not _fits(o, domain):
                 continue
             legacy += 1
         out.append(o)

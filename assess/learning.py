@@ -32,6 +32,7 @@ from selfassess.assess.pooling import (
     duration_kappa,
     mixture,
 )
+from selfassess.assess.statistics import Statistics, group
 from selfassess.domains.errors import ModelError
 from selfassess.domains.model import (
     Action,
@@ -131,13 +132,20 @@ def classify(action: Action, args: tuple[str, ...], after: frozenset[Atom]) -> C
     return Classified(tuple(ok), tuple(modes))
 
 
+# The durations of an outcome not observed: the empty sample.
+_NONE = np.zeros(0)
+
+
 @dataclass
 class _Counts:
+    """One key's counts: observations, successes per group, failure modes per group, and
+    the durations (observed order) per outcome label and of all outcomes."""
+
     n: int = 0
     success: Counter[int] = field(default_factory=Counter)
     modes: dict[int, Counter[str | None]] = field(default_factory=lambda: defaultdict(Counter))
-    durations: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
-    all_durations: list[float] = field(default_factory=list)
+    durations: dict[str, np.ndarray] = field(default_factory=dict)
+    all_durations: np.ndarray = field(default_factory=lambda: _NONE)
 
 
 @dataclass(frozen=True)
@@ -263,7 +271,7 @@ class LearnedModel:
     estimator).
     """
 
-    def __init__(self, domain: Domain, observations: Iterable[Observation],
+    def __init__(self, domain: Domain, observations: Iterable[Observation] | Statistics,
                  objects: Mapping[str, str], pooling: Pooling | None = None) -> None:
         pooling = pooling or default_pooling()
         if pooling not in POOLINGS:
@@ -287,33 +295,66 @@ class LearnedModel:
         self.ignored = 0
         self.used = 0
         self._observed: set[str] = set()
-        for obs in observations:
-            self._learn(obs)
+        self._learn(observations if isinstance(observations, Statistics)
+                    else Statistics.of(observations))
 
     def _types(self, args: tuple[str, ...]) -> tuple[str, ...]:
         return tuple(self.objects.get(a, "?") for a in args)
 
-    def _learn(self, obs: Observation) -> None:
-        action = self.domain.actions.get(obs.action)
-        if action is None or len(obs.args) != len(action.params):
-            self.ignored += 1  # another domain's action: kept in the store, unused here
-            return
-        self.used += 1
-        self._observed.add(action.name)
-        piset = pre_set(action, obs.args, obs.before)
-        cls = classify(action, obs.args, obs.after)
-        label = outcome_label(cls.groups_ok, cls.modes, tuple(g.name for g in action.groups))
-        for counts in (self._ground[(action.name, obs.args, piset)],
-                       self._typed[(action.name, self._types(obs.args), piset)],
-                       self._action[(action.name, piset)]):
-            counts.n += 1
-            for gi, ok in enumerate(cls.groups_ok):
-                if ok:
-                    counts.success[gi] += 1
-                else:
-                    counts.modes[gi][cls.modes[gi]] += 1
-            counts.durations[label].append(obs.duration)
-            counts.all_durations.append(obs.duration)
+    def _learn(self, stats: Statistics) -> None:
+        """Count every signature's records into its keys at the three levels (classifying
+        each signature once), then give every key its durations in the records' order."""
+        tables: tuple[dict[Any, _Counts], ...] = (self._ground, self._typed, self._action)
+        # Per level, for each signature: the slot of its key, and of its key and outcome.
+        slots: list[list[int]] = [[] for _ in tables]
+        labelled: list[list[int]] = [[] for _ in tables]
+        keys: list[list[_Counts]] = [[] for _ in tables]
+        pairs: list[list[tuple[_Counts, str]]] = [[] for _ in tables]
+        slot_of: list[dict[Any, int]] = [{} for _ in tables]
+        pair_of: list[dict[tuple[int, str], int]] = [{} for _ in tables]
+        for sg in stats.signatures:
+            action = self.domain.actions.get(sg.action)
+            if action is None or len(sg.args) != len(action.params):
+                self.ignored += sg.n  # another domain's action: kept in the store, unused here
+                for lv in range(len(tables)):
+                    slots[lv].append(-1)
+                    labelled[lv].append(-1)
+                continue
+            self.used += sg.n
+            self._observed.add(action.name)
+            piset = pre_set(action, sg.args, sg.before)
+            cls = classify(action, sg.args, sg.after)
+            label = outcome_label(cls.groups_ok, cls.modes, tuple(g.name for g in action.groups))
+            for lv, key in enumerate(((action.name, sg.args, piset),
+                                      (action.name, self._types(sg.args), piset),
+                                      (action.name, piset))):
+                counts = tables[lv][key]
+                counts.n += sg.n
+                for gi, ok in enumerate(cls.groups_ok):
+                    if ok:
+                        counts.success[gi] += sg.n
+                    else:
+                        counts.modes[gi][cls.modes[gi]] += sg.n
+                slot = slot_of[lv].setdefault(key, len(keys[lv]))
+                if slot == len(keys[lv]):
+                    keys[lv].append(counts)
+                pair = pair_of[lv].setdefault((slot, label), len(pairs[lv]))
+                if pair == len(pairs[lv]):
+                    pairs[lv].append((counts, label))
+                    counts.durations[label] = _NONE  # its place: labels in observed order
+                slots[lv].append(slot)
+                labelled[lv].append(pair)
+        for lv in range(len(tables)):
+            if not keys[lv]:
+                continue
+            per_record = np.asarray(slots[lv], dtype=np.int64)[stats.sig]
+            for counts, part in zip(keys[lv], group(per_record, stats.seconds,
+                                                    len(keys[lv])), strict=True):
+                counts.all_durations = part
+            per_record = np.asarray(labelled[lv], dtype=np.int64)[stats.sig]
+            for (counts, label), part in zip(pairs[lv], group(per_record, stats.seconds,
+                                                              len(pairs[lv])), strict=True):
+                counts.durations[label] = part
 
     def estimates(self) -> int:
         """How many estimates (and the quantities they are made from) the model has made so
@@ -565,11 +606,11 @@ class LearnedModel:
         memo = (label, level, key)
         if memo not in self._durs:
             c = self._counts_at(level, key)
-            own = c.durations.get(label) if c else None
+            own = c.durations.get(label, _NONE) if c else _NONE
             up = self._parent(level, key)
             parent = self._pooled_durations(action, label, *up) if up is not None else None
             out: tuple[Durations | None, str | None, float | None]
-            if not own:
+            if not len(own):
                 out = (parent[0], parent[1] or (up[0] if up else None), None) \
                     if parent is not None and parent[0] is not None else (None, None, None)
             elif parent is None or parent[0] is None or parent[0].samples is None:
@@ -593,7 +634,7 @@ class LearnedModel:
         if memo not in self._spread:
             self._spread[memo] = duration_kappa(
                 [c.durations[label] for _, c in self._children(action, level)
-                 if c.durations.get(label)])
+                 if len(c.durations.get(label, _NONE))])
         return self._spread[memo]
 
     def _build_pooled(self, action: Action, args: tuple[str, ...], piset: frozenset[int],
@@ -661,7 +702,7 @@ class LearnedModel:
                                         "the action's (any arguments)"))
             if kd is not None and counts is not None:
                 borrows.append(Borrow(call, pre, what, parent_text,
-                                      len(counts.durations[br.label]), kd))
+                                      len(counts.durations.get(br.label, _NONE)), kd))
             durations[br.label] = _resampled(d, rng)
         return ActionModel(call, pre, reported, counts.n if counts else 0, tuple(group_p),
                            tuple(branches), durations, tuple(backoffs), tuple(borrows))
@@ -800,13 +841,13 @@ class LearnedModel:
     def _durations(self, action: Action, label: str, counts: _Counts | None,
                    typed: _Counts | None, call: str, pre: str,
                    backoffs: list[Backoff]) -> Durations:
-        if counts is not None and counts.durations.get(label):
+        if counts is not None and len(counts.durations.get(label, _NONE)):
             return _empirical(counts.durations[label])
         if counts is not None and typed is not None and typed is not counts \
-                and typed.durations.get(label):
+                and len(typed.durations.get(label, _NONE)):
             backoffs.append(Backoff(call, pre, f"duration of outcome '{label}'", "typed"))
             return _empirical(typed.durations[label])
-        if counts is not None and counts.all_durations and label != "success":
+        if counts is not None and len(counts.all_durations) and label != "success":
             backoffs.append(Backoff(call, pre, f"duration of outcome '{label}'",
                                     "the durations of all its outcomes"))
             return _empirical(counts.all_durations)
@@ -815,10 +856,18 @@ class LearnedModel:
                 backoffs.append(Backoff(call, pre, f"duration of outcome '{label}'",
                                         "the prior declared in the domain"))
             return Durations(None, action.prior.duration_mean, action.prior.duration_std)
-        if counts is not None and counts.all_durations:
+        if counts is not None and len(counts.all_durations):
             return _empirical(counts.all_durations)
         raise ModelError(f"no duration observed for {call} and no ':prior' for "
                          f"'{action.name}' in the domain's companion file")
+
+
+# A posterior draw resamples at most this many of a key's durations: beyond it a resample
+# is of RESAMPLE draws (an m-out-of-n bootstrap, whose spread is that of RESAMPLE
+# observations: wider than the key's own, and already a few percent of its mean), so that
+# a draw costs the same from 10^4 observations as from 10^6. The shipped experience's keys
+# hold at most 1,140 durations: their draws are the full bootstrap.
+RESAMPLE = 4096
 
 
 def _resampled(d: Durations, rng: np.random.Generator | None) -> Durations:
@@ -826,10 +875,11 @@ def _resampled(d: Durations, rng: np.random.Generator | None) -> Durations:
     uncertainty of what was observed); otherwise ``d`` itself."""
     if rng is None or d.samples is None:
         return d
+    m = min(len(d.samples), RESAMPLE)
     if d.weights is not None:
-        arr = d.sample(rng.random(len(d.samples)))
+        arr = d.sample(rng.random(m))
     else:
-        arr = d.samples[rng.integers(len(d.samples), size=len(d.samples))]
+        arr = d.samples[rng.integers(len(d.samples), size=m)]
     return Durations(arr, *_moments(arr))
 
 
@@ -878,6 +928,6 @@ class PosteriorModel:
         return dict(self._cache)
 
 
-def _empirical(values: list[float]) -> Durations:
+def _empirical(values: np.ndarray | list[float]) -> Durations:
     arr = np.asarray(values, dtype=float)
     return Durations(arr, *_moments(arr))

@@ -139,7 +139,7 @@ def dirichlet_multinomial_lambda(counts: Sequence[dict[str | None, int]],
     return _search(loglik, lambda_min, KAPPA_MAX)
 
 
-def duration_kappa(groups: Sequence[Sequence[float]]) -> float | None:
+def duration_kappa(groups: Sequence[Sequence[float] | np.ndarray]) -> float | None:
     """σ²/τ² of the keys' durations: σ² the pooled within-key variance, τ² the between-key
     variance of the true means (DerSimonian–Laird's moment estimate); a key's own
     durations then weigh n / (n + σ²/τ²). None with fewer than two keys of two or more

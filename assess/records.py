@@ -7,20 +7,24 @@ Each CSV row becomes the record dict a JSON Lines line would be, so that one val
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import gzip
 import io
 import re
-from collections.abc import Iterator
-from typing import Any
+import sys
+from collections.abc import Iterable, Iterator
+from typing import IO, Any, cast
 
 from selfassess.assess.experience import (
     REQUIRED,
     Observation,
+    json_records,
     observation_from_json,
     parse_json_lines,
 )
 from selfassess.domains.errors import ExperienceError, Position
+from selfassess.domains.identity import DomainTag
 from selfassess.domains.model import Domain
 
 
@@ -97,7 +101,14 @@ def _cells_error(cells: int, columns: int, last: bool, pos: Position) -> Experie
 def parse_csv(text: str, name: str) -> Iterator[tuple[Position, dict[str, Any]]]:
     """The records of CSV text read from ``name`` (docs/experience.md), each with the
     position of its row; blank rows are skipped."""
-    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    return csv_records(io.StringIO(text, newline=""), name)
+
+
+def csv_records(lines: Iterable[str], name: str) -> Iterator[tuple[Position, dict[str, Any]]]:
+    """The records of CSV read line by line from ``name`` (a file or a stream, never held
+    whole), as :func:`parse_csv` gives."""
+    source = iter(lines)
+    reader = csv.reader(source, strict=True)
     header: list[str] | None = None
     line = 1
     try:
@@ -109,12 +120,57 @@ def parse_csv(text: str, name: str) -> Iterator[tuple[Position, dict[str, Any]]]
                 header = _csv_header(row, pos)
                 continue
             if len(row) != len(header):
-                last = reader.line_num > text.rstrip("\r\n").count("\n")
+                last = all(not rest.strip("\r\n") for rest in source)
                 raise _cells_error(len(row), len(header), last, pos)
             yield pos, csv_record(header, row)
     except csv.Error as exc:
         raise ExperienceError(f"not valid CSV: {exc}", Position(name, reader.line_num, 1)) \
             from None
+
+
+def read_experience(file: str, fmt: str, domain: Domain | None, *,
+                    recorded_for: DomainTag | None = None) -> Iterator[Observation]:
+    """Check every record of an experience file (``-``: standard input; gzipped or not) in
+    format ``fmt`` and give its observations, reading it line by line; the first bad record
+    is an error at its position, an unreadable file or one that is not UTF-8 an error at
+    ``FILE:1:1``. ``recorded_for``: the domain a record that names none was recorded for."""
+    name, what = ("<stdin>", "standard input") if file == "-" else (file, "experience file")
+    if fmt not in FORMATS:
+        raise ExperienceError(f"unknown format '{fmt}'; formats: {', '.join(FORMATS)}",
+                              Position(name, 1, 1))
+    try:
+        with _text(file) as stream:
+            records = csv_records(stream, name) if fmt == "csv" else \
+                json_records(stream, name)
+            for pos, record in records:
+                yield observation_from_json(record, domain, pos, recorded_for=recorded_for)
+    except (OSError, EOFError, gzip.BadGzipFile) as exc:
+        raise ExperienceError(f"cannot read {what}: {exc}", Position(name, 1, 1)) from exc
+    except UnicodeDecodeError as exc:
+        raise ExperienceError(f"{what} is not UTF-8 text", Position(name, 1, 1)) from exc
+
+
+@contextlib.contextmanager
+def _text(file: str) -> Iterator[IO[str]]:
+    """The text of a file or of standard input (``-``), gunzipped where it is gzip's: a
+    file as :func:`~selfassess.assess.experience.read_text` reads one (newlines
+    translated), standard input as it comes (lines end at ``\\n``)."""
+    with contextlib.ExitStack() as stack:
+        if file == "-":
+            raw: IO[bytes] = sys.stdin.buffer
+            newline: str | None = "\n"
+        else:
+            raw, newline = stack.enter_context(open(file, "rb")), None
+        # Buffered, to peek at gzip's magic number without consuming it.
+        peek = raw if isinstance(raw, io.BufferedReader) else io.BufferedReader(cast(Any, raw))
+        binary: IO[bytes] = peek
+        if peek.peek(2)[:2] == b"\x1f\x8b":
+            binary = cast(IO[bytes], stack.enter_context(gzip.GzipFile(fileobj=peek, mode="rb")))
+        text = io.TextIOWrapper(binary, encoding="utf-8", newline=newline)
+        try:
+            yield text
+        finally:
+            text.detach()  # the files are closed by the stack; standard input stays open
 
 
 def parse_experience(text: str, name: str, fmt: str,

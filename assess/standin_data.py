@@ -23,11 +23,9 @@ import os
 import tempfile
 from typing import Any
 
-from selfassess.assess.experience import (
-    ExperienceStore,
-    write_experience,
-)
+from selfassess.assess.experience import write_experience
 from selfassess.assess.standin import LABEL, StandinWorld
+from selfassess.assess.store_sqlite import ExperienceStore
 from selfassess.assess.training import VARIANTS, protocol, train
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.identity import domain_tag

@@ -2,35 +2,46 @@
 
 from __future__ import annotations
 
-from collections import Counter, defaultdict
 from typing import Any
 
 import numpy as np
 
 from selfassess.assess.experience import Experience
 from selfassess.assess.learning import classify, pre_set, pre_set_text
+from selfassess.assess.statistics import group
 from selfassess.domains.model import Problem
 
 
 def summarize_experience(problem: Problem, experience: Experience) -> dict[str, Any]:
-    """Counts per ground action and pre-condition set: success rate and durations."""
+    """Counts per ground action and pre-condition set: success rate and durations, from the
+    experience's sufficient statistics (each signature classified once)."""
     domain = problem.domain
-    rows: dict[tuple[str, str], list[tuple[bool, float]]] = defaultdict(list)
+    stats = experience.statistics
+    rows: dict[tuple[str, str], int] = {}
+    code: list[int] = []
+    successes: list[int] = []
     ignored = 0
-    for obs in experience.observations:
-        action = domain.actions.get(obs.action)
-        if action is None or len(obs.args) != len(action.params):
-            ignored += 1
+    for sg in stats.signatures:
+        action = domain.actions.get(sg.action)
+        if action is None or len(sg.args) != len(action.params):
+            ignored += sg.n
+            code.append(-1)
             continue
-        call = f"{obs.action}({', '.join(obs.args)})"
-        pre = pre_set_text(action, pre_set(action, obs.args, obs.before))
-        ok = all(classify(action, obs.args, obs.after).groups_ok)
-        rows[(call, pre)].append((ok, obs.duration))
+        call = f"{sg.action}({', '.join(sg.args)})"
+        pre = pre_set_text(action, pre_set(action, sg.args, sg.before))
+        k = rows.setdefault((call, pre), len(rows))
+        if k == len(successes):
+            successes.append(0)
+        if all(classify(action, sg.args, sg.after).groups_ok):
+            successes[k] += sg.n
+        code.append(k)
+    durations = group(np.asarray(code, dtype=np.int64)[stats.sig], stats.seconds,
+                      len(rows)) if rows else []
     actions = []
-    for (call, pre), vals in sorted(rows.items()):
-        d = np.array([v[1] for v in vals])
-        actions.append({"call": call, "pre": pre, "n": len(vals),
-                        "success_rate": sum(v[0] for v in vals) / len(vals),
+    for (call, pre), k in sorted(rows.items()):
+        d = durations[k]
+        actions.append({"call": call, "pre": pre, "n": len(d),
+                        "success_rate": successes[k] / len(d),
                         "duration_mean": float(d.mean()), "duration_std": float(d.std())})
     return {
         "schema": "selfassess.experience-summary/1",
@@ -38,8 +49,8 @@ def summarize_experience(problem: Problem, experience: Experience) -> dict[str, 
         "domain": experience.domain.to_json() if experience.domain else None,
         # What the source holds for other domains: kept, not learned from here.
         "other_domains": [{"domain": d, "observations": n} for d, n in experience.elsewhere],
-        "observations": len(experience.observations),
+        "observations": stats.count,
         "ignored": ignored,
-        "sources": dict(Counter(o.source for o in experience.observations)),
+        "sources": experience.sources(),
         "actions": actions,
     }

@@ -16,9 +16,10 @@ from typing import Any, cast
 
 import numpy as np
 
-from selfassess.assess.experience import ExperienceStore, Observation
+from selfassess.assess.experience import Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Run, World
 from selfassess.assess.kit import KIT
+from selfassess.assess.store import Store
 from selfassess.domains.model import Atom, Problem
 from selfassess.domains.tasks import Task, parse_task
 
@@ -108,7 +109,7 @@ def run_episode(problem: Problem, ep: Episode, world: World, record: Callable[[O
     return interp.run(task.target, task.call.args, start_state(world, problem.init))
 
 
-def to_run(episodes: list[Episode], store: ExperienceStore) -> list[Episode]:
+def to_run(episodes: list[Episode], store: Store) -> list[Episode]:
     """The episodes of a protocol still to run: those with no observation in ``store``, and
     the last one (in protocol order) that has some, which may have been cut short."""
     present = store.episodes()
@@ -117,7 +118,7 @@ def to_run(episodes: list[Episode], store: ExperienceStore) -> list[Episode]:
     return [ep for ep in episodes if ep.id not in done]
 
 
-def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
+def train(problem: Problem, episodes: list[Episode], store: Store,
           make_world: Callable[[np.random.Generator, Task], World] | None = None, *,
           seed: int, source: str, mode: Mode = "strict", tag: str = "train",
           progress: Callable[[Episode, Run | None], None] | None = None,
@@ -243,7 +244,7 @@ def _work(ep: Episode) -> tuple[Episode, list[Observation], Run]:
     return ep, out, run
 
 
-def _train_parallel(todo: list[Episode], store: ExperienceStore, worlds: Worlds,
+def _train_parallel(todo: list[Episode], store: Store, worlds: Worlds,
                     workers: int, *, seed: int, source: str, mode: Mode, tag: str,
                     progress: Callable[[Episode, Run | None], None] | None) -> int:
     import multiprocessing
@@ -292,7 +293,7 @@ class _EpisodeRunner:
         return _work(ep)
 
 
-def _train_ray(todo: list[Episode], store: ExperienceStore, worlds: Worlds, workers: int,
+def _train_ray(todo: list[Episode], store: Store, worlds: Worlds, workers: int,
                address: str, *, seed: int, source: str, mode: Mode, tag: str,
                progress: Callable[[Episode, Run | None], None] | None) -> int:
     try:

@@ -52,7 +52,7 @@ def learned(domain: Domain, experience: Experience, objects: Mapping[str, str]
         hit.domain = domain
         model = hit
     else:
-        model = LearnedModel(domain, experience.observations, objects)
+        model = LearnedModel(domain, experience.statistics, objects)
     if k is not None:
         _kept[model] = (k, _size(model) if hit is not None else -1)
     return model

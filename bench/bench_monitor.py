@@ -44,7 +44,7 @@ def main() -> None:
     problem = load_problem(domain, domain.default_problem or "")
     task = parse_task("assemble(robot, caddy)", problem)
     exp = embedded("default", domain)
-    model = LearnedModel(domain, exp.observations, problem.objects)
+    model = LearnedModel(domain, exp.statistics, problem.objects)
     seen: list[Observation] = []
     Interpreter(domain, StandinWorld(domain, np.random.default_rng(11)), mode=a.mode,
                 record=seen.append).run(task.target, task.call.args, problem.init)

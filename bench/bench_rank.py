@@ -51,7 +51,7 @@ def main() -> None:
     domain = load_domain(bundled_domain_dir())
     problem = load_problem(domain, domain.default_problem or "")
     experience = embedded("default")
-    model = LearnedModel(domain, experience.observations, problem.objects)
+    model = LearnedModel(domain, experience.statistics, problem.objects)
     spec = engine_spec("pyperplan")
     t0 = time.perf_counter()
     found = candidates(problem, spec, prepare(problem, spec).without_actions(WITHOUT),

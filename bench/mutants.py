@@ -55,14 +55,15 @@ MUTANTS = (
                        "                    mode = f.name\n"),)),
     Mutant("durations-from-success", "every outcome's durations are the successes'",
            LEARNING, (("return _empirical(counts.durations[label])",
-                       "return _empirical(counts.durations.get('success') "
-                       "or counts.durations[label])"),)),
+                       "return _empirical(counts.durations['success'] "
+                       "if len(counts.durations.get('success', _NONE)) "
+                       "else counts.durations[label])"),)),
     Mutant("wilson-z-1", "Wilson intervals at z = 1 instead of 1.96",
            "assess/stats.py", (("Z95 = 1.959963984540054", "Z95 = 1.0"),)),
     Mutant("pool-pi-sets", "all sets of holding disjuncts pooled into one key",
-           LEARNING, (("(action.name, obs.args, piset)", "(action.name, obs.args, frozenset())"),
-                      ("(action.name, self._types(obs.args), piset)",
-                       "(action.name, self._types(obs.args), frozenset())"),
+           LEARNING, (("(action.name, sg.args, piset)", "(action.name, sg.args, frozenset())"),
+                      ("(action.name, self._types(sg.args), piset)",
+                       "(action.name, self._types(sg.args), frozenset())"),
                       ("self._ground.get((action.name, args, piset))",
                        "self._ground.get((action.name, args, frozenset()))"),
                       ("self._typed.get((action.name, self._types(args), piset))",
@@ -77,7 +78,7 @@ MUTANTS = (
     Mutant("no-typed-backoff", "no back-off to arguments of the same types",
            LEARNING, (("elif typed is not None and typed.n:", "elif False:"),)),
     Mutant("no-typed-durations", "no back-off to the typed key's durations of an outcome",
-           LEARNING, (("and typed.durations.get(label):", "and False:"),)),
+           LEARNING, (("and len(typed.durations.get(label, _NONE)):", "and False:"),)),
     Mutant("uniform-modes", "failure modes uniform over those seen, not by frequency",
            LEARNING, (("return [(m, c / total) for m, c in items]",
                        "return [(m, 1 / len(items)) for m, c in items]"),)),
@@ -86,7 +87,7 @@ MUTANTS = (
                        "for g_ok, mode, name in reversed(list(zip(ok, modes, names, "
                        "strict=True))):"),)),
     Mutant("groups-share-counts", "every group's successes counted on the first group",
-           LEARNING, (("counts.success[gi] += 1", "counts.success[0] += 1"),)),
+           LEARNING, (("counts.success[gi] += sg.n", "counts.success[0] += sg.n"),)),
     # Partial pooling (the default estimator; assess/pooling.py).
     Mutant("pooled-no-shrinkage", "partial pooling's success rates never shrink to the parent",
            LEARNING, (("        if up is None or kappa is None:\n            return a0, b0, None",

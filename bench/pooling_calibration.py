@@ -37,7 +37,7 @@ def main() -> None:
 
     domain, problem = load(None, None)
     experience = load_experience("arena", domain)
-    models = {p: LearnedModel(domain, experience.observations, problem.objects, pooling=p)
+    models = {p: LearnedModel(domain, experience.statistics, problem.objects, pooling=p)
               for p in ("none", "partial")}
     stat = {p: 0.0 for p in models}
     print(f"{'task':38} {'actual':>9} {'none':>7} {'partial':>8}")

@@ -20,7 +20,8 @@ from typing import Any
 import click
 import numpy as np
 
-from selfassess.assess.experience import ExperienceStore, Observation
+from selfassess.assess.experience import Observation
+from selfassess.assess.store_sqlite import ExperienceStore
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,

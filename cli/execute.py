@@ -16,8 +16,9 @@ from typing import Any
 import click
 import numpy as np
 
-from selfassess.assess.experience import ExperienceStore, Observation
+from selfassess.assess.experience import Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Node, Run, location
+from selfassess.assess.store import open_store
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -383,7 +384,7 @@ class Events:
         from selfassess.assess import LearnedModel, load_experience, require_estimates
 
         experience = load_experience(db, problem.domain)
-        self.model = LearnedModel(problem.domain, experience.observations, problem.objects)
+        self.model = LearnedModel(problem.domain, experience.statistics, problem.objects)
         require_estimates(self.model, parsed.target, experience)
         self.problem, self.parsed = problem, parsed
         self.mode, self.runs, self.seed, self.alerts = mode, runs, seed, alerts
@@ -569,7 +570,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     if db in EMBEDDED:
         raise click.BadParameter(f"the embedded experience '{db}' is read-only: give a file "
                                  "to record into", param_hint="'--db'")
-    store = ExperienceStore(db, domain=domain_tag(domain)) if db else None
+    store = open_store(db, domain=domain_tag(domain)) if db else None
     docs: list[dict[str, Any]] = []
     try:
         for i in range(episodes):

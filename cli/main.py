@@ -98,9 +98,9 @@ def cli() -> None:
     Before it acts, the robot answers from its own experience: how likely am I to succeed,
     where will I most likely fail and why, and how long will it take.
     """
-    from selfassess.assess import experience
+    from selfassess.assess import store
 
-    experience.notify = _notice
+    store.notify = _notice
 
 
 def _notice(message: str) -> None:
@@ -128,7 +128,7 @@ def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, 
     if changed is not None:
         check_uses(changed, task.target, task.call.args, label or str(task))
         # The experience is learned with the types it was gathered with (docs/semantics.md).
-        model = LearnedModel(problem.domain, experience.observations, changed.types)
+        model = LearnedModel(problem.domain, experience.statistics, changed.types)
         problem = changed.problem
     with progress(runs, f"simulating {label or task}",
                   minimum=200 if engine == "reference" else 200_000) as step:
@@ -330,24 +330,24 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
                       as_json: bool) -> None:
     """Import FILE (JSON Lines or CSV, docs/experience.md; '-' for standard input): all
     records or none."""
-    from selfassess.assess.experience import ExperienceStore, read_text
-    from selfassess.assess.records import decode_text, experience_format, parse_experience
+    from selfassess.assess.records import experience_format, read_experience
+    from selfassess.assess.store import open_store, redact, spool_records
 
     domain = load_domain(domain_path or bundled_domain_dir())
-    if file == "-":
-        name = "<stdin>"
-        text = decode_text(sys.stdin.buffer.read(), name, "standard input")
-    else:
-        name, text = file, read_text(file, "experience file")
+    name = "<stdin>" if file == "-" else file
     fmt = fmt or experience_format(file)
-    records = parse_experience(text, name, fmt, domain)
     path = _store_path(db)
-    with ExperienceStore(path, domain=domain_tag(domain)) as store:
-        inserted, dup = store.add_many(records)
+    # Every record is read and checked (into a spool) before the store is opened: a bad
+    # one leaves nothing behind, not even a new empty database.
+    mine = domain_tag(domain)
+    with spool_records(read_experience(file, fmt, domain, recorded_for=mine), mine,
+                       path) as spool, open_store(path, domain=mine) as store:
+        inserted, dup = store.import_spool(spool)
         total = store.count()
+    path = redact(path)
     if as_json:
         emit_json({"schema": "selfassess.import/1", "file": name, "format": fmt,
-                   "database": path, "records": len(records), "imported": inserted,
+                   "database": path, "records": spool.total, "imported": inserted,
                    "already_present": dup, "observations": total})
         return
     click.echo(f"imported {inserted} observation(s) into {path}"
@@ -381,18 +381,34 @@ def experience_export(db: str | None, out: str | None, tag: str | None,
 @experience.command("summary", short_help="What the experience holds, and what is learned.")
 @db_option
 @domain_options
+@click.option("--verify", is_flag=True,
+              help="Also recount the store's sufficient statistics from its records and "
+              "compare them (exit status 1 when they differ).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def experience_summary(db: str | None, domain_path: str | None, problem_path: str | None,
-                       as_json: bool) -> None:
+                       verify: bool, as_json: bool) -> None:
     """What the experience holds, and what the model learns from it, per action."""
-    from selfassess.assess.experience import load_experience
+    from selfassess.assess.experience import EMBEDDED, load_experience
     from selfassess.assess.summary import summarize_experience
 
     domain, problem = load(domain_path, problem_path)
+    if verify and (db in EMBEDDED or (db is None and not os.path.exists(_store_path(db)))):
+        raise click.UsageError("--verify checks a store's statistics; the embedded experience "
+                               "has none: give --db FILE or --db postgresql://...")
     exp = load_experience(db, domain, tag=None)
     summary = summarize_experience(problem, exp)
+    checked = None
+    if verify:
+        from selfassess.assess.store import open_store
+
+        with open_store(_store_path(db), create=False) as store:
+            checked = store.verify()
+        summary["verified"] = {"records": checked.records, "signatures": checked.signatures,
+                               "equal": checked.ok, "differences": list(checked.differences)}
     if as_json:
         emit_json(summary)
+        if checked is not None and not checked.ok:
+            sys.exit(1)
         return
     click.echo(f"Experience  {summary['experience']}")
     click.echo(f"Observations {summary['observations']}   by source: "
@@ -403,6 +419,15 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
         click.echo(f"  {row['call']:<40} {row['pre']:<8} {row['n']:>5} "
                    f"{row['success_rate']:>8.3f} {row['duration_mean']:>8.1f} ± "
                    f"{row['duration_std']:<6.1f}")
+    if checked is not None:
+        click.echo("")
+        for line in checked.differences:
+            click.echo(f"differs: {line}")
+        click.echo(f"Statistics {'equal to' if checked.ok else 'DIFFER from'} a recount of "
+                   f"{checked.records} record(s) ({checked.signatures} signature(s))"
+                   + ("" if checked.ok else f": {len(checked.differences)} difference(s)"))
+        if not checked.ok:
+            sys.exit(1)
 
 
 # --- training ---------------------------------------------------------------------------------
@@ -441,8 +466,8 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
 
     Interrupted, it resumes where it stopped when run again with the same options.
     """
-    from selfassess.assess.experience import ExperienceStore
     from selfassess.assess.standin import StandinWorld
+    from selfassess.assess.store import open_store
     from selfassess.assess.training import Worlds
     from selfassess.assess.training import protocol as make_protocol
     from selfassess.assess.training import train as run_training
@@ -471,7 +496,7 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
         def make_world(rng: Any, _task: Any) -> Any:
             return StandinWorld(domain, rng)
     # Drake episodes take seconds each: show progress from the first.
-    with ExperienceStore(db, domain=domain_tag(domain)) as store, \
+    with open_store(db, domain=domain_tag(domain)) as store, \
             progress(len(episodes), "training", enabled=True,
                      minimum=1 if backend == "drake" else 200) as step:
         count = [0]

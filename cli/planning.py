@@ -125,7 +125,7 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str | Plan
         if prepared.lifted is not None:
             raise PlanningError("risk-aware costs (--optimize) belong to ground actions: give "
                                 "a --grounder that grounds the problem")
-        model = LearnedModel(problem.domain, experience.observations, problem.objects)
+        model = LearnedModel(problem.domain, experience.statistics, problem.objects)
         c = action_costs(prepared, model, optimize)
         costs, unestimated = c.costs, c.unestimated
     found = candidates(problem, spec, prepared, k=k, method=method, timeout=timeout,

@@ -22,8 +22,9 @@ import sys
 import time
 from typing import Any
 
-from selfassess.assess.experience import ExperienceStore, write_experience
+from selfassess.assess.experience import write_experience
 from selfassess.assess.kit import KIT
+from selfassess.assess.store_sqlite import ExperienceStore
 from selfassess.assess.training import Episode, Worlds, protocol, train
 from selfassess.domains.identity import domain_tag
 from selfassess.drake_arena import ARENA_VERSION

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import importlib
+import itertools
 import os
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -24,13 +25,14 @@ HERE = os.path.dirname(__file__)
 SHUTTLE = os.path.join(HERE, "domains", "shuttle")
 
 # --- Optional parts that must not be skipped silently ------------------------------------
-# A test that needs pydrake, a planner package or a browser skips without it, with a reason
-# tagged "[drake]", "[planner]" or "[browser]". SELFASSESS_REQUIRE names the parts a run
+# A test that needs pydrake, a planner package, a browser or a PostgreSQL server skips
+# without it, with a reason tagged "[drake]", "[planner]", "[browser]" or "[postgres]"
+# (the server's commands, initdb and pg_ctl, and psycopg). SELFASSESS_REQUIRE names the parts a run
 # requires (comma-separated; .ci/run requires all): there, such a skip is a failure that
 # prints its reason, so a package that installs but does not import fails CI. The hooks
 # below run wherever a test runs, pytest-xdist's workers included.
 REQUIRE = "SELFASSESS_REQUIRE"
-PARTS = ("drake", "planner", "browser", "ray")
+PARTS = ("drake", "planner", "browser", "ray", "postgres")
 
 
 def required() -> frozenset[str]:
@@ -130,6 +132,43 @@ def document(text: str) -> Any:
     data = schemas.loads(text)
     schemas.validate_document(data)
     return data
+
+
+# --- PostgreSQL: a throwaway server for the session (tests/pgserver.py) -------------------
+
+@pytest.fixture(scope="session")
+def postgres() -> Iterator[Any]:
+    """A PostgreSQL server on a temporary directory, for this session (each pytest-xdist
+    worker starts its own); stopped and removed at the end."""
+    import pgserver
+
+    if pgserver.binaries() is None:
+        pytest.skip(tag("postgres", "no PostgreSQL server commands (initdb, pg_ctl) on PATH "
+                        "or in /usr/lib/postgresql/*/bin; apt-get install postgresql"))
+    need("postgres", "psycopg")
+    server = pgserver.Server()
+    try:
+        yield server
+    finally:
+        server.close()
+
+
+_DATABASES = itertools.count()
+
+
+@pytest.fixture
+def postgres_url(postgres: Any) -> str:
+    """The URL of a new, empty database on the session's server."""
+    return str(postgres.database(f"test_{os.getpid()}_{next(_DATABASES)}"))
+
+
+@pytest.fixture(params=["sqlite", "postgres"])
+def store_db(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    """What ``--db`` names, once for each store: an SQLite file (not there yet), and a
+    new database on the session's PostgreSQL server."""
+    if request.param == "sqlite":
+        return str(tmp_path / "experience.db")
+    return str(request.getfixturevalue("postgres_url"))
 
 
 @pytest.fixture(scope="session")

@@ -261,7 +261,7 @@ def test_newer_schema_is_refused(tmp_path: Path) -> None:
     assert result.exit_code == 2
     assert result.stderr.strip() == (
         f"selfassess: {db}:1:1: database schema version 99 is newer than this selfassess "
-        "supports (version 3); upgrade selfassess")
+        "supports (version 4); upgrade selfassess")
 
 
 def test_read_only_database(tmp_path: Path) -> None:

@@ -435,7 +435,7 @@ def test_a_read_only_old_database_gets_no_backups(tmp_path: Path) -> None:
         for _ in range(2):
             line = refused("experience", "summary", "--db", str(db))
             assert line == (f"selfassess: {db}:1:1: database schema version 1 needs migrating "
-                            "to version 3, but the database cannot be written (attempt to "
+                            "to version 4, but the database cannot be written (attempt to "
                             "write a readonly database); it is unchanged")
     assert sorted(p.name for p in db.parent.iterdir()) == ["v1.db"]
 

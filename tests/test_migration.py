@@ -58,6 +58,11 @@ def test_a_version_1_database_is_migrated_with_a_backup(tmp_path: Path) -> None:
         assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         assert con.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0] \
             == str(SCHEMA_VERSION)
+    # Version 4 counted the records there were into the learner's statistics.
+    with ExperienceStore(str(db), create=False) as store:
+        checked = store.verify()
+        assert checked.ok and checked.records == 40
+        assert store.statistics().count == 40
     # Once is enough: a second open neither migrates nor backs up again.
     again = CliRunner().invoke(cli, ["experience", "summary", "--db", str(db)])
     assert again.exit_code == 0 and again.stderr == ""

@@ -1,6 +1,7 @@
-"""The guard against silent skips (tests/conftest.py): a test that needs pydrake, a planner
-or a browser skips without it, except where SELFASSESS_REQUIRE names that part, where the skip
-is a failure that prints its reason. Shown on generated test files run by a real pytest."""
+"""The guard against silent skips (tests/conftest.py): a test that needs pydrake, a planner,
+a browser or a PostgreSQL server skips without it, except where SELFASSESS_REQUIRE names that
+part, where the skip is a failure that prints its reason. Shown on generated test files run
+by a real pytest."""
 
 from __future__ import annotations
 
@@ -40,6 +41,11 @@ IN_TESTS = textwrap.dedent("""
         pass
 
 
+    @pytest.mark.skipif(True, reason=tag("postgres", "no initdb"))
+    def test_postgres():
+        pass
+
+
     def test_unrelated_skip():
         pytest.skip("not a required part")
 
@@ -74,7 +80,7 @@ def run_pytest(folder: Path, require: str | None, *extra: str) -> subprocess.Com
 def test_without_the_guard_missing_parts_skip(tmp_path: Path) -> None:
     r = run_pytest(tmp_path, None)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "1 passed, 4 skipped, 1 xfailed" in r.stdout, r.stdout
+    assert "1 passed, 5 skipped, 1 xfailed" in r.stdout, r.stdout
 
 
 @pytest.mark.parametrize("extra", XDIST)
@@ -82,7 +88,8 @@ def test_with_the_guard_a_skip_of_a_required_part_fails(tmp_path: Path,
                                                         extra: list[str]) -> None:
     # A file that cannot import a required part is a collection error, which stops a run
     # (exit status 2) except under xdist; here the run goes on to show every case.
-    r = run_pytest(tmp_path, "drake,planner,browser", "--continue-on-collection-errors",
+    r = run_pytest(tmp_path, "drake,planner,browser,postgres",
+                   "--continue-on-collection-errors",
                    *extra)
     assert r.returncode == 1, r.stdout + r.stderr
     out = r.stdout
@@ -93,14 +100,16 @@ def test_with_the_guard_a_skip_of_a_required_part_fails(tmp_path: Path,
         "no_such_planner_package does not import: No module named " \
         "'no_such_planner_package'" in out, out
     assert f"{REQUIRE} requires browser, but this was skipped: [browser] no chromium" in out
+    assert f"{REQUIRE} requires postgres, but this was skipped: [postgres] no initdb" in out
     assert "not a required part" in out
-    assert "1 failed, 1 passed, 1 skipped, 1 xfailed, 2 errors" in out, out
+    assert "1 failed, 1 passed, 1 skipped, 1 xfailed, 3 errors" in out, out
 
 
 def test_the_guard_names_only_the_parts_it_is_given(tmp_path: Path) -> None:
     r = run_pytest(tmp_path, "browser")
     assert r.returncode == 1, r.stdout + r.stderr
-    assert "1 passed, 3 skipped, 1 xfailed, 1 error" in r.stdout, r.stdout
+    assert "1 passed, 4 skipped, 1 xfailed, 1 error" in r.stdout, r.stdout
     bad = run_pytest(tmp_path, "drake,pydrake")
     assert bad.returncode == 4, bad.stdout + bad.stderr
-    assert f"{REQUIRE}: unknown part 'pydrake'; valid: drake, planner, browser" in bad.stderr
+    assert f"{REQUIRE}: unknown part 'pydrake'; valid: drake, planner, browser, " \
+        "postgres" in bad.stderr
