@@ -125,12 +125,14 @@ class PostgresStore(Store):
             while True:
                 try:
                     self._connection()
+                    self._setup(create)
                     break
                 except psycopg.OperationalError as exc:
+                    # Not there yet, or gone while this looked at its tables: again.
                     if not _transient(exc) or time.monotonic() > deadline:
                         raise
+                    self.close()
                     time.sleep(0.2)
-            self._setup(create)
         except psycopg.Error as exc:
             self.close()
             raise ExperienceError(f"cannot open the experience database: {_message(exc)}",

@@ -6,12 +6,14 @@
 On a throwaway server (tests/pgserver.py), ``--writers`` robot processes record at once, a
 record a transaction (``Store.add``, as ``execute`` and ``train`` do), each its own records
 and, every fifth, one that every robot records alike (the same content: one uid), with the
-store's acknowledgement channel (``SELFASSESS_ACK_FD``) on a pipe. ``--imports`` runs of
-``selfassess experience import`` of a file of their own go on beside them, and assessments
+store's acknowledgement channel (``SELFASSESS_ACK_FD``) on a pipe. ``--imports`` imports of
+a file of their own go on beside them (as ``selfassess experience import`` makes one: read
+and checked into a spool, then one transaction), and assessments
 read all the while: the experience for FetchIt!, the model learned from its statistics,
 and ``Store.verify`` (the statistics against a recount of the records, on one snapshot).
 
-The faults, at random moments (seeded): ``--kills`` SIGKILLs of writers and importers (each
+The faults, at random moments (seeded: when the robots have acknowledged a fraction drawn
+between 5% and 80% of their records): ``--kills`` SIGKILLs of writers and importers (each
 started again at once: a robot records its records again from the first, and the store
 keeps each once), and ``--stops`` of the server with ``pg_ctl stop -m immediate`` (every
 server process ends at once, nothing is checkpointed), started again after a pause; the
@@ -48,54 +50,59 @@ sys.path.insert(0, HERE)
 
 import pgserver  # noqa: E402
 
+# A robot: its records, one transaction each, as execute and train record them.
 ROBOT = """
 import sys
-from dataclasses import replace
-from selfassess.assess.experience import embedded
+from selfassess.assess.experience import read_jsonl
 from selfassess.assess.store import open_store
 from selfassess.domains.identity import DomainTag
-url, robot, n, robots = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
-obs = embedded("standin").observations
-mine = [replace(obs[(robot * n + i) % len(obs)], source=f"robot{robot}",
-                episode=f"robot{robot}-{i // 10}", uid="") for i in range(n)]
-shared = [replace(obs[(robots * n + i) % len(obs)], source="shared", episode=f"shared-{i}",
-                  uid="") for i in range((n + 4) // 5)]
-records = [r for i, o in enumerate(mine) for r in ([o, shared[i // 5]] if i % 5 == 0 else [o])]
-with open_store(url, domain=DomainTag(sys.argv[5], sys.argv[6])) as store:
-    for o in records:
+with open_store(sys.argv[1], domain=DomainTag(sys.argv[3], sys.argv[4])) as store:
+    for o in read_jsonl(sys.argv[2], None):
         store.add(o)
 """
+# An import, as `selfassess experience import` makes it (a spool, then one transaction),
+# without reading the domain's files first.
+IMPORT = """
+import sys
+from selfassess.assess.records import read_experience
+from selfassess.assess.store import open_store, spool_records
+from selfassess.domains.identity import DomainTag
+tag = DomainTag(sys.argv[3], sys.argv[4])
+with spool_records(read_experience(sys.argv[2], "jsonl", None, recorded_for=tag), tag,
+                   sys.argv[1]) as spool, open_store(sys.argv[1], domain=tag) as store:
+    store.import_spool(spool)
+"""
 
-CLI = [sys.executable, "-c", "from selfassess.cli.main import main; main()"]
 
-
-def robot_records(robot: int, n: int, robots: int, domain: Any) -> list[str]:
-    """The uids robot ``robot`` records (as ROBOT makes them), its own and the shared."""
-    from dataclasses import replace
-
-    from selfassess.assess.experience import embedded
+def write_records(path: Path, observations: list[Any], domain: Any) -> list[str]:
+    """Write records (without uids, as a robot's log leaves them) to ``path``; their uids
+    once recorded for ``domain``."""
+    from selfassess.assess.experience import write_jsonl
     from selfassess.assess.store import stamp
 
-    obs = embedded("standin").observations
+    write_jsonl(observations, str(path))
+    return [stamp(o, domain).uid for o in observations]
+
+
+def robot_log(robot: int, n: int, robots: int, obs: Any) -> list[Any]:
+    """Robot ``robot``'s records, in the order it records them: ``n`` of its own and,
+    every fifth, one that every robot records alike."""
+    from dataclasses import replace
+
     mine = [replace(obs[(robot * n + i) % len(obs)], source=f"robot{robot}",
-                    episode=f"robot{robot}-{i // 10}", uid="") for i in range(n)]
+                    episode=f"robot{robot}-{i // 10}", uid="", domain=None) for i in range(n)]
     shared = [replace(obs[(robots * n + i) % len(obs)], source="shared",
-                      episode=f"shared-{i}", uid="") for i in range((n + 4) // 5)]
-    return [stamp(o, domain).uid for o in mine + shared]
+                      episode=f"shared-{i}", uid="", domain=None)
+              for i in range((n + 4) // 5)]
+    return [r for i, o in enumerate(mine) for r in ([o, shared[i // 5]] if i % 5 == 0 else [o])]
 
 
-def import_file(path: Path, k: int, n: int, domain: Any) -> list[str]:
-    """Write import ``k``'s file of ``n`` records; their uids once imported."""
+def import_log(k: int, n: int, obs: Any) -> list[Any]:
+    """Import ``k``'s records."""
     from dataclasses import replace
 
-    from selfassess.assess.experience import embedded, write_jsonl
-    from selfassess.assess.store import stamp
-
-    obs = [replace(o, source=f"import{k}", episode=f"import{k}-{i // 10}", uid="",
-                   domain=None)
-           for i, o in enumerate(embedded("standin").observations[:n])]
-    write_jsonl(obs, str(path))
-    return [stamp(o, domain).uid for o in obs]
+    return [replace(o, source=f"import{k}", episode=f"import{k}-{i // 10}", uid="",
+                    domain=None) for i, o in enumerate(obs[:n])]
 
 
 @dataclass
@@ -233,38 +240,41 @@ def main(argv: list[str] | None = None) -> Tally:
     tag = domain_tag(domain)
     with tempfile.TemporaryDirectory() as tmp, pgserver.Server() as server:
         url = server.database("fleet")
-        subprocess.run([*CLI, "experience", "import", os.devnull, "--db", url], env=env,
-                       check=True, capture_output=True)  # the tables, before the rush
-        robots = [Job(f"robot{r}", [sys.executable, "-c", ROBOT, url, str(r),
-                                    str(args.records), str(args.writers), tag.name,
-                                    tag.fingerprint])
-                  for r in range(args.writers)]
+        from selfassess.assess.experience import embedded
+        from selfassess.assess.store import open_store
+
+        open_store(url).close()  # the tables, before the rush
+        obs = embedded("standin").observations
+        robots, expected = [], set()
+        for r in range(args.writers):
+            path = Path(tmp) / f"robot{r}.jsonl"
+            expected |= set(write_records(path, robot_log(r, args.records, args.writers, obs),
+                                          tag))
+            robots.append(Job(f"robot{r}", [sys.executable, "-c", ROBOT, url, str(path),
+                                            tag.name, tag.fingerprint]))
         imports: list[tuple[Job, list[str]]] = []
         for k in range(args.imports):
             path = Path(tmp) / f"import{k}.jsonl"
-            uids = import_file(path, k, args.import_records, tag)
-            imports.append((Job(f"import{k}", [*CLI, "experience", "import", str(path),
-                                                "--db", url]), uids))
-        expected: set[str] = set()
-        for r in range(args.writers):
-            expected |= set(robot_records(r, args.records, args.writers, tag))
+            uids = write_records(path, import_log(k, args.import_records, obs), tag)
+            imports.append((Job(f"import{k}", [sys.executable, "-c", IMPORT, url, str(path),
+                                                tag.name, tag.fingerprint]), uids))
         jobs = robots + [j for j, _ in imports]
         files = [uids for _, uids in imports]
         readers = Readers(url, domain, problem.objects)
         readers.start()
-        # The faults' moments, in seconds from the start: spread over the writing.
-        span = max(2.0, args.records * args.writers / 400)
-        faults = sorted([(float(rng.uniform(0.3, span)), "kill") for _ in range(args.kills)]
-                        + [(float(rng.uniform(0.3, span)), "stop") for _ in range(args.stops)])
+        # The faults' moments: once the robots have acknowledged a fraction (drawn) of
+        # their records, so that every fault lands while they write.
+        faults = sorted([(float(rng.uniform(0.05, 0.8)), "kill") for _ in range(args.kills)]
+                        + [(float(rng.uniform(0.05, 0.8)), "stop") for _ in range(args.stops)])
         for job in robots:
             job.start(env)
-        started = time.monotonic()
         pending_imports = list(imports)
-        import_at = sorted(float(rng.uniform(0, span)) for _ in imports)
+        import_at = sorted(float(rng.uniform(0.0, 0.5)) for _ in imports)
         finished: dict[str, int] = {}
         acked: set[str] = set()
         while True:
-            now = time.monotonic() - started
+            # How far the robots are: their records acknowledged, once each.
+            now = len(acked.union(*(j.acked for j in robots))) / len(expected)
             while pending_imports and import_at and now >= import_at[0]:
                 import_at.pop(0)
                 job, _ = pending_imports.pop(0)

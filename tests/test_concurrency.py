@@ -35,10 +35,13 @@ print("done", who)
 """
 
 N = 10_000
+# The PostgreSQL store's writers do not wait for each other (tests/fleet.py runs eight under
+# faults): fewer records keep its share of the suite small.
+N_POSTGRES = 2_000
 
 
-def run_two(db: str, tags: tuple[str, str]) -> None:
-    procs = [subprocess.Popen([sys.executable, "-c", WRITER, db, who, str(N), mode, tag],
+def run_two(db: str, tags: tuple[str, str], n: int) -> None:
+    procs = [subprocess.Popen([sys.executable, "-c", WRITER, db, who, str(n), mode, tag],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for who, mode, tag in (("robot", "one", tags[0]), ("import", "many", tags[1]))]
     for p in procs:
@@ -50,11 +53,12 @@ def run_two(db: str, tags: tuple[str, str]) -> None:
 @pytest.mark.parametrize("overlap", [False, True])
 def test_two_writers_at_once(store_db: str, overlap: bool) -> None:
     # Distinct records: all 2 × N arrive. The same records from both: each is stored once.
-    run_two(store_db, ("same", "same") if overlap else ("robot", "import"))
+    n = N_POSTGRES if store_db.startswith("postgresql") else N
+    run_two(store_db, ("same", "same") if overlap else ("robot", "import"), n)
     with open_store(store_db, create=False) as store:
         uids = [o.uid for o in store.observations()]
         checked = store.verify()
-    assert len(uids) == len(set(uids)) == (N if overlap else 2 * N)
+    assert len(uids) == len(set(uids)) == (n if overlap else 2 * n)
     assert checked.ok and checked.records == len(uids)
     if not store_db.startswith("postgresql"):
         with sqlite3.connect(store_db) as con:

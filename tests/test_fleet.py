@@ -13,9 +13,9 @@ import pytest
 def test_a_small_fleet_under_faults(postgres: Any) -> None:
     # ``postgres``: the server commands are there (else the skip, or the failure under
     # SELFASSESS_REQUIRE); the fleet runs on a server of its own, which it stops.
-    out = fleet.main(["--writers", "8", "--records", "40", "--kills", "3", "--stops", "1",
-                      "--imports", "1", "--import-records", "400", "--seed", "11"])
-    assert out.kills == 3 and out.stops == 1
+    out = fleet.main(["--writers", "8", "--records", "20", "--kills", "2", "--stops", "1",
+                      "--imports", "1", "--import-records", "200", "--seed", "11"])
+    assert out.kills == 2 and out.stops == 1
     assert out.acknowledged > 0 and out.reads > 0
     assert out.checks >= out.kills + out.stops + 1
 

@@ -5,6 +5,7 @@ which must equal a recount of the records after every kind of write."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -12,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -171,12 +173,28 @@ def test_a_newer_schema_is_refused_naming_both_versions(store_db: str) -> None:
         open_store(store_db)
 
 
-def test_commands_record_and_assess_through_either_store(store_db: str, tmp_path: Path
+@pytest.fixture(scope="module")
+def standin_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The stand-in's training as JSON Lines (experience export)."""
+    log = tmp_path_factory.mktemp("log") / "standin.jsonl"
+    assert CliRunner().invoke(cli, ["experience", "export", "--db", "standin", "--out",
+                                    str(log)]).exit_code == 0
+    return log
+
+
+@functools.cache
+def assessed(db: str) -> Any:
+    """``assess fetch(robot, largegear, caddy) --json`` from ``db``, 200 runs."""
+    result = CliRunner().invoke(cli, ["assess", "fetch(robot, largegear, caddy)", "--db", db,
+                                      "--runs", "200", "--json"])
+    assert result.exit_code == 0, result.output + result.stderr
+    return json.loads(result.stdout)
+
+
+def test_commands_record_and_assess_through_either_store(store_db: str, standin_log: Path
                                                          ) -> None:
-    log = tmp_path / "standin.jsonl"
+    log = standin_log
     runner = CliRunner()
-    assert runner.invoke(cli, ["experience", "export", "--db", "standin", "--out",
-                               str(log)]).exit_code == 0
     first = runner.invoke(cli, ["experience", "import", str(log), "--db", store_db, "--json"])
     assert first.exit_code == 0, first.output + first.stderr
     assert json.loads(first.stdout)["imported"] == 4683
@@ -190,13 +208,10 @@ def test_commands_record_and_assess_through_either_store(store_db: str, tmp_path
     assert data["observations"] == 4683 and data["sources"] == {"standin": 4683}
     assert data["verified"] == {"records": 4683, "signatures": 174, "equal": True,
                                 "differences": []}
-    scored = runner.invoke(cli, ["assess", "fetch(robot, largegear, caddy)", "--db", store_db,
-                                 "--runs", "200", "--json"])
-    assert scored.exit_code == 0, scored.output + scored.stderr
-    from_file = runner.invoke(cli, ["assess", "fetch(robot, largegear, caddy)", "--db",
-                                    "standin", "--runs", "200", "--json"])
-    a, b = json.loads(scored.stdout), json.loads(from_file.stdout)
+    # The same records, learned from the store's statistics: the same assessment.
+    a, b = assessed(store_db), assessed("standin")
     assert a["success_probability"] == b["success_probability"]
+    assert a["duration"] == b["duration"]
 
 
 def test_summary_verify_finds_a_row_changed_behind_the_store(store_db: str) -> None:
