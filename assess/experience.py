@@ -40,7 +40,7 @@ ENV_ACK_FD = "SELFASSESS_ACK_FD"
 _ATOM = re.compile(r"^\s*([A-Za-z][\w-]*)\s*(?:\((.*)\))?\s*$")
 REQUIRED = ("action", "args", "before", "after", "duration")
 OPTIONAL = ("time", "source", "path", "episode", "tag", "uid", "domain")
-_FIELDS = frozenset(REQUIRED + OPTIONAL)
+FIELDS = frozenset(REQUIRED + OPTIONAL)
 # The longest duration a record may give, in seconds: the bound of a companion prior's mean.
 MAX_DURATION = 1e9
 
@@ -103,8 +103,16 @@ def content_uid(obs: Observation) -> str:
 def _content_hash(action: str, args: tuple[str, ...], before: frozenset[Atom],
                   after: frozenset[Atom], duration: float, time: str | None, source: str,
                   path: str, episode: str | None, tag: str, domain: DomainTag | None) -> str:
-    fields: list[Any] = [action, list(args), list(state_text(before)), list(state_text(after)),
-                         repr(duration), time, source, path, episode, tag]
+    return content_hash(action, args, state_text(before), state_text(after), duration, time,
+                        source, path, episode, tag, domain)
+
+
+def content_hash(action: str, args: Sequence[str], before: Sequence[str],
+                 after: Sequence[str], duration: float, time: str | None, source: str,
+                 path: str, episode: str | None, tag: str, domain: DomainTag | None) -> str:
+    """:func:`content_uid` of a record's fields, its states as their sorted atoms' text."""
+    fields: list[Any] = [action, list(args), list(before), list(after), repr(duration), time,
+                         source, path, episode, tag]
     if domain is not None:
         fields.append([domain.name, domain.fingerprint])
     return hashlib.sha256(_COMPACT.encode(fields).encode()).hexdigest()[:32]
@@ -165,8 +173,8 @@ def observation_from_json(record: Any, domain: Domain | None, pos: Position, *,
     missing = [k for k in REQUIRED if k not in record]
     if missing:
         raise fail(f"missing field(s) {', '.join(missing)}; required: {', '.join(REQUIRED)}")
-    if not _FIELDS.issuperset(record):
-        unknown = [k for k in record if k not in _FIELDS]
+    if not FIELDS.issuperset(record):
+        unknown = [k for k in record if k not in FIELDS]
         raise fail(f"unknown field(s) {', '.join(unknown)}; valid: "
                    f"{', '.join(REQUIRED + OPTIONAL)}")
     action = record["action"]

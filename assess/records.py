@@ -11,18 +11,25 @@ import contextlib
 import csv
 import gzip
 import io
+import json
 import re
 import sys
 from collections.abc import Iterable, Iterator
 from typing import IO, Any, cast
 
 from selfassess.assess.experience import (
+    FIELDS,
+    MAX_DURATION,
     REQUIRED,
     Observation,
+    content_hash,
     json_records,
     observation_from_json,
+    parse_atom,
     parse_json_lines,
+    state_text,
 )
+from selfassess.assess.store import Row, row_of
 from selfassess.domains.errors import ExperienceError, Position
 from selfassess.domains.identity import DomainTag
 from selfassess.domains.model import Domain
@@ -182,3 +189,136 @@ def parse_experience(text: str, name: str, fmt: str,
                               Position(name, 1, 1))
     records = parse_csv(text, name) if fmt == "csv" else parse_json_lines(text, name)
     return [observation_from_json(record, domain, pos) for pos, record in records]
+
+
+class RowReader:
+    """The rows of an import's records, most of them without building an observation.
+
+    A record that is plainly valid (ASCII text, the common types, atoms and an action the
+    domain has) becomes its row directly, its states' text looked up once per distinct
+    state; any other goes through :func:`observation_from_json`, which gives the row the
+    same way or the error at its position. The rows are those of
+    ``row_of(observation_from_json(record, domain, pos, recorded_for=...))``, byte for byte
+    (tests/test_import.py).
+    """
+
+    def __init__(self, domain: Domain | None, recorded_for: DomainTag | None) -> None:
+        self.domain = domain
+        self.recorded_for = recorded_for
+        # A state's raw atoms -> (its row's JSON, its atoms' sorted text, whether the
+        # domain has every predicate with its arity); None where one does not parse.
+        self._states: dict[tuple[str, ...], tuple[str, tuple[str, ...], bool] | None] = {}
+        self._tags: dict[tuple[str, str], DomainTag] = {}
+
+    def rows(self, records: Iterable[tuple[Position, Any]]) -> Iterator[Row]:
+        """The row of every record, in order; the first bad one raises its error."""
+        for pos, record in records:
+            row = self._quick(record)
+            if row is None:
+                row = row_of(observation_from_json(record, self.domain, pos,
+                                                   recorded_for=self.recorded_for))
+            yield row
+
+    def _state(self, value: Any) -> tuple[str, tuple[str, ...], bool] | None:
+        if type(value) is not list:
+            return None
+        key = tuple(value)
+        if key in self._states:
+            return self._states[key]
+        found: tuple[str, tuple[str, ...], bool] | None = None
+        if all(type(a) is str and a.isascii() for a in key):
+            try:
+                atoms = frozenset(parse_atom(a) for a in key)
+            except ValueError:
+                atoms = None
+            if atoms is not None:
+                preds = self.domain.predicates if self.domain is not None else {}
+                known = all(len(preds.get(a.pred, ())) == len(a.args) and a.pred in preds
+                            for a in atoms)
+                text = state_text(atoms)
+                found = (json.dumps(list(text)), text, known)
+        self._states[key] = found
+        return found
+
+    def _quick(self, record: Any) -> Row | None:
+        """The row of a plainly valid record, or None (for the full check)."""
+        if type(record) is not dict or not FIELDS.issuperset(record) \
+                or not all(k in record for k in REQUIRED):
+            return None
+        action, args, duration = record["action"], record["args"], record["duration"]
+        if type(action) is not str or not action or not action.isascii() \
+                or type(args) is not list \
+                or not all(type(a) is str and a and a.isascii() for a in args):
+            return None
+        if type(duration) is int:
+            if not 0 <= duration <= MAX_DURATION:
+                return None
+        elif type(duration) is not float or not 0 <= duration <= MAX_DURATION:
+            return None  # NaN fails the comparison too
+        optional = []
+        for key in ("time", "source", "path", "episode", "tag", "uid"):
+            value = record.get(key)
+            if value is not None and (type(value) is not str or not value.isascii()):
+                return None
+            optional.append(value)
+        time, source, path, episode, tag, uid = optional
+        before, after = self._state(record["before"]), self._state(record["after"])
+        if before is None or after is None:
+            return None
+        plain, own = self._tag(record.get("domain", None))
+        if not plain:
+            return None
+        action = action.lower()
+        names = tuple(a.lower() for a in args)
+        domain = self.domain
+        if domain is not None and (own is None or own.name == domain.name):
+            act = domain.actions.get(action)
+            if act is None or len(act.params) != len(names) or not before[2] or not after[2]:
+                return None  # the full check names what is wrong
+        content = (action, names, before[1], after[1], float(duration), time,
+                   source or "import", path or "", episode, tag or "train")
+        mine = own
+        uid = uid or ""
+        if own is None and self.recorded_for is not None:
+            mine = self.recorded_for
+            if uid and uid == content_hash(*content, None):
+                uid = ""  # its content's hash: hashed again with the domain
+        uid = uid or content_hash(*content, mine)
+        return (uid, action, json.dumps(list(names)), before[0], after[0], float(duration),
+                time, content[6], content[7], episode, content[9],
+                mine.name if mine else None, mine.fingerprint if mine else None)
+
+    def _tag(self, value: Any) -> tuple[bool, DomainTag | None]:
+        """Whether the record's ``domain`` is plainly null or a domain, and which."""
+        if value is None:
+            return True, None
+        if type(value) is not dict or len(value) != 2:
+            return False, None
+        name, fingerprint = value.get("name"), value.get("fingerprint")
+        if type(name) is not str or type(fingerprint) is not str or not name \
+                or not fingerprint or not name.isascii() or not fingerprint.isascii():
+            return False, None
+        key = (name, fingerprint)
+        if key not in self._tags:
+            self._tags[key] = DomainTag(name.lower(), fingerprint)
+        return True, self._tags[key]
+
+
+def read_rows(file: str, fmt: str, domain: Domain | None, *,
+              recorded_for: DomainTag | None = None) -> Iterator[Row]:
+    """The rows of every record of an experience file, as :func:`read_experience` reads and
+    checks them (and with its errors), made by :class:`RowReader`."""
+    name, what = ("<stdin>", "standard input") if file == "-" else (file, "experience file")
+    if fmt not in FORMATS:
+        raise ExperienceError(f"unknown format '{fmt}'; formats: {', '.join(FORMATS)}",
+                              Position(name, 1, 1))
+    reader = RowReader(domain, recorded_for)
+    try:
+        with _text(file) as stream:
+            records = csv_records(stream, name) if fmt == "csv" else \
+                json_records(stream, name)
+            yield from reader.rows(records)
+    except (OSError, EOFError, gzip.BadGzipFile) as exc:
+        raise ExperienceError(f"cannot read {what}: {exc}", Position(name, 1, 1)) from exc
+    except UnicodeDecodeError as exc:
+        raise ExperienceError(f"{what} is not UTF-8 text", Position(name, 1, 1)) from exc

@@ -315,8 +315,14 @@ def spool_records(observations: Iterable[Observation], domain: DomainTag | None,
                   db: str) -> Spool:
     """Read (and so check, where ``observations`` checks them) every record of an import
     into a :class:`Spool`, as recorded for ``domain``, to be imported into ``db``: an error
-    stops it before anything is written to a store. A file's spool is beside it (on the
-    disk that must take the records anyway), a server's in the temporary directory."""
+    stops it before anything is written to a store."""
+    return spool_rows((row_of(stamp(o, domain)) for o in observations), db)
+
+
+def spool_rows(rows: Iterable[Row], db: str) -> Spool:
+    """Read every row of an import into a :class:`Spool` (:func:`spool_records`); an error
+    of ``rows`` stops it. A file's spool is beside it (on the disk that must take the
+    records anyway), a server's in the temporary directory."""
     where = redact(db)
     try:
         folder = None if is_url(db) else os.path.dirname(os.path.abspath(db))
@@ -325,8 +331,8 @@ def spool_records(observations: Iterable[Observation], domain: DomainTag | None,
         raise ExperienceError(f"cannot write to the experience database: cannot spool the "
                               f"import ({exc})", Position(where, 1, 1)) from exc
     try:
-        for batch in _batched(observations, BATCH):
-            spool.write([row_of(stamp(o, domain)) for o in batch])
+        for batch in _batched(rows, BATCH):
+            spool.write(batch)
     except OSError as exc:
         spool.__exit__()
         raise ExperienceError(f"cannot write to the experience database: cannot spool the "

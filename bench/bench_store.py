@@ -77,18 +77,21 @@ def generate(n: int, out: str, seed: int = 2026) -> int:
     return written
 
 
-def timed(args: list[str], env: dict[str, str] | None = None) -> tuple[float, float, str]:
-    """Wall seconds and peak RSS (MB) of the CLI run with ``args`` (GNU time), and its
-    output; a failure stops the bench."""
+def timed(args: list[str], env: dict[str, str] | None = None
+          ) -> tuple[float, float, float, str]:
+    """Wall seconds, CPU seconds (user and system) and peak RSS (MB) of the CLI run with
+    ``args`` (GNU time), and its output; a failure stops the bench."""
     r = subprocess.run(["/usr/bin/time", "-v", *CLI, *args], capture_output=True, text=True,
                        env=env, timeout=3600)
     if r.returncode != 0:
         sys.exit(f"{' '.join(args)} failed ({r.returncode}):\n{r.stderr[-2000:]}")
     wall = re.search(r"Elapsed \(wall clock\) time.*: (?:(\d+):)?(\d+):([\d.]+)", r.stderr)
     rss = re.search(r"Maximum resident set size \(kbytes\): (\d+)", r.stderr)
+    cpu = sum(float(x) for x in re.findall(r"(?:User|System) time \(seconds\): ([\d.]+)",
+                                           r.stderr))
     assert wall and rss, r.stderr
     h, m, s = wall.groups()
-    return (int(h or 0) * 3600 + int(m) * 60 + float(s), int(rss.group(1)) / 1024,
+    return (int(h or 0) * 3600 + int(m) * 60 + float(s), cpu, int(rss.group(1)) / 1024,
             r.stdout)
 
 
@@ -205,24 +208,26 @@ def main() -> None:
         if os.path.exists(db + extra):
             os.unlink(db + extra)
     env = {k: v for k, v in os.environ.items() if k != "SELFASSESS_DB"}
-    rows: list[tuple[str, float, float, str]] = []
-    wall, rss, _ = timed(["experience", "import", log, "--db", db], env)
-    rows.append((f"import {args.records:,} records", wall, rss, "≤ 60 s, ≤ 500 MB"))
+    rows: list[tuple[str, float, float, float, str]] = []
+    wall, cpu, rss, _ = timed(["experience", "import", log, "--db", db], env)
+    rows.append((f"import {args.records:,} records", wall, cpu, rss, "≤ 60 s, ≤ 500 MB"))
     print(rows[-1], flush=True)
-    base, base_rss, _ = timed(["assess", TASK, "--db", "default"], env)
-    rows.append(("assess from the embedded default (4,643)", base, base_rss, ""))
-    wall, rss, _ = timed(["assess", TASK, "--db", db], env)
-    rows.append((f"assess from the store ({args.records:,})", wall, rss,
-                 f"≤ 2 s; {wall / base:.2f}× the default's"))
+    base, base_cpu, base_rss, _ = timed(["assess", TASK, "--db", "default"], env)
+    rows.append(("assess from the embedded default (4,643)", base, base_cpu, base_rss, ""))
+    wall, cpu, rss, _ = timed(["assess", TASK, "--db", db], env)
+    rows.append((f"assess from the store ({args.records:,})", wall, cpu, rss,
+                 f"≤ 2 s; {wall / base:.2f}× the default's wall, {cpu / base_cpu:.2f}× its CPU"))
     if not args.no_verify:
-        wall, rss, out = timed(["experience", "summary", "--db", db, "--verify"], env)
-        rows.append(("experience summary --verify", wall, rss, out.strip().splitlines()[-1]))
+        wall, cpu, rss, out = timed(["experience", "summary", "--db", db, "--verify"], env)
+        rows.append(("experience summary --verify", wall, cpu, rss,
+                     out.strip().splitlines()[-1]))
     load, learn = component(db)
     print()
-    print(f"| command ({args.records:,} records) | wall (s) | peak RSS (MB) | target |")
-    print("|---|---:|---:|---|")
-    for name, w, r, note in rows:
-        print(f"| {name} | {w:.2f} | {r:.0f} | {note} |")
+    print(f"| command ({args.records:,} records) | wall (s) | CPU (s) | peak RSS (MB) | "
+          "target |")
+    print("|---|---:|---:|---:|---|")
+    for name, w, c, r, note in rows:
+        print(f"| {name} | {w:.2f} | {c:.2f} | {r:.0f} | {note} |")
     print(f"\nin-process: load the experience {load:.3f} s, learn the model {learn:.3f} s")
     if not args.keep:
         for extra in ("", "-wal", "-shm"):

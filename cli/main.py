@@ -330,8 +330,8 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
                       as_json: bool) -> None:
     """Import FILE (JSON Lines or CSV, docs/experience.md; '-' for standard input): all
     records or none."""
-    from selfassess.assess.records import experience_format, read_experience
-    from selfassess.assess.store import open_store, redact, spool_records
+    from selfassess.assess.records import experience_format, read_rows
+    from selfassess.assess.store import open_store, redact, spool_rows
 
     domain = load_domain(domain_path or bundled_domain_dir())
     name = "<stdin>" if file == "-" else file
@@ -340,8 +340,8 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
     # Every record is read and checked (into a spool) before the store is opened: a bad
     # one leaves nothing behind, not even a new empty database.
     mine = domain_tag(domain)
-    with spool_records(read_experience(file, fmt, domain, recorded_for=mine), mine,
-                       path) as spool, open_store(path, domain=mine) as store:
+    with spool_rows(read_rows(file, fmt, domain, recorded_for=mine), path) as spool, \
+            open_store(path, domain=mine) as store:
         inserted, dup = store.import_spool(spool)
         total = store.count()
     path = redact(path)
@@ -392,7 +392,11 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
     from selfassess.assess.summary import summarize_experience
 
     domain, problem = load(domain_path, problem_path)
-    if verify and (db in EMBEDDED or (db is None and not os.path.exists(_store_path(db)))):
+    from selfassess.assess.store import is_url
+
+    where = _store_path(db) if db not in EMBEDDED else db
+    if verify and (db in EMBEDDED or (db is None and not is_url(where)
+                                      and not os.path.exists(where))):
         raise click.UsageError("--verify checks a store's statistics; the embedded experience "
                                "has none: give --db FILE or --db postgresql://...")
     exp = load_experience(db, domain, tag=None)

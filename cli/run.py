@@ -104,9 +104,9 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
     yet, it is first filled with the embedded training (if that is this domain's). Returns
     the store and how many observations were seeded."""
     from selfassess.assess.experience import embedded
-    from selfassess.assess.store import open_store
+    from selfassess.assess.store import open_store as opened
 
-    store = open_store(path, domain=domain_tag(domain))
+    store = opened(path, domain=domain_tag(domain))
     seeded = 0
     if store.count() == 0:
         seeded, _ = store.add_many(embedded("default", domain).observations)

@@ -155,3 +155,73 @@ def test_an_unknown_format_names_the_valid_ones(tmp_path: Path) -> None:
     code, _, err = run(["experience", "import", "-", "--format", "xml", "--db",
                         str(tmp_path / "x.db")], "")
     assert code == 2 and "'xml' is not one of 'jsonl', 'csv'" in err
+
+
+def _variants() -> list[dict[str, object]]:
+    """Records as robots' logs may write them: without uids, upper case, integer durations,
+    another domain's, empty optional fields, a repeated atom, atoms spaced otherwise, a uid
+    of their own, non-ASCII text."""
+    out = []
+    for i, o in enumerate(embedded("standin").observations[:400]):
+        r: dict[str, object] = dict(o.to_json())
+        if i % 7 == 0:
+            del r["uid"]
+        if i % 5 == 1:
+            r["domain"] = None
+        if i % 11 == 2:
+            r["action"] = o.action.upper()
+            r["args"] = [a.upper() for a in o.args]
+        if i % 13 == 3:
+            r["duration"] = int(o.duration)
+        if i % 17 == 4:
+            r["domain"] = {"name": "Gripper1", "fingerprint": "182e74b8c7f83abf"}
+        if i % 19 == 5:
+            r.update(source="", tag=None, path=None, time=None)
+        if i % 23 == 6:
+            r["before"] = [*r["before"], *r["before"][:1]]  # type: ignore[misc]
+        if i % 29 == 7:
+            r["after"] = [a.replace(", ", ",") for a in r["after"]]  # type: ignore[attr-defined]
+        if i % 31 == 8:
+            r["uid"] = f"robot-uid-{i}"
+        if i % 37 == 9:
+            r["source"] = "robot-é"
+        out.append(r)
+    return out
+
+
+def test_quick_rows_are_the_checked_rows(fetchit: Domain) -> None:
+    # Most records take the quick way to their row: it must be the row the full check makes.
+    from selfassess.assess.experience import observation_from_json
+    from selfassess.assess.records import RowReader
+    from selfassess.assess.store import row_of
+    from selfassess.domains.errors import Position
+    from selfassess.domains.identity import domain_tag
+
+    records = _variants()
+    for recorded_for in (None, domain_tag(fetchit)):
+        reader = RowReader(fetchit, recorded_for)
+        quick = sum(reader._quick(r) is not None for r in records)
+        assert quick >= 0.9 * len(records)  # else this compares the full check with itself
+        rows = list(reader.rows((Position("x", i + 1, 1), r) for i, r in enumerate(records)))
+        assert rows == [row_of(observation_from_json(r, fetchit, Position("x", i + 1, 1),
+                                                     recorded_for=recorded_for))
+                        for i, r in enumerate(records)]
+
+
+@pytest.mark.parametrize("change", [
+    {"action": "fly"}, {"args": ["robot"]}, {"args": ["robot", ""]}, {"args": "robot"},
+    {"before": ["nosuch(robot)"]}, {"after": ["at(robot)"]}, {"before": ["at(robot,"]},
+    {"before": "at(robot, caddy)"}, {"duration": float("nan")}, {"duration": -1.0},
+    {"duration": True}, {"duration": 2e9}, {"duration": "9.8"}, {"source": 7},
+    {"tag": "\ud800"}, {"extra": 1}, {"domain": {"name": "fetchit"}}, {"domain": "fetchit"},
+])
+def test_quick_rows_leave_every_bad_record_to_the_full_check(fetchit: Domain,
+                                                              change: dict[str, object]) -> None:
+    from selfassess.assess.experience import observation_from_json
+    from selfassess.assess.records import RowReader
+    from selfassess.domains.errors import Position
+
+    record = {**embedded("standin").observations[3].to_json(), **change}
+    assert RowReader(fetchit, None)._quick(record) is None
+    with pytest.raises(ExperienceError):
+        observation_from_json(record, fetchit, Position("x", 1, 1))
