@@ -111,5 +111,5 @@ def test_the_guard_names_only_the_parts_it_is_given(tmp_path: Path) -> None:
     assert "1 passed, 4 skipped, 1 xfailed, 1 error" in r.stdout, r.stdout
     bad = run_pytest(tmp_path, "drake,pydrake")
     assert bad.returncode == 4, bad.stdout + bad.stderr
-    assert f"{REQUIRE}: unknown part 'pydrake'; valid: drake, planner, browser, " \
+    assert f"{REQUIRE}: unknown part 'pydrake'; valid: drake, planner, browser, ray, " \
         "postgres" in bad.stderr
