@@ -15,7 +15,8 @@ commit) on a pipe:
   the Drake arena, killed after a random number of its observations.
 
 After every kill: ``PRAGMA integrity_check`` is ok, every acknowledged record is in the
-database, and no uid is stored twice. An import leaves all of its records or none. After the
+database, no uid is stored twice, and the learner's statistics equal a recount of the
+records (``Store.verify``). An import leaves all of its records or none. After the
 final runs, the trained and imported databases hold exactly what an uninterrupted run writes:
 resuming duplicated nothing and lost nothing. ``tests/test_crash.py`` runs a share in CI;
 the closing figures in docs/experience.md come from running this by hand.
@@ -103,6 +104,13 @@ def check(db: Path, acked: set[str], tally: Tally) -> set[str]:
                                   ).fetchone()
         stored = {r[0] for r in con.execute("SELECT uid FROM observations")}
     assert n == distinct, "an observation was stored twice"
+    # The statistics are written in each record's transaction: a kill leaves them equal to
+    # the records it left.
+    from selfassess.assess.store_sqlite import ExperienceStore
+
+    with ExperienceStore(str(db), create=False) as store:
+        checked = store.verify()
+    assert checked.ok, f"statistics differ from the records: {checked.differences[:3]}"
     lost = acked - stored
     assert not lost, f"{len(lost)} acknowledged record(s) lost, e.g. {sorted(lost)[:3]}"
     tally.checks += 1
