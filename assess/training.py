@@ -244,6 +244,17 @@ def _work(ep: Episode) -> tuple[Episode, list[Observation], Run]:
     return ep, out, run
 
 
+def _commit(store: Store, done: tuple[Episode, list[Observation], Run],
+            progress: Callable[[Episode, Run | None], None] | None) -> bool:
+    """Commit a finished episode's observations in one transaction and tell ``progress``;
+    whether it added any."""
+    ep, observations, run = done
+    inserted, _ = store.add_many(observations)
+    if progress is not None:
+        progress(ep, run)
+    return bool(inserted > 0)
+
+
 def _train_parallel(todo: list[Episode], store: Store, worlds: Worlds,
                     workers: int, *, seed: int, source: str, mode: Mode, tag: str,
                     progress: Callable[[Episode, Run | None], None] | None) -> int:
@@ -267,11 +278,7 @@ def _train_parallel(todo: list[Episode], store: Store, worlds: Worlds,
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    ep, observations, run = fut.result()
-                    inserted, _ = store.add_many(observations)
-                    ran += inserted > 0
-                    if progress is not None:
-                        progress(ep, run)
+                    ran += _commit(store, fut.result(), progress)
                     nxt = next(queue, None)
                     if nxt is not None:
                         pending.add(pool.submit(_work, nxt))
@@ -319,11 +326,7 @@ def _train_ray(todo: list[Episode], store: Store, worlds: Worlds, workers: int,
         while pending:
             [ref], _ = ray.wait(list(pending), num_returns=1)
             runner = pending.pop(ref)
-            ep, observations, run = ray.get(ref)
-            inserted, _ = store.add_many(observations)
-            ran += inserted > 0
-            if progress is not None:
-                progress(ep, run)
+            ran += _commit(store, ray.get(ref), progress)
             nxt = next(queue, None)
             if nxt is not None:
                 pending[runner.run.remote(nxt)] = runner
