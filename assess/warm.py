@@ -38,10 +38,6 @@ def _key(domain: Domain, experience: Experience, objects: Mapping[str, str]) -> 
                      domain_key, experience.digest, sorted(objects.items()), default_pooling())
 
 
-def _size(model: LearnedModel) -> int:
-    return model.estimates()
-
-
 def learned(domain: Domain, experience: Experience, objects: Mapping[str, str]
             ) -> LearnedModel:
     """The model learned from ``experience`` for ``domain`` and ``objects`` under the
@@ -54,7 +50,7 @@ def learned(domain: Domain, experience: Experience, objects: Mapping[str, str]
     else:
         model = LearnedModel(domain, experience.observations, objects)
     if k is not None:
-        _kept[model] = (k, _size(model) if hit is not None else -1)
+        _kept[model] = (k, model.estimates() if hit is not None else -1)
     return model
 
 
@@ -62,9 +58,9 @@ def keep(model: LearnedModel) -> None:
     """Store ``model`` (one :func:`learned` gave) if it holds estimates it did not hold
     when taken or last stored."""
     kept = _kept.get(model)
-    if kept is None or _size(model) <= kept[1]:
+    if kept is None or model.estimates() <= kept[1]:
         return
     bare = copy.copy(model)
     bare.domain = None  # type: ignore[assignment]  # the caller's domain is put back on load
     cache.store("model", kept[0], bare)
-    _kept[model] = (kept[0], _size(model))
+    _kept[model] = (kept[0], model.estimates())

@@ -1,7 +1,7 @@
 """Whole commands from the shell beside their targets and beside the engine-only figure of the
 same work, in one run.
 
-    python bench/bench_commands.py [--repeat 5] [--big] [--out FILE]
+    python bench/bench_commands.py [--repeat 5] [--big]
 
 Each command runs as a user runs it: ``selfassess ...`` in a fresh process started here
 (subprocess), with a readings cache of this run's own (``$SELFASSESS_CACHE``, empty at the

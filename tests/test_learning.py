@@ -98,11 +98,13 @@ def test_observations_of_other_domains_are_ignored(shuttle: Domain, fetchit: Dom
     assert model.used == 0 and model.ignored == len(exp.observations)
 
 
+@pytest.mark.parametrize("ns", [(80, 320), pytest.param((320, 1280), marks=pytest.mark.slow)])
 def test_the_estimate_moves_toward_the_truth_as_experience_accumulates(
-        fetchit, fetchit_problem, tmp_path) -> None:  # type: ignore[no-untyped-def]
+        fetchit, fetchit_problem, tmp_path, ns) -> None:  # type: ignore[no-untyped-def]
     """Online update: each executed episode lands in the store, the next assessment learns
     from it. On the stand-in world, whose success probability for fetch(large gear) is
-    known exactly, the estimate's error shrinks like the sampling error of the episodes."""
+    known exactly, the estimate's error shrinks like the sampling error of the episodes
+    (the CI share trains 320 episodes; 1,280 under ``-m slow``)."""
     import math
 
     from selfassess.assess import assess
@@ -119,8 +121,9 @@ def test_the_estimate_moves_toward_the_truth_as_experience_accumulates(
     task = parse_task("fetch(robot, largegear, caddy)", fetchit_problem)
     db = str(tmp_path / "online.db")
     runs = 4000
-    # Fewer episodes leave the bound below too wide to hold anything (0.99 at n = 20).
-    for n in (320, 1280):
+    # Fewer episodes leave the bound below too wide to hold anything (0.99 at n = 20; 0.36
+    # at n = 80).
+    for n in ns:
         episodes = paper_protocol(fetches=n, assembles=0, parts=("largegear",), name="online")
         with ExperienceStore(db) as store:
             train(fetchit_problem, episodes, store,
