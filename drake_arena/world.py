@@ -42,7 +42,9 @@ FAULT = "simulator-fault"
 
 def non_finite(exc: BaseException) -> bool:
     """Whether ``exc`` is Drake saying the simulated state stopped being finite."""
-    return isinstance(exc, RuntimeError) and "non-finite" in str(exc)
+    # SceneGraph says "non-finite value"; the plant's own checks say "AllFinite(q)" failed.
+    return isinstance(exc, RuntimeError) and ("non-finite" in str(exc)
+                                              or "AllFinite" in str(exc))
 DRIVES = ("goto", "goto-perimeter", "carry", "carry-perimeter")
 
 

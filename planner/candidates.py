@@ -295,7 +295,11 @@ def candidates(problem: Problem, spec: EngineSpec, prepared: Prepared, *, k: int
     if k < 1:
         raise PlanningError("k must be at least 1")
     t0 = time.perf_counter()
-    limit = None if timeout is None else timeout * (budget or 4 * k + 8)
+    # top-k is one anytime search, the engine's own timeout its bound; the other methods run
+    # up to a budget of searches, each with the timeout. (An anytime planner whose process
+    # died leaves unified-planning waiting on its queue: the worker's limit is what ends it.)
+    limit = None if timeout is None else \
+        timeout if method == "topk" else timeout * (budget or 4 * k + 8)
     try:
         plans, status, searches, dups = run_isolated(
             _run, method, spec, prepared, problem, k, timeout, budget or 4 * k + 8, costs,
