@@ -43,7 +43,7 @@ from selfassess.planner.engines import (
     solve_here,
     solve_task,
 )
-from selfassess.planner.isolate import WorkerTimeout, run_isolated
+from selfassess.planner.isolate import WorkerTimeout, own_directory, run_isolated
 
 METHODS = ("eliminate", "topk", "diverse")
 
@@ -246,21 +246,13 @@ def _diverse(problem: Problem, k: int, timeout: float | None
     except ImportError:
         raise PlanningError("the 'diverse' method needs the forbiditerative package "
                             "(pip install forbiditerative)") from None
-    import os
-    import tempfile
-
     domain_file, problem_file = Path(problem.domain.domain_path).resolve(), \
         Path(problem.path).resolve()
     # forbiditerative leaves its work (found_plans/, sas_plan.*) in the working directory:
     # give it one of its own (this runs in an isolated worker process).
-    here = os.getcwd()
-    with tempfile.TemporaryDirectory(prefix="selfassess-diverse-") as work:
-        os.chdir(work)
-        try:
-            out = planners.plan_diverse_agl(domain_file, problem_file, 3 * k,
-                                            timeout=int(timeout) if timeout else None)
-        finally:
-            os.chdir(here)
+    with own_directory("selfassess-diverse-"):
+        out = planners.plan_diverse_agl(domain_file, problem_file, 3 * k,
+                                        timeout=int(timeout) if timeout else None)
     pool = _Pool(problem, k)
     for i, plan in enumerate((out or {}).get("plans", []), start=1):
         steps = []

@@ -29,7 +29,7 @@ from selfassess.planner.grounding import (
     prepare_cached,
     up_factory,
 )
-from selfassess.planner.isolate import WorkerTimeout, run_isolated
+from selfassess.planner.isolate import WorkerTimeout, own_directory, run_isolated
 from selfassess.planner.planfile import Plan
 
 __all__ = ["ENGINES", "EngineSpec", "LimitReached", "NoPlan", "Prepared", "Solved",
@@ -203,19 +203,22 @@ def solve_here(spec: EngineSpec, prepared: Prepared, timeout: float | None,
     t0 = time.perf_counter()
     found: list[Any] = []
     status = "UNSOLVABLE_INCOMPLETELY"
-    if k > 1:
-        params = {"number_of_plans": k, "loopless": True, **dict(spec.params)}
-        with AnytimePlanner(name=spec.up_name, params=params) as planner:
-            for res in planner.get_solutions(q, timeout=timeout):
-                status = res.status.name
-                if res.plan is not None:
-                    found.append(res.plan)
-    else:
-        with OneshotPlanner(name=spec.up_name, params=dict(spec.params)) as planner:
-            res = planner.solve(q, timeout=timeout if spec.timeout else None)
-        status = res.status.name
-        if res.plan is not None:
-            found.append(res.plan)
+    # Engines that write their work into the working directory (Fast Downward's output.sas)
+    # get one of their own, so that two searches never read each other's files.
+    with own_directory():
+        if k > 1:
+            params = {"number_of_plans": k, "loopless": True, **dict(spec.params)}
+            with AnytimePlanner(name=spec.up_name, params=params) as planner:
+                for res in planner.get_solutions(q, timeout=timeout):
+                    status = res.status.name
+                    if res.plan is not None:
+                        found.append(res.plan)
+        else:
+            with OneshotPlanner(name=spec.up_name, params=dict(spec.params)) as planner:
+                res = planner.solve(q, timeout=timeout if spec.timeout else None)
+            status = res.status.name
+            if res.plan is not None:
+                found.append(res.plan)
     if found and status not in POSITIVE:
         status = "SOLVED_SATISFICING"
     names = tuple(tuple(_name(prepared, a) for a in plan.actions) for plan in found)

@@ -13,9 +13,10 @@ import contextlib
 import multiprocessing as mp
 import os
 import signal
+import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -76,3 +77,23 @@ def _kill_group(pid: int | None) -> None:
         return
     with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(pid, signal.SIGKILL)
+
+
+@contextlib.contextmanager
+def own_directory(prefix: str = "selfassess-engine-") -> Iterator[str]:
+    """Work in a fresh temporary directory, removed afterwards, and come back.
+
+    Planner engines leave files in the working directory: Fast Downward and SymK translate
+    the problem to ``output.sas`` there and search what they read back from it, and
+    forbiditerative keeps its ``found_plans/``. Two searches started in one directory (two
+    commands, two pytest workers) read each other's task: a solvable problem came back
+    proven unsolvable. The directory changes for the whole process, so this is for the
+    isolated worker, where nothing else runs; paths are to be resolved before.
+    """
+    here = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix=prefix) as work:
+        os.chdir(work)
+        try:
+            yield work
+        finally:
+            os.chdir(here)

@@ -30,6 +30,7 @@ from selfassess.planner.engines import (
     installed_engines,
     parse_options,
     prepare,
+    solve,
     solve_here,
 )
 from selfassess.planner.isolate import WorkerTimeout, run_isolated
@@ -83,6 +84,23 @@ def test_each_engine_plans_validly(engine: str, largegear: Problem) -> None:
         assert up_valid(largegear, c.steps)
         # Compiled names never reach the user: every step is a domain action.
         assert all(n in largegear.domain.actions for n, _ in c.steps)
+
+
+@pytest.mark.parametrize("engine,k", [("fast-downward", 1), ("symk", 4)])
+def test_engines_work_in_a_directory_of_their_own(engine: str, k: int, largegear: Problem,
+                                                   tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    # Fast Downward and SymK translate to output.sas in the working directory and search
+    # what they read back: two searches in one directory read each other's task (a
+    # solvable problem came back proven unsolvable). A directory named output.sas where
+    # the command runs makes such a search fail every time, not by a race.
+    need("planner", ENGINE_PACKAGES[engine])
+    (tmp_path / "output.sas").mkdir()
+    monkeypatch.chdir(tmp_path)
+    spec = engine_spec(engine, topk=k > 1)
+    found = solve(spec, prepare(largegear, spec), timeout=60, k=k)
+    assert found.plans and all(up_valid(largegear, p) for p in found.plans)
+    assert sorted(os.listdir(tmp_path)) == ["output.sas"]  # nothing left behind here
 
 
 @pytest.mark.parametrize("method,engine", [("eliminate", "pyperplan"), ("topk", "symk"),
