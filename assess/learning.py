@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -26,10 +27,12 @@ from selfassess.assess.pooling import (
     Borrow,
     Pooling,
     beta_binomial_kappa,
+    default_pooling,
     dirichlet_multinomial_lambda,
     duration_kappa,
     mixture,
 )
+from selfassess.assess.statistics import Statistics, group
 from selfassess.domains.errors import ModelError
 from selfassess.domains.model import (
     Action,
@@ -43,33 +46,47 @@ from selfassess.domains.model import (
     ground_conj,
 )
 
-_POOLING: list[Pooling] = ["partial"]
-
-
-def default_pooling() -> Pooling:
-    """The pooling a :class:`LearnedModel` uses when none is given: ``"partial"``, or what
-    a command's ``--pooling`` set for the command's duration (:func:`use_pooling`)."""
-    return _POOLING[0]
-
-
-def use_pooling(pooling: Pooling) -> Pooling:
-    """Make ``pooling`` the default of models built from now on; returns the previous one
-    (the commands restore it when they finish)."""
-    if pooling not in POOLINGS:
-        raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, not {pooling!r}")
-    previous, _POOLING[0] = _POOLING[0], pooling
-    return previous
-
-
 Key = tuple[str, tuple[str, ...], frozenset[int]]
 # A key at one pooling level: (action, args, Π set), (action, types, Π set), (action, Π set).
 PoolKey = tuple[Any, ...]
 
 
+@dataclass(frozen=True)
+class _Forms:
+    """The ground formulas of one ground action that learning reads observations with: its
+    pre-condition's disjuncts, each success group's literals and each group's failure
+    modes."""
+
+    pre: tuple[Conj, ...]
+    groups: tuple[Conj, ...]
+    failures: tuple[tuple[tuple[str, Conj], ...], ...]
+
+
+# Ground once per ground action, not once per observation: thousands of observations share
+# a few dozen ground actions. Keyed by the action object's identity, which the entry keeps
+# alive (so the identity cannot be reused while the entry stands).
+_FORMS: dict[tuple[int, tuple[str, ...]], tuple[Action, _Forms]] = {}
+
+
+def _forms(action: Action, args: tuple[str, ...]) -> _Forms:
+    k = (id(action), args)
+    hit = _FORMS.get(k)
+    if hit is not None and hit[0] is action:
+        return hit[1]
+    if len(_FORMS) >= 4096:
+        _FORMS.clear()
+    b = binding_of(action.params, args)
+    forms = _Forms(tuple(ground_conj(c, b) for c in action.pre),
+                   tuple(ground_conj(g.literals, b) for g in action.groups),
+                   tuple(tuple((f.name, ground_conj(f.literals, b))
+                               for f in action.failures_of(g.name)) for g in action.groups))
+    _FORMS[k] = (action, forms)
+    return forms
+
+
 def pre_set(action: Action, args: tuple[str, ...], state: frozenset[Atom]) -> frozenset[int]:
     """Indices of the pre-condition disjuncts Π_i that hold in ``state``."""
-    b = binding_of(action.params, args)
-    return frozenset(i for i, c in enumerate(action.pre) if conj_holds(ground_conj(c, b), state))
+    return frozenset(i for i, c in enumerate(_forms(action, args).pre) if conj_holds(c, state))
 
 
 def pre_set_text(action: Action, piset: frozenset[int]) -> str:
@@ -99,29 +116,36 @@ def outcome_label(ok: tuple[bool, ...], modes: tuple[str | None, ...],
 
 def classify(action: Action, args: tuple[str, ...], after: frozenset[Atom]) -> Classified:
     """Read each group's success and the failure mode off the state after the action."""
-    b = binding_of(action.params, args)
+    forms = _forms(action, args)
     ok: list[bool] = []
     modes: list[str | None] = []
-    for g in action.groups:
-        good = conj_holds(ground_conj(g.literals, b), after)
+    for lits, failures in zip(forms.groups, forms.failures, strict=True):
+        good = conj_holds(lits, after)
         ok.append(good)
         mode = None
         if not good:
-            for f in action.failures_of(g.name):
-                if conj_holds(ground_conj(f.literals, b), after):
-                    mode = f.name
+            for name, flits in failures:
+                if conj_holds(flits, after):
+                    mode = name
                     break
         modes.append(mode)
     return Classified(tuple(ok), tuple(modes))
 
 
+# The durations of an outcome not observed: the empty sample.
+_NONE = np.zeros(0)
+
+
 @dataclass
 class _Counts:
+    """One key's counts: observations, successes per group, failure modes per group, and
+    the durations (observed order) per outcome label and of all outcomes."""
+
     n: int = 0
     success: Counter[int] = field(default_factory=Counter)
     modes: dict[int, Counter[str | None]] = field(default_factory=lambda: defaultdict(Counter))
-    durations: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
-    all_durations: list[float] = field(default_factory=list)
+    durations: dict[str, np.ndarray] = field(default_factory=dict)
+    all_durations: np.ndarray = field(default_factory=lambda: _NONE)
 
 
 @dataclass(frozen=True)
@@ -159,6 +183,40 @@ class Durations:
         assert self.samples is not None
         idx = np.searchsorted(self.cumulative, u, side="right")
         return np.minimum(idx, len(self.samples) - 1)
+
+    @cached_property
+    def _buckets(self) -> tuple[np.ndarray, int]:
+        """For :meth:`sample`: ``k`` equal buckets of [0, 1) (and one for a ``u·k`` that
+        rounds up to ``k``) and the sample every ``u`` in a bucket selects, or NaN where a
+        cumulative weight falls inside the bucket (there ``u`` must be looked up;
+        durations are never NaN). The bounds are widened by more than the rounding of
+        ``u·k`` can err."""
+        assert self.samples is not None
+        c = self.cumulative
+        k = min(max(32 * len(c), 1024), 1 << 20)
+        edges = np.arange(k + 1) / k
+        below = np.searchsorted(c, edges * (1 - 2.0 ** -50), side="right")
+        above = np.searchsorted(c, (edges + 1 / k) * (1 + 2.0 ** -50), side="right")
+        table = self.samples[np.minimum(below, len(c) - 1)].astype(float)
+        table[above != below] = np.nan
+        return table, k
+
+    def sample(self, u: np.ndarray) -> np.ndarray:
+        """``samples[pick(u)]``, to the value. Many at once go through buckets of [0, 1):
+        most ``u`` fall in a bucket no cumulative weight crosses, whose sample is known, so
+        only the rest are searched (the binary search of every draw was most of a
+        partial-pooling draw's time)."""
+        assert self.samples is not None
+        if len(u) < 4096:
+            return np.take(self.samples, self.pick(u))
+        table, k = self._buckets
+        b = np.empty(len(u), dtype=np.intp)
+        np.multiply(u, float(k), out=b, casting="unsafe")  # floor(u·k): u·k ≥ 0
+        out = table[b]
+        look = np.flatnonzero(np.isnan(out))
+        if look.size:
+            out[look] = np.take(self.samples, self.pick(u[look]))
+        return out
 
     def draw(self, rng: np.random.Generator) -> float:
         """One duration in seconds."""
@@ -213,7 +271,7 @@ class LearnedModel:
     estimator).
     """
 
-    def __init__(self, domain: Domain, observations: Iterable[Observation],
+    def __init__(self, domain: Domain, observations: Iterable[Observation] | Statistics,
                  objects: Mapping[str, str], pooling: Pooling | None = None) -> None:
         pooling = pooling or default_pooling()
         if pooling not in POOLINGS:
@@ -237,33 +295,74 @@ class LearnedModel:
         self.ignored = 0
         self.used = 0
         self._observed: set[str] = set()
-        for obs in observations:
-            self._learn(obs)
+        self._learn(observations if isinstance(observations, Statistics)
+                    else Statistics.of(observations))
 
     def _types(self, args: tuple[str, ...]) -> tuple[str, ...]:
         return tuple(self.objects.get(a, "?") for a in args)
 
-    def _learn(self, obs: Observation) -> None:
-        action = self.domain.actions.get(obs.action)
-        if action is None or len(obs.args) != len(action.params):
-            self.ignored += 1  # another domain's action: kept in the store, unused here
-            return
-        self.used += 1
-        self._observed.add(action.name)
-        piset = pre_set(action, obs.args, obs.before)
-        cls = classify(action, obs.args, obs.after)
-        label = outcome_label(cls.groups_ok, cls.modes, tuple(g.name for g in action.groups))
-        for counts in (self._ground[(action.name, obs.args, piset)],
-                       self._typed[(action.name, self._types(obs.args), piset)],
-                       self._action[(action.name, piset)]):
-            counts.n += 1
-            for gi, ok in enumerate(cls.groups_ok):
-                if ok:
-                    counts.success[gi] += 1
-                else:
-                    counts.modes[gi][cls.modes[gi]] += 1
-            counts.durations[label].append(obs.duration)
-            counts.all_durations.append(obs.duration)
+    def _learn(self, stats: Statistics) -> None:
+        """Count every signature's records into its keys at the three levels (classifying
+        each signature once), then give every key its durations in the records' order."""
+        tables: tuple[dict[Any, _Counts], ...] = (self._ground, self._typed, self._action)
+        # Per level, for each signature: the slot of its key, and of its key and outcome.
+        slots: list[list[int]] = [[] for _ in tables]
+        labelled: list[list[int]] = [[] for _ in tables]
+        keys: list[list[_Counts]] = [[] for _ in tables]
+        pairs: list[list[tuple[_Counts, str]]] = [[] for _ in tables]
+        slot_of: list[dict[Any, int]] = [{} for _ in tables]
+        pair_of: list[dict[tuple[int, str], int]] = [{} for _ in tables]
+        for sg in stats.signatures:
+            action = self.domain.actions.get(sg.action)
+            if action is None or len(sg.args) != len(action.params):
+                self.ignored += sg.n  # another domain's action: kept in the store, unused here
+                for lv in range(len(tables)):
+                    slots[lv].append(-1)
+                    labelled[lv].append(-1)
+                continue
+            self.used += sg.n
+            self._observed.add(action.name)
+            piset = pre_set(action, sg.args, sg.before)
+            cls = classify(action, sg.args, sg.after)
+            label = outcome_label(cls.groups_ok, cls.modes, tuple(g.name for g in action.groups))
+            for lv, key in enumerate(((action.name, sg.args, piset),
+                                      (action.name, self._types(sg.args), piset),
+                                      (action.name, piset))):
+                counts = tables[lv][key]
+                counts.n += sg.n
+                for gi, ok in enumerate(cls.groups_ok):
+                    if ok:
+                        counts.success[gi] += sg.n
+                    else:
+                        counts.modes[gi][cls.modes[gi]] += sg.n
+                slot = slot_of[lv].setdefault(key, len(keys[lv]))
+                if slot == len(keys[lv]):
+                    keys[lv].append(counts)
+                pair = pair_of[lv].setdefault((slot, label), len(pairs[lv]))
+                if pair == len(pairs[lv]):
+                    pairs[lv].append((counts, label))
+                    counts.durations[label] = _NONE  # its place: labels in observed order
+                slots[lv].append(slot)
+                labelled[lv].append(pair)
+        for lv in range(len(tables)):
+            if not keys[lv]:
+                continue
+            per_record = np.asarray(slots[lv], dtype=np.int64)[stats.sig]
+            for counts, part in zip(keys[lv], group(per_record, stats.seconds,
+                                                    len(keys[lv])), strict=True):
+                counts.all_durations = part
+            per_record = np.asarray(labelled[lv], dtype=np.int64)[stats.sig]
+            for (counts, label), part in zip(pairs[lv], group(per_record, stats.seconds,
+                                                              len(pairs[lv])), strict=True):
+                counts.durations[label] = part
+
+    def estimates(self) -> int:
+        """How many estimates (and the quantities they are made from) the model has made so
+        far: it makes each when first asked for."""
+        tables: tuple[Mapping[Any, Any], ...] = (
+            self._cache, self._spread, self._rates, self._freqs, self._durs, self._lits,
+            self._pisets)
+        return sum(len(t) for t in tables)
 
     def for_domain(self, domain: Domain) -> LearnedModel:
         """This model, sharing everything it learned, for a domain with the same actions and
@@ -475,7 +574,10 @@ class LearnedModel:
             elif parent is None or lam is None:
                 out = ({m: k / f for m, k in seen.items()}, None)
             else:
-                modes = set(seen) | set(parent)
+                # In a fixed order (the key's own modes as seen, then the parent's): a set's
+                # order of strings changes with the process's hash seed, and with it the
+                # sums that place the draws and the likelihood that λ is searched on.
+                modes = list(dict.fromkeys([*seen, *parent]))
                 out = ({m: (seen.get(m, 0) + lam * parent.get(m, 0.0)) / (f + lam)
                         for m in modes}, lam)
             self._freqs[memo] = out
@@ -504,11 +606,11 @@ class LearnedModel:
         memo = (label, level, key)
         if memo not in self._durs:
             c = self._counts_at(level, key)
-            own = c.durations.get(label) if c else None
+            own = c.durations.get(label, _NONE) if c else _NONE
             up = self._parent(level, key)
             parent = self._pooled_durations(action, label, *up) if up is not None else None
             out: tuple[Durations | None, str | None, float | None]
-            if not own:
+            if not len(own):
                 out = (parent[0], parent[1] or (up[0] if up else None), None) \
                     if parent is not None and parent[0] is not None else (None, None, None)
             elif parent is None or parent[0] is None or parent[0].samples is None:
@@ -532,7 +634,7 @@ class LearnedModel:
         if memo not in self._spread:
             self._spread[memo] = duration_kappa(
                 [c.durations[label] for _, c in self._children(action, level)
-                 if c.durations.get(label)])
+                 if len(c.durations.get(label, _NONE))])
         return self._spread[memo]
 
     def _build_pooled(self, action: Action, args: tuple[str, ...], piset: frozenset[int],
@@ -600,7 +702,7 @@ class LearnedModel:
                                         "the action's (any arguments)"))
             if kd is not None and counts is not None:
                 borrows.append(Borrow(call, pre, what, parent_text,
-                                      len(counts.durations[br.label]), kd))
+                                      len(counts.durations.get(br.label, _NONE)), kd))
             durations[br.label] = _resampled(d, rng)
         return ActionModel(call, pre, reported, counts.n if counts else 0, tuple(group_p),
                            tuple(branches), durations, tuple(backoffs), tuple(borrows))
@@ -731,7 +833,7 @@ class LearnedModel:
         for combo in itertools.product(*per_group):
             ok = tuple(c[0] for c in combo)
             ms = tuple(c[1] for c in combo)
-            prob = float(np.prod([c[2] for c in combo]))
+            prob = math.prod(c[2] for c in combo)  # left to right, as np.prod of so few
             out.append(Branch(prob, ok, ms, outcome_label(ok, ms, names),
                               tuple(c[3] for c in combo)))
         return out
@@ -739,13 +841,13 @@ class LearnedModel:
     def _durations(self, action: Action, label: str, counts: _Counts | None,
                    typed: _Counts | None, call: str, pre: str,
                    backoffs: list[Backoff]) -> Durations:
-        if counts is not None and counts.durations.get(label):
+        if counts is not None and len(counts.durations.get(label, _NONE)):
             return _empirical(counts.durations[label])
         if counts is not None and typed is not None and typed is not counts \
-                and typed.durations.get(label):
+                and len(typed.durations.get(label, _NONE)):
             backoffs.append(Backoff(call, pre, f"duration of outcome '{label}'", "typed"))
             return _empirical(typed.durations[label])
-        if counts is not None and counts.all_durations and label != "success":
+        if counts is not None and len(counts.all_durations) and label != "success":
             backoffs.append(Backoff(call, pre, f"duration of outcome '{label}'",
                                     "the durations of all its outcomes"))
             return _empirical(counts.all_durations)
@@ -754,10 +856,18 @@ class LearnedModel:
                 backoffs.append(Backoff(call, pre, f"duration of outcome '{label}'",
                                         "the prior declared in the domain"))
             return Durations(None, action.prior.duration_mean, action.prior.duration_std)
-        if counts is not None and counts.all_durations:
+        if counts is not None and len(counts.all_durations):
             return _empirical(counts.all_durations)
         raise ModelError(f"no duration observed for {call} and no ':prior' for "
                          f"'{action.name}' in the domain's companion file")
+
+
+# A posterior draw resamples at most this many of a key's durations: beyond it a resample
+# is of RESAMPLE draws (an m-out-of-n bootstrap, whose spread is that of RESAMPLE
+# observations: wider than the key's own, and already a few percent of its mean), so that
+# a draw costs the same from 10^4 observations as from 10^6. The shipped experience's keys
+# hold at most 1,140 durations: their draws are the full bootstrap.
+RESAMPLE = 4096
 
 
 def _resampled(d: Durations, rng: np.random.Generator | None) -> Durations:
@@ -765,11 +875,22 @@ def _resampled(d: Durations, rng: np.random.Generator | None) -> Durations:
     uncertainty of what was observed); otherwise ``d`` itself."""
     if rng is None or d.samples is None:
         return d
+    m = min(len(d.samples), RESAMPLE)
     if d.weights is not None:
-        arr = d.samples[d.pick(rng.random(len(d.samples)))]
+        arr = d.sample(rng.random(m))
     else:
-        arr = d.samples[rng.integers(len(d.samples), size=len(d.samples))]
-    return Durations(arr, float(arr.mean()), float(arr.std()))
+        arr = d.samples[rng.integers(len(d.samples), size=m)]
+    return Durations(arr, *_moments(arr))
+
+
+def _moments(arr: np.ndarray) -> tuple[float, float]:
+    """``arr.mean()`` and ``arr.std()``, to the last bit (the same reductions in the same
+    order), without numpy's dispatch around them: a posterior draw resamples every
+    duration distribution it reaches, and the dispatch was most of that time."""
+    n = len(arr)
+    mean = arr.sum() / n
+    d = arr - mean
+    return float(mean), math.sqrt((d * d).sum() / n)
 
 
 class PosteriorModel:
@@ -807,6 +928,6 @@ class PosteriorModel:
         return dict(self._cache)
 
 
-def _empirical(values: list[float]) -> Durations:
+def _empirical(values: np.ndarray | list[float]) -> Durations:
     arr = np.asarray(values, dtype=float)
-    return Durations(arr, float(arr.mean()), float(arr.std()))
+    return Durations(arr, *_moments(arr))

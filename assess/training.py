@@ -16,12 +16,13 @@ from typing import Any, cast
 
 import numpy as np
 
-from selfassess.assess.experience import ExperienceStore, Observation
+from selfassess.assess.experience import Observation
 from selfassess.assess.interpreter import Interpreter, Mode, Run, World
+from selfassess.assess.kit import KIT
+from selfassess.assess.store import Store
 from selfassess.domains.model import Atom, Problem
 from selfassess.domains.tasks import Task, parse_task
 
-KIT = ("screw1", "screw2", "smallgear", "largegear", "gearboxtop", "gearboxbottom")
 EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
 
 
@@ -108,7 +109,7 @@ def run_episode(problem: Problem, ep: Episode, world: World, record: Callable[[O
     return interp.run(task.target, task.call.args, start_state(world, problem.init))
 
 
-def to_run(episodes: list[Episode], store: ExperienceStore) -> list[Episode]:
+def to_run(episodes: list[Episode], store: Store) -> list[Episode]:
     """The episodes of a protocol still to run: those with no observation in ``store``, and
     the last one (in protocol order) that has some, which may have been cut short."""
     present = store.episodes()
@@ -117,7 +118,7 @@ def to_run(episodes: list[Episode], store: ExperienceStore) -> list[Episode]:
     return [ep for ep in episodes if ep.id not in done]
 
 
-def train(problem: Problem, episodes: list[Episode], store: ExperienceStore,
+def train(problem: Problem, episodes: list[Episode], store: Store,
           make_world: Callable[[np.random.Generator, Task], World] | None = None, *,
           seed: int, source: str, mode: Mode = "strict", tag: str = "train",
           progress: Callable[[Episode, Run | None], None] | None = None,
@@ -243,7 +244,18 @@ def _work(ep: Episode) -> tuple[Episode, list[Observation], Run]:
     return ep, out, run
 
 
-def _train_parallel(todo: list[Episode], store: ExperienceStore, worlds: Worlds,
+def _commit(store: Store, done: tuple[Episode, list[Observation], Run],
+            progress: Callable[[Episode, Run | None], None] | None) -> bool:
+    """Commit a finished episode's observations in one transaction and tell ``progress``;
+    whether it added any."""
+    ep, observations, run = done
+    inserted, _ = store.add_many(observations)
+    if progress is not None:
+        progress(ep, run)
+    return bool(inserted > 0)
+
+
+def _train_parallel(todo: list[Episode], store: Store, worlds: Worlds,
                     workers: int, *, seed: int, source: str, mode: Mode, tag: str,
                     progress: Callable[[Episode, Run | None], None] | None) -> int:
     import multiprocessing
@@ -266,11 +278,7 @@ def _train_parallel(todo: list[Episode], store: ExperienceStore, worlds: Worlds,
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    ep, observations, run = fut.result()
-                    inserted, _ = store.add_many(observations)
-                    ran += inserted > 0
-                    if progress is not None:
-                        progress(ep, run)
+                    ran += _commit(store, fut.result(), progress)
                     nxt = next(queue, None)
                     if nxt is not None:
                         pending.add(pool.submit(_work, nxt))
@@ -292,7 +300,7 @@ class _EpisodeRunner:
         return _work(ep)
 
 
-def _train_ray(todo: list[Episode], store: ExperienceStore, worlds: Worlds, workers: int,
+def _train_ray(todo: list[Episode], store: Store, worlds: Worlds, workers: int,
                address: str, *, seed: int, source: str, mode: Mode, tag: str,
                progress: Callable[[Episode, Run | None], None] | None) -> int:
     try:
@@ -318,11 +326,7 @@ def _train_ray(todo: list[Episode], store: ExperienceStore, worlds: Worlds, work
         while pending:
             [ref], _ = ray.wait(list(pending), num_returns=1)
             runner = pending.pop(ref)
-            ep, observations, run = ray.get(ref)
-            inserted, _ = store.add_many(observations)
-            ran += inserted > 0
-            if progress is not None:
-                progress(ep, run)
+            ran += _commit(store, ray.get(ref), progress)
             nxt = next(queue, None)
             if nxt is not None:
                 pending[runner.run.remote(nxt)] = runner

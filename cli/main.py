@@ -6,6 +6,7 @@ where there is a file, and exit status 2; nothing is half-written.
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import sys
@@ -14,7 +15,7 @@ from typing import Any, cast
 
 import click
 
-from selfassess.assess.training import KIT
+from selfassess.assess.kit import KIT
 from selfassess.cli.ask import answer, parse_question
 from selfassess.cli.common import (
     SEED,
@@ -25,15 +26,6 @@ from selfassess.cli.common import (
     progress,
     sim_options,
 )
-from selfassess.cli.diagnose import diagnose
-from selfassess.cli.evaluate import evaluate
-from selfassess.cli.execute import execute
-from selfassess.cli.explain import explain
-from selfassess.cli.init import init
-from selfassess.cli.planning import plan, rank
-from selfassess.cli.render import assessment_text, comparison_text
-from selfassess.cli.run import run as run_command
-from selfassess.cli.timeline import timeline
 from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
 from selfassess.domains.files import check_writable, write_lines
@@ -46,7 +38,27 @@ PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
 
 
 class Group(click.Group):
-    """A click group that turns our errors, and click's, into one line and exit status 2."""
+    """A click group that turns our errors, and click's, into one line and exit status 2.
+
+    The commands named in ``lazy`` (name -> "module:attribute") are imported when they are
+    run or listed, not when the group is: most of them import numpy, the planners or Drake,
+    which a command that never needs them (an assessment, a mistake in the input) should
+    not wait for."""
+
+    def __init__(self, *args: Any, lazy: dict[str, str] | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.lazy = dict(lazy or {})
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted({*super().list_commands(ctx), *self.lazy})
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name in self.lazy and cmd_name not in self.commands:
+            module, attr = self.lazy[cmd_name].split(":")
+            command = getattr(importlib.import_module(module), attr)
+            assert isinstance(command, click.Command)
+            self.add_command(command, cmd_name)
+        return super().get_command(ctx, cmd_name)
 
     def main(self, *args: Any, **kwargs: Any) -> Any:
         kwargs["standalone_mode"] = False
@@ -70,7 +82,15 @@ class Group(click.Group):
             sys.exit(exc.exit_code)
 
 
-@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]},
+             lazy={"plan": "selfassess.cli.planning:plan",
+                   "rank": "selfassess.cli.planning:rank",
+                   "execute": "selfassess.cli.execute:execute",
+                   "evaluate": "selfassess.cli.evaluate:evaluate",
+                   "run": "selfassess.cli.run:run",
+                   "init": "selfassess.cli.init:init",
+                   "explain": "selfassess.cli.explain:explain",
+                   "timeline": "selfassess.cli.timeline:timeline"})
 @click.version_option(package_name="selfassess")
 def cli() -> None:
     """Robot self-assessment of expected task performance.
@@ -78,23 +98,15 @@ def cli() -> None:
     Before it acts, the robot answers from its own experience: how likely am I to succeed,
     where will I most likely fail and why, and how long will it take.
     """
-    from selfassess.assess import experience
+    from selfassess.assess import store
 
-    experience.notify = _notice
+    store.notify = _notice
 
 
 def _notice(message: str) -> None:
     click.echo(f"selfassess: {message}", err=True)
 
 
-cli.add_command(plan)
-cli.add_command(rank)
-cli.add_command(execute)
-cli.add_command(evaluate)
-cli.add_command(run_command)
-cli.add_command(init)
-cli.add_command(explain)
-cli.add_command(timeline)
 
 
 def main() -> None:
@@ -116,7 +128,7 @@ def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, 
     if changed is not None:
         check_uses(changed, task.target, task.call.args, label or str(task))
         # The experience is learned with the types it was gathered with (docs/semantics.md).
-        model = LearnedModel(problem.domain, experience.observations, changed.types)
+        model = LearnedModel(problem.domain, experience.statistics, changed.types)
         problem = changed.problem
     with progress(runs, f"simulating {label or task}",
                   minimum=200 if engine == "reference" else 200_000) as step:
@@ -200,6 +212,8 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
     if as_json:
         emit_json(scored.assessment.to_json())
     else:
+        from selfassess.cli.render import assessment_text
+
         click.echo(assessment_text(scored.assessment))
 
 
@@ -242,6 +256,8 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
            seed: int, mode: str, exact: bool, engine: str, posterior_draws: int,
            as_json: bool) -> None:
     """The FetchIt! report: assess fetch(robot, largegear, caddy) and assemble(robot, caddy)."""
+    from selfassess.cli.render import assessment_text
+
     _, problem = load(domain_path, problem_path)
     results = []
     for text in PAPER_TASKS:
@@ -268,6 +284,7 @@ def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -
     written by 'assess --save-runs' or by a robot."""
     from selfassess.assess.compare import compare as do_compare
     from selfassess.assess.compare import read_runs
+    from selfassess.cli.render import comparison_text
 
     exp, act = read_runs(expected), read_runs(actual)
     result = do_compare(exp, act)
@@ -287,12 +304,9 @@ def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -
 
 # --- experience -------------------------------------------------------------------------------
 
-@cli.group()
+@cli.group(cls=Group, lazy={"diagnose": "selfassess.cli.diagnose:diagnose"})
 def experience() -> None:
     """Import, export, summarise and diagnose the robot's experience."""
-
-
-experience.add_command(diagnose)
 
 
 def _store_path(db: str | None) -> str:
@@ -316,24 +330,24 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
                       as_json: bool) -> None:
     """Import FILE (JSON Lines or CSV, docs/experience.md; '-' for standard input): all
     records or none."""
-    from selfassess.assess.experience import ExperienceStore, read_text
-    from selfassess.assess.records import decode_text, experience_format, parse_experience
+    from selfassess.assess.records import experience_format, read_rows
+    from selfassess.assess.store import open_store, redact, spool_rows
 
     domain = load_domain(domain_path or bundled_domain_dir())
-    if file == "-":
-        name = "<stdin>"
-        text = decode_text(sys.stdin.buffer.read(), name, "standard input")
-    else:
-        name, text = file, read_text(file, "experience file")
+    name = "<stdin>" if file == "-" else file
     fmt = fmt or experience_format(file)
-    records = parse_experience(text, name, fmt, domain)
     path = _store_path(db)
-    with ExperienceStore(path, domain=domain_tag(domain)) as store:
-        inserted, dup = store.add_many(records)
+    # Every record is read and checked (into a spool) before the store is opened: a bad
+    # one leaves nothing behind, not even a new empty database.
+    mine = domain_tag(domain)
+    with spool_rows(read_rows(file, fmt, domain, recorded_for=mine), path) as spool, \
+            open_store(path, domain=mine) as store:
+        inserted, dup = store.import_spool(spool)
         total = store.count()
+    path = redact(path)
     if as_json:
         emit_json({"schema": "selfassess.import/1", "file": name, "format": fmt,
-                   "database": path, "records": len(records), "imported": inserted,
+                   "database": path, "records": spool.total, "imported": inserted,
                    "already_present": dup, "observations": total})
         return
     click.echo(f"imported {inserted} observation(s) into {path}"
@@ -367,18 +381,38 @@ def experience_export(db: str | None, out: str | None, tag: str | None,
 @experience.command("summary", short_help="What the experience holds, and what is learned.")
 @db_option
 @domain_options
+@click.option("--verify", is_flag=True,
+              help="Also recount the store's sufficient statistics from its records and "
+              "compare them (exit status 1 when they differ).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def experience_summary(db: str | None, domain_path: str | None, problem_path: str | None,
-                       as_json: bool) -> None:
+                       verify: bool, as_json: bool) -> None:
     """What the experience holds, and what the model learns from it, per action."""
-    from selfassess.assess.experience import load_experience
+    from selfassess.assess.experience import EMBEDDED, load_experience
     from selfassess.assess.summary import summarize_experience
 
     domain, problem = load(domain_path, problem_path)
+    from selfassess.assess.store import is_url
+
+    where = _store_path(db) if db not in EMBEDDED else db
+    if verify and (db in EMBEDDED or (db is None and not is_url(where)
+                                      and not os.path.exists(where))):
+        raise click.UsageError("--verify checks a store's statistics; the embedded experience "
+                               "has none: give --db FILE or --db postgresql://...")
     exp = load_experience(db, domain, tag=None)
     summary = summarize_experience(problem, exp)
+    checked = None
+    if verify:
+        from selfassess.assess.store import open_store
+
+        with open_store(_store_path(db), create=False) as store:
+            checked = store.verify()
+        summary["verified"] = {"records": checked.records, "signatures": checked.signatures,
+                               "equal": checked.ok, "differences": list(checked.differences)}
     if as_json:
         emit_json(summary)
+        if checked is not None and not checked.ok:
+            sys.exit(1)
         return
     click.echo(f"Experience  {summary['experience']}")
     click.echo(f"Observations {summary['observations']}   by source: "
@@ -389,6 +423,15 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
         click.echo(f"  {row['call']:<40} {row['pre']:<8} {row['n']:>5} "
                    f"{row['success_rate']:>8.3f} {row['duration_mean']:>8.1f} ± "
                    f"{row['duration_std']:<6.1f}")
+    if checked is not None:
+        click.echo("")
+        for line in checked.differences:
+            click.echo(f"differs: {line}")
+        click.echo(f"Statistics {'equal to' if checked.ok else 'DIFFER from'} a recount of "
+                   f"{checked.records} record(s) ({checked.signatures} signature(s))"
+                   + ("" if checked.ok else f": {len(checked.differences)} difference(s)"))
+        if not checked.ok:
+            sys.exit(1)
 
 
 # --- training ---------------------------------------------------------------------------------
@@ -427,8 +470,8 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
 
     Interrupted, it resumes where it stopped when run again with the same options.
     """
-    from selfassess.assess.experience import ExperienceStore
     from selfassess.assess.standin import StandinWorld
+    from selfassess.assess.store import open_store
     from selfassess.assess.training import Worlds
     from selfassess.assess.training import protocol as make_protocol
     from selfassess.assess.training import train as run_training
@@ -457,7 +500,7 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
         def make_world(rng: Any, _task: Any) -> Any:
             return StandinWorld(domain, rng)
     # Drake episodes take seconds each: show progress from the first.
-    with ExperienceStore(db, domain=domain_tag(domain)) as store, \
+    with open_store(db, domain=domain_tag(domain)) as store, \
             progress(len(episodes), "training", enabled=True,
                      minimum=1 if backend == "drake" else 200) as step:
         count = [0]

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import (
     Atom,
+    Grounded,
     Problem,
     apply,
     binding_of,
@@ -34,8 +35,15 @@ from selfassess.domains.model import (
     ground_conj,
     ground_dnf,
 )
-from selfassess.planner.engines import EngineSpec, Prepared, Solved, Step, solve_here
-from selfassess.planner.isolate import WorkerTimeout, run_isolated
+from selfassess.planner.engines import (
+    EngineSpec,
+    Prepared,
+    Solved,
+    Step,
+    solve_here,
+    solve_task,
+)
+from selfassess.planner.isolate import WorkerTimeout, own_directory, run_isolated
 
 METHODS = ("eliminate", "topk", "diverse")
 
@@ -60,21 +68,23 @@ class Candidates:
     costs: tuple[int | None, ...] = ()  # each plan's cost under the domain's own costs
 
 
-def trace(steps: Sequence[Step], problem: Problem) -> list[frozenset[int]] | None:
+def trace(steps: Sequence[Step], problem: Problem,
+          ground: Grounded | None = None) -> list[frozenset[int]] | None:
     """The set of Π disjuncts that holds at each step in the deterministic model, or None
-    when the plan does not run or does not reach the goal."""
+    when the plan does not run or does not reach the goal. ``ground`` keeps the ground
+    formulas of the steps between calls (reducing a plan traces it once a step)."""
     from selfassess.assess.learning import pre_set
 
+    ground = ground if ground is not None else Grounded()
     state = problem.init
     out = []
     for name, args in steps:
         action = problem.domain.actions[name]
-        b = binding_of(action.params, args)
         piset = pre_set(action, args, state)
-        if not piset or not dnf_holds(ground_dnf(action.operating, b), state):
+        if not piset or not dnf_holds(ground.conditions(action, args)[1], state):
             return None
         out.append(piset)
-        state = apply(state, ground_conj(action.effects, b))
+        state = apply(state, ground.effect(action, args))
     return out if dnf_holds(problem.goal, state) else None
 
 
@@ -88,13 +98,14 @@ def reduce(steps: Sequence[Step], problem: Problem) -> tuple[Step, ...]:
     under the same pre-condition disjuncts (a grasp before a pickup is not redundant: without
     it the pickup must grasp by itself, another way of acting)."""
     out = list(steps)
-    base = trace(out, problem)
+    ground = Grounded()
+    base = trace(out, problem, ground)
     if base is None:
         return tuple(out)
     i = len(out) - 1
     while i >= 0:
         trial = out[:i] + out[i + 1:]
-        t = trace(trial, problem)
+        t = trace(trial, problem, ground)
         if t is not None and t == base[:i] + base[i + 1:]:
             out, base = trial, t
         i -= 1
@@ -181,7 +192,9 @@ def _eliminate(spec: EngineSpec, prepared: Prepared, problem: Problem, k: int,
         if forbidden in tried:
             continue
         tried.add(forbidden)
-        if forbidden:
+        if prepared.task is not None and costs is None:
+            res = solve_task(prepared, forbidden)  # the same plans, searched on one task
+        elif forbidden:
             try:  # a lifted problem forbids by equality, which some engines refuse
                 res = solve_here(spec, prepared.without_compiled(forbidden), timeout, costs,
                                  1)
@@ -233,21 +246,13 @@ def _diverse(problem: Problem, k: int, timeout: float | None
     except ImportError:
         raise PlanningError("the 'diverse' method needs the forbiditerative package "
                             "(pip install forbiditerative)") from None
-    import os
-    import tempfile
-
     domain_file, problem_file = Path(problem.domain.domain_path).resolve(), \
         Path(problem.path).resolve()
     # forbiditerative leaves its work (found_plans/, sas_plan.*) in the working directory:
     # give it one of its own (this runs in an isolated worker process).
-    here = os.getcwd()
-    with tempfile.TemporaryDirectory(prefix="selfassess-diverse-") as work:
-        os.chdir(work)
-        try:
-            out = planners.plan_diverse_agl(domain_file, problem_file, 3 * k,
-                                            timeout=int(timeout) if timeout else None)
-        finally:
-            os.chdir(here)
+    with own_directory("selfassess-diverse-"):
+        out = planners.plan_diverse_agl(domain_file, problem_file, 3 * k,
+                                        timeout=int(timeout) if timeout else None)
     pool = _Pool(problem, k)
     for i, plan in enumerate((out or {}).get("plans", []), start=1):
         steps = []
@@ -282,7 +287,11 @@ def candidates(problem: Problem, spec: EngineSpec, prepared: Prepared, *, k: int
     if k < 1:
         raise PlanningError("k must be at least 1")
     t0 = time.perf_counter()
-    limit = None if timeout is None else timeout * (budget or 4 * k + 8)
+    # top-k is one anytime search, the engine's own timeout its bound; the other methods run
+    # up to a budget of searches, each with the timeout. (An anytime planner whose process
+    # died leaves unified-planning waiting on its queue: the worker's limit is what ends it.)
+    limit = None if timeout is None else \
+        timeout if method == "topk" else timeout * (budget or 4 * k + 8)
     try:
         plans, status, searches, dups = run_isolated(
             _run, method, spec, prepared, problem, k, timeout, budget or 4 * k + 8, costs,
