@@ -5,11 +5,12 @@ executed with and without ``--recover replan`` on the same seeds.
     python bench/recovery.py --out bench-recovery --summary             # the figures so far
 
 The plan is chosen once as ``selfassess run`` chooses it (k = 5 pyperplan candidates without
-the actions the arena cannot execute, ranked by P(success) from the embedded default
-experience, 10,000 runs, seed 0) and written to OUT/plan.plan. Each seed's episode is then
-executed twice in one process (the stations are reused): once as it is, once with recovery;
-the experience is not written, so both arms assess from the same experience. Each result is
-one JSON line of OUT/results.jsonl as it finishes; a seed and arm already there is skipped.
+the actions the arena cannot execute, nor the onboard ones (WITHOUT), ranked by P(success)
+from the embedded default experience, 10,000 runs, seed 0) and written to OUT/plan.plan; the
+replanner's candidates leave out the same actions. Each seed's episode is then executed
+twice in one process (the stations are reused): once as it is, once with recovery; the
+experience is not written, so both arms assess from the same experience. Each result is one
+JSON line of OUT/results.jsonl as it finishes; a seed and arm already there is skipped.
 """
 
 from __future__ import annotations
@@ -24,6 +25,17 @@ from typing import Any
 import numpy as np
 
 ARMS = ("none", "replan")
+# The caddy on the tray: arena 3 had no executors for these, so neither the plan nor the
+# replanner's candidates used them; left out by name (as tests/regression.py's WITHOUT), the
+# arena's executing them changes neither, and the results stay paired with arena 3's.
+WITHOUT = ("load-caddy", "place-onboard", "deliver-onboard")
+
+
+def _cannot(domain: Any) -> frozenset[str]:
+    """The actions the plans leave out: those without an executor, and WITHOUT."""
+    from selfassess.drake_arena.executors import REGISTRY
+
+    return frozenset(a for a in domain.actions if a not in REGISTRY or a in WITHOUT)
 
 
 def choose_plan(out: str) -> str:
@@ -34,13 +46,12 @@ def choose_plan(out: str) -> str:
     from selfassess.assess import load_experience
     from selfassess.cli.common import load
     from selfassess.cli.planning import candidates_for
-    from selfassess.drake_arena.executors import REGISTRY
     from selfassess.planner import write_plan
     from selfassess.planner.engines import to_plan
     from selfassess.planner.rank import Options, rank
 
     domain, problem = load(None, None)
-    cannot = frozenset(a for a in domain.actions if a not in REGISTRY)
+    cannot = _cannot(domain)
     found, info, _ = candidates_for(problem, "default", 5, "pyperplan", "eliminate", "none",
                                     60.0, cannot)
     ranking = rank(problem, list(found.plans), load_experience("default", domain),
@@ -63,7 +74,6 @@ def run_seeds(out: str, seeds: range) -> None:
     """Execute every seed not done yet, both arms, appending each result as it finishes."""
     from selfassess.cli.common import load
     from selfassess.cli.execute import Episodes, Recovery, task_or_plan
-    from selfassess.drake_arena.executors import REGISTRY
     from selfassess.planner.replan import Replanner
 
     os.makedirs(out, exist_ok=True)
@@ -72,7 +82,7 @@ def run_seeds(out: str, seeds: range) -> None:
     have = done(results)
     domain, problem = load(None, None)
     parsed = task_or_plan(None, plan_path, problem)
-    cannot = frozenset(a for a in domain.actions if a not in REGISTRY)
+    cannot = _cannot(domain)
     recovery = Recovery(Replanner("default", without=cannot))
     runner = Episodes(domain, problem, parsed, backend="drake", mode="strict", tag="eval")
     for seed in seeds:
