@@ -40,6 +40,7 @@ GAINS = {"base": (4000.0, 800.0), "torso": (4000.0, 400.0), "arm": (600.0, 40.0)
          "finger": (4000.0, 60.0)}
 SETTLE = 0.005  # m above the table a part is dropped from, so it starts just out of contact
 SETTLE_TIME = 1.0  # s the world runs at a reset before the episode starts
+TOUCH = 0.005  # m: bodies this close touch, or will once what lies on the other settles
 
 
 def _group(joint: str) -> str:
@@ -177,6 +178,8 @@ class Station:
                 builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 30))
         self.diagram = builder.Build()
         self._frozen: dict[str, object] = {}  # body -> its transient collision filter
+        # frozen body -> the bodies it touched when frozen with them (they thaw together)
+        self._links: dict[str, set[str]] = {}
         self._last_pose: dict[str, RigidTransform] = {}
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
@@ -213,18 +216,52 @@ class Station:
         turned = abs(last.rotation().InvertAndCompose(X.rotation()).ToAngleAxis().angle())
         return bool(moved < 2e-3 and turned < 0.05)
 
-    def freeze(self, body: str) -> None:
-        """Hold a resting body where it is and stop computing its contacts.
+    def touching_pairs(self, margin: float = TOUCH) -> set[tuple[str, str]]:
+        """The pairs of bodies (by name, each pair sorted) whose collision geometries lie
+        within ``margin`` of each other now, among the geometries not filtered out (a
+        frozen body touches nothing)."""
+        sg_context = self.scene_graph.GetMyContextFromRoot(self.context)
+        query = self.scene_graph.get_query_output_port().Eval(sg_context)
+        inspector = query.inspector()
+        out: set[tuple[str, str]] = set()
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(margin):
+            a = self.plant.GetBodyFromFrameId(inspector.GetFrameId(pair.id_A)).name()
+            b = self.plant.GetBodyFromFrameId(inspector.GetFrameId(pair.id_B)).name()
+            if a != b:
+                out.add((min(a, b), max(a, b)))
+        return out
 
-        Only for a body that nothing can touch (the robot is at another table): it would
-        stay where it rests, and resting contacts are most of what a step costs."""
-        if body in self._frozen:
-            return
-        from pydrake.all import CollisionFilterDeclaration
+    def freeze(self, bodies: set[str]) -> set[str]:
+        """Hold resting bodies where they are and stop computing their contacts; the ones
+        frozen (already or now).
+
+        Only for bodies that nothing can touch (the robot is at another table): they would
+        stay where they rest, and resting contacts are most of what a step costs. A body
+        touching one that moves on stays live: frozen, its contacts filtered out, it would
+        no longer hold up what rests on it (a caddy frozen under parts that had not come to
+        rest yet let them sink through its floor and, thawed, pushed them out through its
+        walls). So bodies that touch are frozen together or not at all, and thawed
+        together (:meth:`thaw`)."""
+        static = {b.name() for b in self.plant.GetBodiesWeldedTo(self.plant.world_body())}
+        pairs = self.touching_pairs()
+        todo = set(bodies)
+        while True:
+            # A candidate touching a body that stays live (the robot included) stays live.
+            blocked = {x for a, b in pairs for x, y in ((a, b), (b, a))
+                       if x in todo and y not in static and y not in todo}
+            if not blocked:
+                break
+            todo -= blocked
+        for body in sorted(todo - set(self._frozen)):
+            self._links[body] = {y for a, b in pairs for x, y in ((a, b), (b, a))
+                                 if x == body and y in todo}
+            self._freeze_one(body)
+        return todo | set(self._frozen)
+
+    def _freeze_one(self, body: str) -> None:
+        from pydrake.all import CollisionFilterDeclaration, GeometrySet
 
         self.plant.GetBodyByName(body).Lock(self.plant_context)
-        from pydrake.all import GeometrySet
-
         sg_context = self.scene_graph.GetMyMutableContextFromRoot(self.context)
         inspector = self.scene_graph.get_query_output_port().Eval(sg_context).inspector()
         everything = GeometrySet(inspector.GetAllGeometryIds())
@@ -233,13 +270,15 @@ class Station:
                 self._geometries(body), everything))
 
     def thaw(self, body: str) -> None:
-        """Let a frozen body move and touch again."""
+        """Let a frozen body move and touch again, and the bodies frozen touching it."""
         fid = self._frozen.pop(body, None)
         if fid is None:
             return
         self.plant.GetBodyByName(body).Unlock(self.plant_context)
         self.scene_graph.collision_filter_manager(
             self.scene_graph.GetMyMutableContextFromRoot(self.context)).RemoveDeclaration(fid)
+        for other in sorted(self._links.pop(body, set())):
+            self.thaw(other)
 
     @property
     def frozen(self) -> frozenset[str]:
@@ -252,6 +291,9 @@ class Station:
         its table within its jitter, the caddy on its table, settled for SETTLE_TIME."""
         self.context.SetTime(0.0)
         plant, pc = self.plant, self.plant_context
+        # From the plant's default state, not the last episode's: a simulation that diverged
+        # left it non-finite, and setting the robot's joints into it fails.
+        plant.SetDefaultState(pc, pc.get_mutable_state())
         start = self.scenario.robot.start
         q = np.zeros(len(ROBOT_JOINTS))
         q[:3] = (start.x, start.y, start.yaw)

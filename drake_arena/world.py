@@ -78,7 +78,9 @@ class ArenaWorld:
         where it is; frozen, it costs the contact solver nothing. Deliver carries the caddy
         with what is in it: those stay live from the caddy station to the inspection table.
         What rides on the tray (the caddy loaded on it, the parts in it) moves with the
-        base: it stays live wherever the robot is, while it drives too.
+        base: it stays live wherever the robot is, while it drives too. Bodies that touch
+        are frozen together or not at all (:meth:`Station.freeze`): a resting caddy stays
+        live under a part placed in it that has not come to rest yet.
         """
         here = self.arena.beliefs.location
         if action in DRIVES:
@@ -97,13 +99,16 @@ class ArenaWorld:
         st, sc = self.arena.station, self.arena.scenario
         tables = [sc.table(sc.station(p).table) for p in places]
         held = set(self.arena.observer.grasped())
+        rest: set[str] = set()
         for body in [p.name for p in st.parts] + [sc.caddy.name]:
             x, y, _ = st.pose(body).translation()
             near = any(math.hypot(x - t.x, y - t.y) < t.length / 2 + NEAR for t in tables)
             if near or body in held or self.arena.observer.riding(body):
                 st.thaw(body)
             elif freeze and (body in st.frozen or st.resting(body)):
-                st.freeze(body)
+                rest.add(body)
+        if rest:
+            st.freeze(rest)
 
     def start(self, init: frozenset[Atom]) -> frozenset[Atom]:
         """The state an episode starts from: as observed, with ``init``'s atoms about
@@ -121,9 +126,11 @@ class ArenaWorld:
         if self.fault is not None:
             return Outcome(state, 0.0, failed, (FAULT,) * len(action.groups))
         st = self.arena.station
-        self.freeze_out_of_reach(action.name, args)
         t0 = st.time
         try:
+            # Freezing asks the scene's geometry what touches: a state that stopped being
+            # finite since the last step shows there first.
+            self.freeze_out_of_reach(action.name, args)
             run(self.arena, args)
         except SkillError as exc:
             # No motion reaches (IK found no pose): the robot stops where it is, and what

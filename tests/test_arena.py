@@ -257,3 +257,46 @@ def test_atoms_are_read_off_the_plant(scenario) -> None:  # type: ignore[no-unty
     assert Atom("hand-empty", ("robot",)) not in grasped
     skills.lift(0.10)
     assert Atom("holding", ("robot", "largegear")) in seen.atoms()
+
+
+def _in_caddy(st: Station, name: str, z: float, *, yaw: float = 0.0, tilt: float = 0.0,
+              drop: float = 0.0) -> None:
+    """Put part ``name`` over the caddy's centre of its near row (where the gears go), its
+    centre ``z`` above the caddy's floor underside, turned by ``tilt`` about the caddy's x
+    axis, falling at ``drop`` m/s."""
+    from pydrake.all import RigidTransform, RollPitchYaw, SpatialVelocity
+
+    X_WC = st.pose("caddy")
+    body = st.plant.GetBodyByName(name)
+    st.plant.SetFreeBodyPose(st.plant_context, body, RigidTransform(
+        X_WC.rotation().multiply(RollPitchYaw(tilt, 0.0, yaw).ToRotationMatrix()),
+        X_WC.multiply(np.array([-0.025, 0.075, z]))))
+    st.plant.SetFreeBodySpatialVelocity(st.plant_context, body,
+                                        SpatialVelocity(np.zeros(3), [0, 0, -drop]))
+
+
+def test_bodies_that_touch_freeze_together(scenario) -> None:  # type: ignore[no-untyped-def]
+    """A resting caddy under a part that has not come to rest stays live: frozen, its
+    contacts filtered out, it would let the part sink through its floor. Bodies frozen
+    together thaw together."""
+    st = Station(scenario, parts=["largegear"])
+    st.reset(np.random.default_rng(5))
+    gear = scenario.part("largegear")
+    floor = scenario.caddy.wall
+    _in_caddy(st, "largegear", floor + gear.size[2] / 2 + 0.003)  # 3 mm above the floor
+    assert st.freeze({"caddy"}) == set() and not st.frozen
+    st.wait(1.0)
+    rest = st.pose("caddy").inverse().multiply(st.pose("largegear").translation())[2]
+    assert rest == pytest.approx(floor + gear.size[2] / 2, abs=0.002)  # on the floor
+    assert st.freeze({"caddy", "largegear"}) == {"caddy", "largegear"} == st.frozen
+    st.wait(0.5)
+    st.thaw("caddy")  # the gear that rests in it comes to life with it
+    assert not st.frozen
+    st.wait(0.5)
+    after = st.pose("caddy").inverse().multiply(st.pose("largegear").translation())[2]
+    assert after == pytest.approx(rest, abs=0.002)
+    # Nothing touches the screw table's part: it freezes on its own.
+    lone = Station(scenario, parts=["screw1"])
+    lone.reset(np.random.default_rng(5))
+    assert lone.freeze({"screw1"}) == {"screw1"}
+

@@ -548,3 +548,8 @@ def test_a_non_finite_simulator_state_ends_the_step_not_the_command(
         assert run.reason == "pre-condition not met: gripper-open(robot)"
     assert [loc for loc, _ in notes] == [f"{FETCH} / 3:opengripper(robot)"]
     assert "non-finite" in notes[0][1] and notes[0][1].startswith("simulator-fault: ")
+    # The next episode on the same station starts from a finite state (its reset set the
+    # robot's joints into the diverged one and failed).
+    st = next(iter(runner.arenas._stations.values()))
+    st.reset(np.random.default_rng([5, 1]))
+    assert np.all(np.isfinite(st.plant.GetPositions(st.plant_context)))
