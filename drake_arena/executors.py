@@ -389,8 +389,11 @@ def deliver(arena: Arena, args: tuple[str, ...]) -> None:
     here = skills.believed(st.commanded())
     R = top_grasp_rotation(float(here[2]))
     skills.set_fingers(arena.scenario.robot.finger_travel)
-    skills.move_to(handle + np.array([0.0, 0.0, ABOVE]), R, squeeze=False)
-    skills.move_to(handle, R, squeeze=False)
+    # Within 0.15 rad of straight down, as place's motions: the handle post is reached with
+    # the torso near its top, and a tighter tolerance left poses the arm has a few
+    # centimetres away unsolved (2 of 9 full caddies' delivers failed that way).
+    skills.move_to(handle + np.array([0.0, 0.0, ABOVE]), R, squeeze=False, angle=0.15)
+    skills.move_to(handle, R, squeeze=False, angle=0.15)
     skills.set_fingers(0.0)
     skills.lift(0.10)
     if max(st.robot_positions()[FINGERS]) < EMPTY:
