@@ -20,10 +20,11 @@ The parameters (docs/standin.md explains each):
   8–30 s; a top grasp takes 8 s longer. The tall, heavy large gear slips out of a side grasp;
   the flat gearbox parts are hard to take from above.
 - ``openGripper``/``closeGripper``: the 0.05 m stroke at 0.05 m/s.
-- ``place``/``deliver``: placing into a compartment; grasping the caddy and driving it to the
-  inspection station. ``load-caddy``, ``place-onboard``, ``deliver-onboard``: the caddy taken
-  along on the robot's base, parts placed into it at their stations (a less reliable reach),
-  the loaded caddy driven to inspection.
+- ``place``/``deliver``: placing into a compartment (never knocking out a part already in
+  the caddy); grasping the caddy and driving it to the inspection station. ``load-caddy``,
+  ``place-onboard``, ``deliver-onboard``: the caddy taken along on the robot's base, parts
+  placed into it at their stations (a less reliable reach), the loaded caddy driven to
+  inspection.
 """
 
 from __future__ import annotations
@@ -93,6 +94,8 @@ LONG_ROUTE = (0.998, 1.8)
 DELIVER_SUCCESS = 0.9
 LOAD_SUCCESS = 0.95  # grasping the caddy and setting it on the base
 ONBOARD_PLACE = 0.97  # placing into the caddy on the base: an awkward reach
+KEEP = 1.0  # a place keeps the parts already in the caddy there: the stand-in never knocks
+# one out
 
 
 def drive_time(a: str, b: str, speed: float, detour: float, rng: np.random.Generator) -> float:
@@ -138,7 +141,8 @@ class StandinWorld:
         ok: list[bool] = []
         modes: list[str | None] = []
         for g, p in zip(action.groups, p_groups, strict=True):
-            good = bool(self.rng.random() < p)
+            # A group that cannot fail draws nothing (the draws of the others stay as they were).
+            good = p >= 1.0 or bool(self.rng.random() < p)
             mode = None
             if good:
                 state = apply(state, ground_conj(g.literals, b))
@@ -189,14 +193,14 @@ class StandinWorld:
             return [0.99], 2.0 + float(rng.gamma(4.0, 0.1))
         if name == "place":
             assert part is not None
-            return [part.place], 10.0 + float(rng.gamma(6.0, 0.4))
+            return [part.place, KEEP], 10.0 + float(rng.gamma(6.0, 0.4))
         if name == "deliver":
             return [DELIVER_SUCCESS], 40.0 + float(rng.gamma(9.0, 0.6))
         if name == "load-caddy":
             return [LOAD_SUCCESS], 20.0 + float(rng.gamma(9.0, 0.5))
         if name == "place-onboard":
             assert part is not None
-            return [part.place * ONBOARD_PLACE], 13.0 + float(rng.gamma(6.0, 0.4))
+            return [part.place * ONBOARD_PLACE, KEEP], 13.0 + float(rng.gamma(6.0, 0.4))
         if name == "deliver-onboard":
             # Driving the loaded caddy over and setting it down: no grasp at the kit station.
             drive = drive_time(args[2], "inspection", 0.2, SHORT_ROUTE[1], rng)

@@ -53,8 +53,9 @@ class Observer:
         self.agent = agent
         self.caddy = caddy
         self.beliefs = Beliefs()
-        # Every part seen in the caddy so far this episode: one that is not in it any more,
-        # and not in the hand, has spilled out of it.
+        # The parts in the caddy when the action now running began (:meth:`begin`): one
+        # that is not in it any more, and not in the hand, has spilled out of it during
+        # that action. A spill belongs to the action that caused it, not to every later one.
         self.was_in: set[str] = set()
         # Where the robot believes its base is (x, y, yaw), None where it really is.
         self.base_belief = base_belief or (lambda: None)
@@ -73,6 +74,13 @@ class Observer:
         cb, sb = math.cos(belief[2]), math.sin(belief[2])
         return np.array([belief[0] + cb * rel[0] - sb * rel[1],
                          belief[1] + sb * rel[0] + cb * rel[1], p_W[2]])
+
+    def begin(self) -> None:
+        """An action begins: what is in the caddy now is what it may spill."""
+        st = self.station
+        grasped = set(self.grasped())
+        self.was_in = {p.name for p in st.parts if p.name not in grasped
+                       and self._in_caddy(st.pose(p.name).translation())}
 
     def _touching(self, a: str, b: str) -> bool:
         return self.station.touching(a, b) is not None
@@ -136,7 +144,6 @@ class Observer:
                 out.add(Atom("knocked-over", (part.name,)))
             if part.name not in grasped and self._in_caddy(p):
                 out.add(Atom("in", (part.name, self.caddy)))
-                self.was_in.add(part.name)
             elif part.name in self.was_in and part.name not in grasped:
                 out.add(Atom("spilled", (self.caddy,)))
         if self._caddy_on("inspection_table"):

@@ -131,6 +131,7 @@ class ArenaWorld:
             # Freezing asks the scene's geometry what touches: a state that stopped being
             # finite since the last step shows there first.
             self.freeze_out_of_reach(action.name, args)
+            self.arena.observer.begin()
             run(self.arena, args)
         except SkillError as exc:
             # No motion reaches (IK found no pose): the robot stops where it is, and what

@@ -120,3 +120,24 @@ def test_place_and_deliver_are_learned_by_what_the_caddy_holds(fetchit: Domain) 
     assert full > some and len(some) == 1 and len(full) == 2
     assert {f.name for f in deliver.failures} == {"caddy-grasp", "off-station",
                                                   "caddy-off-table", "spilled"}
+
+
+def test_a_place_that_knocks_a_part_out_is_that_places_failure(fetchit: Domain) -> None:
+    """place has two success groups: the part put into the caddy, and the parts already in it
+    kept there; a part knocked out fails the second with `knocked-out`, whatever became of the
+    part placed. So deliver, which starts from the caddy as it is, is not charged with it."""
+    from selfassess.domains.model import binding_of, ground_conj
+
+    for name in ("place", "place-onboard"):
+        place = fetchit.actions[name]
+        assert [g.name for g in place.groups] == ["put", "keep"], name
+        assert [f.name for f in place.failures_of("keep")] == ["knocked-out"], name
+        args = ("robot", "smallgear", "caddy")
+        b = binding_of(place.params, args)
+        after = frozenset({Atom("in", ("smallgear", "caddy")), Atom("hand-empty", ("robot",)),
+                           Atom("gripper-open", ("robot",)), Atom("spilled", ("caddy",))})
+        put, keep = (all(lit.holds(after) for lit in ground_conj(g.literals, b))
+                     for g in place.groups)
+        assert put and not keep, name
+        (mode,) = place.failures_of("keep")
+        assert all(lit.holds(after) for lit in ground_conj(mode.literals, b)), name

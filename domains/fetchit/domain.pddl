@@ -29,7 +29,8 @@
     (caddy-loaded ?a - agent ?c - container)
     (dropped ?p - part)
     (knocked-over ?p - part)
-    ; a part that was in the container is not any more (it fell out on the way)
+    ; a part that was in the container when the last action began is not any more (that
+    ; action knocked it out, or it fell out on the way)
     (spilled ?c - container))
 
   ; find(agent, object): perceive the part at the station the robot stands at.
@@ -111,7 +112,8 @@
   ; caddy holds no part yet. A part lowered beside others meets their tops and the fingers'
   ; room is theirs too, so the robot learns the empty caddy apart: a place into an empty
   ; caddy holds two disjuncts (the grasp's, and the grasp's with the caddy empty), into an
-  ; occupied one the grasp's alone.
+  ; occupied one the grasp's alone. The parts already in the caddy stay in it (not spilled):
+  ; one that the part lowered, or the hand, knocks out is this place's failure.
   (:action place
     :parameters (?a - agent ?p - part ?c - container)
     :precondition (or (and (holding ?a ?p) (at ?a ?c) (not (caddy-loaded ?a ?c))
@@ -129,7 +131,8 @@
                            (not (in largegear ?c)) (not (in gearboxtop ?c))
                            (not (in gearboxbottom ?c))))
     :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p))
-                 (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)))
+                 (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)
+                 (not (spilled ?c))))
 
   ; The other way to assemble: take the caddy along on the robot's base, place each part into
   ; it at the part's own station, and drive the loaded caddy to inspection at the end.
@@ -142,7 +145,8 @@
     :parameters (?a - agent ?p - part ?c - container)
     :precondition (and (holding ?a ?p) (at ?a ?p) (caddy-loaded ?a ?c))
     :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p))
-                 (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)))
+                 (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)
+                 (not (spilled ?c))))
 
   (:action deliver-onboard
     :parameters (?a - agent ?c - container ?from - location)
