@@ -294,8 +294,11 @@ def test_a_part_moved_after_find_is_a_missed_grasp(arenas: Arenas, fetchit: Doma
     assert Atom("see", ("robot", "largegear")) not in out.state  # it is not where it was seen
     assert Atom("hand-empty", ("robot",)) in out.state
     assert Atom("gripper-open", ("robot",)) not in out.state
+    # Where the hand closed, against the gear where the robot would see it (the grasp point
+    # is planned from the believed base: both in its frame).
     tip = arena.skills.gripper_pose().multiply(P_GQ)
-    assert np.linalg.norm(tip[:2] - st.pose("largegear").translation()[:2]) > 0.08
+    gear = arena.observer.as_believed(st.pose("largegear").translation())
+    assert np.linalg.norm(tip[:2] - gear[:2]) > 0.08
 
 
 def test_place_and_deliver_perceive_where_the_caddy_is(arenas: Arenas, fetchit: Domain,
