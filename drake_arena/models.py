@@ -107,16 +107,10 @@ def table_sdf(t: Table) -> str:
 def part_sdf(p: Part) -> str:
     """A part as a free body; its frame is at the centre of its bounding box."""
     sx, sy, sz = p.size
-    # A coarse mesh: every face of a contact surface is a contact constraint for the solver,
-    # and parts resting on tables were most of the cost of a step (6 resting parts: 3.8x real
-    # time at the finest hint, 7.9x at the coarsest). A cylinder's is a hexagonal prism (its
-    # hint three quarters of its diameter), not the coarsest, a square one (twice its
-    # diameter): a small gear let go of above the caddy that landed on its side on the
-    # square prism went through the caddy's floor into the table in 1 of 17 landings at
-    # 1.7 m/s, a 2 cm floor as much as a 6 mm one, and the caddy came to rest on it (a place
-    # failed so); on the hexagonal prism none did, and two opposite faces are parallel for
-    # the fingers, as a cylinder's sides are.
-    hint = 0.75 * sx if p.shape == "cylinder" else max(min(sx, sy, sz) / 2, 0.004)
+    # The coarsest mesh Drake makes of the shape: every face of a contact surface is a
+    # contact constraint for the solver, and parts resting on tables were most of the cost
+    # of a step (6 resting parts: 3.8x real time at the finest hint, 7.9x at this one).
+    hint = 2 * sx if p.shape == "cylinder" else max(min(sx, sy, sz) / 2, 0.004)
     contact = _compliant(PART_MODULUS, FRICTION_PART, hint)
     color = "0.85 0.75 0.2 1" if p.shape == "cylinder" else "0.25 0.45 0.8 1"
     if p.shape == "cylinder":

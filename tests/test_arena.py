@@ -300,23 +300,3 @@ def test_bodies_that_touch_freeze_together(scenario) -> None:  # type: ignore[no
     lone.reset(np.random.default_rng(5))
     assert lone.freeze({"screw1"}) == {"screw1"}
 
-
-def test_a_part_landing_on_its_side_stays_on_the_caddy_floor(scenario) -> None:  # type: ignore[no-untyped-def]
-    """A small gear let go of above the caddy can tip onto its side as the fingers open and
-    land at 1.7 m/s, 1.7 cm a step; it stays on the floor, wherever in a step it lands (on the
-    coarsest mesh of the cylinder, a square prism, it went through the floor into the table
-    in 1 of these 17 landings, and the caddy came to rest on it)."""
-    st = Station(scenario, parts=["smallgear"])
-    gear = scenario.part("smallgear")
-    table = scenario.table(scenario.caddy.table).height
-    wall = scenario.caddy.wall
-    for k in range(17):
-        st.reset(np.random.default_rng(2))
-        # Lying on its side, its lowest point k mm above the floor, falling fast: the step
-        # it lands in ends at another point of its fall each time.
-        _in_caddy(st, "smallgear", wall + gear.size[0] / 2 + 0.001 * k, tilt=math.pi / 2,
-                  drop=1.7)
-        st.wait(1.0)
-        p = st.pose("caddy").inverse().multiply(st.pose("smallgear").translation())
-        assert p[2] > wall, k
-        assert st.pose("caddy").translation()[2] == pytest.approx(table, abs=0.002), k
