@@ -74,11 +74,34 @@ class GroundTask:
         # Fresh containers: pyperplan's grounding adds the constants to the objects.
         problem = Problem(self.name, domain, dict(self.objects), list(self.init),
                           list(self.goal))
-        task = _ground(problem)
+        task = _numbered(_ground(problem))
         found = _search(task, SEARCHES[self.search], HEURISTICS[self.heuristic](task))
         if found is None:
             return None
         return tuple(op.name[1:-1].split(" ")[0] for op in found)
+
+
+def _numbered(task: Any) -> Any:
+    """``task`` with its facts numbered in sorted order, searched as it is searched.
+
+    pyperplan's facts are strings in sets, and its heuristics break ties between equally
+    distant facts in the order they come out of those sets; a string's hash, and with it
+    that order, changes from one Python process to the next (``PYTHONHASHSEED``). With
+    string facts one process in six found another set of candidates for the large gear;
+    an integer hashes to itself, so numbered facts come out of their sets in one order in
+    every process, and the same problem gives the same plans everywhere.
+    """
+    from pyperplan.task import Operator, Task
+
+    number = {f: i for i, f in enumerate(sorted(task.facts))}
+
+    def facts(of: Any) -> frozenset[int]:
+        return frozenset(sorted(number[f] for f in of))
+
+    ops = [Operator(op.name, facts(op.preconditions), facts(op.add_effects),
+                    facts(op.del_effects)) for op in task.operators]
+    return Task(task.name, set(range(len(number))), facts(task.initial_state),
+                facts(task.goals), ops)
 
 
 def searchable(params: Mapping[str, Any]) -> bool:

@@ -5,7 +5,7 @@
 assesses the paper's two tasks from the shipped default experience under both semantics
 (strict and monitor), ranks the candidate plans of the assemble goal and of fetching the
 large gear, with pinned seeds, and writes ``tests/data/regression.json``. The large gear's
-ranking holds a pair of candidates (the side grasp, and the long carry) whose gap is far wider
+ranking holds a pair of candidates (the first, and the long carry) whose gap is far wider
 than the noise of its runs: the winner check always has something to hold.
 Remake it only when a change of behaviour is meant (new training data, a new model), and say
 so in the commit.

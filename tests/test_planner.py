@@ -86,6 +86,30 @@ def test_each_engine_plans_validly(engine: str, largegear: Problem) -> None:
         assert all(n in largegear.domain.actions for n, _ in c.steps)
 
 
+def test_candidates_are_the_same_in_every_process() -> None:
+    # pyperplan breaks ties between equally distant facts in the order its sets of strings
+    # give them, which changes with the process's hash seed: under PYTHONHASHSEED=0 the
+    # large gear's four candidates were another set than under 1 to 5.
+    script = textwrap.dedent("""
+        import os, sys
+        from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+        from selfassess.planner.candidates import candidates
+        from selfassess.planner.engines import engine_spec, prepare
+        domain = load_domain(bundled_domain_dir())
+        p = load_problem(domain, os.path.join(os.path.dirname(domain.domain_path),
+                                              "problems", "fetch-largegear.pddl"))
+        spec = engine_spec("pyperplan")
+        print(repr([c.steps for c in candidates(p, spec, prepare(p, spec), k=4).plans]))
+        """)
+    out = {seed: subprocess.run([sys.executable, "-c", script], check=True, text=True,
+                                capture_output=True,
+                                env={**os.environ, "PYTHONHASHSEED": str(seed),
+                                     "SELFASSESS_CACHE": "off"}).stdout
+           for seed in (0, 1)}
+    assert out[0].count("place") == 4
+    assert out[0] == out[1]
+
+
 @pytest.mark.parametrize("engine,k", [("fast-downward", 1), ("symk", 4)])
 def test_engines_work_in_a_directory_of_their_own(engine: str, k: int, largegear: Problem,
                                                    tmp_path: Path,
