@@ -149,16 +149,11 @@ def train(problem: Problem, episodes: list[Episode], store: Store,
         for ep in episodes:
             if ep.id not in todo_ids:
                 progress(ep, None)
-    if ray is not None:
-        if worlds is None:
-            raise ValueError("training on Ray needs the worlds each worker makes")
-        return _train_ray(todo, store, worlds, workers, ray, seed=seed, source=source,
-                          mode=mode, tag=tag, progress=progress)
-    if workers > 1:
+    if ray is not None or workers > 1:
         if worlds is None:
             raise ValueError("parallel training needs the worlds each worker makes")
-        return _train_parallel(todo, store, worlds, workers, seed=seed, source=source,
-                               mode=mode, tag=tag, progress=progress)
+        return _train_workers(todo, store, worlds, workers, ray, seed=seed, source=source,
+                              mode=mode, tag=tag, progress=progress)
     if make_world is None:
         if worlds is None:
             raise ValueError("training needs make_world or worlds")
@@ -223,114 +218,47 @@ class Worlds:
         return standin_world
 
 
-# One worker process's state: its problem and world maker, built once by _init_worker.
-_WORKER: dict[str, Any] = {}
+@dataclass(frozen=True)
+class _Worker:
+    """One worker's state: its problem and world maker, built once (:func:`_init_worker`)."""
+
+    problem: Problem
+    make: Callable[[np.random.Generator, Task], World]
+    seed: int
+    source: str
+    mode: Mode
+    tag: str
 
 
-def _init_worker(worlds: Worlds, seed: int, source: str, mode: Mode, tag: str) -> None:
+def _init_worker(worlds: Worlds, seed: int, source: str, mode: Mode, tag: str) -> _Worker:
     problem = worlds.load()
-    _WORKER.update(problem=problem, make=worlds.maker(problem), seed=seed, source=source,
-                   mode=mode, tag=tag)
+    return _Worker(problem, worlds.maker(problem), seed, source, mode, tag)
 
 
-def _work(ep: Episode) -> tuple[Episode, list[Observation], Run]:
-    w = _WORKER
-    problem: Problem = w["problem"]
-    rng = np.random.default_rng([w["seed"], ep.index])
-    world = w["make"](rng, parse_task(ep.task, problem))
+def _work(w: _Worker, ep: Episode) -> tuple[Episode, list[Observation], Run]:
+    rng = np.random.default_rng([w.seed, ep.index])
+    world = w.make(rng, parse_task(ep.task, w.problem))
     out: list[Observation] = []
-    run = run_episode(problem, ep, world, out.append, source=w["source"], mode=w["mode"],
-                      tag=w["tag"])
+    run = run_episode(w.problem, ep, world, out.append, source=w.source, mode=w.mode,
+                      tag=w.tag)
     return ep, out, run
 
 
-def _commit(store: Store, done: tuple[Episode, list[Observation], Run],
-            progress: Callable[[Episode, Run | None], None] | None) -> bool:
-    """Commit a finished episode's observations in one transaction and tell ``progress``;
-    whether it added any."""
-    ep, observations, run = done
-    inserted, _ = store.add_many(observations)
-    if progress is not None:
-        progress(ep, run)
-    return bool(inserted > 0)
+def _train_workers(todo: list[Episode], store: Store, worlds: Worlds, workers: int,
+                   ray: str | None, *, seed: int, source: str, mode: Mode, tag: str,
+                   progress: Callable[[Episode, Run | None], None] | None) -> int:
+    from selfassess.assess.parallel import run_parallel
 
+    ran = [0]
 
-def _train_parallel(todo: list[Episode], store: Store, worlds: Worlds,
-                    workers: int, *, seed: int, source: str, mode: Mode, tag: str,
-                    progress: Callable[[Episode, Run | None], None] | None) -> int:
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+    def commit(done: tuple[Episode, list[Observation], Run]) -> None:
+        # A finished episode's observations, in one transaction.
+        ep, observations, run = done
+        inserted, _ = store.add_many(observations)
+        ran[0] += inserted > 0
+        if progress is not None:
+            progress(ep, run)
 
-    # Spawned, not forked: a fork would copy a parent's Drake and its threads mid-state.
-    ctx = multiprocessing.get_context("spawn")
-    ran = 0
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(worlds, seed, source, mode, tag)) as pool:
-        # A few episodes queued per worker: enough to keep each busy, few enough that an
-        # interruption loses little queued work.
-        queue = iter(todo)
-        pending: set[Future[tuple[Episode, list[Observation], Run]]] = set()
-        for ep in queue:
-            pending.add(pool.submit(_work, ep))
-            if len(pending) >= 2 * workers:
-                break
-        try:
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    ran += _commit(store, fut.result(), progress)
-                    nxt = next(queue, None)
-                    if nxt is not None:
-                        pending.add(pool.submit(_work, nxt))
-        except BaseException:
-            # What finished is committed; what is queued is dropped, not waited for.
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-    return ran
-
-
-class _EpisodeRunner:
-    """A Ray actor's state: one worker's worlds, built once, and the episodes it runs."""
-
-    def __init__(self, worlds: Worlds, seed: int, source: str, mode: Mode, tag: str) -> None:
-        _init_worker(worlds, seed, source, mode, tag)
-
-    def run(self, ep: Episode) -> tuple[Episode, list[Observation], Run]:
-        """Execute one episode; its observations and its run."""
-        return _work(ep)
-
-
-def _train_ray(todo: list[Episode], store: Store, worlds: Worlds, workers: int,
-               address: str, *, seed: int, source: str, mode: Mode, tag: str,
-               progress: Callable[[Episode, Run | None], None] | None) -> int:
-    try:
-        import ray
-    except ImportError:
-        raise RuntimeError("--ray needs Ray: pip install 'selfassess[ray]'") from None
-    started = not ray.is_initialized()
-    if started:
-        # auto: the cluster $RAY_ADDRESS names, or a new local one; else that address.
-        ray.init(address=None if address == "auto" else address, log_to_driver=False,
-                 include_dashboard=False)
-    try:
-        n = workers if workers > 1 else max(1, int(ray.cluster_resources().get("CPU", 1)))
-        actor = ray.remote(num_cpus=1)(_EpisodeRunner)
-        runners: list[Any] = [actor.remote(worlds, seed, source, mode, tag) for _ in range(n)]
-        queue = iter(todo)
-        pending: dict[Any, Any] = {}
-        for runner in runners:  # one episode in flight an actor, the next sent as it ends
-            ep = next(queue, None)
-            if ep is not None:
-                pending[runner.run.remote(ep)] = runner
-        ran = 0
-        while pending:
-            [ref], _ = ray.wait(list(pending), num_returns=1)
-            runner = pending.pop(ref)
-            ran += _commit(store, ray.get(ref), progress)
-            nxt = next(queue, None)
-            if nxt is not None:
-                pending[runner.run.remote(nxt)] = runner
-        return ran
-    finally:
-        if started:
-            ray.shutdown()
+    run_parallel(todo, _work, commit, init=_init_worker,
+                 initargs=(worlds, seed, source, mode, tag), workers=workers, ray=ray)
+    return ran[0]

@@ -117,6 +117,21 @@ def engine_option(f: Callable[..., Any]) -> Callable[..., Any]:
                         "interpreter, one run at a time (the executable specification).")(f)
 
 
+RAY_HELP = ("Run the episodes on a Ray cluster: 'auto' joins the one $RAY_ADDRESS names or "
+            "starts one on this machine; ADDRESS joins that cluster (its nodes need "
+            "selfassess installed; the database stays here). docs/scale.md.")
+
+
+def workers_options(workers_help: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """--workers (its help ``workers_help``) and --ray: episodes in parallel
+    (:func:`selfassess.assess.parallel.run_parallel`)."""
+    def options(f: Callable[..., Any]) -> Callable[..., Any]:
+        f = click.option("--ray", "ray_address", metavar="auto|ADDRESS", help=RAY_HELP)(f)
+        return click.option("--workers", type=click.IntRange(min=1), default=1,
+                            show_default=True, help=workers_help)(f)
+    return options
+
+
 def load(domain_path: str | None, problem_path: str | None, *,
          task: str | None = None) -> tuple[Domain, Problem]:
     """The domain and the problem the user chose, or the defaults. With ``task``, its names

@@ -31,6 +31,7 @@ from selfassess.cli.common import (
     load,
     pooling_option,
     runs_type,
+    workers_options,
 )
 from selfassess.cli.execute import Episodes, task_or_plan
 from selfassess.domains.files import write_lines
@@ -91,35 +92,44 @@ class EpisodeSpec:
     label: str
 
 
-# A worker process's episode runner, built once (its stations with it) by _init_worker.
-_WORKER: dict[str, Any] = {}
+@dataclass(frozen=True)
+class _Worker:
+    """A worker's state: its episode runner, built once (its stations with it)."""
+
+    spec: EpisodeSpec
+    runner: Episodes
 
 
-def _init_worker(spec: EpisodeSpec) -> None:
+def _init_worker(spec: EpisodeSpec) -> _Worker:
     domain, problem = load(spec.domain_path, spec.problem_path)
     parsed = task_or_plan(spec.task, spec.plan, problem)
-    _WORKER.update(spec=spec, runner=Episodes(domain, problem, parsed, backend="drake",
-                                              mode=spec.mode,  # type: ignore[arg-type]
-                                              tag=EVAL_TAG))
+    return _Worker(spec, Episodes(domain, problem, parsed, backend="drake",
+                                  mode=spec.mode,  # type: ignore[arg-type]
+                                  tag=EVAL_TAG))
 
 
-def _work(seed: int, i: int, episode: str) -> tuple[int, str, list[Observation], Any, float]:
+def _work(w: _Worker, item: tuple[int, int, str]
+          ) -> tuple[int, str, list[Observation], Any, float]:
     from selfassess.assess.compare import RunRecord
 
+    seed, i, episode = item
     out: list[Observation] = []
-    run, wall, _ = _WORKER["runner"].run(np.random.default_rng([seed, i]), record=out.append,
-                                         episode=episode)
-    return i, episode, out, RunRecord.of(_WORKER["spec"].label, run).to_json(), wall
+    run, wall, _ = w.runner.run(np.random.default_rng([seed, i]), record=out.append,
+                                episode=episode)
+    return i, episode, out, RunRecord.of(w.spec.label, run).to_json(), wall
 
 
 def _execute(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs: int,
              seed: int, mode: str, out_dir: str, quiet: bool, workers: int = 1,
-             spec: EpisodeSpec | None = None) -> list[dict[str, Any]]:
+             ray: str | None = None, spec: EpisodeSpec | None = None
+             ) -> list[dict[str, Any]]:
     """The actual side: ``runs`` episodes in the arena, each stored as it finishes; those a
     previous call stored are not run again. Returns the runs' records, in order. With
     ``workers`` > 1 (and the ``spec`` they rebuild the task from), that many processes
-    execute episodes at once, each building its stations once; an episode's observations
-    are committed together as it ends, and the records are those of one process."""
+    execute episodes at once, each building its stations once (``ray``: actors on that Ray
+    cluster, as :func:`~selfassess.assess.parallel.run_parallel` says); an episode's
+    observations are committed together as it ends, and the records are those of one
+    process."""
     from selfassess.assess.compare import RunRecord
 
     runs_path = os.path.join(out_dir, "actual.jsonl")
@@ -139,23 +149,16 @@ def _execute(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs
                        err=True)
 
     with ExperienceStore(os.path.join(out_dir, "eval.db"), domain=domain_tag(domain)) as store:
-        if workers > 1 and spec is not None and len(todo) > 1:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor, as_completed
+        if (workers > 1 or ray is not None) and spec is not None and len(todo) > 1:
+            from selfassess.assess.parallel import run_parallel
 
-            # Spawned, not forked: a fork would copy this process's Drake mid-state.
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
-                                     mp_context=multiprocessing.get_context("spawn"),
-                                     initializer=_init_worker, initargs=(spec,)) as pool:
-                futures = [pool.submit(_work, seed, i, f"{prefix}-{i:04d}") for i in todo]
-                try:
-                    for fut in as_completed(futures):
-                        i, episode, observations, rec, wall = fut.result()
-                        store.add_many(observations)  # the episode's, all or none
-                        finished(i, episode, {**rec, "episode": episode, "wall_seconds": wall})
-                except BaseException:
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    raise
+            def commit(result: tuple[int, str, list[Observation], Any, float]) -> None:
+                i, episode, observations, rec, wall = result
+                store.add_many(observations)  # the episode's, all or none
+                finished(i, episode, {**rec, "episode": episode, "wall_seconds": wall})
+
+            run_parallel([(seed, i, f"{prefix}-{i:04d}") for i in todo], _work, commit,
+                         init=_init_worker, initargs=(spec,), workers=workers, ray=ray)
             return [done[f"{prefix}-{i:04d}"] for i in range(runs)]
         runner = Episodes(domain, problem, parsed, backend="drake", mode=mode,  # type: ignore[arg-type]
                           tag=EVAL_TAG)
@@ -174,8 +177,9 @@ def _execute(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs
 
 def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs: int,
                   seed: int, mode: str, out_dir: str, side: ExpectedSide,
-                  quiet: bool, workers: int = 1, task: str | None = None,
-                  plan: str | None = None) -> tuple[dict[str, Any], str]:
+                  quiet: bool, workers: int = 1, ray: str | None = None,
+                  task: str | None = None, plan: str | None = None
+                  ) -> tuple[dict[str, Any], str]:
     """Evaluate one task (or plan) into ``out_dir``, resuming: simulate it from experience,
     execute it ``runs`` times in the arena, compare, and write the figures and report.html.
     Returns the evaluation (``selfassess.evaluation/1``) and where its two sides came from."""
@@ -196,7 +200,7 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
     spec = EpisodeSpec(os.path.abspath(domain.domain_path), os.path.abspath(problem.path),
                        task, plan and os.path.abspath(plan), mode, label)
     mine = _execute(domain, problem, parsed, label, runs=runs, seed=seed, mode=mode,
-                    out_dir=out_dir, quiet=quiet, workers=workers, spec=spec)
+                    out_dir=out_dir, quiet=quiet, workers=workers, ray=ray, spec=spec)
     actual_runs = [RunRecord(label, r["success"], float(r["duration"]), r["failure_location"],
                              r["root_cause"]) for r in mine]
     result = compare(expected, actual_runs)
@@ -250,9 +254,9 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
 @click.option("--posterior", "posterior_draws", type=click.IntRange(min=0), default=100,
               show_default=True,
               help="Posterior draws for the interval the experience allows (0: none).")
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Execute the arena episodes in this many processes at once, each building "
-              "its stations once (the same runs as one process).")
+@workers_options("Execute the arena episodes in this many processes at once (or Ray actors "
+                 "with --ray), each building its stations once (the same runs as one "
+                 "process).")
 @engine_option
 @pooling_option
 @domain_options
@@ -260,7 +264,7 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
 def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
              suite_name: str | None, suite_runs: int | None, actual: int, simulations: int,
              seed: int, mode: str, db: str, out_dir: str, as_json: bool,
-             posterior_draws: int, workers: int, engine: str,
+             posterior_draws: int, workers: int, ray_address: str | None, engine: str,
              domain_path: str | None, problem_path: str | None) -> None:
     """Simulate TASK from experience and execute it in the Drake arena; compare the two as
     the paper's Tables III and IV do. With --suite, every task of a calibration suite."""
@@ -272,7 +276,8 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
 
         _suite_alone(ctx)
         run_suite(suite_name, out_dir=out_dir, side=side, cap=suite_runs,
-                  domain_path=domain_path, as_json=as_json, workers=workers)
+                  domain_path=domain_path, as_json=as_json, workers=workers,
+                  ray=ray_address)
         return
     if suite_runs is not None:
         raise click.UsageError("--suite-runs goes with --suite")
@@ -281,7 +286,8 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
     label = f"plan {plan_path}" if plan_path else str(parsed)
     result, where = evaluate_task(domain, problem, parsed, label, runs=actual, seed=seed,
                                   mode=mode, out_dir=out_dir, side=side, quiet=as_json,
-                                  workers=workers, task=None if plan_path else task,
+                                  workers=workers, ray=ray_address,
+                                  task=None if plan_path else task,
                                   plan=plan_path)
     if as_json:
         emit_json(result)

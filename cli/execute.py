@@ -28,6 +28,7 @@ from selfassess.cli.common import (
     load,
     pooling_option,
     runs_type,
+    workers_options,
 )
 from selfassess.domains.files import write_text
 from selfassess.domains.identity import domain_tag
@@ -484,6 +485,151 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
         os.fsync(f.fileno())
 
 
+@dataclass(frozen=True)
+class ExecuteSpec:
+    """What builds ``execute``'s episodes, by name only, so that a worker process (or a Ray
+    actor) builds them again as this process does: the domain and problem files, the task
+    or the plan file, the world and the semantics, the seed and the ``stamp`` that names
+    the episodes, where observations are recorded (``db``) and what re-assessments and
+    replans learn from (``experience``), the recovery, the monitor's runs and alerts, and
+    the model's pooling."""
+
+    domain_path: str | None
+    problem_path: str | None
+    task: str | None
+    plan: str | None
+    label: str
+    backend: str
+    mode: Mode
+    tag: str
+    seed: int
+    stamp: str
+    db: str | None
+    experience: str | None
+    recover: str
+    replan_below: float | None
+    max_replans: int
+    monitor_runs: int
+    surprise: float
+    duration_percentile: float
+    alert_below: float | None
+    alert_drop: float
+    deadline: float | None
+    save_runs: bool
+    pooling: str
+
+    def episode(self, i: int) -> str:
+        """The name of episode ``i``."""
+        return f"execute-{self.backend}-{self.seed}-{i}-{self.stamp}"
+
+
+def _recovery_and_events(spec: ExecuteSpec, problem: Problem, parsed: Task,
+                         events_path: str | None) -> tuple[Recovery | None, Events | None]:
+    """The recovery the options ask for, and the re-assessment (None: neither --events nor
+    --replan-below asks for one)."""
+    cannot: frozenset[str] = frozenset()
+    if spec.backend == "drake":
+        from selfassess.drake_arena.executors import REGISTRY
+
+        cannot = frozenset(a for a in problem.domain.actions if a not in REGISTRY)
+    recovery = recovery_of(spec.recover, spec.replan_below, spec.max_replans,
+                           Replanner(spec.experience, without=cannot, runs=spec.monitor_runs,
+                                     seed=spec.seed, mode=spec.mode))
+    if events_path is None and spec.replan_below is None:
+        return recovery, None
+    from selfassess.assess.deviation import Thresholds
+    from selfassess.assess.monitor import Alerts
+
+    alerts = Alerts(Thresholds(spec.surprise, spec.duration_percentile), spec.alert_below,
+                    spec.alert_drop, spec.deadline)
+    return recovery, Events(events_path, problem, parsed, spec.experience, mode=spec.mode,
+                            runs=spec.monitor_runs, seed=spec.seed, alerts=alerts,
+                            live=events_path is not None)
+
+
+@dataclass(frozen=True)
+class Finished:
+    """An executed episode, as the process that records it needs it: its run, its
+    observations, its document (``selfassess.execution/1`` with its episode and
+    switches), its ``--save-runs`` line (None: not asked for) and its switches' lines."""
+
+    index: int
+    run: Run
+    observations: list[Observation]
+    doc: dict[str, Any]
+    line: dict[str, Any] | None
+    switches: list[str]
+
+
+def _episode(spec: ExecuteSpec, parsed: Task, runner: Episodes, events: Events | None,
+             i: int, *, record: Callable[[Observation], Any] | None = None,
+             say: Callable[[str], None] | None = None,
+             replay_path: str | None = None) -> Finished:
+    """Execute episode ``i``, seeded by (seed, i); ``record`` gets each observation as it
+    finishes, ``say`` each switch's line as it happens (unless a live event line says it)."""
+    episode = spec.episode(i)
+    seen: list[Observation] = []
+
+    def observed(obs: Observation) -> Any:
+        if record is not None:
+            record(obs)  # committed before the next action starts
+        r = None
+        if events is not None:
+            if not seen:  # the episode's start state is known once it runs
+                events.begin(runner.start, episode)
+            r = events.observe(obs)
+        seen.append(obs)
+        return r
+
+    def switched(sw: Switch) -> None:
+        if events is not None:
+            if not seen:
+                events.begin(runner.start, episode)
+            events.switch(sw)
+        if say is not None and (events is None or not events.live):
+            say(f"  {sw.line()}")  # else the live line said it
+
+    run, wall, notes = runner.run(np.random.default_rng([spec.seed, i]), record=observed,
+                                  episode=episode, replay_path=replay_path,
+                                  switched=switched)
+    if events is not None and not seen:  # nothing ran: the start is all there is
+        events.begin(runner.start, episode)
+    line = run_line(spec.label, parsed, run, runner, seen, seed=spec.seed,
+                    episode=episode) if spec.save_runs else None
+    doc = execution_json(spec.label, spec.backend, spec.seed, spec.mode, run, wall, seen,
+                         spec.db, replay_path, notes)
+    doc["episode"] = episode
+    doc["switches"] = [sw.to_json() for sw in runner.switches]
+    return Finished(i, run, seen, doc, line, [f"  {sw.line()}" for sw in runner.switches])
+
+
+@dataclass(frozen=True)
+class _Worker:
+    """A worker's state, built once: its runner (a Drake arena's stations with it) and
+    its re-assessment."""
+
+    spec: ExecuteSpec
+    parsed: Task
+    runner: Episodes
+    events: Events | None
+
+
+def _init_worker(spec: ExecuteSpec) -> _Worker:
+    from selfassess.assess.pooling import use_pooling
+
+    use_pooling(spec.pooling)  # type: ignore[arg-type]
+    _, problem = load(spec.domain_path, spec.problem_path)
+    parsed = task_or_plan(spec.task, spec.plan, problem)
+    recovery, events = _recovery_and_events(spec, problem, parsed, None)
+    return _Worker(spec, parsed, Episodes(problem.domain, problem, parsed,
+                                          backend=spec.backend, mode=spec.mode, tag=spec.tag,
+                                          recovery=recovery), events)
+
+
+def _work(w: _Worker, i: int) -> Finished:
+    return _episode(w.spec, w.parsed, w.runner, w.events, i)
+
+
 @click.command(short_help="Execute a task or a plan in the Drake arena (or the stand-in).")
 @click.argument("task", required=False)
 @click.option("--plan", "plan_path", type=click.Path(dir_okay=False),
@@ -496,7 +642,12 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
               "so that the same options give the same episodes: with --db, give a new seed "
               "for new episodes; 'run' draws one each time).")
 @click.option("--episodes", type=click.IntRange(min=1), default=1, show_default=True,
-              help="How many episodes to execute, one after the other.")
+              help="How many episodes to execute, one after the other (or at once with "
+              "--workers or --ray).")
+@workers_options("Execute the episodes in this many local processes at once (or Ray actors "
+                 "with --ray), each building its world once (a Drake arena's stations); "
+                 "the episodes are those of one process, each episode's observations "
+                 "committed as it ends. Not with --events or --record.")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
               show_default=True, help="Semantics of the interpreter (docs/semantics.md).")
 @click.option("--db", type=click.Path(dir_okay=False),
@@ -516,18 +667,28 @@ def _append_run(path: str, record: dict[str, Any]) -> None:
 @recover_options
 @domain_options
 def execute(task: str | None, plan_path: str | None, backend: str, seed: int, episodes: int,
-            mode: str, db: str | None, tag: str, save_runs: str | None,
-            replay_path: str | None, as_json: bool, events_path: str | None,
-            experience_db: str | None, monitor_runs: int, surprise: float,
-            duration_percentile: float, alert_below: float | None, alert_drop: float,
-            deadline: float | None, recover: str, replan_below: float | None,
-            max_replans: int, domain_path: str | None, problem_path: str | None) -> None:
+            workers: int, ray_address: str | None, mode: str, db: str | None, tag: str,
+            save_runs: str | None, replay_path: str | None, as_json: bool,
+            events_path: str | None, experience_db: str | None, monitor_runs: int,
+            surprise: float, duration_percentile: float, alert_below: float | None,
+            alert_drop: float, deadline: float | None, recover: str,
+            replan_below: float | None, max_replans: int, domain_path: str | None,
+            problem_path: str | None) -> None:
     """Execute TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file, and record
     what happened.
 
     Episode i of a run with --seed S is seeded by (S, i): the same options give the same
     episodes.
     """
+    from selfassess.assess.pooling import default_pooling
+
+    parallel = workers > 1 or ray_address is not None
+    if parallel and events_path is not None:
+        raise click.UsageError("--events writes one live sequence of events: drop --events "
+                               "or --workers/--ray")
+    if parallel and replay_path:
+        raise click.UsageError("--record writes the replay of one episode in this process: "
+                               "drop --workers/--ray")
     domain, problem = load(domain_path, problem_path, task=None if plan_path else task)
     parsed = task_or_plan(task, plan_path, problem)
     if replay_path and episodes > 1:
@@ -544,75 +705,58 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     if events_path == "-" and as_json:
         raise click.UsageError("--events - and --json both write to standard output: give "
                                "--events FILE")
-    cannot: frozenset[str] = frozenset()
-    if backend == "drake":
-        from selfassess.drake_arena.executors import REGISTRY
 
-        cannot = frozenset(a for a in domain.actions if a not in REGISTRY)
-    recovery = recovery_of(recover, replan_below, max_replans,
-                           Replanner(experience_db or db, without=cannot, runs=monitor_runs,
-                                     seed=seed, mode=mode))
-    events = None
-    if events_path is not None or replan_below is not None:
-        from selfassess.assess.deviation import Thresholds
-        from selfassess.assess.monitor import Alerts
+    def absolute(path: str | None) -> str | None:
+        return path and os.path.abspath(path)
 
-        alerts = Alerts(Thresholds(surprise, duration_percentile), alert_below, alert_drop,
-                        deadline)
-        events = Events(events_path, problem, parsed, experience_db or db, mode=mode,
-                        runs=monitor_runs,
-                        seed=seed, alerts=alerts, live=events_path is not None)
-    stamp = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
-    runner = Episodes(domain, problem, parsed, backend=backend, mode=mode,  # type: ignore[arg-type]
-                      tag=tag, replay=Replay() if replay_path else None, recovery=recovery)
+    spec = ExecuteSpec(absolute(domain_path), absolute(problem_path),
+                       None if plan_path else task, absolute(plan_path), label, backend,
+                       mode, tag, seed,  # type: ignore[arg-type]
+                       f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}",
+                       db, experience_db or db, recover, replan_below, max_replans,
+                       monitor_runs, surprise, duration_percentile, alert_below, alert_drop,
+                       deadline, bool(save_runs), default_pooling())
+    # In parallel too: a refused option or experience is one line here, not every worker's.
+    recovery, events = _recovery_and_events(spec, problem, parsed, events_path)
+    runner = None if parallel else Episodes(
+        domain, problem, parsed, backend=backend, mode=spec.mode, tag=tag,
+        replay=Replay() if replay_path else None, recovery=recovery)
     from selfassess.assess.experience import EMBEDDED
 
     if db in EMBEDDED:
         raise click.BadParameter(f"the embedded experience '{db}' is read-only: give a file "
                                  "to record into", param_hint="'--db'")
     store = open_store(db, domain=domain_tag(domain)) if db else None
-    docs: list[dict[str, Any]] = []
+    docs: list[dict[str, Any]] = [{} for _ in range(episodes)]
+
+    def finished(done: Finished) -> None:
+        if save_runs and done.line is not None:
+            _append_run(save_runs, done.line)
+        docs[done.index] = done.doc
+        if not as_json:
+            _print_episode(done.doc, done.run, label, backend, done.index, episodes, tag)
+
+    def commit(done: Finished) -> None:
+        # A worker's episode: its observations in one transaction, then as one process.
+        if store is not None:
+            store.add_many(done.observations)
+        if not as_json:
+            for line in done.switches:
+                click.echo(line)
+        finished(done)
+
     try:
-        for i in range(episodes):
-            episode = f"execute-{backend}-{seed}-{i}-{stamp}"
-            seen: list[Observation] = []
+        if runner is None:
+            from selfassess.assess.parallel import run_parallel
 
-            def record(obs: Observation, seen: list[Observation] = seen,
-                       episode: str = episode) -> Any:
-                if store is not None:
-                    store.add(obs)  # committed before the next action starts
-                r = None
-                if events is not None:
-                    if not seen:  # the episode's start state is known once it runs
-                        events.begin(runner.start, episode)
-                    r = events.observe(obs)
-                seen.append(obs)
-                return r
-
-            def switched(sw: Switch, seen: list[Observation] = seen,
-                         episode: str = episode) -> None:
-                if events is not None:
-                    if not seen:
-                        events.begin(runner.start, episode)
-                    events.switch(sw)
-                if not as_json and (events is None or not events.live):
-                    click.echo(f"  {sw.line()}")  # else the live line said it
-
-            run, wall, notes = runner.run(np.random.default_rng([seed, i]), record=record,
-                                          episode=episode, replay_path=replay_path,
-                                          switched=switched)
-            if events is not None and not seen:  # nothing ran: the start is all there is
-                events.begin(runner.start, episode)
-            if save_runs:
-                _append_run(save_runs, run_line(label, parsed, run, runner, seen, seed=seed,
-                                                episode=episode))
-            doc = execution_json(label, backend, seed, mode, run, wall, seen, db, replay_path,
-                                 notes)
-            doc["episode"] = episode
-            doc["switches"] = [sw.to_json() for sw in runner.switches]
-            docs.append(doc)
-            if not as_json:
-                _print_episode(doc, run, label, backend, i, episodes, tag)
+            run_parallel(range(episodes), _work, commit, init=_init_worker,
+                         initargs=(spec,), workers=workers, ray=ray_address)
+        else:
+            for i in range(episodes):
+                finished(_episode(spec, parsed, runner, events, i,
+                                  record=store.add if store is not None else None,
+                                  say=None if as_json else click.echo,
+                                  replay_path=replay_path))
     finally:
         if store is not None:
             store.close()

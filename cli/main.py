@@ -25,6 +25,7 @@ from selfassess.cli.common import (
     load,
     progress,
     sim_options,
+    workers_options,
 )
 from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
@@ -453,14 +454,9 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
 @click.option("--seed", type=SEED, default=2019, show_default=True)
 @click.option("--db", type=click.Path(dir_okay=False), required=True,
               help="Experience database to record into (resumes what is there).")
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Episodes in this many local processes at once (or Ray actors with "
-              "--ray), each building its own arena once; the observations are the same, uid "
-              "for uid, as in one process, each episode's committed as it ends.")
-@click.option("--ray", "ray_address", metavar="auto|ADDRESS",
-              help="Run the episodes on a Ray cluster: 'auto' joins the one $RAY_ADDRESS "
-              "names or starts one on this machine; ADDRESS joins that cluster (its nodes "
-              "need selfassess installed; the database stays here). docs/scale.md.")
+@workers_options("Episodes in this many local processes at once (or Ray actors with --ray), "
+                 "each building its own arena once; the observations are the same, uid for "
+                 "uid, as in one process, each episode's committed as it ends.")
 @domain_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
 def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str, seed: int,

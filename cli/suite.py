@@ -76,7 +76,8 @@ def _write_json(path: str, data: Any) -> None:
 
 
 def _evaluate_entry(domain: Domain, prepared: Prepared, runs: int, out_dir: str,
-                    side: ExpectedSide, quiet: bool, workers: int = 1) -> dict[str, Any]:
+                    side: ExpectedSide, quiet: bool, workers: int = 1,
+                    ray: str | None = None) -> dict[str, Any]:
     entry, problem, parsed = prepared
     where = os.path.join(out_dir, entry.name)
     settings = _settings(entry, runs, side)
@@ -85,7 +86,7 @@ def _evaluate_entry(domain: Domain, prepared: Prepared, runs: int, out_dir: str,
     if evaluation is None:
         evaluation, _ = evaluate_task(domain, problem, parsed, entry.label, runs=runs,
                                       seed=entry.seed, mode=entry.mode, out_dir=where,
-                                      side=side, quiet=quiet, workers=workers,
+                                      side=side, quiet=quiet, workers=workers, ray=ray,
                                       task=entry.task, plan=entry.plan)
         _write_json(kept, {"settings": settings, "evaluation": evaluation})
     elif not quiet:
@@ -94,7 +95,8 @@ def _evaluate_entry(domain: Domain, prepared: Prepared, runs: int, out_dir: str,
 
 
 def run_suite(name_or_path: str, *, out_dir: str, side: ExpectedSide, cap: int | None,
-              domain_path: str | None, as_json: bool, workers: int = 1) -> dict[str, Any]:
+              domain_path: str | None, as_json: bool, workers: int = 1,
+              ray: str | None = None) -> dict[str, Any]:
     """Evaluate every entry of the suite into ``out_dir`` (resuming), then summarise and
     write ``suite.json`` and ``report.html``; prints the summary. Returns it."""
     from selfassess.assess.figures import write_suite_report
@@ -109,7 +111,8 @@ def run_suite(name_or_path: str, *, out_dir: str, side: ExpectedSide, cap: int |
         if not as_json:
             click.echo(f"suite {suite.name}, entry {i}/{len(prepared)}: {p[0].name} "
                        f"({p[0].label}, {runs} runs, seed {p[0].seed})", err=True)
-        evaluation = _evaluate_entry(domain, p, runs, out_dir, side, as_json, workers)
+        evaluation = _evaluate_entry(domain, p, runs, out_dir, side, as_json, workers,
+                                     ray)
         rows.append(row(p[0], evaluation, runs))
     result = summary(suite, rows, cap)
     result["files"] = write_suite_report(result, out_dir)

@@ -1,15 +1,18 @@
-"""Training in several worker processes: the same observations, uid for uid, as one
-process, each episode committed whole as it ends, and a cut-short store completed."""
+"""Training, evaluations and executions in several worker processes (or on Ray): the same
+observations, uid for uid, as one process, each episode committed whole as it ends, and a
+cut-short store completed."""
 
 from __future__ import annotations
 
+import json
 import sqlite3
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
 
-from conftest import need
+from conftest import document, need
 
 
 def _uids(db: Path) -> set[str]:
@@ -69,8 +72,9 @@ def test_train_command_takes_workers(tmp_path: Path) -> None:
 
 def test_episodes_on_a_local_ray_cluster(tmp_path: Path) -> None:
     """--ray auto with no cluster named starts one on this machine (Ray's own local
-    cluster, two actors): the same observations as one process."""
-    need("ray", "ray")
+    cluster, two actors): the same observations as one process; and on a Ray already
+    started, it runs there."""
+    ray_module = need("ray", "ray")
     from selfassess.cli.main import cli
 
     args = ["train", "--backend", "standin", "--fetches", "2", "--assembles", "1",
@@ -81,6 +85,100 @@ def test_episodes_on_a_local_ray_cluster(tmp_path: Path) -> None:
     assert one.exit_code == 0 and ray.exit_code == 0, (one.output, ray.output)
     assert _uids(tmp_path / "a.db") == _uids(tmp_path / "b.db")
     assert len(_uids(tmp_path / "a.db")) >= 10
+    assert not ray_module.is_initialized()  # the command started Ray, and shut it down
+    # execute --ray on a Ray this process started (a local cluster): the same executions
+    # as one process, and the Ray left running, as it is not the command's to shut down.
+    ray_module.init(log_to_driver=False, include_dashboard=False)
+    try:
+        on_ray = _executed(tmp_path, "ray", *EXECUTE, "--ray", "auto", "--workers", "2")
+        assert ray_module.is_initialized()
+    finally:
+        ray_module.shutdown()
+    assert on_ray == _executed(tmp_path, "one", *EXECUTE)
+
+
+EXECUTE = ("fetch(robot, largegear, caddy)", "--backend", "standin", "--episodes", "4",
+           "--seed", "3")
+
+
+def _stem(episode: str) -> str:
+    """An execution's episode name without its stamp (``-YYYYmmddTHHMMSS-PID``)."""
+    return episode.rsplit("-", 2)[0]
+
+
+def _plain(data: Any) -> Any:
+    """An execution's output without what the wall clock decides: the observations' times
+    (and their uids, which hash them), the wall seconds, the stamp that ends each episode's
+    name (the run's start time and process)."""
+    if isinstance(data, dict):
+        return {k: _plain(v) if k != "episode" else _stem(v)
+                for k, v in data.items() if k not in ("time", "uid", "wall_seconds")}
+    if isinstance(data, list):
+        return [_plain(v) for v in data]
+    return data
+
+
+def _executed(tmp_path: Path, name: str, *args: str) -> tuple[Any, list[Any], list[Any]]:
+    """``execute ARGS`` into NAME.db and NAME.jsonl: its --json document, its stored
+    observations (every field a uid hashes but the time) and its --save-runs lines by
+    episode, all :func:`_plain`, and the database each episode names checked and left
+    out."""
+    from selfassess.cli.main import cli
+
+    db, runs = tmp_path / f"{name}.db", tmp_path / f"{name}.jsonl"
+    result = CliRunner().invoke(cli, ["execute", *args, "--db", str(db), "--save-runs",
+                                      str(runs), "--json"])
+    assert result.exit_code == 0, result.output
+    with sqlite3.connect(db) as con:
+        stored = sorted((_stem(episode), *rest) for episode, *rest in con.execute(
+            "SELECT episode, action, args, before, after, duration, source, path, tag, "
+            "domain, fingerprint FROM observations"))
+    assert len(_uids(db)) == len(stored) > 0
+    lines = sorted(_plain([json.loads(line) for line in runs.read_text().splitlines()]),
+                   key=lambda r: r["episode"])
+    doc = _plain(document(result.stdout))
+    for episode in doc.get("episodes", [doc]):
+        assert episode.pop("recorded_into") == str(db)
+    return doc, stored, lines
+
+
+def test_execute_in_workers_gives_the_episodes_of_one_process(tmp_path: Path) -> None:
+    one = _executed(tmp_path, "one", *EXECUTE)
+    two = _executed(tmp_path, "two", *EXECUTE, "--workers", "2")
+    assert two == one
+    doc, _, lines = one
+    # The document lists the episodes in order, whatever order the workers ended them in.
+    assert [e["episode"] for e in doc["episodes"]] == [f"execute-standin-3-{i}"
+                                                       for i in range(4)]
+    assert len(lines) == 4 and {e["success"] for e in doc["episodes"]} == {True, False}
+
+
+def test_execute_in_workers_recovers_as_one_process(tmp_path: Path) -> None:
+    """Each worker builds the replanner and the re-assessment --replan-below reads as the
+    command does: the same switch after the first action, the same plan from there."""
+    args = ("fetch(robot, largegear, caddy)", "--backend", "standin", "--seed", "3",
+            "--experience", "standin", "--recover", "replan", "--replan-below", "1",
+            "--max-replans", "1", "--monitor-runs", "100")
+    one = _executed(tmp_path, "one", *args)
+    two = _executed(tmp_path, "two", *args, "--workers", "2")
+    assert two == one
+    [switch] = one[0]["switches"]
+    assert switch["status"] == "found" and switch["step"] == 1
+
+
+def test_execute_refuses_events_and_record_in_workers(tmp_path: Path) -> None:
+    from selfassess.cli.main import cli
+
+    args = ["execute", *EXECUTE, "--db", str(tmp_path / "x.db")]
+    events = tmp_path / "events.jsonl"
+    for extra, says in ((["--workers", "2", "--events", str(events)], "--events"),
+                        (["--ray", "auto", "--events", str(events)], "--events"),
+                        (["--workers", "2", "--record", str(tmp_path / "r.html")], "--record"),
+                        (["--workers", "0"], "'--workers'")):
+        result = CliRunner().invoke(cli, [*args, *extra])
+        assert result.exit_code == 2 and says in result.output, result.output
+        assert len(result.output.strip().splitlines()) == 1, result.output
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.slow
@@ -132,3 +230,13 @@ def test_evaluate_in_workers_gives_the_runs_of_one_process(tmp_path: Path) -> No
                                    "episode FROM observations"))
 
     assert observed("one") == observed("two") and len(observed("one")) >= 3
+
+
+@pytest.mark.slow
+@pytest.mark.drake
+def test_drake_execute_in_workers_gives_the_episodes_of_one_process(tmp_path: Path) -> None:
+    need("drake", "pydrake")
+    args = ("fetch(robot, screw1, caddy)", "--episodes", "2", "--seed", "8")
+    one = _executed(tmp_path, "one", *args)
+    assert _executed(tmp_path, "two", *args, "--workers", "2") == one
+    assert len(one[1]) >= 2
