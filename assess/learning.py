@@ -193,7 +193,7 @@ class Durations:
         ``u·k`` can err."""
         assert self.samples is not None
         c = self.cumulative
-        k = min(max(32 * len(c), 1024), 1 << 20)
+        k = self._bucket_count
         edges = np.arange(k + 1) / k
         below = np.searchsorted(c, edges * (1 - 2.0 ** -50), side="right")
         above = np.searchsorted(c, (edges + 1 / k) * (1 + 2.0 ** -50), side="right")
@@ -201,14 +201,27 @@ class Durations:
         table[above != below] = np.nan
         return table, k
 
+    @property
+    def _bucket_count(self) -> int:
+        assert self.samples is not None
+        return min(max(32 * len(self.samples), 1024), 1 << 20)
+
     def sample(self, u: np.ndarray) -> np.ndarray:
         """``samples[pick(u)]``, to the value. Many at once go through buckets of [0, 1):
         most ``u`` fall in a bucket no cumulative weight crosses, whose sample is known, so
         only the rest are searched (the binary search of every draw was most of a
-        partial-pooling draw's time)."""
+        partial-pooling draw's time). The buckets are made once this distribution has
+        been asked for as many draws as there are buckets: a posterior draw's 4,096 from a
+        key of 10^5 observations would otherwise build a table of 2^20 buckets to use
+        4,096 of them."""
         assert self.samples is not None
         if len(u) < 4096:
             return np.take(self.samples, self.pick(u))
+        if "_buckets" not in self.__dict__:
+            asked = self.__dict__.get("_asked", 0) + len(u)
+            self.__dict__["_asked"] = asked  # a count, not a parameter: frozen regardless
+            if asked < self._bucket_count:
+                return np.take(self.samples, self.pick(u))
         table, k = self._buckets
         b = np.empty(len(u), dtype=np.intp)
         np.multiply(u, float(k), out=b, casting="unsafe")  # floor(u·k): u·k ≥ 0

@@ -245,3 +245,26 @@ def test_an_only_key_takes_its_types_pooled_estimate(fetchit: Domain,
                                                         rel=2e-3)
         if part != "gearboxtop":  # the two far from the action's rate: visibly moved
             assert got.success_probability != pytest.approx((ok + 1.6) / 12, rel=0.02)
+
+
+def test_weighted_duration_draws_are_the_searched_ones() -> None:
+    """Durations.sample gives samples[pick(u)] to the value, whether it searches each u
+    (a few draws) or, once asked for as many draws as it has buckets, looks most of them up
+    in its table; u at the cumulative weights themselves included."""
+    from selfassess.assess.learning import Durations
+
+    rng = np.random.default_rng(5)
+    samples = rng.gamma(2.0, 3.0, size=300)
+    weights = rng.random(300)
+    weights /= weights.sum()
+    d = Durations(samples, float(samples.mean()), float(samples.std()), weights)
+    buckets = d._bucket_count
+    u = rng.random(5000)
+    assert np.array_equal(d.sample(u), samples[d.pick(u)])
+    assert "_buckets" not in d.__dict__  # 5,000 draws asked of 9,600 buckets: searched
+    edges = np.concatenate([d.cumulative[:-1], np.nextafter(d.cumulative[:-1], 0),
+                            rng.random(buckets)])
+    assert np.array_equal(d.sample(edges), samples[d.pick(edges)])
+    assert "_buckets" in d.__dict__  # now looked up in the table
+    u = rng.random(20000)
+    assert np.array_equal(d.sample(u), samples[d.pick(u)])
