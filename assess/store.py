@@ -31,6 +31,7 @@ from typing import Any, Protocol, TypeAlias, TypeVar
 
 import numpy as np
 
+from selfassess.assess import notices
 from selfassess.assess.experience import (
     ENV_ACK_FD,
     Observation,
@@ -144,12 +145,10 @@ class Cursor(Protocol):
         """Up to ``size`` more rows of the last statement."""
 
 
-def _say_nothing(message: str) -> None:
-    """The default for :data:`notify`."""
-
-
-# Where a store says what it did on the user's behalf (created, migrated); the CLI prints it.
-notify: Callable[[str], None] = _say_nothing
+def notify(message: str) -> None:
+    """Say what a store did on the user's behalf (created, migrated), through
+    :data:`selfassess.assess.notices.hook` (the CLI prints it)."""
+    notices.hook(message)
 
 
 def is_url(db: str) -> bool:

@@ -99,9 +99,9 @@ def cli() -> None:
     Before it acts, the robot answers from its own experience: how likely am I to succeed,
     where will I most likely fail and why, and how long will it take.
     """
-    from selfassess.assess import store
+    from selfassess.assess import notices
 
-    store.notify = _notice
+    notices.hook = _notice
 
 
 def _notice(message: str) -> None:

@@ -65,6 +65,21 @@ def test_import_is_light() -> None:
     assert out.strip() == "False"
 
 
+def test_a_misspelt_object_is_refused_before_numpy_loads() -> None:
+    # The refusal's time is the interpreter's and the check's (docs/performance.md): the
+    # store, numpy and unified-planning load only where a command goes on.
+    code = ("import sys\n"
+            "from selfassess.cli.main import main\n"
+            "sys.argv = ['selfassess', 'assess', 'fetch(robot, bolt, caddy)']\n"
+            "try:\n    main()\n"
+            "except SystemExit as e:\n"
+            "    print(e.code, sorted(m for m in ('numpy', 'selfassess.assess.store',"
+            " 'unified_planning') if m in sys.modules))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.stdout.strip() == "2 []", (done.stdout, done.stderr)
+    assert "unknown object 'bolt'" in done.stderr
+
+
 def test_python_m_selfassess_runs_the_command() -> None:
     done = subprocess.run([sys.executable, "-m", "selfassess", "--version"],
                           capture_output=True, text=True, check=True)
