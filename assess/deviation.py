@@ -146,8 +146,14 @@ def score_step(model: LearnedModel, obs: Observation,
 
 def _late(call: str, seconds: float, label: str, pct: float, d: Durations,
           limit: float) -> str:
-    longest = f"; the longest of {len(d.samples)} seen took {float(d.samples.max()):.1f} s" \
-        if d.samples is not None else f"; the prior's mean is {d.mean:.1f} s"
+    if d.samples is None:
+        longest = f"; the prior's mean is {d.mean:.1f} s"
+    elif d.weights is not None:
+        # A pooled mixture holds its parents' durations too: not this key's own count.
+        longest = (f"; the longest of the {len(d.samples)} durations it pools with its "
+                   f"parents' took {float(d.samples.max()):.1f} s")
+    else:
+        longest = f"; the longest of {len(d.samples)} seen took {float(d.samples.max()):.1f} s"
     return (f"{call} took {seconds:.1f} s, beyond the {limit:g}th percentile of its "
             f"'{label}' durations (at the {pct:.1f}th{longest})")
 

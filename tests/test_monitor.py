@@ -120,3 +120,19 @@ def test_events_to_standard_output_and_json_conflict(tmp_path: Path) -> None:
                                       "-", "--json", "--experience", "standin"])
     assert result.exit_code == 2
     assert "--events - and --json both write to standard output" in result.stderr
+
+
+def test_a_late_step_names_whose_durations_it_was_measured_against() -> None:
+    # A pooled key's durations include its parents': their number is not the key's own.
+    import numpy as np
+
+    from selfassess.assess.deviation import _late
+    from selfassess.assess.learning import Durations
+
+    own = Durations(np.array([10.0, 12.0, 14.0]), 12.0, 1.6)
+    pooled = Durations(np.array([10.0, 12.0, 14.0, 30.0]), 15.0, 8.0,
+                       np.array([0.3, 0.3, 0.3, 0.1]))
+    assert "the longest of 3 seen took 14.0 s" in _late("goto(robot, screw1)", 40.0,
+                                                         "success", 100.0, own, 99)
+    said = _late("goto(robot, screw1)", 40.0, "success", 100.0, pooled, 99)
+    assert "the 4 durations it pools with its parents' took 30.0 s" in said
