@@ -444,7 +444,9 @@ def reliability_figure(result: dict[str, Any]) -> Figure:
 
     plt = _pyplot()
     rows = result["entries"]
-    fig, ax = plt.subplots(figsize=(7.5, 7))
+    # The entries' names go in a key beside the plot, numbered at their points: names
+    # written at the points overlapped wherever two tasks were expected alike.
+    fig, (ax, key) = plt.subplots(1, 2, figsize=(11, 7), width_ratios=(7.5, 3.5))
     w = 0.4 / ECE_BINS
     for b in reliability_bins([Group(r["expected_success"], r["runs"], r["successes"])
                                for r in rows]):
@@ -461,7 +463,7 @@ def reliability_figure(result: dict[str, Any]) -> Figure:
         ys = 1 / (1 + np.exp(-(fit["intercept"] + fit["slope"] * logit(xs))))
         ax.plot(xs, ys, color=FIT_COLOUR, lw=2,
                 label=f"logistic fit, slope {fit['slope']:.2f}")
-    for r in rows:
+    for i, r in enumerate(rows, start=1):
         p, a = r["expected_success"], r["actual_success"]
         lo, hi = r["actual_interval"]
         xerr = None
@@ -470,8 +472,14 @@ def reliability_figure(result: dict[str, Any]) -> Figure:
             xerr = [[max(p - plo, 0.0)], [max(phi - p, 0.0)]]
         ax.errorbar([p], [a], yerr=[[a - lo], [hi - a]], xerr=xerr, fmt="o", ms=4,
                     color=ENTRY_COLOUR, capsize=2, lw=0.8)
-        ax.annotate(_plain(r["name"]), (p, a), textcoords="offset points", xytext=(4, 3),
-                    fontsize=7, color=ENTRY_COLOUR)
+        # Alternate sides, so that two numbers at one point stay apart.
+        ax.annotate(str(i), (p, a), textcoords="offset points",
+                    xytext=(4, 3) if i % 2 else (-9, -9), fontsize=7, color=ENTRY_COLOUR)
+    key.axis("off")
+    key.text(0, 1, "\n".join(f"{i:>2}  {_plain(r['name'])}" for i, r in
+                             enumerate(rows, start=1)),
+             va="top", ha="left", fontsize=7, family="monospace", transform=key.transAxes,
+             wrap=True)
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("expected P(success)")
