@@ -491,9 +491,8 @@ class Experience:
 
 # Experience shipped with selfassess, by the name ``--db`` takes. The default is the training
 # in the Drake arena (python -m selfassess.drake_arena.trained); ``arena`` names it too. The
-# stand-in model's training (python -m selfassess.assess.standin_data) is there for tests and
-# for what the arena's training has no episodes of (the caddy on board), and is used only when
-# asked for by name.
+# stand-in model's training (python -m selfassess.assess.standin_data) is there for tests,
+# where a physical episode would be too slow, and is used only when asked for by name.
 EMBEDDED = {"default": ("arena_experience", "embedded default"),
             "arena": ("arena_experience", "embedded arena training"),
             "standin": ("standin_experience", "embedded stand-in experience")}

@@ -12,8 +12,7 @@ count, SHA-256 of the data). The same code and seed give the same bytes; a test 
 shipped file against a fresh run.
 
 The stand-in is not the default (that is the training in the Drake arena): it is the fast,
-documented world the tests and examples use where a physical episode would be too slow, and
-it covers the caddy on board, which the arena's training has no episodes of.
+documented world the tests and examples use where a physical episode would be too slow.
 """
 
 from __future__ import annotations

@@ -385,7 +385,8 @@ def deliver(arena: Arena, args: tuple[str, ...]) -> None:
     skills, st = arena.skills, arena.station
     handle, _ = _handle(arena)
     arena.think_planning()
-    skills.step(_step_to(arena, handle))
+    stepped = _step_to(arena, handle)
+    skills.step(stepped)
     here = skills.believed(st.commanded())
     R = top_grasp_rotation(float(here[2]))
     skills.set_fingers(arena.scenario.robot.finger_travel)
@@ -398,9 +399,11 @@ def deliver(arena: Arena, args: tuple[str, ...]) -> None:
     skills.lift(0.10)
     if max(st.robot_positions()[FINGERS]) < EMPTY:
         # The fingers closed on nothing (the robot feels it in their joints): it does not
-        # drive off without the caddy.
+        # drive off without the caddy, and steps back to its station, as load-caddy does
+        # (stepped in farther than a station's reach, it would be at none).
         skills.set_fingers(arena.scenario.robot.finger_travel)
         skills.raise_arm()
+        skills.step(-stepped)
         return
     reach = math.hypot(handle[0] - here[0], handle[1] - here[1])
     height = skills.gripper_pose().multiply(P_GQ)[2]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from selfassess.drake_arena.scenario import Arena, Caddy, Part, Robot, Table, Tray
+from selfassess.drake_arena.scenario import LIP_WALL, Arena, Caddy, Part, Robot, Table, Tray
 
 PART_MODULUS = 5e6  # Pa: a stiff plastic part, soft enough for a smooth contact patch
 PAD_MODULUS = 2e6  # Pa: rubber finger pads
@@ -181,7 +181,6 @@ FINGER_JOINTS = ("left_finger", "right_finger")
 SHOULDER_FORWARD = 0.117  # the shoulder's offset ahead of the base's centre, as on Fetch
 PALM = 0.06  # wrist roll joint to the palm face
 FINGER = (0.05, 0.012, 0.03)  # length (reach), thickness, height of a finger pad
-LIP_WALL = 0.01  # m: thickness of the tray's lip
 
 
 def _joint(name: str, kind: str, parent: str, child: str, axis: str, lower: float,

@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.all import RigidTransform
 
 from selfassess.domains.model import Atom
-from selfassess.drake_arena.models import LIP_WALL
+from selfassess.drake_arena.scenario import LIP_WALL
 from selfassess.drake_arena.station import ROBOT_JOINTS, Station
 
 AT_TOLERANCE = (0.05, 0.1)  # m, rad: the base is "at" a station within these

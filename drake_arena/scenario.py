@@ -32,6 +32,9 @@ class Pose2:
     yaw: float = 0.0
 
 
+LIP_WALL = 0.01  # m: thickness of the tray's lip
+
+
 @dc.dataclass
 class Tray:
     """The tray on the robot's base that the caddy rides on, welded to the base.
@@ -250,8 +253,13 @@ def _check_tray(s: Scenario, where: Position) -> None:
     if tray.pocket <= max(s.caddy.size[:2]):
         raise DomainError(f"the tray's pocket ({tray.pocket:g} m) must be wider than the "
                           f"caddy ({max(s.caddy.size[:2]):g} m)", where)
-    # The caddy stands below the base's top: beside the base, not in it.
-    if math.hypot(tray.x, tray.y) - tray.pocket / 2 < r.base_radius:
-        raise DomainError(f"the tray's pocket reaches into the base: its near side must lie "
-                          f"at least {r.base_radius:g} m (the base's radius) from the base's "
-                          "centre", where)
+    # The caddy stands below the base's top: beside the base, not in it. The nearest point
+    # of the plate (the pocket and its lip, turned by the tray's yaw) to the base's centre.
+    half = tray.pocket / 2 + LIP_WALL
+    c, s_ = math.cos(tray.yaw), math.sin(tray.yaw)
+    u, v = -(c * tray.x + s_ * tray.y), -(-s_ * tray.x + c * tray.y)  # the centre, tray frame
+    near = math.hypot(max(abs(u) - half, 0.0), max(abs(v) - half, 0.0))
+    if near < r.base_radius:
+        raise DomainError(f"the tray reaches into the base: its plate comes {near:.3f} m from "
+                          f"the base's centre, and must stay at least {r.base_radius:g} m "
+                          "(the base's radius) from it", where)

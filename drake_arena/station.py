@@ -354,6 +354,13 @@ class Station:
             full[i] = v
         self.plant.SetPositions(self.plant_context, full)
 
+    def finite(self) -> bool:
+        """Whether the plant's whole state is finite. A contact solve can diverge in a
+        step's last moments without any query failing; what is read off such a state
+        (poses, contacts) is not the world's."""
+        x = self.plant.GetMyContextFromRoot(self.context).get_discrete_state_vector()
+        return bool(np.all(np.isfinite(x.CopyToVector())))
+
     @property
     def time(self) -> float:
         """Simulated seconds since the episode started."""

@@ -132,11 +132,18 @@ class ArenaWorld:
             # finite since the last step shows there first.
             self.freeze_out_of_reach(action.name, args)
             self.arena.observer.begin()
-            run(self.arena, args)
-        except SkillError as exc:
-            # No motion reaches (IK found no pose): the robot stops where it is, and what
-            # the plant shows decides the outcome like any other failure.
-            self.errors.append((path, str(exc)))
+            try:
+                run(self.arena, args)
+            except SkillError as exc:
+                # No motion reaches (IK found no pose): the robot stops where it is, and
+                # what the plant shows decides the outcome like any other failure.
+                self.errors.append((path, str(exc)))
+            # A solve that diverged in the step's last moments raised nothing yet: what
+            # would be observed of it is not the world.
+            if not st.finite():
+                raise RuntimeError("the plant's state is not finite (non-finite value) "
+                                   "at the end of the step")
+            after = self.observe(state)
         except RuntimeError as exc:
             if not non_finite(exc):
                 raise
@@ -144,7 +151,6 @@ class ArenaWorld:
             self.fault = f"{path}: {exc}"
             self.errors.append((path, f"{FAULT}: {exc}"))
             return Outcome(state, st.time - t0, failed, (FAULT,) * len(action.groups))
-        after = self.observe(state)
         b = binding_of(action.params, args)
         ok: list[bool] = []
         modes: list[str | None] = []

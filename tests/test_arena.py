@@ -69,13 +69,18 @@ def test_a_typo_fails_at_load(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("edit", "message"), [
     ("pocket: 0.285", "the tray's pocket (0.2 m) must be wider than the caddy (0.235 m)"),
-    ("x: 0.48", "the tray's pocket reaches into the base: its near side must lie at least "
-                "0.2795 m"),
+    ("x: 0.48", "the tray reaches into the base: its plate comes 0.147 m from the base's "
+                "centre, and must stay at least 0.2795 m"),
+    # Diagonally ahead, the plate's corner is nearer than its sides: 0.209 m, where the
+    # centre's distance less half the pocket (0.282 m) would have passed.
+    ("x: 0.48, y: 0.0", "the tray reaches into the base: its plate comes 0.209 m from the "
+                        "base's centre"),
 ])
 def test_a_tray_that_cannot_hold_the_caddy_fails_at_load(tmp_path: Path, edit: str,
                                                          message: str) -> None:
     bad = tmp_path / "arena.yaml"
-    wrong = {"pocket: 0.285": "pocket: 0.2", "x: 0.48": "x: 0.3"}[edit]
+    wrong = {"pocket: 0.285": "pocket: 0.2", "x: 0.48": "x: 0.3",
+             "x: 0.48, y: 0.0": "x: 0.3, y: 0.3"}[edit]
     bad.write_text(Path(default_scenario_path()).read_text().replace(edit, wrong, 1))
     with pytest.raises(DomainError, match=rf"arena.yaml:1:1: {re.escape(message)}"):
         load_scenario(str(bad))

@@ -556,3 +556,32 @@ def test_a_non_finite_simulator_state_ends_the_step_not_the_command(
     st = next(iter(runner.arenas._stations.values()))
     st.reset(np.random.default_rng([5, 1]))
     assert np.all(np.isfinite(st.plant.GetPositions(st.plant_context)))
+
+
+def test_a_state_that_diverges_at_the_end_of_a_step_is_not_observed(
+        fetchit: Domain, fetchit_problem: Problem,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A solve that diverges in a step's last moments raises nothing within the step: the
+    state is checked before it is observed, so the step fails as simulator-fault and no
+    atom is read off the non-finite state (nor does a geometry query end the command)."""
+    from selfassess.cli.execute import Episodes
+
+    find = REGISTRY["find"]
+
+    def diverging_find(arena, args):  # type: ignore[no-untyped-def]
+        find(arena, args)
+        _corrupt(arena.station)
+
+    monkeypatch.setitem(REGISTRY, "find", diverging_find)
+    parsed = parse_task(FETCH, fetchit_problem)
+    runner = Episodes(fetchit, fetchit_problem, parsed, backend="drake", mode="strict",
+                      tag="test")
+    recorded: list[str] = []
+    run, _wall, notes = runner.run(np.random.default_rng([5, 0]),
+                                   record=lambda obs: recorded.append(obs.action),
+                                   episode="late-fault-test")
+    assert recorded == ["goto"]
+    assert not run.success and run.reason == "success condition not met: simulator-fault"
+    assert run.root is not None and run.root[-1] == "2:find(robot, largegear)"
+    assert [loc for loc, _ in notes] == [f"{FETCH} / 2:find(robot, largegear)"]
+    assert "non-finite" in notes[0][1]

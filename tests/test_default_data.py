@@ -55,8 +55,9 @@ def test_arena_training_matches_its_provenance_and_the_arena() -> None:
     assert {o.source for o in exp.observations} == {"drake"}
     assert _sha("arena_experience.jsonl.gz") == prov["sha256"]
     # Every episode of the protocol is in it: the paper's (25 fetches of every part, then 25
-    # assemblies) and 25 fetches of every part by each variant.
+    # assemblies), 25 fetches of every part by each variant, and arena 4's 25 more fetches
+    # of every part and 25 assemblies with the caddy on the tray.
     recorded = {o.episode for o in exp.observations}
     assert recorded == {ep.id for ep in episodes()}
-    assert len(recorded) == prov["episodes"] == 6 * 25 + 25 + 3 * 6 * 25
+    assert len(recorded) == prov["episodes"] == 6 * 25 + 25 + 3 * 6 * 25 + 6 * 25 + 25
     assert "arena" in exp.description and "stand-in" not in exp.description

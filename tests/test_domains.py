@@ -97,6 +97,7 @@ def test_place_and_deliver_are_learned_by_what_the_caddy_holds(fetchit: Domain) 
     """place's pre-condition tells an empty caddy from an occupied one, and deliver's a full
     caddy from any other, so that each case is learned from its own observations."""
     from selfassess.assess.learning import pre_set
+    from selfassess.domains.model import binding_of, ground_conj
 
     def atoms(*text: str) -> frozenset[Atom]:
         out = set()
@@ -120,6 +121,24 @@ def test_place_and_deliver_are_learned_by_what_the_caddy_holds(fetchit: Domain) 
     assert full > some and len(some) == 1 and len(full) == 2
     assert {f.name for f in deliver.failures} == {"caddy-grasp", "off-station",
                                                   "caddy-off-table", "spilled"}
+    # The onboard actions are split the same way: place-onboard on the caddy empty,
+    # deliver-onboard on the caddy full; deliver-onboard fails on a spill as deliver does.
+    onboard = fetchit.actions["place-onboard"]
+    held = ("holding(robot, smallgear)", "at(robot, smallgear)", "caddy-loaded(robot, caddy)")
+    empty = pre_set(onboard, args, atoms(*held))
+    occupied = pre_set(onboard, args, atoms(*held, "in(screw1, caddy)"))
+    assert empty > occupied and len(occupied) == 1 and len(empty) == 2
+    dob = fetchit.actions["deliver-onboard"]
+    ready = ("caddy-loaded(robot, caddy)", "at(robot, largegear)", "hand-empty(robot)")
+    d_args = ("robot", "caddy", "largegear")
+    full = pre_set(dob, d_args, atoms(*ready, *(f"in({p}, caddy)" for p in parts)))
+    some = pre_set(dob, d_args, atoms(*ready, "in(screw1, caddy)"))
+    assert full > some and len(some) == 1 and len(full) == 2
+    assert [f.name for f in dob.failures] == ["off-station", "caddy-grasp", "caddy-off-table",
+                                              "spilled"]
+    assert Atom("spilled", ("caddy",)) in {lit.atom for g in dob.groups for lit in
+                                           ground_conj(g.literals, binding_of(dob.params,
+                                                                              d_args))}
 
 
 def test_a_place_that_knocks_a_part_out_is_that_places_failure(fetchit: Domain) -> None:

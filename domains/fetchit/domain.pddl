@@ -141,18 +141,29 @@
     :precondition (and (at ?a ?c) (hand-empty ?a) (not (caddy-loaded ?a ?c)))
     :effect (caddy-loaded ?a ?c))
 
+  ; Onboard, as place: the part held, and the case where the caddy on the tray holds no
+  ; part yet.
   (:action place-onboard
     :parameters (?a - agent ?p - part ?c - container)
-    :precondition (and (holding ?a ?p) (at ?a ?p) (caddy-loaded ?a ?c))
+    :precondition (or (and (holding ?a ?p) (at ?a ?p) (caddy-loaded ?a ?c))
+                      (and (holding ?a ?p) (at ?a ?p) (caddy-loaded ?a ?c)
+                           (not (in screw1 ?c)) (not (in screw2 ?c)) (not (in smallgear ?c))
+                           (not (in largegear ?c)) (not (in gearboxtop ?c))
+                           (not (in gearboxbottom ?c))))
     :effect (and (in ?p ?c) (not (holding ?a ?p)) (not (grasping ?a ?p))
                  (not (grasp-from-top ?a ?p)) (hand-empty ?a) (gripper-open ?a)
                  (not (spilled ?c))))
 
+  ; Two pre-conditions, as deliver's: any caddy on the tray, and a full one. The caddy
+  ; arrives with what it held (not spilled).
   (:action deliver-onboard
     :parameters (?a - agent ?c - container ?from - location)
-    :precondition (and (caddy-loaded ?a ?c) (at ?a ?from) (hand-empty ?a))
+    :precondition (or (and (caddy-loaded ?a ?c) (at ?a ?from) (hand-empty ?a))
+                      (and (caddy-loaded ?a ?c) (at ?a ?from) (hand-empty ?a)
+                           (in screw1 ?c) (in screw2 ?c) (in smallgear ?c) (in largegear ?c)
+                           (in gearboxtop ?c) (in gearboxbottom ?c)))
     :effect (and (on ?c inspection) (at ?a inspection) (not (at ?a ?from))
-                 (not (caddy-loaded ?a ?c))))
+                 (not (caddy-loaded ?a ?c)) (not (spilled ?c))))
 
   ; deliver(agent, caddy): grasp the caddy and carry it onto the inspection station. Two
   ; pre-conditions: any caddy, and a full one (every part in it), which weighs twice as much
