@@ -155,7 +155,10 @@ def _mentions(lit: Literal, objects: Sequence[str]) -> bool:
 def objects_used(domain: Domain, target: Action | Script, args: tuple[str, ...]
                  ) -> frozenset[str]:
     """The objects a call may touch: its arguments, and every constant of the domain that
-    the conditions, effects, failure modes and bodies it may run mention."""
+    the effects, failure modes and bodies it may run mention, or that its pre-condition
+    requires in every disjunct. A constant that only some disjuncts mention is a case the
+    pre-condition tells apart (place's "the caddy holds no part yet" names every part): a
+    world without that object is one more such case, not a call it cannot make."""
     used = set(args)
     seen: set[str] = set()
     todo: list[Action | Script] = [target]
@@ -174,10 +177,18 @@ def objects_used(domain: Domain, target: Action | Script, args: tuple[str, ...]
 
 
 def _constants(domain: Domain, t: Action | Script) -> set[str]:
-    lits: list[Literal] = [lit for dnf in (t.pre, t.operating) for c in dnf for lit in c]
+    lits: list[Literal] = [lit for dnf in (t.pre, t.operating) for lit in _in_every(dnf)]
     lits += [lit for f in t.failures for lit in f.literals]
     lits += list(t.effects if isinstance(t, Action) else t.effect)
     return {a for lit in lits for a in lit.atom.args if a in domain.constants}
+
+
+def _in_every(dnf: Sequence[Sequence[Literal]]) -> list[Literal]:
+    """The literals every disjunct of ``dnf`` has, in the first disjunct's order."""
+    if not dnf:
+        return []
+    rest = [set(c) for c in dnf[1:]]
+    return [lit for lit in dnf[0] if all(lit in c for c in rest)]
 
 
 def check_uses(wi: WhatIf, target: Action | Script, args: tuple[str, ...], label: str) -> None:

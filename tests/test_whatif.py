@@ -150,7 +150,7 @@ ERRORS = [
     (["--set", "opn(robot)"],
      "cannot set 'opn(robot)': unknown predicate 'opn'; predicates of domain 'fetchit': at, "
      "caddy-loaded, dropped, grasp-from-top, grasping, gripper-open, hand-empty, holding, in, "
-     "knocked-over, on, see"),
+     "knocked-over, on, see, spilled"),
     (["--set", "at(robot, kitchen)"],
      "cannot set 'at(robot, kitchen)': unknown object 'kitchen'; objects of type location: "
      "caddy, gearboxbottom, gearboxtop, inspection, largegear, screw1, screw2, smallgear"),
@@ -244,7 +244,7 @@ WHAT_IF_ERRORS = [
      "<question>:1:24: cannot read the what-if condition at 'happy': name a predicate and its "
      "objects ('the gripper were open'), an atom ('gripper-open(robot)'), or what is not there "
      "('there were no small gear'); predicates: at, caddy-loaded, dropped, grasp-from-top, "
-     "grasping, gripper-open, hand-empty, holding, in, knocked-over, on, see"),
+     "grasping, gripper-open, hand-empty, holding, in, knocked-over, on, see, spilled"),
     ("What if holding(robot, caddy), how likely am I to fetch the large gear?",
      "<question>:1:9: cannot set 'holding(robot, caddy)': 'caddy' is a container, but "
      "argument ?p of 'holding' must be a part; valid: gearboxbottom, gearboxtop, largegear, "
