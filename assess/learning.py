@@ -185,12 +185,13 @@ class Durations:
         return np.minimum(idx, len(self.samples) - 1)
 
     @cached_property
-    def _buckets(self) -> tuple[np.ndarray, int]:
+    def _buckets(self) -> tuple[np.ndarray, np.ndarray, int]:
         """For :meth:`sample`: ``k`` equal buckets of [0, 1) (and one for a ``u·k`` that
-        rounds up to ``k``) and the sample every ``u`` in a bucket selects, or NaN where a
-        cumulative weight falls inside the bucket (there ``u`` must be looked up;
-        durations are never NaN). The bounds are widened by more than the rounding of
-        ``u·k`` can err."""
+        rounds up to ``k``), the sample every ``u`` in a bucket selects, or NaN where a
+        cumulative weight falls inside the bucket (durations are never NaN), and for those
+        the index of the first weight above the bucket's start, or -1 where more than one
+        falls inside (there ``u`` must be searched). The bounds are widened by more than
+        the rounding of ``u·k`` can err."""
         assert self.samples is not None
         c = self.cumulative
         k = self._bucket_count
@@ -199,7 +200,10 @@ class Durations:
         above = np.searchsorted(c, (edges + 1 / k) * (1 + 2.0 ** -50), side="right")
         table = self.samples[np.minimum(below, len(c) - 1)].astype(float)
         table[above != below] = np.nan
-        return table, k
+        # With one cumulative weight c[lo] inside the bucket, every u there selects lo or
+        # lo + 1, as u < c[lo] or not: one comparison instead of a binary search.
+        first = np.where(above == below + 1, below, -1)
+        return table, first, k
 
     @property
     def _bucket_count(self) -> int:
@@ -208,8 +212,9 @@ class Durations:
 
     def sample(self, u: np.ndarray) -> np.ndarray:
         """``samples[pick(u)]``, to the value. Many at once go through buckets of [0, 1):
-        most ``u`` fall in a bucket no cumulative weight crosses, whose sample is known, so
-        only the rest are searched (the binary search of every draw was most of a
+        most ``u`` fall in a bucket no cumulative weight crosses, whose sample is known;
+        most of the rest in a bucket one weight crosses, settled by one comparison; only
+        what is left is searched (the binary search of every draw was most of a
         partial-pooling draw's time). The buckets are made once this distribution has
         been asked for as many draws as there are buckets: a posterior draw's 4,096 from a
         key of 10^5 observations would otherwise build a table of 2^20 buckets to use
@@ -222,13 +227,21 @@ class Durations:
             self.__dict__["_asked"] = asked  # a count, not a parameter: frozen regardless
             if asked < self._bucket_count:
                 return np.take(self.samples, self.pick(u))
-        table, k = self._buckets
+        table, first, k = self._buckets
         b = np.empty(len(u), dtype=np.intp)
         np.multiply(u, float(k), out=b, casting="unsafe")  # floor(u·k): u·k ≥ 0
-        out = table[b]
+        out: np.ndarray = np.take(table, b)
         look = np.flatnonzero(np.isnan(out))
         if look.size:
-            out[look] = np.take(self.samples, self.pick(u[look]))
+            ul = u[look]
+            lo = np.take(first, np.take(b, look))
+            one = lo >= 0
+            idx = np.where(one, lo, 0)
+            idx += one & (ul >= np.take(self.cumulative, idx))
+            many = np.flatnonzero(~one)
+            if many.size:
+                idx[many] = self.pick(ul[many])
+            out[look] = np.take(self.samples, np.minimum(idx, len(self.samples) - 1))
         return out
 
     def draw(self, rng: np.random.Generator) -> float:

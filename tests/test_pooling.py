@@ -268,3 +268,16 @@ def test_weighted_duration_draws_are_the_searched_ones() -> None:
     assert "_buckets" in d.__dict__  # now looked up in the table
     u = rng.random(20000)
     assert np.array_equal(d.sample(u), samples[d.pick(u)])
+    # Weights far below a bucket's width, so that some buckets hold several cumulative
+    # weights (searched) beside those holding one (settled by a comparison); u at the
+    # buckets' own edges too.
+    weights = rng.random(300) ** 12
+    weights /= weights.sum()
+    d = Durations(samples, float(samples.mean()), float(samples.std()), weights)
+    k = d._bucket_count
+    edges = np.concatenate([d.cumulative[:-1], np.nextafter(d.cumulative[:-1], 0),
+                            np.arange(k) / k, np.nextafter(np.arange(1, k + 1) / k, 0),
+                            rng.random(k)])
+    assert np.array_equal(d.sample(edges), samples[d.pick(edges)])
+    _, first, _ = d._buckets
+    assert (first == -1).any() and (first >= 0).any()  # both ways of settling were taken
