@@ -206,7 +206,7 @@ def test_commands_record_and_assess_through_either_store(store_db: str, standin_
     assert summary.exit_code == 0, summary.output + summary.stderr
     data = json.loads(summary.stdout)
     assert data["observations"] == 4683 and data["sources"] == {"standin": 4683}
-    assert data["verified"] == {"records": 4683, "signatures": 174, "equal": True,
+    assert data["verified"] == {"records": 4683, "signatures": 179, "equal": True,
                                 "differences": []}
     # The same records, learned from the store's statistics: the same assessment.
     a, b = assessed(store_db), assessed("standin")
