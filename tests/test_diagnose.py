@@ -254,10 +254,11 @@ def test_cli_tags_and_bad_options(tmp_path: Path, shuttle: Domain,
 def test_the_shipped_training_as_docs_experience_md_reports_it() -> None:
     result = CliRunner().invoke(cli, ["experience", "diagnose", "--db", "default", "--json"])
     data = document(result.stdout)
-    assert (data["keys"], data["keys_varying"], data["tests"]) == (114, 77, 237)
-    assert data["tests_by_kind"] == {"atom": 0, "context": 190, "drift": 47}
-    assert data["findings"] == []
-    closest = data["closest"]
-    assert (closest["key"], closest["candidate"]) == ("pickup(robot, screw1) [Π_1]",
-                                                      "fetch(robot, screw1, caddy)")
-    assert [(s["n"], s["successes"]) for s in closest["sides"]] == [(24, 21), (50, 50)]
+    assert (data["keys"], data["keys_varying"], data["tests"]) == (128, 80, 262)
+    assert data["tests_by_kind"] == {"atom": 0, "context": 215, "drift": 47}
+    # One finding: the gearbox parts' places after the long routes of fetch-long.
+    (f,) = data["findings"]
+    assert (f["key"], f["candidate"]) == ("place(agent, gearbox, container) [Π_1+Π_3]",
+                                          "fetch-long(robot, gearboxtop, caddy)")
+    assert [(s["n"], s["successes"]) for s in f["sides"]] == [(18, 13), (156, 154)]
+    assert f["p"] < 0.001 and f["q"] <= 0.05

@@ -34,12 +34,13 @@ def _run(*args: str) -> tuple[int, str, str]:
 
 @pytest.fixture(scope="module")
 def cluttered(fetchit: Domain, tmp_path_factory: pytest.TempPathFactory) -> Problem:
-    """The FetchIt! arena with a small gear lying about: atoms no large-gear action reads."""
+    """The FetchIt! arena with a small gear lying about: atoms no large-gear action reads
+    (not in the caddy: what the caddy holds, place reads)."""
     path = tmp_path_factory.mktemp("cluttered") / "cluttered.pddl"
     path.write_text("(define (problem cluttered) (:domain fetchit)\n"
                     "  (:objects robot - agent caddy - container)\n"
                     "  (:init (at robot caddy) (hand-empty robot) (knocked-over smallgear)\n"
-                    "         (in smallgear caddy))\n"
+                    "         (dropped smallgear))\n"
                     "  (:goal (and (in largegear caddy) (in smallgear caddy))))\n")
     return load_problem(fetchit, str(path))
 
