@@ -332,9 +332,10 @@ def test_a_run_report(ranked: dict[str, Any],
 
 
 def test_a_step_scored_at_the_action_level_fits(fetchit_problem: Any) -> None:
-    """A drive between two part stations, which the arena's training never made (an onboard
-    plan makes it), is estimated from goto on arguments of other types: its score, as the
-    run's events and explain carry it, fits the schema."""
+    """A drive between two part stations of types the arena's training never drove between
+    (its onboard assemblies go from the screws to the gears to the gearbox parts, never from
+    a gearbox part back to a screw) is estimated from goto on arguments of other types: its
+    score, as the run's events and explain carry it, fits the schema."""
     from selfassess.assess.deviation import score_step
     from selfassess.assess.experience import Observation
     from selfassess.assess.learning import LearnedModel
@@ -342,10 +343,11 @@ def test_a_step_scored_at_the_action_level_fits(fetchit_problem: Any) -> None:
 
     model = LearnedModel(fetchit_problem.domain, embedded("default").observations,
                          fetchit_problem.objects)
-    before = frozenset({Atom("at", ("robot", "screw1")), Atom("hand-empty", ("robot",))})
-    after = frozenset({Atom("at", ("robot", "screw2")), Atom("hand-empty", ("robot",))})
-    step = score_step(model, Observation("goto", ("robot", "screw2", "screw1"), before, after,
-                                         9.7, path="plan / 7:goto(robot, screw2, screw1)"))
+    before = frozenset({Atom("at", ("robot", "gearboxbottom")), Atom("hand-empty", ("robot",))})
+    after = frozenset({Atom("at", ("robot", "screw1")), Atom("hand-empty", ("robot",))})
+    step = score_step(model, Observation("goto", ("robot", "screw1", "gearboxbottom"), before,
+                                         after, 9.7,
+                                         path="plan / 7:goto(robot, screw1, gearboxbottom)"))
     assert step.level == "action"
     fragment = Draft202012Validator({"$ref": "explain-v1.schema.json#/$defs/step"},
                                     registry=schemas._registry()[0])

@@ -139,8 +139,11 @@ def test_the_report_is_the_same_shape_from_either_engine(fetchit_problem: Proble
     assert a.to_json().keys() == b.to_json().keys()
     assert a.most_likely_failure is not None and b.most_likely_failure is not None
     assert a.most_likely_failure.path == b.most_likely_failure.path
-    assert {loc.path for loc in a.failure_locations[:3]} == \
-        {loc.path for loc in b.failure_locations[:3]}
+    # The two most likely failure locations (carry 0.07, goTo 0.02 under the shipped
+    # training); the third and fourth (place and grasp, about 0.009 each) are within the
+    # noise of 4,000 runs of each other.
+    assert {loc.path for loc in a.failure_locations[:2]} == \
+        {loc.path for loc in b.failure_locations[:2]}
     # Two independent 4000-run estimates: K standard errors of their difference, at the
     # proportion they estimate together.
     p = (a.success_probability + b.success_probability) / 2
