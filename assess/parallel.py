@@ -9,6 +9,9 @@ episode's observations in one transaction, writes its line) as it arrives. ``ini
 
 from __future__ import annotations
 
+import os
+import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -47,7 +50,18 @@ def run_parallel(items: Sequence[T], work: Callable[[S, T], R], done: Callable[[
 
 
 def _start(init: Callable[..., Any], initargs: tuple[Any, ...]) -> None:
+    threading.Thread(target=_end_with, args=(os.getppid(),), daemon=True).start()
     _STATE[:] = [init(*initargs)]
+
+
+def _end_with(parent: int) -> None:
+    """End this worker when the process that started it is gone. A worker in the middle of
+    an episode does not notice its parent dying (killed, even with SIGKILL) until it sends
+    the result: without this, workers of a killed training kept simulating, for hours, what
+    nobody would receive."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
 
 
 def _call(work: Callable[[Any, T], R], item: T) -> R:

@@ -240,3 +240,59 @@ def test_drake_execute_in_workers_gives_the_episodes_of_one_process(tmp_path: Pa
     one = _executed(tmp_path, "one", *args)
     assert _executed(tmp_path, "two", *args, "--workers", "2") == one
     assert len(one[1]) >= 2
+
+
+HELPERS = '''
+import os, time
+
+
+def init(d):
+    return d
+
+
+def sleepy(d, i):
+    open(os.path.join(d, f"pid-{os.getpid()}"), "w").close()
+    time.sleep(600)
+'''
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return False
+
+
+def test_workers_end_with_the_command_that_started_them(tmp_path: Path) -> None:
+    """A command killed (SIGKILL) while its workers are in the middle of an item: the
+    workers end too, within seconds, rather than finishing work nobody will receive."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "parallel_helpers.py").write_text(HELPERS)
+    script = (f"import sys; sys.path.insert(0, {str(tmp_path)!r})\n"
+              "import parallel_helpers as h\n"
+              "from selfassess.assess.parallel import run_parallel\n"
+              f"run_parallel([0, 1], h.sleepy, lambda r: None, init=h.init, "
+              f"initargs=({str(tmp_path)!r},), workers=2)\n")
+    parent = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(tmp_path.glob("pid-*"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        pids = [int(p.name[4:]) for p in tmp_path.glob("pid-*")]
+        assert len(pids) == 2 and all(_alive(p) for p in pids)
+    finally:
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+    deadline = time.monotonic() + 30
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = [p for p in pids if _alive(p)]
+    for p in left:  # not left running on the machine when the assertion fails
+        os.kill(p, signal.SIGKILL)
+    assert not left
