@@ -479,7 +479,7 @@ def _column(arena: Arena, p_W: np.ndarray, z: float) -> np.ndarray:
     b = arena.skills.believed(arena.station.commanded())
     ahead = np.array([math.cos(b[2]), math.sin(b[2]), 0.0])
     d = np.array([p_W[0] - b[0], p_W[1] - b[1], 0.0])
-    out = np.asarray(p_W, dtype=float) + (DESCEND - float(d @ ahead)) * ahead
+    out: np.ndarray = np.asarray(p_W, dtype=float) + (DESCEND - float(d @ ahead)) * ahead
     out[2] = z
     return out
 

@@ -8,8 +8,9 @@ pyperplan's greedy best-first with hFF. A :class:`GroundTask` is the prepared pr
 converted once (by up-pyperplan's own converter, so what pyperplan reads is what it reads
 through unified-planning); a search with some actions forbidden drops them from its
 actions and grounds and searches as up-pyperplan's engine does (``_ground``, the
-heuristic, ``_search``), so every plan is the one the engine returns for the problem with
-those actions removed. It holds no unified-planning object, so it is kept in the cache
+heuristic, ``_search``; its hFF computed by :mod:`selfassess.planner.hff`, to pyperplan's
+values), so every plan is the one the engine returns for the problem with those actions
+removed. It holds no unified-planning object, so it is kept in the cache
 (:func:`selfassess.planner.grounding.prepare_cached`) and searched without
 unified-planning loaded at all; and since a search's plan depends on nothing but the task
 and what it forbids, each is kept in the cache too, under those.
@@ -65,17 +66,28 @@ class GroundTask:
             cache.store("search", k, ("none",) if found is None else ("found", found))
         return found
 
-    def _search(self, forbidden: frozenset[str]) -> tuple[str, ...] | None:
+    def numbered(self, forbidden: frozenset[str] = frozenset()) -> Any:
+        """pyperplan's ground task without ``forbidden``, its facts numbered (:func:`_numbered`):
+        what a search searches."""
         from pyperplan.pddl.pddl import Domain, Problem
-        from pyperplan.planner import HEURISTICS, SEARCHES, _ground, _search
+        from pyperplan.planner import _ground
 
         domain = Domain(f"domain_{self.name}", self.types, dict(self.predicates),
                         {n: a for n, a in self.actions.items() if n not in forbidden})
         # Fresh containers: pyperplan's grounding adds the constants to the objects.
         problem = Problem(self.name, domain, dict(self.objects), list(self.init),
                           list(self.goal))
-        task = _numbered(_ground(problem))
-        found = _search(task, SEARCHES[self.search], HEURISTICS[self.heuristic](task))
+        return _numbered(_ground(problem))
+
+    def _search(self, forbidden: frozenset[str]) -> tuple[str, ...] | None:
+        from pyperplan.planner import HEURISTICS, SEARCHES, _search
+
+        from selfassess.planner.hff import FF
+
+        task = self.numbered(forbidden)
+        # hFF, the default, by planner/hff.py: pyperplan's values, each state's once.
+        heuristic = FF(task) if self.heuristic == "hff" else HEURISTICS[self.heuristic](task)
+        found = _search(task, SEARCHES[self.search], heuristic)
         if found is None:
             return None
         return tuple(op.name[1:-1].split(" ")[0] for op in found)

@@ -135,8 +135,8 @@ def values(success: np.ndarray, duration: np.ndarray, opts: Options) -> np.ndarr
     if opts.by == "deadline":
         if opts.deadline is None:
             raise PlanningError("ranking by deadline needs --deadline SECONDS")
-        return (success & (duration <= opts.deadline)).astype(float)
-    return opts.reward * success - opts.time_cost * duration
+        return np.asarray(success & (duration <= opts.deadline), dtype=float)
+    return np.asarray(opts.reward * success - opts.time_cost * duration, dtype=float)
 
 
 def difference(win: Entry, other: Entry, opts: Options) -> tuple[float, float, float]:
