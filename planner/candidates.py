@@ -23,6 +23,7 @@ from __future__ import annotations
 import heapq
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from itertools import islice
 
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import (
@@ -35,13 +36,13 @@ from selfassess.domains.model import (
     ground_conj,
     ground_dnf,
 )
+from selfassess.planner.ahead import Ahead
 from selfassess.planner.engines import (
     EngineSpec,
     Prepared,
     Solved,
     Step,
     solve_here,
-    solve_task,
 )
 from selfassess.planner.isolate import WorkerTimeout, own_directory, run_isolated
 
@@ -187,34 +188,42 @@ def _eliminate(spec: EngineSpec, prepared: Prepared, problem: Problem, k: int,
     status = "UNSOLVABLE_INCOMPLETELY"
     searches = 0
     known: dict[str, Step] = dict(prepared.original)  # grows for a lifted problem
-    while queue and not pool.full and searches < budget:
-        forbidden = queue.pop(0)
-        if forbidden in tried:
-            continue
-        tried.add(forbidden)
-        if prepared.task is not None and costs is None:
-            res = solve_task(prepared, forbidden)  # the same plans, searched on one task
-        elif forbidden:
-            try:  # a lifted problem forbids by equality, which some engines refuse
-                res = solve_here(spec, prepared.without_compiled(forbidden), timeout, costs,
-                                 1)
-            except Exception:
-                searches += 1
+    # The same plans, searched on one task, the queue's next sets run ahead on the other
+    # cores once the searches are slow enough to be worth it (planner/ahead.py).
+    ahead = Ahead(prepared) if prepared.task is not None and costs is None else None
+    try:
+        while queue and not pool.full and searches < budget:
+            forbidden = queue.pop(0)
+            if forbidden in tried:
                 continue
-        else:
-            res = solve_here(spec, prepared, timeout, costs, 1)
-        searches += 1
-        if not forbidden:
-            status = res.status
-        if not res.compiled:
-            continue
-        known.update(res.original)
-        names = res.compiled[0]
-        what = "first plan" if not forbidden else \
-            "avoiding " + ", ".join(sorted(_show(prepared, known[n], n) for n in forbidden))
-        pool.offer(res.plans[0], what)
-        for name in dict.fromkeys(names):
-            queue.append(forbidden | {name})
+            tried.add(forbidden)
+            if ahead is not None:
+                upcoming = (s for s in queue if s not in tried)
+                res = ahead.solve(forbidden, islice(upcoming, budget - searches - 1))
+            elif forbidden:
+                try:  # a lifted problem forbids by equality, which some engines refuse
+                    res = solve_here(spec, prepared.without_compiled(forbidden), timeout, costs,
+                                     1)
+                except Exception:
+                    searches += 1
+                    continue
+            else:
+                res = solve_here(spec, prepared, timeout, costs, 1)
+            searches += 1
+            if not forbidden:
+                status = res.status
+            if not res.compiled:
+                continue
+            known.update(res.original)
+            names = res.compiled[0]
+            what = "first plan" if not forbidden else \
+                "avoiding " + ", ".join(sorted(_show(prepared, known[n], n) for n in forbidden))
+            pool.offer(res.plans[0], what)
+            for name in dict.fromkeys(names):
+                queue.append(forbidden | {name})
+    finally:
+        if ahead is not None:
+            ahead.close()
     return pool.plans, status, searches, pool.duplicates
 
 

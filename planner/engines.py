@@ -34,7 +34,7 @@ from selfassess.planner.planfile import Plan
 
 __all__ = ["ENGINES", "EngineSpec", "LimitReached", "NoPlan", "Prepared", "Solved",
            "cached_prepared", "engine_spec", "installed_engines", "known_spec", "no_plan",
-           "prepare", "prepare_cached", "solve", "solve_task", "to_plan"]
+           "prepare", "prepare_cached", "solve", "solve_task", "task_solved", "to_plan"]
 
 Step = tuple[str, tuple[str, ...]]
 
@@ -237,11 +237,16 @@ def solve_task(prepared: Prepared, forbidden: frozenset[str] = frozenset()) -> S
     without unified-planning's clone, kind and conversion of the problem each time."""
     assert prepared.task is not None
     t0 = time.perf_counter()
-    names = prepared.task.solve(forbidden)
+    return task_solved(prepared, prepared.task.solve(forbidden), time.perf_counter() - t0)
+
+
+def task_solved(prepared: Prepared, names: tuple[str, ...] | None, seconds: float) -> Solved:
+    """What :func:`solve_task` returns for the compiled action names a search of the ground
+    task found (None: it proved there is no plan)."""
     if names is None:  # greedy best-first search is complete: no plan exists
-        return Solved("UNSOLVABLE_PROVEN", (), time.perf_counter() - t0)
+        return Solved("UNSOLVABLE_PROVEN", (), seconds)
     return Solved("SOLVED_SATISFICING", (tuple(prepared.original[n] for n in names),),
-                  time.perf_counter() - t0, (names,), dict(prepared.original))
+                  seconds, (names,), dict(prepared.original))
 
 
 def _name(prepared: Prepared, inst: Any) -> str:

@@ -256,11 +256,14 @@ def _compile(p: Any, spec: EngineSpec, grounder: str, split: bool) -> _Compiled:
     out.split = split or not engine_cls.supports(_strips(p).kind)
     if grounder != "engine":
         run(CompilationKind.GROUNDING, grounder)
+    # unified-planning's own removers, by name: the ones it picks for these kinds of
+    # compilation, without working out the ground problem's kind to pick them (half a
+    # second each for 3,600 ground actions).
     if out.split:
-        run(CompilationKind.DISJUNCTIVE_CONDITIONS_REMOVING)
+        run(CompilationKind.DISJUNCTIVE_CONDITIONS_REMOVING, "up_disjunctive_conditions_remover")
     if not engine_cls.supports(_strips(out.problem).kind):
         out.negative_at = len(out.results)
-        run(CompilationKind.NEGATIVE_CONDITIONS_REMOVING)
+        run(CompilationKind.NEGATIVE_CONDITIONS_REMOVING, "up_negative_conditions_remover")
     return out
 
 

@@ -54,7 +54,11 @@ def run_isolated(fn: Callable[..., T], *args: Any, timeout: float | None,
     """
     ctx = mp.get_context("fork")
     ours, theirs = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_worker, args=(theirs, os.getpid(), fn, args), daemon=True)
+    # Not a daemon: a daemon may not start processes, and the eliminate method's searches
+    # run ahead in processes of the worker's (planner/ahead.py). The worker is ended all the
+    # same: its group is killed below when the call returns, and by its own watch when this
+    # process is gone.
+    proc = ctx.Process(target=_worker, args=(theirs, os.getpid(), fn, args))
     proc.start()
     theirs.close()
     try:

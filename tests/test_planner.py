@@ -457,3 +457,32 @@ def test_up_grounder_bug_falls_back_to_another_grounder(tmp_path: Path) -> None:
     if len(fallbacks) == 2:
         assert result.stderr.strip() == f"selfassess: {fallbacks[0][1]}"
     assert (tmp_path / "plan-1.plan").read_text() == "(act o1)\n; cost = 1 (unit cost)\n"
+
+
+def test_searches_run_ahead_give_the_sequential_candidates(
+        fetchit_problem: Problem, monkeypatch: pytest.MonkeyPatch) -> None:
+    import multiprocessing
+
+    from selfassess.planner import ahead
+    from selfassess.planner.candidates import _eliminate
+
+    spec = engine_spec("pyperplan")
+    prepared = prepare(fetchit_problem, spec)  # not from the cache: every search is run
+    started: list[int] = []
+    start = ahead.Ahead._start
+
+    def counted(self: ahead.Ahead) -> None:
+        started.append(self.cores)
+        start(self)
+
+    monkeypatch.setattr(ahead.Ahead, "_start", counted)
+    monkeypatch.setattr(ahead, "_cores", lambda: 2)
+    runs = {}
+    for threshold in (float("inf"), 0.0):  # never run ahead; from the first search on
+        monkeypatch.setattr(ahead, "START", threshold)
+        runs[threshold] = _eliminate(spec, prepared, fetchit_problem, 10, 60.0, 48, None)
+    assert started == [2]  # the second run used two worker processes
+    plans, status, searches, _ = runs[0.0]
+    assert runs[0.0] == runs[float("inf")]  # the same plans, in order, and searches
+    assert len(plans) == 10 and searches > 10 and status == "SOLVED_SATISFICING"
+    assert not multiprocessing.active_children()  # the workers were ended

@@ -1,0 +1,88 @@
+"""The ``eliminate`` method's searches of one ground task, run ahead on the other cores.
+
+``eliminate`` (:mod:`selfassess.planner.candidates`) works through a queue of sets of
+forbidden actions, a search each, in order. A search's plan is a function of the task and
+the set alone (:class:`selfassess.planner.ground_task.GroundTask`), so the next sets in
+the queue can be searched before their turn, in other processes, and each result used
+when the queue reaches it: the candidates, their order and the count of searches are the
+sequential run's, and only searches past the last one used are wasted.
+
+Worker processes are started only once a search has taken long enough to be worth them
+(:data:`START`): a small problem's searches take milliseconds and run here, one after the
+other. The workers are forked from the planner's isolated worker, in its process group,
+and die with it (planner/isolate.py).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Iterable
+from typing import Any
+
+from selfassess.planner.engines import Prepared, Solved, task_solved
+
+# Seconds a search must take before the next ones are run ahead in worker processes.
+START = 0.2
+
+_task: Any = None  # the ground task, in a worker (forked: not pickled)
+
+
+def _search(forbidden: frozenset[str]) -> tuple[tuple[str, ...] | None, float]:
+    t0 = time.perf_counter()
+    return _task.solve(forbidden), time.perf_counter() - t0
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+class Ahead:
+    """The searches of ``prepared``'s ground task, for sets asked for in queue order."""
+
+    def __init__(self, prepared: Prepared, cores: int | None = None) -> None:
+        assert prepared.task is not None
+        self.prepared = prepared
+        self.cores = _cores() if cores is None else cores
+        self.pool: Any = None
+        self.pending: dict[frozenset[str], Any] = {}
+
+    def solve(self, forbidden: frozenset[str], upcoming: Iterable[frozenset[str]]) -> Solved:
+        """The search without ``forbidden``; ``upcoming`` are the sets to be asked for
+        next, in order (the queue behind it), which may be searched meanwhile."""
+        if self.pool is None:
+            t0 = time.perf_counter()
+            names = self.prepared.task.solve(forbidden)  # type: ignore[union-attr]
+            seconds = time.perf_counter() - t0
+            if seconds >= START and self.cores > 1:
+                self._start()
+            return task_solved(self.prepared, names, seconds)
+        self._submit(forbidden)
+        for s in upcoming:
+            if len(self.pending) >= self.cores:
+                break
+            self._submit(s)
+        names, seconds = self.pending.pop(forbidden).get()
+        return task_solved(self.prepared, names, seconds)
+
+    def _start(self) -> None:
+        global _task
+        _task = self.prepared.task
+        # Forked, so the workers have the task without pickling it.
+        self.pool = mp.get_context("fork").Pool(self.cores)
+
+    def _submit(self, forbidden: frozenset[str]) -> None:
+        if forbidden not in self.pending:
+            self.pending[forbidden] = self.pool.apply_async(_search, (forbidden,))
+
+    def close(self) -> None:
+        """End the workers, and any search of theirs nobody will ask for."""
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+            self.pool = None
+        self.pending.clear()
