@@ -245,8 +245,18 @@ def task_solved(prepared: Prepared, names: tuple[str, ...] | None, seconds: floa
     task found (None: it proved there is no plan)."""
     if names is None:  # greedy best-first search is complete: no plan exists
         return Solved("UNSOLVABLE_PROVEN", (), seconds)
-    return Solved("SOLVED_SATISFICING", (tuple(prepared.original[n] for n in names),),
-                  seconds, (names,), dict(prepared.original))
+    back = dict(prepared.original)
+    if prepared.lifted is not None:  # ground instances, "action arg ...", mapped back
+        from unified_planning.plans import ActionInstance
+
+        q = prepared.up_problem
+        for key in names:
+            if key not in back:
+                name, *args = key.split(" ")
+                inst = ActionInstance(q.action(name), [q.object(x) for x in args])
+                back[key] = _step_of(prepared, inst)
+    return Solved("SOLVED_SATISFICING", (tuple(back[n] for n in names),), seconds, (names,),
+                  back)
 
 
 def _name(prepared: Prepared, inst: Any) -> str:

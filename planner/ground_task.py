@@ -44,17 +44,32 @@ class GroundTask:
     # The cache key of exactly this task (None: not kept): each search's plan is kept in
     # the cache under it and the forbidden actions, since it is a function of the two.
     key: str | None = None
+    # A lifted problem, which pyperplan grounds: its actions have parameters, and what is
+    # forbidden are ground instances, named ``action arg ...`` (those of ``banned`` always).
+    lifted: bool = False
+    banned: frozenset[str] = frozenset()
 
     def without(self, names: frozenset[str]) -> GroundTask:
-        """The task without the compiled actions ``names``."""
+        """The task without the compiled actions ``names`` (of a lifted task: without the
+        ground instances ``names``)."""
+        kept = {n: a for n, a in self.actions.items() if self.lifted or n not in names}
+        key = None if self.key is None else cache.key("without", self.key, sorted(names))
+        return GroundTask(self.name, self.types, self.predicates, kept, self.objects,
+                          self.init, self.goal, self.search, self.heuristic, key,
+                          self.lifted, self.banned | names if self.lifted else self.banned)
+
+    def without_schemas(self, names: frozenset[str]) -> GroundTask:
+        """The task without the actions ``names`` and every ground instance of them."""
         kept = {n: a for n, a in self.actions.items() if n not in names}
         key = None if self.key is None else cache.key("without", self.key, sorted(names))
         return GroundTask(self.name, self.types, self.predicates, kept, self.objects,
-                          self.init, self.goal, self.search, self.heuristic, key)
+                          self.init, self.goal, self.search, self.heuristic, key,
+                          self.lifted, self.banned)
 
     def solve(self, forbidden: frozenset[str] = frozenset()) -> tuple[str, ...] | None:
         """The compiled action names of the plan pyperplan finds without ``forbidden``
-        (None: none exists, which greedy best-first search proves)."""
+        (None: none exists, which greedy best-first search proves); of a lifted task, the
+        ground instances, ``action arg ...``."""
         k = None if self.key is None else cache.key("search", self.key, sorted(forbidden))
         hit = cache.load("search", k) if k is not None else None
         if isinstance(hit, tuple) and hit and hit[0] == "found":
@@ -77,7 +92,16 @@ class GroundTask:
         # Fresh containers: pyperplan's grounding adds the constants to the objects.
         problem = Problem(self.name, domain, dict(self.objects), list(self.init),
                           list(self.goal))
-        return _numbered(_ground(problem))
+        task = _numbered(_ground(problem))
+        if self.lifted:
+            # pyperplan grounds a lifted action over sets of object names, so its operators
+            # come out in an order that changes with the process's hash seed, and with them
+            # the search's ties (which operator's successor comes first, which achiever is
+            # pushed first): in order of name, the order is the same in every process.
+            banned = self.banned | forbidden  # ground instances: "(action arg ...)"
+            task.operators = sorted((op for op in task.operators
+                                     if op.name[1:-1] not in banned), key=lambda op: op.name)
+        return task
 
     def _search(self, forbidden: frozenset[str]) -> tuple[str, ...] | None:
         from pyperplan.planner import HEURISTICS, SEARCHES, _search
@@ -90,6 +114,8 @@ class GroundTask:
         found = _search(task, SEARCHES[self.search], heuristic)
         if found is None:
             return None
+        if self.lifted:
+            return tuple(op.name[1:-1] for op in found)
         return tuple(op.name[1:-1].split(" ")[0] for op in found)
 
 
@@ -127,9 +153,10 @@ def searchable(params: Mapping[str, Any]) -> bool:
         params.get("heuristic") in HEURISTICS
 
 
-def convert(up_problem: Any, params: Mapping[str, Any]) -> GroundTask:
-    """The ground unified-planning problem ``up_problem`` as a task, converted by
-    up-pyperplan's engine (its converters, which its ``_solve`` calls on every search)."""
+def convert(up_problem: Any, params: Mapping[str, Any], lifted: bool = False) -> GroundTask:
+    """The unified-planning problem ``up_problem`` (ground, or ``lifted``) as a task,
+    converted by up-pyperplan's engine (its converters, which its ``_solve`` calls on every
+    search)."""
     from up_pyperplan.engine import EngineImpl
 
     engine = EngineImpl(**dict(params))
@@ -141,4 +168,4 @@ def convert(up_problem: Any, params: Mapping[str, Any]) -> GroundTask:
     return GroundTask(problem.name, list(engine.pyp_types.values()), domain.predicates,
                       domain.actions,
                       problem.objects, tuple(problem.initial_state), tuple(problem.goal),
-                      str(params["search"]), str(params["heuristic"]))
+                      str(params["search"]), str(params["heuristic"]), lifted=lifted)

@@ -93,7 +93,9 @@ class Prepared:
             keep = [a for a in q.actions if a.name.lower() not in actions]
             q.clear_actions()
             q.add_actions(keep)
-            return self._copy(q)
+            task = None if self.task is None else self.task.without_schemas(
+                frozenset(n for n in self.task.actions if n.lower() in actions))
+            return self._copy(q, task)
         # Every compiled action is in ``original`` (it is made from the compiled problem).
         return self.without_compiled(frozenset(
             name for name, step in self.original.items() if step[0] in actions))
@@ -201,7 +203,7 @@ def prepare_cached(problem: Problem, spec: EngineSpec, *, split_disjuncts: bool 
         return found
     prepared = prepare(problem, spec, split_disjuncts=split_disjuncts, grounder=grounder)
     k = _prepared_key(problem, spec, split_disjuncts, grounder)
-    if k is not None and prepared.task is not None:
+    if k is not None and prepared.task is not None and prepared.lifted is None:
         prepared.task = dataclasses.replace(prepared.task, key=k)
         cache.store("prepared", k, dataclasses.replace(prepared, up_reading=None))
     return prepared
@@ -277,7 +279,8 @@ def _prepared(problem: Problem, spec: EngineSpec, compiled: _Compiled, lifted: b
     if lifted:
         if metric is not None and not spec.costs:
             notes.append(_ignored(spec))
-        return Prepared(p, {}, {}, problem.path, counts, None, tuple(notes), tuple(results))
+        return Prepared(p, {}, {}, problem.path, counts, None, tuple(notes), tuple(results),
+                        task=_task(p, spec, lifted=True))
     original: dict[str, Step] = {}
     disjunct: dict[str, int] = {}
     costs: dict[str, int] = {}
@@ -305,7 +308,7 @@ def _prepared(problem: Problem, spec: EngineSpec, compiled: _Compiled, lifted: b
                     task=_task(p, spec))
 
 
-def _task(p: Any, spec: EngineSpec) -> GroundTask | None:
+def _task(p: Any, spec: EngineSpec, lifted: bool = False) -> GroundTask | None:
     """The ground problem as pyperplan's, where the engine is up-pyperplan's searching with
     a heuristic (planner/ground_task.py); None otherwise, or where it does not convert."""
     from selfassess.planner import ground_task
@@ -314,7 +317,7 @@ def _task(p: Any, spec: EngineSpec) -> GroundTask | None:
     if spec.up_name != "pyperplan" or not ground_task.searchable(params):
         return None
     try:
-        return ground_task.convert(p, params)
+        return ground_task.convert(p, params, lifted)
     except Exception:  # whatever up-pyperplan's converter refuses goes through its engine
         return None
 

@@ -86,27 +86,41 @@ def test_each_engine_plans_validly(engine: str, largegear: Problem) -> None:
         assert all(n in largegear.domain.actions for n, _ in c.steps)
 
 
-def test_candidates_are_the_same_in_every_process() -> None:
+LOGISTICS = os.path.join(HERE, "data", "ipc", "logistics98")
+
+
+@pytest.mark.parametrize("problem,grounder,k,steps", [
+    ("fetchit", "auto", 4, "place"),
+    # A lifted problem pyperplan grounds itself, its operators over sets of object names.
+    (os.path.join(LOGISTICS, "prob01.pddl"), "engine", 3, "drive-truck")])
+def test_candidates_are_the_same_in_every_process(problem: str, grounder: str, k: int,
+                                                  steps: str) -> None:
     # pyperplan breaks ties between equally distant facts in the order its sets of strings
     # give them, which changes with the process's hash seed: under PYTHONHASHSEED=0 the
-    # large gear's four candidates were another set than under 1 to 5.
-    script = textwrap.dedent("""
+    # large gear's four candidates were another set than under 1 to 5, and a lifted
+    # problem's operators came out in another order (logistics: other candidates).
+    script = textwrap.dedent(f"""
         import os, sys
         from selfassess.domains import bundled_domain_dir, load_domain, load_problem
         from selfassess.planner.candidates import candidates
         from selfassess.planner.engines import engine_spec, prepare
-        domain = load_domain(bundled_domain_dir())
-        p = load_problem(domain, os.path.join(os.path.dirname(domain.domain_path),
-                                              "problems", "fetch-largegear.pddl"))
+        if {problem!r} == "fetchit":
+            domain = load_domain(bundled_domain_dir())
+            p = load_problem(domain, os.path.join(os.path.dirname(domain.domain_path),
+                                                  "problems", "fetch-largegear.pddl"))
+        else:
+            domain = load_domain(os.path.join({LOGISTICS!r}, "domain.pddl"))
+            p = load_problem(domain, {problem!r})
         spec = engine_spec("pyperplan")
-        print(repr([c.steps for c in candidates(p, spec, prepare(p, spec), k=4).plans]))
+        prepared = prepare(p, spec, grounder={grounder!r})
+        print(repr([c.steps for c in candidates(p, spec, prepared, k={k}).plans]))
         """)
     out = {seed: subprocess.run([sys.executable, "-c", script], check=True, text=True,
                                 capture_output=True,
                                 env={**os.environ, "PYTHONHASHSEED": str(seed),
                                      "SELFASSESS_CACHE": "off"}).stdout
            for seed in (0, 1)}
-    assert out[0].count("place") == 4
+    assert out[0].count("((") == k and steps in out[0]  # k plans, each a tuple of steps
     assert out[0] == out[1]
 
 
