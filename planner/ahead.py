@@ -19,6 +19,8 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Iterable
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from selfassess.planner.engines import Prepared, Solved, task_solved
@@ -48,41 +50,57 @@ class Ahead:
         assert prepared.task is not None
         self.prepared = prepared
         self.cores = _cores() if cores is None else cores
-        self.pool: Any = None
-        self.pending: dict[frozenset[str], Any] = {}
+        self.pool: ProcessPoolExecutor | None = None
+        self.pending: dict[frozenset[str], Future[tuple[tuple[str, ...] | None, float]]] = {}
+        self.broken = False  # a worker died (killed, out of memory): search here from then
 
     def solve(self, forbidden: frozenset[str], upcoming: Iterable[frozenset[str]]) -> Solved:
         """The search without ``forbidden``; ``upcoming`` are the sets to be asked for
         next, in order (the queue behind it), which may be searched meanwhile."""
-        if self.pool is None:
-            t0 = time.perf_counter()
-            names = self.prepared.task.solve(forbidden)  # type: ignore[union-attr]
-            seconds = time.perf_counter() - t0
-            if seconds >= START and self.cores > 1:
-                self._start()
-            return task_solved(self.prepared, names, seconds)
-        self._submit(forbidden)
-        for s in upcoming:
-            if len(self.pending) >= self.cores:
-                break
-            self._submit(s)
-        names, seconds = self.pending.pop(forbidden).get()
+        if self.pool is not None:
+            self._submit(forbidden)
+            for s in upcoming:
+                if len(self.pending) >= self.cores:
+                    break
+                self._submit(s)
+            try:
+                names, seconds = self.pending.pop(forbidden).result()
+                return task_solved(self.prepared, names, seconds)
+            except BrokenProcessPool:
+                # A worker process died mid-search: the search is run again here, as it
+                # would have been without workers (if it is what kills a process, it ends
+                # the planner's worker, which the command reports).
+                self.close()
+                self.broken = True
+        t0 = time.perf_counter()
+        names = self.prepared.task.solve(forbidden)  # type: ignore[union-attr]
+        seconds = time.perf_counter() - t0
+        if seconds >= START and self.cores > 1 and not self.broken and self.pool is None:
+            self._start()
         return task_solved(self.prepared, names, seconds)
 
     def _start(self) -> None:
         global _task
         _task = self.prepared.task
         # Forked, so the workers have the task without pickling it.
-        self.pool = mp.get_context("fork").Pool(self.cores)
+        self.pool = ProcessPoolExecutor(self.cores, mp_context=mp.get_context("fork"))
 
     def _submit(self, forbidden: frozenset[str]) -> None:
         if forbidden not in self.pending:
-            self.pending[forbidden] = self.pool.apply_async(_search, (forbidden,))
+            assert self.pool is not None
+            self.pending[forbidden] = self.pool.submit(_search, forbidden)
 
     def close(self) -> None:
         """End the workers, and any search of theirs nobody will ask for."""
         if self.pool is not None:
-            self.pool.terminate()
-            self.pool.join()
+            # The executor has no way to stop a running call: its processes are ended
+            # (they are in the planner worker's process group, which is killed when the
+            # call returns anyway; this spares a caller outside it the wait).
+            processes = list(getattr(self.pool, "_processes", {}).values())
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            for proc in processes:
+                proc.kill()
+            for proc in processes:
+                proc.join()
             self.pool = None
         self.pending.clear()

@@ -14,6 +14,12 @@ removed. It holds no unified-planning object, so it is kept in the cache
 (:func:`selfassess.planner.grounding.prepare_cached`) and searched without
 unified-planning loaded at all; and since a search's plan depends on nothing but the task
 and what it forbids, each is kept in the cache too, under those.
+
+A lifted problem (which pyperplan grounds itself) is searched as a task too, its ground
+actions put in order of name; what it forbids are ground instances, dropped from the
+ground task after pyperplan's grounding, so after its relevance analysis: an operator
+relevant only through a forbidden instance stays in the task (it cannot reach the goal,
+and the plan does not use it). It is not kept in the cache.
 """
 
 from __future__ import annotations
@@ -61,7 +67,8 @@ class GroundTask:
     def without_schemas(self, names: frozenset[str]) -> GroundTask:
         """The task without the actions ``names`` and every ground instance of them."""
         kept = {n: a for n, a in self.actions.items() if n not in names}
-        key = None if self.key is None else cache.key("without", self.key, sorted(names))
+        key = None if self.key is None else cache.key("without-schemas", self.key,
+                                                      sorted(names))
         return GroundTask(self.name, self.types, self.predicates, kept, self.objects,
                           self.init, self.goal, self.search, self.heuristic, key,
                           self.lifted, self.banned)

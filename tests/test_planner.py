@@ -500,3 +500,39 @@ def test_searches_run_ahead_give_the_sequential_candidates(
     assert runs[0.0] == runs[float("inf")]  # the same plans, in order, and searches
     assert len(plans) == 10 and searches > 10 and status == "SOLVED_SATISFICING"
     assert not multiprocessing.active_children()  # the workers were ended
+
+
+class _DiesInAWorker:
+    """A ground task whose search of ``{"die"}`` kills the worker process running it, as
+    the kernel's out-of-memory killer would."""
+
+    def __init__(self) -> None:
+        self.parent = os.getpid()
+
+    def solve(self, forbidden: frozenset[str]) -> tuple[str, ...] | None:
+        if "die" in forbidden and os.getpid() != self.parent:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return None
+
+
+def test_a_search_whose_worker_dies_is_run_again_here(monkeypatch: pytest.MonkeyPatch
+                                                       ) -> None:
+    import multiprocessing
+    from types import SimpleNamespace
+
+    from selfassess.planner import ahead
+
+    monkeypatch.setattr(ahead, "START", 0.0)
+    prepared = SimpleNamespace(task=_DiesInAWorker(), lifted=None, original={})
+    searches = ahead.Ahead(prepared, cores=2)  # type: ignore[arg-type]
+    try:
+        assert searches.solve(frozenset(), []).status == "UNSOLVABLE_PROVEN"
+        assert searches.pool is not None  # the next searches go to the workers
+        # It waited on the dead worker for ever before: now the search runs here.
+        assert searches.solve(frozenset({"die"}), [frozenset({"x"})]).status == \
+            "UNSOLVABLE_PROVEN"
+        assert searches.broken and searches.pool is None
+        assert searches.solve(frozenset({"y"}), []).status == "UNSOLVABLE_PROVEN"
+    finally:
+        searches.close()
+    assert not multiprocessing.active_children()
