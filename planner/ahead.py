@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import threading
 import time
 from collections.abc import Iterable
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -24,6 +25,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from selfassess.planner.engines import Prepared, Solved, task_solved
+from selfassess.planner.isolate import watch_parent
 
 # Seconds a search must take before the next ones are run ahead in worker processes.
 START = 0.2
@@ -34,6 +36,13 @@ _task: Any = None  # the ground task, in a worker (forked: not pickled)
 def _search(forbidden: frozenset[str]) -> tuple[tuple[str, ...] | None, float]:
     t0 = time.perf_counter()
     return _task.solve(forbidden), time.perf_counter() - t0
+
+
+def _watch(parent: int) -> None:
+    # A worker holds the planner worker's answer pipe open (it was forked with it): should
+    # the planner worker die alone, the command would wait on the pipe until its time
+    # limit. Each worker watches it and ends the group when it is gone.
+    threading.Thread(target=watch_parent, args=(parent,), daemon=True).start()
 
 
 def _cores() -> int:
@@ -83,7 +92,8 @@ class Ahead:
         global _task
         _task = self.prepared.task
         # Forked, so the workers have the task without pickling it.
-        self.pool = ProcessPoolExecutor(self.cores, mp_context=mp.get_context("fork"))
+        self.pool = ProcessPoolExecutor(self.cores, mp_context=mp.get_context("fork"),
+                                        initializer=_watch, initargs=(os.getpid(),))
 
     def _submit(self, forbidden: frozenset[str]) -> None:
         if forbidden not in self.pending:

@@ -27,7 +27,8 @@ class WorkerTimeout(Exception):
     """The worker did not answer within its time limit."""
 
 
-def _watch_parent(parent: int) -> None:
+def watch_parent(parent: int) -> None:
+    """Kill this process's group once the process ``parent`` is gone (run in a thread)."""
     while True:
         if os.getppid() != parent:
             os.killpg(0, signal.SIGKILL)
@@ -36,7 +37,7 @@ def _watch_parent(parent: int) -> None:
 
 def _worker(conn: Any, parent: int, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
     os.setpgid(0, 0)
-    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    threading.Thread(target=watch_parent, args=(parent,), daemon=True).start()
     try:
         conn.send(("ok", fn(*args)))
     except BaseException as exc:

@@ -536,3 +536,63 @@ def test_a_search_whose_worker_dies_is_run_again_here(monkeypatch: pytest.Monkey
     finally:
         searches.close()
     assert not multiprocessing.active_children()
+
+
+class _SlowInAWorker:
+    """A ground task whose searches in a worker process take a minute, each writing its
+    process id to ``folder``."""
+
+    def __init__(self, folder: Path) -> None:
+        self.parent, self.folder = os.getpid(), folder
+
+    def solve(self, forbidden: frozenset[str]) -> tuple[str, ...] | None:
+        if os.getpid() != self.parent:
+            (self.folder / f"searching-{os.getpid()}").touch()
+            time.sleep(60)
+        return None
+
+
+def _run_ahead(folder: Path) -> None:
+    from types import SimpleNamespace
+
+    from selfassess.planner import ahead
+
+    ahead.START = 0.0
+    (folder / f"planner-{os.getpid()}").touch()
+    prepared = SimpleNamespace(task=_SlowInAWorker(folder), lifted=None, original={})
+    searches = ahead.Ahead(prepared, cores=2)  # type: ignore[arg-type]
+    searches.solve(frozenset(), [])
+    searches.solve(frozenset({"a"}), [frozenset({"b"})])
+
+
+def test_searches_run_ahead_end_with_the_planner_worker(tmp_path: Path) -> None:
+    import threading
+
+    outcome: list[BaseException] = []
+
+    def call() -> None:
+        try:
+            run_isolated(_run_ahead, tmp_path, timeout=120)
+        except BaseException as exc:
+            outcome.append(exc)
+
+    caller = threading.Thread(target=call)
+    caller.start()
+    deadline = time.monotonic() + 30
+    while len(list(tmp_path.glob("searching-*"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    workers = [int(p.name.split("-")[1]) for p in tmp_path.glob("searching-*")]
+    planner = int(next(tmp_path.glob("planner-*")).name.split("-")[1])
+    assert len(workers) == 2
+    os.kill(planner, signal.SIGKILL)  # the planner worker alone, not its group
+    t0 = time.monotonic()
+    caller.join(30)
+    # The searching workers held its answer pipe open: the call waited out its limit.
+    assert not caller.is_alive() and time.monotonic() - t0 < 10
+    assert isinstance(outcome[0], WorkerTimeout)
+    for pid in workers:  # gone (or a zombie nobody has reaped yet)
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                assert f.read().split(")")[-1].split()[0] == "Z"
+        except FileNotFoundError:
+            pass
