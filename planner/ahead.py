@@ -25,17 +25,23 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from selfassess.planner.engines import Prepared, Solved, task_solved
+from selfassess.planner.ground_task import Prior
 from selfassess.planner.isolate import watch_parent
 
 # Seconds a search must take before the next ones are run ahead in worker processes.
 START = 0.2
+# Searches handed to the workers ahead of the one waited for, per worker: more than one, so
+# that a worker is not left idle while a long search holds the other (searches of one task
+# take from milliseconds to seconds). The ones nobody asks for are ended with the workers.
+AHEAD = 4
 
 _task: Any = None  # the ground task, in a worker (forked: not pickled)
+_prior: Any = None  # what its first search evaluated, likewise
 
 
 def _search(forbidden: frozenset[str]) -> tuple[tuple[str, ...] | None, float]:
     t0 = time.perf_counter()
-    return _task.solve(forbidden), time.perf_counter() - t0
+    return _task.solve(forbidden, _prior), time.perf_counter() - t0
 
 
 def _watch(parent: int) -> None:
@@ -62,6 +68,8 @@ class Ahead:
         self.pool: ProcessPoolExecutor | None = None
         self.pending: dict[frozenset[str], Future[tuple[tuple[str, ...] | None, float]]] = {}
         self.broken = False  # a worker died (killed, out of memory): search here from then
+        # The first search's hFF values, lent to the others where they are theirs too.
+        self.prior: Prior | None = None
 
     def solve(self, forbidden: frozenset[str], upcoming: Iterable[frozenset[str]]) -> Solved:
         """The search without ``forbidden``; ``upcoming`` are the sets to be asked for
@@ -69,7 +77,7 @@ class Ahead:
         if self.pool is not None:
             self._submit(forbidden)
             for s in upcoming:
-                if len(self.pending) >= self.cores:
+                if len(self.pending) >= AHEAD * self.cores:
                     break
                 self._submit(s)
             try:
@@ -81,16 +89,21 @@ class Ahead:
                 # the planner's worker, which the command reports).
                 self.close()
                 self.broken = True
+        task = self.prepared.task
+        assert task is not None
         t0 = time.perf_counter()
-        names = self.prepared.task.solve(forbidden)  # type: ignore[union-attr]
+        if not forbidden and self.prior is None:
+            names, self.prior = task.recording()
+        else:
+            names = task.solve(forbidden, self.prior)
         seconds = time.perf_counter() - t0
         if seconds >= START and self.cores > 1 and not self.broken and self.pool is None:
             self._start()
         return task_solved(self.prepared, names, seconds)
 
     def _start(self) -> None:
-        global _task
-        _task = self.prepared.task
+        global _task, _prior
+        _task, _prior = self.prepared.task, self.prior
         # Forked, so the workers have the task without pickling it.
         self.pool = ProcessPoolExecutor(self.cores, mp_context=mp.get_context("fork"),
                                         initializer=_watch, initargs=(os.getpid(),))

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Any
 
 from selfassess.domains import cache
@@ -73,20 +74,32 @@ class GroundTask:
                           self.init, self.goal, self.search, self.heuristic, key,
                           self.lifted, self.banned)
 
-    def solve(self, forbidden: frozenset[str] = frozenset()) -> tuple[str, ...] | None:
+    def solve(self, forbidden: frozenset[str] = frozenset(), prior: Prior | None = None
+              ) -> tuple[str, ...] | None:
         """The compiled action names of the plan pyperplan finds without ``forbidden``
         (None: none exists, which greedy best-first search proves); of a lifted task, the
-        ground instances, ``action arg ...``."""
+        ground instances, ``action arg ...``. ``prior`` (:meth:`recording`) lends hFF
+        values where they are this search's too (planner/hff.py): the same plan, sooner."""
+        return self._solve(forbidden, prior, False)[0]
+
+    def recording(self) -> tuple[tuple[str, ...] | None, Prior | None]:
+        """:meth:`solve` without anything forbidden, and what its search evaluated, for
+        the searches of this task without some actions (None: the plan came from the
+        cache, or the heuristic is not hFF)."""
+        return self._solve(frozenset(), None, True)
+
+    def _solve(self, forbidden: frozenset[str], prior: Prior | None, record: bool
+               ) -> tuple[tuple[str, ...] | None, Prior | None]:
         k = None if self.key is None else cache.key("search", self.key, sorted(forbidden))
         hit = cache.load("search", k) if k is not None else None
         if isinstance(hit, tuple) and hit and hit[0] == "found":
-            return tuple(hit[1])
+            return tuple(hit[1]), None
         if hit == ("none",):
-            return None
-        found = self._search(forbidden)
+            return None, None
+        found, made = self._search(forbidden, prior, record)
         if k is not None:
             cache.store("search", k, ("none",) if found is None else ("found", found))
-        return found
+        return found, made
 
     def numbered(self, forbidden: frozenset[str] = frozenset()) -> Any:
         """pyperplan's ground task without ``forbidden``, its facts numbered (:func:`_numbered`):
@@ -110,20 +123,57 @@ class GroundTask:
                                      if op.name[1:-1] not in banned), key=lambda op: op.name)
         return task
 
-    def _search(self, forbidden: frozenset[str]) -> tuple[str, ...] | None:
+    def _search(self, forbidden: frozenset[str], prior: Prior | None, record: bool
+                ) -> tuple[tuple[str, ...] | None, Prior | None]:
         from pyperplan.planner import HEURISTICS, SEARCHES, _search
 
         from selfassess.planner.hff import FF
 
         task = self.numbered(forbidden)
-        # hFF, the default, by planner/hff.py: pyperplan's values, each state's once.
-        heuristic = FF(task) if self.heuristic == "hff" else HEURISTICS[self.heuristic](task)
+        made = None
+        if self.heuristic == "hff":
+            # hFF, the default, by planner/hff.py: pyperplan's values, each state's once.
+            without = prior.without(task) if prior is not None else None
+            heuristic = FF(task, record=record,
+                           prior=prior.record if prior is not None and without is not None
+                           else None, without=without or ())
+            if heuristic.record is not None:
+                made = Prior(task.fact_names, tuple(op.name for op in task.operators),
+                             heuristic.record)
+        else:
+            heuristic = HEURISTICS[self.heuristic](task)
         found = _search(task, SEARCHES[self.search], heuristic)
         if found is None:
-            return None
+            return None, made
         if self.lifted:
-            return tuple(op.name[1:-1] for op in found)
-        return tuple(op.name[1:-1].split(" ")[0] for op in found)
+            return tuple(op.name[1:-1] for op in found), made
+        return tuple(op.name[1:-1].split(" ")[0] for op in found), made
+
+
+@dataclass(frozen=True)
+class Prior:
+    """What a search of a task evaluated (:class:`selfassess.planner.hff.Record`), with
+    the task's facts and operators by name."""
+
+    facts: tuple[str, ...]
+    operators: tuple[str, ...]
+    record: Any
+
+    def without(self, task: Any) -> tuple[int, ...] | None:
+        """The indices of this task's operators that ``task`` does not have, where
+        ``task`` is this one without them: the same facts, numbered alike, and the other
+        operators in the same order (else None: its values are not this task's)."""
+        if task.fact_names != self.facts:
+            return None
+        names = [op.name for op in task.operators]
+        at = {n: i for i, n in enumerate(self.operators)}
+        if len(at) != len(self.operators) or len(set(names)) != len(names):
+            return None  # operators by name are not one to one
+        index = [at.get(n, -1) for n in names]
+        if -1 in index or any(a >= b for a, b in pairwise(index)):
+            return None
+        kept = set(index)
+        return tuple(i for i in range(len(self.operators)) if i not in kept)
 
 
 def _numbered(task: Any) -> Any:
@@ -145,8 +195,10 @@ def _numbered(task: Any) -> Any:
 
     ops = [Operator(op.name, facts(op.preconditions), facts(op.add_effects),
                     facts(op.del_effects)) for op in task.operators]
-    return Task(task.name, set(range(len(number))), facts(task.initial_state),
-                facts(task.goals), ops)
+    out = Task(task.name, set(range(len(number))), facts(task.initial_state),
+               facts(task.goals), ops)
+    out.fact_names = tuple(number)  # fact i's name: what another task's numbering is held to
+    return out
 
 
 def searchable(params: Mapping[str, Any]) -> bool:

@@ -16,6 +16,15 @@ What makes the value depend on more than the state is the order of its facts: py
 pushes them in the order ``set(state)`` gives them, and among achievers of equal cost the
 first one pushed wins. So a value is remembered under that order, not the state: a state
 whose facts come in another order is evaluated again, as pyperplan would.
+
+The eliminate method searches the task again with an operator or two taken out, and those
+searches pass through many states the first one evaluated. An operator that lowered no
+fact's distance in an evaluation changed nothing in it (no entry, no tie-break, no
+achiever): without it the value is the same. So the first search can keep, with each
+value, which operators lowered a distance (:class:`Record`), and a search of the task
+without some operators takes a value from it wherever none of those did (``prior``). That
+holds where the two tasks number their facts and order their operators alike, which the
+caller checks (:meth:`selfassess.planner.ground_task.GroundTask.solve`).
 """
 
 from __future__ import annotations
@@ -24,13 +33,23 @@ import heapq
 from typing import Any
 
 INF = float("inf")
+# A record's bound on the values it keeps (each with a byte per operator).
+RECORDED = 50_000
+
+# Values of one task by order of a state's facts, each with a byte per operator: 1 where
+# the operator lowered a fact's distance in that evaluation.
+Record = dict[tuple[int, ...], tuple[float, bytearray]]
 
 
 class FF:
     """hFF of a numbered pyperplan task (facts ``0 .. n-1``), as pyperplan's hFFHeuristic
-    computes it, remembered per order of a state's facts."""
+    computes it, remembered per order of a state's facts. With ``record``, each value is
+    kept in :attr:`record` with the operators that lowered a distance; with ``prior`` (a
+    record of the task this one is without the operators ``without``, given by their index
+    there), a value is taken from it wherever none of those did."""
 
-    def __init__(self, task: Any) -> None:
+    def __init__(self, task: Any, *, record: bool = False, prior: Record | None = None,
+                 without: tuple[int, ...] = ()) -> None:
         facts = sorted(task.facts)
         if facts != list(range(len(facts))):
             raise ValueError("FF needs a task whose facts are numbered 0 .. n-1")
@@ -55,16 +74,25 @@ class FF:
         self.goals = frozenset(task.goals)
         self.memo: dict[tuple[int, ...], float] = {}
         self.evaluations = 0
+        self.record: Record | None = {} if record else None
+        self.prior, self.without = prior, without
+        self.reused = 0  # values taken from ``prior``
 
     def __call__(self, node: Any) -> float:
         order = tuple(set(node.state))  # the order pyperplan pushes the state's facts in
         value = self.memo.get(order)
         if value is None:
-            value = self.memo[order] = self._value(order)
+            kept = self.prior.get(order) if self.prior is not None else None
+            if kept is not None and not any(kept[1][i] for i in self.without):
+                self.reused += 1
+                value = self.memo[order] = kept[0]
+            else:
+                value = self.memo[order] = self._value(order)
         return value
 
     def _value(self, order: tuple[int, ...]) -> float:
         self.evaluations += 1
+        lowered = bytearray(len(self.counts))
         n = self.start
         dist = [INF] * (n + 1)
         dist[n] = 0
@@ -81,7 +109,7 @@ class FF:
             tie += 1
         goals = self.goals
         left = len(goals)
-        of, adds, pres = self.of, self.adds, self.pres
+        of, adds = self.of, self.adds
         push, pop = heapq.heappush, heapq.heappop
         while left and heap:
             d, _, f = pop(heap)
@@ -106,10 +134,17 @@ class FF:
                         if t < dist[g]:
                             dist[g] = t
                             achiever[g] = op
+                            lowered[op] = 1
                             push(heap, (t, tie, g))
                             tie += 1
-        if any(dist[g] == INF for g in goals):
-            return INF
+        value = INF if any(dist[g] == INF for g in goals) else self._plan_size(achiever)
+        if self.record is not None and len(self.record) < RECORDED:
+            self.record[order] = (value, lowered)
+        return value
+
+    def _plan_size(self, achiever: list[int]) -> int:
+        goals = self.goals
+        pres = self.pres
         # The relaxed plan: the cheapest achievers reached back from the goal; pyperplan
         # counts their names, and the value does not depend on the order it walks them in.
         seen = set(goals)

@@ -124,3 +124,70 @@ def test_a_task_must_be_numbered() -> None:
                 [Operator("(go)", frozenset({"a"}), frozenset({"b"}), frozenset())])
     with pytest.raises(ValueError, match="numbered"):
         FF(task)
+
+
+def _lent_values_give_the_same_plans(task: Any) -> tuple[int, int]:
+    """For each action of the first plan: the search without it, with and without the
+    first search's values lent; (values lent, searches that could take them)."""
+    from pyperplan.planner import SEARCHES, _search
+
+    from selfassess.planner.ground_task import Prior
+
+    full = task.numbered()
+    first = FF(full, record=True)
+    plan = _search(full, SEARCHES["gbf"], first)
+    assert plan is not None and first.record is not None
+    prior = Prior(full.fact_names, tuple(op.name for op in full.operators), first.record)
+    names = dict.fromkeys(op.name[1:-1] if task.lifted else op.name[1:-1].split(" ")[0]
+                          for op in plan)
+    lent = usable = 0
+    for name in names:
+        less = task.numbered(frozenset({name}))
+        without = prior.without(less)
+        if without is None:
+            continue
+        usable += 1
+        assert without  # the forbidden action's operator is one of them
+        theirs = _search(less, SEARCHES["gbf"], FF(less))
+        helped = FF(less, prior=prior.record, without=without)
+        ours = _search(less, SEARCHES["gbf"], helped)
+        assert [op.name for op in ours or ()] == [op.name for op in theirs or ()]
+        lent += helped.reused
+    return lent, usable
+
+
+def test_a_search_without_an_action_takes_the_first_searchs_values_where_they_hold(
+        fetchit_problem: Problem) -> None:
+    prepared = prepare(fetchit_problem, engine_spec("pyperplan"))
+    assert prepared.task is not None
+    lent, usable = _lent_values_give_the_same_plans(prepared.task)
+    assert usable > 5 and lent > 100
+
+
+@pytest.mark.parametrize("name", ["gripper", "satellite"])
+def test_values_lent_to_a_lifted_task_give_the_same_plans(name: str) -> None:
+    from selfassess.domains import load_domain, load_problem
+
+    files = sorted((IPC / name).glob("*.pddl"))
+    domain_file = next(f for f in files if "domain" in f.name)
+    domain = load_domain(str(domain_file))
+    problem = load_problem(domain, str(next(f for f in files if f != domain_file)))
+    prepared = prepare(problem, engine_spec("pyperplan"), grounder="engine")
+    assert prepared.task is not None and prepared.task.lifted
+    lent, usable = _lent_values_give_the_same_plans(prepared.task)
+    assert usable > 5 and lent > 0
+
+
+def test_a_task_numbered_otherwise_takes_no_values() -> None:
+    from types import SimpleNamespace
+
+    from selfassess.planner.ground_task import Prior
+
+    prior = Prior(("a", "b"), ("(x)", "(y)", "(z)"), {})
+    def task(facts: tuple[str, ...], ops: list[str]) -> Any:
+        return SimpleNamespace(fact_names=facts, operators=[SimpleNamespace(name=n)
+                                                            for n in ops])
+    assert prior.without(task(("a", "b"), ["(x)", "(z)"])) == (1,)
+    assert prior.without(task(("a",), ["(x)", "(z)"])) is None  # other facts
+    assert prior.without(task(("a", "b"), ["(z)", "(x)"])) is None  # another order
+    assert prior.without(task(("a", "b"), ["(x)", "(w)"])) is None  # an operator it lacks

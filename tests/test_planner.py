@@ -509,10 +509,14 @@ class _DiesInAWorker:
     def __init__(self) -> None:
         self.parent = os.getpid()
 
-    def solve(self, forbidden: frozenset[str]) -> tuple[str, ...] | None:
+    def solve(self, forbidden: frozenset[str], prior: object = None
+              ) -> tuple[str, ...] | None:
         if "die" in forbidden and os.getpid() != self.parent:
             os.kill(os.getpid(), signal.SIGKILL)
         return None
+
+    def recording(self) -> tuple[tuple[str, ...] | None, None]:
+        return self.solve(frozenset()), None
 
 
 def test_a_search_whose_worker_dies_is_run_again_here(monkeypatch: pytest.MonkeyPatch
@@ -545,11 +549,15 @@ class _SlowInAWorker:
     def __init__(self, folder: Path) -> None:
         self.parent, self.folder = os.getpid(), folder
 
-    def solve(self, forbidden: frozenset[str]) -> tuple[str, ...] | None:
+    def solve(self, forbidden: frozenset[str], prior: object = None
+              ) -> tuple[str, ...] | None:
         if os.getpid() != self.parent:
             (self.folder / f"searching-{os.getpid()}").touch()
             time.sleep(60)
         return None
+
+    def recording(self) -> tuple[tuple[str, ...] | None, None]:
+        return self.solve(frozenset()), None
 
 
 def _run_ahead(folder: Path) -> None:
