@@ -482,6 +482,8 @@ def test_searches_run_ahead_give_the_sequential_candidates(
 
     spec = engine_spec("pyperplan")
     prepared = prepare(fetchit_problem, spec)  # not from the cache: every search is run
+    # Processes this test's worker had already (an earlier test's may not be reaped yet).
+    before = set(multiprocessing.active_children())
     started: list[int] = []
     start = ahead.Ahead._start
 
@@ -499,7 +501,7 @@ def test_searches_run_ahead_give_the_sequential_candidates(
     plans, status, searches, _ = runs[0.0]
     assert runs[0.0] == runs[float("inf")]  # the same plans, in order, and searches
     assert len(plans) == 10 and searches > 10 and status == "SOLVED_SATISFICING"
-    assert not multiprocessing.active_children()  # the workers were ended
+    assert not set(multiprocessing.active_children()) - before  # the workers were ended
 
 
 class _DiesInAWorker:
@@ -527,6 +529,7 @@ def test_a_search_whose_worker_dies_is_run_again_here(monkeypatch: pytest.Monkey
     from selfassess.planner import ahead
 
     monkeypatch.setattr(ahead, "START", 0.0)
+    before = set(multiprocessing.active_children())
     prepared = SimpleNamespace(task=_DiesInAWorker(), lifted=None, original={})
     searches = ahead.Ahead(prepared, cores=2)  # type: ignore[arg-type]
     try:
@@ -539,7 +542,7 @@ def test_a_search_whose_worker_dies_is_run_again_here(monkeypatch: pytest.Monkey
         assert searches.solve(frozenset({"y"}), []).status == "UNSOLVABLE_PROVEN"
     finally:
         searches.close()
-    assert not multiprocessing.active_children()
+    assert not set(multiprocessing.active_children()) - before
 
 
 class _SlowInAWorker:
