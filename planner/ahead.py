@@ -68,6 +68,7 @@ class Ahead:
         self.pool: ProcessPoolExecutor | None = None
         self.pending: dict[frozenset[str], Future[tuple[tuple[str, ...] | None, float]]] = {}
         self.broken = False  # a worker died (killed, out of memory): search here from then
+        self.others: set[Any] = set()
         # The first search's hFF values, lent to the others where they are theirs too.
         self.prior: Prior | None = None
 
@@ -104,6 +105,7 @@ class Ahead:
     def _start(self) -> None:
         global _task, _prior
         _task, _prior = self.prepared.task, self.prior
+        self.others = set(mp.active_children())  # the processes that are not the pool's
         # Forked, so the workers have the task without pickling it.
         self.pool = ProcessPoolExecutor(self.cores, mp_context=mp.get_context("fork"),
                                         initializer=_watch, initargs=(os.getpid(),))
@@ -116,14 +118,17 @@ class Ahead:
     def close(self) -> None:
         """End the workers, and any search of theirs nobody will ask for."""
         if self.pool is not None:
-            # The executor has no way to stop a running call: its processes are ended
-            # (they are in the planner worker's process group, which is killed when the
-            # call returns anyway; this spares a caller outside it the wait).
-            processes = list(getattr(self.pool, "_processes", {}).values())
-            self.pool.shutdown(wait=False, cancel_futures=True)
-            for proc in processes:
+            # The executor has no way to stop a running call: its processes, every child
+            # started since the pool was (this runs in the planner's worker, where nothing
+            # else starts any), are ended. They are in the planner worker's process group,
+            # which is killed when the call returns anyway; this spares a caller the wait.
+            for proc in set(mp.active_children()) - self.others:
                 proc.kill()
-            for proc in processes:
+            # Then the executor, which sees its workers gone and stops; until it has, it may
+            # start one in place of a worker that ended, so the children are swept again.
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            for proc in set(mp.active_children()) - self.others:
+                proc.kill()
                 proc.join()
             self.pool = None
         self.pending.clear()
