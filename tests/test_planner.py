@@ -601,9 +601,15 @@ def test_searches_run_ahead_end_with_the_planner_worker(tmp_path: Path) -> None:
     # The searching workers held its answer pipe open: the call waited out its limit.
     assert not caller.is_alive() and time.monotonic() - t0 < 10
     assert isinstance(outcome[0], WorkerTimeout)
-    for pid in workers:  # gone (or a zombie nobody has reaped yet)
+    def ended(pid: int) -> bool:  # gone, or a zombie nobody has reaped yet
         try:
             with open(f"/proc/{pid}/stat") as f:
-                assert f.read().split(")")[-1].split()[0] == "Z"
+                return f.read().split(")")[-1].split()[0] == "Z"
         except FileNotFoundError:
-            pass
+            return True
+
+    # A killed process closes its files (the pipe) before it has quite ended: a moment.
+    deadline = time.monotonic() + 5
+    while not all(ended(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert all(ended(pid) for pid in workers)
