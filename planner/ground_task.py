@@ -25,7 +25,7 @@ and the plan does not use it). It is not kept in the cache.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import pairwise
 from typing import Any
 
@@ -59,20 +59,18 @@ class GroundTask:
     def without(self, names: frozenset[str]) -> GroundTask:
         """The task without the compiled actions ``names`` (of a lifted task: without the
         ground instances ``names``)."""
-        kept = {n: a for n, a in self.actions.items() if self.lifted or n not in names}
-        key = None if self.key is None else cache.key("without", self.key, sorted(names))
-        return GroundTask(self.name, self.types, self.predicates, kept, self.objects,
-                          self.init, self.goal, self.search, self.heuristic, key,
-                          self.lifted, self.banned | names if self.lifted else self.banned)
+        if self.lifted:
+            return replace(self, key=self._key("without", names), banned=self.banned | names)
+        return self.without_schemas(names, "without")
 
-    def without_schemas(self, names: frozenset[str]) -> GroundTask:
+    def without_schemas(self, names: frozenset[str], tag: str = "without-schemas"
+                        ) -> GroundTask:
         """The task without the actions ``names`` and every ground instance of them."""
         kept = {n: a for n, a in self.actions.items() if n not in names}
-        key = None if self.key is None else cache.key("without-schemas", self.key,
-                                                      sorted(names))
-        return GroundTask(self.name, self.types, self.predicates, kept, self.objects,
-                          self.init, self.goal, self.search, self.heuristic, key,
-                          self.lifted, self.banned)
+        return replace(self, actions=kept, key=self._key(tag, names))
+
+    def _key(self, tag: str, names: frozenset[str]) -> str | None:
+        return None if self.key is None else cache.key(tag, self.key, sorted(names))
 
     def solve(self, forbidden: frozenset[str] = frozenset(), prior: Prior | None = None
               ) -> tuple[str, ...] | None:
@@ -134,9 +132,8 @@ class GroundTask:
         if self.heuristic == "hff":
             # hFF, the default, by planner/hff.py: pyperplan's values, each state's once.
             without = prior.without(task) if prior is not None else None
-            heuristic = FF(task, record=record,
-                           prior=prior.record if prior is not None and without is not None
-                           else None, without=without or ())
+            lent = prior.record if prior is not None and without is not None else None
+            heuristic = FF(task, record=record, prior=lent, without=without or ())
             if heuristic.record is not None:
                 made = Prior(task.fact_names, tuple(op.name for op in task.operators),
                              heuristic.record)
