@@ -23,6 +23,8 @@ become "always succeeds"), the upper end is complete pooling for practical purpo
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
@@ -77,16 +79,85 @@ class Borrow:
                 f"{self.parent} (κ {k}, {self.n} observation(s) of its own)")
 
 
-def _search(f: Callable[[float], float], lo: float, hi: float) -> float:
-    """The maximiser of a smooth function of κ on [lo, hi], searched in log κ (bounded
-    Brent)."""
-    import numpy as np
-    from scipy.optimize import minimize_scalar
+def _polya_score(terms: Sequence[tuple[float, float, int]]) -> Callable[[float], float]:
+    """The derivative in κ of ``Σ sign · (log Γ(κu + c) − log Γ(κu))`` over ``terms``
+    (sign, u, c), with c a whole count: ``Σ sign Σ_{j<c} 1/(κ + j/u)``, since
+    ψ(x + c) − ψ(x) = Σ_{j<c} 1/(x + j).
 
-    res = minimize_scalar(lambda x: -f(float(np.exp(x))),
-                          bounds=(np.log(lo), np.log(hi)), method="bounded",
-                          options={"xatol": 1e-4})
-    return float(np.exp(res.x))
+    Every term is one IEEE-754 addition and one division, each correctly rounded, and the
+    terms are summed by :func:`math.fsum` (the correctly rounded sum, whatever their
+    order): the score of a κ is the same double on every machine, which the digamma and
+    log-gamma functions of one build or processor against another's are not."""
+    import numpy as np
+
+    acc: dict[float, float] = {}
+    for sign, u, c in terms:
+        for j in range(int(c)):
+            d = j / u
+            acc[d] = acc.get(d, 0.0) + sign
+    # Terms with the same offset share one division (weights are whole numbers, exact).
+    offsets = np.array(sorted(d for d, w in acc.items() if w != 0.0), dtype=float)
+    weights = np.array([acc[d] for d in offsets.tolist()], dtype=float)
+
+    def score(k: float) -> float:
+        return math.fsum((weights / (k + offsets)).tolist())
+
+    return score
+
+
+# Grid depth of the search for a sign change of the score: 2**5 + 1 points, each the
+# geometric mean of its neighbours (about a factor 1.5 apart on [2, 10^6]).
+_GRID_DEPTH = 5
+
+
+def _maximise(score: Callable[[float], float], loglik: Callable[[float], float],
+              lo: float, hi: float) -> float:
+    """The maximiser of a smooth log-likelihood of κ on [lo, hi], from its score (its
+    derivative): every local maximum is bracketed on a grid of geometric means between
+    ``lo`` and ``hi`` (a sign change of the score from + to −, or an end the score points
+    out of), and bisected, by geometric means, until its bracket is two adjacent doubles;
+    where there are several, the log-likelihood chooses. Only additions, multiplications,
+    divisions and square roots are used, each correctly rounded by IEEE-754, so the answer
+    is the same double on every machine: the end of the bracket where the score is
+    nearer zero."""
+    grid = [lo, hi]
+    for _ in range(_GRID_DEPTH):
+        finer = [grid[0]]
+        for a, b in itertools.pairwise(grid):
+            finer += [math.sqrt(a * b), b]
+        grid = finer
+    s = [score(k) for k in grid]
+    found: list[float] = []
+    if s[0] <= 0:
+        found.append(lo)
+    for i in range(len(grid) - 1):
+        if s[i] > 0 and s[i + 1] < 0:
+            found.append(_bisect(score, grid[i], grid[i + 1], s[i], s[i + 1]))
+        elif s[i + 1] == 0:
+            found.append(grid[i + 1])
+    if s[-1] > 0:
+        found.append(hi)
+    if len(found) == 1:
+        return found[0]
+    # Several local maxima (rare): the one of higher likelihood, the smaller on a tie.
+    return max(found, key=lambda k: (loglik(k), -k))
+
+
+def _bisect(score: Callable[[float], float], a: float, b: float, sa: float, sb: float
+            ) -> float:
+    """The root of ``score`` in [a, b] (score(a) > 0 > score(b)), bisected at geometric
+    means until no double lies between the ends."""
+    while True:
+        m = math.sqrt(a * b)
+        if m <= a or m >= b:
+            return a if abs(sa) <= abs(sb) else b
+        sm = score(m)
+        if sm > 0:
+            a, sa = m, sm
+        elif sm < 0:
+            b, sb = m, sm
+        else:
+            return m
 
 
 def beta_binomial_kappa(successes: Sequence[int], trials: Sequence[int],
@@ -108,9 +179,13 @@ def beta_binomial_kappa(successes: Sequence[int], trials: Sequence[int],
 
     def loglik(k: float) -> float:
         a, b = k * m, k * (1 - m)
-        return float(np.sum(betaln(s + a, n - s + b) - betaln(a, b)))
+        return math.fsum((betaln(s + a, n - s + b) - betaln(a, b)).tolist())
 
-    return _search(loglik, kappa_min, KAPPA_MAX)
+    score = _polya_score([(1.0, u, c) for u, c in zip(m.tolist(), s.tolist(), strict=True)]
+                         + [(1.0, 1 - u, c) for u, c in zip(m.tolist(), (n - s).tolist(),
+                                                            strict=True)]
+                         + [(-1.0, 1.0, c) for c in n.tolist()])
+    return _maximise(score, loglik, kappa_min, KAPPA_MAX)
 
 
 def dirichlet_multinomial_lambda(counts: Sequence[dict[str | None, int]],
@@ -136,7 +211,11 @@ def dirichlet_multinomial_lambda(counts: Sequence[dict[str | None, int]],
                     total += float(gammaln(c.get(mode, 0) + a) - gammaln(a))
         return total
 
-    return _search(loglik, lambda_min, KAPPA_MAX)
+    terms: list[tuple[float, float, int]] = []
+    for c, q in rows:
+        terms.append((-1.0, 1.0, sum(c.values())))
+        terms += [(1.0, qk, c.get(mode, 0)) for mode, qk in q.items() if qk > 0]
+    return _maximise(_polya_score(terms), loglik, lambda_min, KAPPA_MAX)
 
 
 def duration_kappa(groups: Sequence[Sequence[float] | np.ndarray]) -> float | None:
@@ -146,19 +225,22 @@ def duration_kappa(groups: Sequence[Sequence[float] | np.ndarray]) -> float | No
     durations; KAPPA_MAX where the means differ no more than noise (τ² = 0)."""
     import numpy as np
 
-    arrays = [np.asarray(g, dtype=float) for g in groups if len(g) >= 2]
+    arrays = [np.asarray(g, dtype=float).tolist() for g in groups if len(g) >= 2]
     if len(arrays) < 2:
         return None
+    # Every sum is math.fsum's, correctly rounded whatever the order of its terms: the
+    # same κ on every machine and for every order the store hands the durations back in.
+    fsum = math.fsum
+    means = [fsum(a) / len(a) for a in arrays]
     dof = sum(len(a) - 1 for a in arrays)
-    sigma2 = sum(float(((a - a.mean()) ** 2).sum()) for a in arrays) / dof
+    sigma2 = fsum((x - y) * (x - y) for a, y in zip(arrays, means, strict=True) for x in a) / dof
     if sigma2 <= 0:
         return KAPPA_MAX  # every key's durations constant: nothing to tell them apart by
-    n = np.array([len(a) for a in arrays], dtype=float)
-    y = np.array([a.mean() for a in arrays])
-    w = n / sigma2
-    ybar = float((w * y).sum() / w.sum())
-    q = float((w * (y - ybar) ** 2).sum())
-    denom = float(w.sum() - (w ** 2).sum() / w.sum())
+    w = [len(a) / sigma2 for a in arrays]
+    sw = fsum(w)
+    ybar = fsum(wi * yi for wi, yi in zip(w, means, strict=True)) / sw
+    q = fsum(wi * (yi - ybar) * (yi - ybar) for wi, yi in zip(w, means, strict=True))
+    denom = sw - fsum(wi * wi for wi in w) / sw
     tau2 = max(0.0, (q - (len(arrays) - 1)) / denom) if denom > 0 else 0.0
     if tau2 <= 0:
         return KAPPA_MAX

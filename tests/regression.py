@@ -52,6 +52,28 @@ def measure() -> dict[str, Any]:
     return out
 
 
+def exact_figures() -> dict[str, dict[str, list[float]]]:
+    """The exact evaluator's figures alone (success probability, expected duration) for
+    each semantics and task: what ``--exact`` prints."""
+    from selfassess.assess import assess, load_experience
+    from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+    from selfassess.domains.tasks import parse_task
+
+    domain = load_domain(bundled_domain_dir())
+    problem = load_problem(domain, domain.default_problem or "")
+    experience = load_experience("default")
+    out: dict[str, dict[str, list[float]]] = {}
+    for mode in MODES:
+        out[mode] = {}
+        for text in TASKS:
+            task = parse_task(text, problem)
+            a = assess(problem, task.target, task.call.args, experience, runs=1, seed=SEED,
+                       exact=True, mode=mode).assessment
+            assert a.exact is not None
+            out[mode][text] = [a.exact.success_probability, a.exact.expected_duration]
+    return out
+
+
 def _tasks(problem: Any, experience: Any, mode: Any) -> dict[str, Any]:
     from selfassess.assess import assess
     from selfassess.domains.tasks import parse_task
@@ -98,7 +120,12 @@ def main() -> int:
     """Print the figures measured now; with --write, store them."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help=f"write {STORED}")
+    ap.add_argument("--exact", action="store_true",
+                    help="print the exact evaluator's figures alone, as JSON")
     args = ap.parse_args()
+    if args.exact:
+        sys.stdout.write(json.dumps(exact_figures()) + "\n")
+        return 0
     values = measure()
     text = json.dumps(values, indent=2) + "\n"
     if args.write:

@@ -76,6 +76,64 @@ def test_kappa_at_the_ends() -> None:
     assert beta_binomial_kappa([0, 20], [20, 20], [0.5, 0.5], 2.0) == pytest.approx(2.0, rel=0.01)
 
 
+def _digamma_root(s: list[int], n: list[int], m: list[float], lo: float, hi: float) -> float:
+    """The root of the Beta–Binomial score in κ, written with scipy's digamma (not the
+    finite sums the code uses) and found by scipy's brentq to a relative 4 ε."""
+    from scipy.optimize import brentq
+    from scipy.special import digamma
+
+    sa, na, ma = (np.asarray(v, dtype=float) for v in (s, n, m))
+
+    def score(k: float) -> float:
+        a, b = k * ma, k * (1 - ma)
+        return float(np.sum(ma * (digamma(sa + a) - digamma(a))
+                            + (1 - ma) * (digamma(na - sa + b) - digamma(b))
+                            - (digamma(na + k) - digamma(k))))
+
+    return float(brentq(score, lo, hi, xtol=1e-300, rtol=4 * np.finfo(float).eps))
+
+
+# Keys of one action as they come from experience: counts of tens, parents' means apart.
+KEYS = ([8, 30, 9, 45, 3], [20, 40, 15, 50, 8], [0.7, 0.72, 0.66, 0.75, 0.5])
+
+
+def test_kappa_is_found_to_convergence_in_double_precision() -> None:
+    """κ is the likelihood's stationary point to the last digits a double holds, not to a
+    search's tolerance: within 1e-12 (relative) of an independent root of its score."""
+    s, n, m = KEYS
+    k = beta_binomial_kappa(s, n, m, 2.0)
+    assert k is not None and 2.0 < k < KAPPA_MAX
+    assert k == pytest.approx(_digamma_root(s, n, m, 2.0, KAPPA_MAX), rel=1e-12)
+    assert k == pytest.approx(_grid_kappa(s, n, m, 2.0), rel=0.01)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_kappa_is_the_same_double_for_every_order_of_the_keys(seed: int) -> None:
+    """Every sum κ and λ are found from is correctly rounded whatever its order, so the
+    fitted value is bit for bit the same when the keys come in another order (as they do
+    from another store, or a sum in another numpy build); a search stopped at a tolerance
+    is not (its stopping point moves with the last bits of the likelihood)."""
+    rng = np.random.default_rng(seed)
+    keys = int(rng.integers(2, 9))
+    n = rng.integers(1, 80, size=keys)
+    rate = rng.uniform(0.05, 0.95)
+    s = rng.binomial(n, np.clip(rate + rng.normal(0, 0.15, size=keys), 0.01, 0.99))
+    m = np.clip(rate + rng.normal(0, 0.02, size=keys), 0.01, 0.99)
+    first = beta_binomial_kappa(s.tolist(), n.tolist(), m.tolist(), 2.0)
+    for _ in range(3):
+        order = rng.permutation(keys)
+        again = beta_binomial_kappa(s[order].tolist(), n[order].tolist(), m[order].tolist(),
+                                    2.0)
+        assert again == first
+    modes = [{"a": int(x), "b": int(y)} for x, y in zip(s, n - s, strict=True)]
+    q = {"a": float(rate), "b": float(1 - rate)}
+    lam = dirichlet_multinomial_lambda(modes, [q] * keys, 1.0)  # type: ignore[arg-type]
+    assert dirichlet_multinomial_lambda(modes[::-1], [q] * keys, 1.0) == lam  # type: ignore[arg-type]
+    groups = [rng.normal(5.0 + i, 1.0, size=int(c) + 1).tolist() for i, c in enumerate(n % 7)]
+    assert duration_kappa(groups[::-1]) == duration_kappa(groups)
+    assert duration_kappa([g[::-1] for g in groups]) == duration_kappa(groups)
+
+
 def test_dirichlet_multinomial_lambda_is_its_maximum_likelihood() -> None:
     counts = [{"a": 5, "b": 0}, {"a": 0, "b": 4}, {"a": 3, "b": 3}]
     q = {"a": 8 / 15, "b": 7 / 15}

@@ -8,20 +8,32 @@ alone (another order of random draws, another numpy), under which a Monte-Carlo 
 moves like the difference of two independent estimates: for a proportion from n runs, a
 standard deviation of sqrt(2 p (1 - p) / n); for a mean, sqrt(2) σ / sqrt(n). A change within
 Z = 4.5 of those (a false alarm about once in 150,000 comparisons) is noise; beyond, it is a
-change of behaviour and fails. The exact evaluator has no noise: its values must hold to
-1e-9, so a change in what the model learned fails loudly however small.
+change of behaviour and fails.
+
+The exact evaluator has no noise, and its answer is the same on every machine to a relative
+EXACT_REL = 1e-12 (docs/semantics.md, "The same figures on every machine"): the fitted
+concentrations (κ, λ, σ²/τ²) are computed from correctly rounded operations and sums alone,
+so they are the same double on every IEEE-754 machine, and what is left to differ between
+builds and processors is the last bit or two of numpy's elementary functions and sums
+(about 1e-16 each) carried through a few thousand operations: well under 1e-12. A change
+in what the model learned moves the figures far more (remaking κ to convergence moved them
+by up to 6e-7), so it still fails loudly.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
+import sys
 from typing import Any
 
 import pytest
 from regression import STORED, measure
 
 Z = 4.5
+EXACT_REL = 1e-12
 
 
 @pytest.fixture(scope="module")
@@ -57,9 +69,9 @@ def test_assessment_of_the_shipped_model(task: str, mode: str, stored: dict[str,
     old, new = stored["tasks"][mode][task], now["tasks"][mode][task]
     # What the model is: exact, no noise.
     assert new["exact_success_probability"] == pytest.approx(
-        old["exact_success_probability"], abs=1e-9)
+        old["exact_success_probability"], rel=EXACT_REL, abs=0)
     assert new["exact_expected_duration"] == pytest.approx(
-        old["exact_expected_duration"], abs=1e-6)
+        old["exact_expected_duration"], rel=EXACT_REL, abs=0)
     # What the Monte-Carlo engine says of it: within the noise of n runs.
     p = old["success_probability"]
     assert abs(new["success_probability"] - p) <= proportion_bound(p, n)
@@ -68,6 +80,29 @@ def test_assessment_of_the_shipped_model(task: str, mode: str, stored: dict[str,
     # And the estimate agrees with the exact value within its own noise (one estimate).
     pe = new["exact_success_probability"]
     assert abs(new["success_probability"] - pe) <= Z * math.sqrt(max(pe * (1 - pe), 1 / n) / n)
+
+
+def test_the_exact_figures_on_another_processor(stored: dict[str, Any]) -> None:
+    """The exact evaluator run again with numpy held to its baseline instructions (no
+    AVX2, no AVX-512: other code paths for exp, log and sums, as on an older processor)
+    and with no cache, in a fresh process: the stored figures to EXACT_REL."""
+    from numpy._core._multiarray_umath import (  # type: ignore[attr-defined]
+        __cpu_dispatch__,
+        __cpu_features__,
+    )
+
+    found = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
+    env = {**os.environ, "NPY_DISABLE_CPU_FEATURES": " ".join(found),
+           "SELFASSESS_CACHE": "off"}
+    here = os.path.dirname(os.path.abspath(__file__))
+    out = subprocess.run([sys.executable, os.path.join(here, "regression.py"), "--exact"],
+                         env=env, capture_output=True, text=True, check=True, timeout=600)
+    figures = json.loads(out.stdout)
+    for mode, tasks in stored["tasks"].items():
+        for task, old in tasks.items():
+            p, d = figures[mode][task]
+            assert p == pytest.approx(old["exact_success_probability"], rel=EXACT_REL, abs=0)
+            assert d == pytest.approx(old["exact_expected_duration"], rel=EXACT_REL, abs=0)
 
 
 @pytest.mark.parametrize("which", ["ranking", "fetch_ranking"])
