@@ -15,6 +15,7 @@ from importlib import resources
 from typing import Any
 
 from selfassess.domains.errors import Position, TaskError, choices
+from selfassess.domains.files import portable
 
 SCHEMA = "selfassess.suite/1"
 
@@ -179,7 +180,7 @@ def summary(suite: Suite, rows: list[dict[str, Any]], cap: int | None) -> dict[s
             all(r["expected_inside_actual_interval"] for r in rows),
         "every_tv_within_noise": None if None in tvs else all(tvs),
     }
-    return {"schema": RESULT_SCHEMA, "suite": suite.name, "suite_file": suite.path,
+    return {"schema": RESULT_SCHEMA, "suite": suite.name, "suite_file": portable(suite.path),
             "description": suite.description,
             "seed_block": {"first": suite.seed_block[0], "last": suite.seed_block[1],
                            "why": suite.seeds_why},

@@ -125,3 +125,23 @@ def claim_dir(path: str, what: str) -> Iterator[None]:
         yield
     finally:
         os.close(fd)
+
+
+def _package_root() -> str:
+    """The directory holding selfassess's sub-packages (``assess/``, ``domains/``, ...): the
+    repository in a checkout, ``site-packages/selfassess`` in an installed copy."""
+    return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def portable(path: str, base: str | None = None) -> str:
+    """How a result names ``path``, so that it reads the same on every machine: a file
+    shipped with selfassess by its path in the repository (``assess/data/suites/
+    calibration.json``, whether installed or in a checkout), a file under ``base`` (the
+    directory a result is written to) relative to it, anything else as it was given."""
+    full = os.path.abspath(path)
+    for root in ((base,) if base else ()) + (_package_root(),):
+        root = os.path.abspath(root)
+        with contextlib.suppress(ValueError):  # another drive: not under it
+            if os.path.commonpath([full, root]) == root:
+                return os.path.relpath(full, root)
+    return path

@@ -5,7 +5,6 @@ observed as one, the registry checked both ways, the command line."""
 from __future__ import annotations
 
 import math
-import os
 import sqlite3
 from pathlib import Path
 
@@ -451,8 +450,10 @@ def test_evaluate_compares_and_resumes(tmp_path: Path) -> None:
     assert 0 <= lo <= hi <= 1 and isinstance(data["actual_overlaps_posterior"], bool)
     lines = (out / "actual.jsonl").read_text().splitlines()
     assert len(lines) == 2
-    # The paper's figures and the report, beside the runs.
-    names = {os.path.basename(f) for f in data["files"]}
+    # The paper's figures and the report, beside the runs, named relative to where they are
+    # (so that a result reads the same on every machine).
+    names = set(data["files"])
+    assert all((out / f).is_file() for f in names)
     assert names == {"fig-locations.png", "fig-locations.svg", "fig-durations.png",
                      "fig-durations.svg", "report.html"}
     assert "Table III" in (out / "report.html").read_text(encoding="utf-8")
