@@ -178,6 +178,12 @@ class Monitor:
         by default the believed state with the atoms the action's conditions mention
         replaced by the observation's ``after``.
         """
+        if frames is None and isinstance(self.target, Script) and " / " not in obs.path:
+            # Without its place, a step of a script would read as the whole task done.
+            # Refused before anything is folded in: the monitor is as it was.
+            raise ValueError(f"an observation of a step of '{self.target.name}' needs its "
+                             f"path in the task ('{obs.path}' names none; e.g. "
+                             f"'{self.target.name}(...) / 5:pickup(...)'), or frames=")
         action = self.problem.domain.actions[obs.action]
         self.state = state if state is not None else self._fold(action, obs)
         self.elapsed += obs.duration

@@ -21,7 +21,7 @@ from selfassess.cli.common import (
     pooling_option,
     runs_type,
 )
-from selfassess.domains.files import check_writable, write_text
+from selfassess.domains.files import check_writable, portable, write_text
 from selfassess.domains.model import Problem
 
 
@@ -83,10 +83,14 @@ class PlannerChoice:
 
 def candidates_for(problem: Problem, db: str | None, k: int, planner: str | PlannerChoice,
                    method: str, optimize: str, timeout: float,
-                   without: frozenset[str] = frozenset()) -> tuple[Any, dict[str, Any], Any]:
+                   without: frozenset[str] = frozenset(), *, experience: Any = None
+                   ) -> tuple[Any, dict[str, Any], Any]:
     """k candidate plans for the problem's goal, the planner's account, and the experience
-    (for costs) they were planned with. What was done differently from the usual (a grounder
-    that failed) is said on standard error and in the account's ``notes``."""
+    they were planned with: ``experience`` if given, else ``db``'s, read only where the
+    costs need it (``optimize``), else None (planning alone reads no experience, so a
+    database that is named and missing does not stop it). What was done differently from
+    the usual (a grounder that failed) is said on standard error and in the account's
+    ``notes``."""
     from selfassess.assess import load_experience
     from selfassess.assess.learning import LearnedModel
     from selfassess.domains.errors import PlanningError
@@ -104,7 +108,8 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str | Plan
     choice = planner if isinstance(planner, PlannerChoice) else PlannerChoice(planner)
     flags = {"costs": optimize != "none", "topk": method == "topk",
              "options": parse_options(choice.options)}
-    experience = load_experience(db, problem.domain)
+    if experience is None and optimize != "none":
+        experience = load_experience(db, problem.domain)
     # A problem prepared before is taken from the cache without loading unified-planning's
     # engines (seconds); otherwise the engine is checked and the problem prepared.
     spec = known_spec(choice.name, **flags)  # type: ignore[arg-type]
@@ -136,7 +141,7 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str | Plan
             "unestimated_costs": list(unestimated), "without": sorted(without),
             "notes": list(prepared.notes)}
     if not found.plans:
-        raise no_plan(f"planner '{choice.name}' found no plan for {problem.path}: "
+        raise no_plan(f"planner '{choice.name}' found no plan for {portable(problem.path)}: "
                       f"unified-planning status {found.status}", found.status)
     return found, info, experience
 
@@ -170,7 +175,8 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     if as_json:
         emit_json(plans_json(info, list(found.plans)))
         return
-    click.echo(f"{len(found.plans)} plan(s) for {problem.path} by {planner} ({method}; "
+    click.echo(f"{len(found.plans)} plan(s) for {portable(problem.path)} by {planner} "
+               f"({method}; "
                f"{found.searches} search(es), {found.seconds:.2f} s, {found.duplicates} "
                "duplicate(s) dropped)")
     for i, c in enumerate(found.plans, start=1):
@@ -218,7 +224,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
          out: str | None) -> None:
     """Find k candidate plans, assess each, and rank them: which would the robot choose, and
     why."""
-    from selfassess.assess import Mode
+    from selfassess.assess import Mode, load_experience
     from selfassess.cli import ranking as render
     from selfassess.planner.rank import Options, to_json
     from selfassess.planner.rank import rank as do_rank
@@ -228,9 +234,10 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     if out:
         check_writable(out, "the ranking")  # before planning and ranking, not after them
     _, problem = load(domain_path, problem_path)
-    found, info, experience = candidates_for(
+    experience = load_experience(db, problem.domain)  # a missing database: before planning
+    found, info, _ = candidates_for(
         problem, db, k, PlannerChoice(planner, planner_options, grounder), method, optimize,
-        timeout, excluded(problem, without))
+        timeout, excluded(problem, without), experience=experience)
     goal = f"the goal of {os.path.basename(problem.path)}"
     if do_race:
         _race(problem, list(found.plans), experience, Options(by, deadline, reward, time_cost),

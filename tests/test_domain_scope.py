@@ -194,6 +194,23 @@ def test_a_named_database_that_does_not_exist_is_an_error(tmp_path: Path) -> Non
                                 f"'{missing}'\n"
 
 
+def test_only_commands_that_read_experience_open_the_database(tmp_path: Path) -> None:
+    """Planning reads no experience unless its costs are the robot's (--optimize): a
+    missing $SELFASSESS_DB does not stop it; ranking, and planning by reliability, do read
+    it, and refuse before planning."""
+    missing = tmp_path / "nope.db"
+    env = {"SELFASSESS_DB": str(missing)}
+    code, out, err = run(["plan", "-k", "1"], env)
+    assert code == 0, err
+    assert out.startswith("1 plan(s) for domains/fetchit/problems/assemble.pddl by pyperplan")
+    for argv in (["plan", "-k", "1", "--optimize", "reliability"], ["rank", "-k", "1"]):
+        code, out, err = run(argv, env)
+        assert (code, out) == (2, ""), argv
+        assert err == f"selfassess: {missing}:1:1: $SELFASSESS_DB names '{missing}', which " \
+                      "does not exist\n"
+    assert not missing.exists()
+
+
 def test_recording_creates_the_database_and_says_so(gripper: tuple[Path, Path],
                                                     tmp_path: Path) -> None:
     log = tmp_path / "log.jsonl"

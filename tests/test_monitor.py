@@ -81,6 +81,24 @@ def test_the_start_is_the_assessment(fetchit_problem: Problem,
     assert mlf is not None and m.start.outlook.likely_failure == mlf.path
 
 
+def test_a_step_of_a_script_without_its_path_is_refused(fetchit_problem: Problem,
+                                                        standin_experience: Experience
+                                                        ) -> None:
+    """Without its path a script's step would read as the whole task done (P = 1): the
+    monitor refuses it rather than answer that."""
+    from dataclasses import replace
+
+    task = parse_task(TASK, fetchit_problem)
+    model = LearnedModel(fetchit_problem.domain, standin_experience.observations,
+                         fetchit_problem.objects)
+    first = _episode(fetchit_problem, 3)[0]
+    m = Monitor(fetchit_problem, task.target, task.call.args, model, runs=200, seed=5)
+    with pytest.raises(ValueError, match="needs its path in the task"):
+        m.observe(replace(first, path=""))
+    assert (m.steps, m.elapsed, m.state) == (0, 0.0, fetchit_problem.init)  # as it was
+    assert m.observe(first).outlook.success_probability < 1.0
+
+
 def _episode(problem: Problem, seed: int) -> list[Observation]:
     from selfassess.assess.interpreter import Interpreter
 
