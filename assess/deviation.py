@@ -12,6 +12,7 @@ the same scoring applies to each observation as it arrives.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -105,9 +106,12 @@ def duration_percentile(d: Durations, seconds: float) -> float:
     """Where ``seconds`` falls in a duration distribution, 0–100: the mid-rank among the
     observed durations (ties count half), or the prior's gamma distribution function."""
     if d.samples is not None and d.weights is not None:  # a pooled mixture
-        below = float(d.weights[d.samples < seconds].sum())
-        equal = float(d.weights[d.samples == seconds].sum())
-        return min(100.0, 100.0 * (below + 0.5 * equal))  # weights sum to 1 within rounding
+        # Correctly rounded sums, as shares of their own total (the weights sum to 1 only
+        # within rounding): beyond every sample is 100 exactly, whatever numpy sums with.
+        total = math.fsum(d.weights.tolist())
+        below = math.fsum(d.weights[d.samples < seconds].tolist())
+        equal = math.fsum(d.weights[d.samples == seconds].tolist())
+        return min(100.0, 100.0 * (below + 0.5 * equal) / total)
     if d.samples is not None:
         below = float(np.count_nonzero(d.samples < seconds))
         equal = float(np.count_nonzero(d.samples == seconds))

@@ -44,3 +44,56 @@ def test_wheel_contents(tmp_path: Path) -> None:
     # Nothing generic at the top of site-packages: only the selfassess package and metadata.
     tops = {n.split("/", 1)[0] for n in names}
     assert all(t == "selfassess" or t.endswith(".dist-info") for t in tops), tops
+
+
+def _lock() -> dict[str, str]:
+    """requirements.lock's pins, by canonical name."""
+    from packaging.utils import canonicalize_name
+
+    pins = {}
+    with open(os.path.join(ROOT, "requirements.lock"), encoding="utf-8") as f:
+        for line in f:
+            line = line.split("#", 1)[0].strip()
+            if line:
+                name, version = line.split("==")
+                pins[canonicalize_name(name.split("[")[0])] = version.split(";")[0].strip()
+    return pins
+
+
+def test_the_lock_pins_what_pyproject_allows() -> None:
+    """Every requirement of the project and of its dev extra (with the extras it pulls in)
+    is pinned in requirements.lock, to a version inside pyproject.toml's range; what the
+    lock pins is exactly what CI installs (see .ci/run), so this catches a range changed
+    without remaking the lock (.ci/lock)."""
+    import tomllib
+
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
+        project = tomllib.load(f)["project"]
+    extras = project["optional-dependencies"]
+    wanted, todo, done = list(project["dependencies"]), ["dev"], set()
+    while todo:
+        extra = todo.pop()
+        done.add(extra)
+        for text in extras[extra]:
+            r = Requirement(text)
+            if canonicalize_name(r.name) == "selfassess":
+                todo += [e for e in r.extras if e not in done]
+            else:
+                wanted.append(text)
+    pins = _lock()
+    for text in wanted:
+        r = Requirement(text)
+        name = canonicalize_name(r.name)
+        assert name in pins, f"requirements.lock does not pin {r.name} (pyproject: {text})"
+        assert r.specifier.contains(pins[name], prereleases=True), \
+            f"requirements.lock pins {r.name}=={pins[name]}, outside pyproject's '{text}'"
+
+
+def test_ci_installs_fresh_and_from_the_lock() -> None:
+    with open(os.path.join(ROOT, ".ci", "run"), encoding="utf-8") as f:
+        run = f.read()
+    assert "export PIP_NO_CACHE_DIR=1" in run
+    assert "pip install -c requirements.lock -e '.[dev]'" in run

@@ -86,12 +86,13 @@ def test_the_exact_figures_on_another_processor(stored: dict[str, Any]) -> None:
     """The exact evaluator run again with numpy held to its baseline instructions (no
     AVX2, no AVX-512: other code paths for exp, log and sums, as on an older processor)
     and with no cache, in a fresh process: the stored figures to EXACT_REL."""
-    from numpy._core._multiarray_umath import (  # type: ignore[attr-defined]
-        __cpu_dispatch__,
-        __cpu_features__,
-    )
+    import importlib
 
-    found = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
+    try:  # numpy 2's name, then numpy 1's
+        umath = importlib.import_module("numpy._core._multiarray_umath")
+    except ImportError:
+        umath = importlib.import_module("numpy.core._multiarray_umath")
+    found = [f for f in umath.__cpu_dispatch__ if umath.__cpu_features__.get(f)]
     env = {**os.environ, "NPY_DISABLE_CPU_FEATURES": " ".join(found),
            "SELFASSESS_CACHE": "off"}
     here = os.path.dirname(os.path.abspath(__file__))

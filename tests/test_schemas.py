@@ -287,7 +287,9 @@ def test_an_answer_to_a_what_if() -> None:
     assert doc["what_if"] == doc["assessment"]["what_if"] == ["set gripper-open(robot)"]
     _fails(doc, [
         (_drop("what_if"), "'what_if' is a required property"),
-        (_set([], "assessment", "what_if"), r"at \$.assessment.what_if: \[\] should be non-"),
+        # jsonschema's own words: "should be non-empty", before 4.21 "is too short"
+        (_set([], "assessment", "what_if"),
+         r"at \$.assessment.what_if: \[\] (should be non-|is too short)"),
     ])
 
 
