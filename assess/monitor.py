@@ -185,6 +185,9 @@ class Monitor:
                              f"path in the task ('{obs.path}' names none; e.g. "
                              f"'{self.target.name}(...) / 5:pickup(...)'), or frames=")
         action = self.problem.domain.actions[obs.action]
+        # The place in the program first: a path that cannot be read is refused before
+        # anything of the observation is folded in.
+        frames = frames if frames is not None else self._frames(obs.path)
         self.state = state if state is not None else self._fold(action, obs)
         self.elapsed += obs.duration
         self.steps += 1
@@ -192,7 +195,6 @@ class Monitor:
         ok = score.outcome == "success"
         if not ok and (self.mode == "strict" or not isinstance(self.target, Script)):
             self.failed = True  # Algorithm 1: a failed step fails the task at once
-        frames = frames if frames is not None else self._frames(obs.path)
         self.last_frames = frames
         outlook = self._rest(frames)
         found = [Deviation(d.kind, d.reason) for d in score.deviations]
@@ -208,34 +210,43 @@ class Monitor:
         return (self.state - relevant) | (obs.after & relevant)
 
     def _frames(self, path: str) -> tuple[Frame, ...]:
-        """The frames a primitive's ``path`` (``task / 2:fetch(...) / 5:pickup(...)``) ran in."""
+        """The frames a primitive's ``path`` (``task / 2:fetch(...) / 5:pickup(...)``) ran in.
+        The counts of steps and attempts it updates are kept only once the whole path has
+        been read: a path that cannot be read (ValueError) leaves them as they were."""
         segs = path.split(" / ")
         if not isinstance(self.target, Script):
             return ()
         frames: list[Frame] = []
+        all_tries: dict[tuple[str, ...], dict[int, int]] = {}
+        all_steps: dict[tuple[str, ...], int] = {}
         script, args = self.target, self.args
         for depth, seg in enumerate(segs[1:], start=1):
             m = _SEGMENT.match(seg)
             if m is None:
                 raise ValueError(f"cannot read the step '{seg}' of path '{path}'")
             pc, attempt = int(m.group(1)) - 1, int(m.group(3) or 1)
+            if not 0 <= pc < len(script.body):
+                raise ValueError(f"'{script.name}' has no entry {pc + 1}: '{path}'")
             step = script.body[pc]
             if not isinstance(step, Call):
                 raise ValueError(f"entry {pc + 1} of '{script.name}' is no call: '{path}'")
             prefix = tuple(segs[:depth])
-            tries = self._tries.setdefault(prefix, {})
+            tries = all_tries[prefix] = dict(self._tries.get(prefix, {}))
+            steps = self._steps.get(prefix, 0)
             if tries.get(pc, 0) < attempt:
                 # A new entry of this activation: one more step of the frame's budget.
                 tries[pc] = attempt
-                self._steps[prefix] = self._steps.get(prefix, 0) + 1
-            frames.append(Frame(script, args, pc, self._steps[prefix],
-                                tuple(sorted(tries.items()))))
+                steps += 1
+            all_steps[prefix] = steps
+            frames.append(Frame(script, args, pc, steps, tuple(sorted(tries.items()))))
             b = binding_of(script.params, args)
             inner = tuple(b.get(a, a) for a in step.args)
             sub = self.problem.domain.scripts.get(step.name)
             if sub is None:
                 break
             script, args = sub, inner
+        self._tries.update(all_tries)
+        self._steps.update(all_steps)
         return tuple(frames)
 
     # --- simulating the rest ----------------------------------------------------------------

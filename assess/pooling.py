@@ -79,28 +79,95 @@ class Borrow:
                 f"{self.parent} (κ {k}, {self.n} observation(s) of its own)")
 
 
-def _polya_score(terms: Sequence[tuple[float, float, int]]) -> Callable[[float], float]:
-    """The derivative in κ of ``Σ sign · (log Γ(κu + c) − log Γ(κu))`` over ``terms``
-    (sign, u, c), with c a whole count: ``Σ sign Σ_{j<c} 1/(κ + j/u)``, since
-    ψ(x + c) − ψ(x) = Σ_{j<c} 1/(x + j).
+# ψ(x + c) − ψ(x) is its sum Σ_{j<c} 1/(x + j) for the first _DIRECT steps, and from
+# x + _DIRECT (≥ 16) on the difference of ψ's asymptotic series: a count of 10^5 costs what
+# one of 16 does.
+_DIRECT = 16
+# B_2k / 2k: ψ(y) = ln y − 1/(2y) − Σ_k (B_2k / 2k) y^(−2k); seven terms are within 1e-18
+# of ψ for y ≥ 16.
+_PSI_SERIES = (1 / 12, -1 / 120, 1 / 252, -1 / 240, 1 / 132, -691 / 32760, 1 / 12)
+_LN2 = 0.6931471805599453  # ln 2, correctly rounded
+_SQRT_HALF = 0.7071067811865476
 
-    Every term is one IEEE-754 addition and one division, each correctly rounded, and the
-    terms are summed by :func:`math.fsum` (the correctly rounded sum, whatever their
-    order): the score of a κ is the same double on every machine, which the digamma and
-    log-gamma functions of one build or processor against another's are not."""
+
+def _atanh_x2(z: np.ndarray) -> np.ndarray:
+    """2·atanh(z) for |z| ≤ 0.2, by its odd series to z^27 (within 1e-18)."""
     import numpy as np
 
-    acc: dict[float, float] = {}
-    for sign, u, c in terms:
-        for j in range(int(c)):
-            d = j / u
-            acc[d] = acc.get(d, 0.0) + sign
-    # Terms with the same offset share one division (weights are whole numbers, exact).
-    offsets = np.array(sorted(d for d, w in acc.items() if w != 0.0), dtype=float)
-    weights = np.array([acc[d] for d in offsets.tolist()], dtype=float)
+    w = z * z
+    p = np.full_like(z, 1 / 27)
+    for k in range(12, -1, -1):
+        p = p * w + 1 / (2 * k + 1)
+    return np.asarray(2 * z * p, dtype=float)
+
+
+def _log1p(r: np.ndarray) -> np.ndarray:
+    """ln(1 + r) for r ≥ 0 from additions, multiplications and divisions alone (and
+    frexp's exact split), so the same double on every machine, where libm's log is not."""
+    import numpy as np
+
+    small = _atanh_x2(r / (2 + r))  # ln(1 + r) = 2 atanh(r / (2 + r)); |z| ≤ 0.2 for r < 0.5
+    m, e = np.frexp(1 + r)  # 1 + r = m·2^e, m in [1/2, 1)
+    low = m < _SQRT_HALF
+    m, e = np.where(low, 2 * m, m), np.where(low, e - 1, e)  # m in [√½, √2): |z| < 0.172
+    big = e * _LN2 + _atanh_x2((m - 1) / (m + 1))
+    return np.where(r < 0.5, small, big)
+
+
+def _psi_series(y: np.ndarray) -> np.ndarray:
+    """Σ_k (B_2k / 2k) y^(−2k), the part of ψ(y) beyond ln y − 1/(2y)."""
+    import numpy as np
+
+    w = 1 / (y * y)
+    p = np.full_like(y, _PSI_SERIES[-1])
+    for c in _PSI_SERIES[-2::-1]:
+        p = p * w + c
+    return p * w  # type: ignore[no-any-return]
+
+
+def _psi_difference(y: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """ψ(y + d) − ψ(y) for y ≥ 16 and d ≥ 1, from the asymptotic series of ψ."""
+    import numpy as np
+
+    z = y + d
+    return np.asarray(_log1p(d / y) + (0.5 / y - 0.5 / z) - (_psi_series(z) - _psi_series(y)),
+                      dtype=float)
+
+
+def _polya_score(terms: Sequence[tuple[float, float, int]]) -> Callable[[float], float]:
+    """The derivative in κ of ``Σ sign · (log Γ(κu + c) − log Γ(κu))`` over ``terms``
+    (sign, u, c), with c a whole count: ``Σ sign · u · (ψ(κu + c) − ψ(κu))``, where
+    ψ(x + c) − ψ(x) = Σ_{j<c} 1/(x + j) is summed term by term for j < 16 and the rest is
+    ψ(x + c) − ψ(x + 16) by ψ's asymptotic series (:func:`_psi_difference`).
+
+    Every step is an IEEE-754 addition, subtraction, multiplication or division, each
+    correctly rounded and none fused (each is a numpy operation of its own), and the parts
+    are summed by :func:`math.fsum` (the correctly rounded sum, whatever their order): the
+    score of a κ is the same double on every machine, which scipy's digamma and log-gamma
+    and libm's log, from one build or processor against another's, need not be."""
+    import numpy as np
+
+    kept = [(s, u, c) for s, u, c in terms if c > 0]
+    sign = np.array([s for s, _, _ in kept], dtype=float)
+    u = np.array([u for _, u, _ in kept], dtype=float)
+    c = np.array([c for _, _, c in kept], dtype=float)
+    steps = np.arange(1, _DIRECT, dtype=float)
+    inside = c[:, None] > steps[None, :]  # the terms j = 1 .. 15 each count has
+    tail = c > _DIRECT
+    long_sign, long_u = sign[tail], u[tail]
+    rest = c[tail] - _DIRECT
 
     def score(k: float) -> float:
-        return math.fsum((weights / (k + offsets)).tolist())
+        x = k * u
+        # j = 0 is u/(κu) = 1/κ: written so, the terms that cancel exactly do (a key seen
+        # once adds +1/κ and −1/κ), where u/(κu) would leave a rounding's worth.
+        parts = [sign * (1 / k),
+                 np.where(inside, sign[:, None] * (u[:, None] / (x[:, None] + steps)),
+                          0.0).ravel()]
+        if len(rest):
+            psi = _psi_difference(x[tail] + _DIRECT, rest)
+            parts.append(long_sign * (long_u * psi))
+        return math.fsum(np.concatenate(parts).tolist())
 
     return score
 
@@ -113,13 +180,17 @@ _GRID_DEPTH = 5
 def _maximise(score: Callable[[float], float], loglik: Callable[[float], float],
               lo: float, hi: float) -> float:
     """The maximiser of a smooth log-likelihood of κ on [lo, hi], from its score (its
-    derivative): every local maximum is bracketed on a grid of geometric means between
-    ``lo`` and ``hi`` (a sign change of the score from + to −, or an end the score points
-    out of), and bisected, by geometric means, until its bracket is two adjacent doubles;
-    where there are several, the log-likelihood chooses. Only additions, multiplications,
-    divisions and square roots are used, each correctly rounded by IEEE-754, so the answer
-    is the same double on every machine: the end of the bracket where the score is
-    nearer zero."""
+    derivative): the local maxima the score shows on a grid of geometric means between
+    ``lo`` and ``hi`` (a sign change from + to − between neighbours, about a factor 1.5
+    apart, or an end the score points out of) are each bisected, at geometric means, until
+    the geometric mean of the bracket's ends is one of them; where there are several, the
+    log-likelihood (scipy's log-gamma, the one step not made of correctly rounded
+    operations) chooses. The rest is additions, multiplications, divisions and square roots,
+    each correctly rounded by IEEE-754, so the answer is the same double on every machine:
+    the end of the last bracket where the score is nearer zero. A floor above the ceiling
+    (a prior worth more than 10^6 observations) is the answer itself."""
+    if lo >= hi:
+        return lo
     grid = [lo, hi]
     for _ in range(_GRID_DEPTH):
         finer = [grid[0]]
@@ -145,27 +216,47 @@ def _maximise(score: Callable[[float], float], loglik: Callable[[float], float],
 
 def _bisect(score: Callable[[float], float], a: float, b: float, sa: float, sb: float
             ) -> float:
-    """The root of ``score`` in [a, b] (score(a) > 0 > score(b)), bisected at geometric
-    means until no double lies between the ends."""
+    """The root of ``score`` in [a, b] (score(a) > 0 > score(b)): Illinois steps (regula
+    falsi, the end that stays halving its score), and a step at the geometric mean of the
+    ends whenever the last did not halve the bracket (in log κ), until the rounded mean of
+    the ends is one of them (the ends are then adjacent doubles, or a unit in the last place
+    or two apart). Every step is additions, multiplications, divisions and square roots."""
+    fa, fb = sa, sb  # the scores the secant uses (halved at an end that stays)
+    stay = 0  # +1: a stayed last step, -1: b did
+    width = b / a
+    secant = True
     while True:
-        m = math.sqrt(a * b)
-        if m <= a or m >= b:
+        g = math.sqrt(a * b)
+        if g <= a or g >= b:
             return a if abs(sa) <= abs(sb) else b
+        m = a - fa * (b - a) / (fb - fa) if secant else g
+        if not a < m < b:
+            m = g
         sm = score(m)
-        if sm > 0:
-            a, sa = m, sm
-        elif sm < 0:
-            b, sb = m, sm
-        else:
+        if sm == 0:
             return m
+        if sm > 0:
+            a, sa, fa = m, sm, sm
+            if stay == -1:
+                fb /= 2
+            stay = -1
+        else:
+            b, sb, fb = m, sm, sm
+            if stay == 1:
+                fa /= 2
+            stay = 1
+        # A step that did not halve the bracket in log κ is followed by a bisection.
+        secant = (b / a) * (b / a) <= width
+        width = b / a
 
 
 def beta_binomial_kappa(successes: Sequence[int], trials: Sequence[int],
                         means: Sequence[float], kappa_min: float) -> float | None:
     """The concentration κ maximising the Beta–Binomial likelihood of the keys' counts,
     key i drawn from Beta(κ·m_i, κ·(1 − m_i)) around its parent's mean m_i; None with
-    fewer than two keys with data. At the upper bound the keys are as alike as binomial
-    noise allows (complete pooling)."""
+    fewer than two keys with data; the upper bound when no key was tried twice (the
+    likelihood is then the same for every κ: no evidence that the keys differ). At the
+    upper bound the keys are as alike as binomial noise allows (complete pooling)."""
     import numpy as np
     from scipy.special import betaln
 
@@ -175,6 +266,11 @@ def beta_binomial_kappa(successes: Sequence[int], trials: Sequence[int],
     keep = n > 0
     if int(keep.sum()) < 2:
         return None
+    if not (n > 1).any():
+        # A key tried once is a Bernoulli draw of its parent's mean whatever κ: with none
+        # tried twice the likelihood is flat, no evidence that the keys differ (as τ² = 0 is
+        # for the durations), and rounding alone would place a maximum.
+        return KAPPA_MAX
     s, n, m = s[keep], n[keep], m[keep]
 
     def loglik(k: float) -> float:
@@ -193,23 +289,29 @@ def dirichlet_multinomial_lambda(counts: Sequence[dict[str | None, int]],
                                  lambda_min: float) -> float | None:
     """The concentration λ maximising the Dirichlet–multinomial likelihood of the keys'
     failure-mode counts, key i around its parent's mode frequencies; None with fewer than
-    two keys that saw a failure, or when no key saw more than one mode (λ is then idle)."""
+    two keys that saw a failure, or when no key saw more than one mode (λ is then idle);
+    the upper bound when no key failed twice (the likelihood is then the same for every
+    λ)."""
     from scipy.special import gammaln
 
     rows = [(c, q) for c, q in zip(counts, means, strict=True) if sum(c.values()) > 0]
     if len(rows) < 2 or all(len([v for v in q.values() if v > 0]) < 2 for _, q in rows):
         return None
+    if all(sum(c.values()) < 2 for c, _ in rows):
+        # A key that failed once shows its parent's mode frequencies whatever λ: with no key
+        # that failed twice the likelihood is flat, no evidence that the keys differ.
+        return KAPPA_MAX
 
     def loglik(lam: float) -> float:
-        total = 0.0
+        parts = []
         for c, q in rows:
             f = sum(c.values())
-            total += float(gammaln(lam) - gammaln(f + lam))
+            parts.append(float(gammaln(lam) - gammaln(f + lam)))
             for mode, qk in q.items():
                 if qk > 0:
                     a = lam * qk
-                    total += float(gammaln(c.get(mode, 0) + a) - gammaln(a))
-        return total
+                    parts.append(float(gammaln(c.get(mode, 0) + a) - gammaln(a)))
+        return math.fsum(parts)
 
     terms: list[tuple[float, float, int]] = []
     for c, q in rows:

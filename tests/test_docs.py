@@ -127,23 +127,25 @@ def test_the_suite_time_is_the_measured_one() -> None:
     """The README quotes the test suite's time from docs/testing.md's measurement."""
     testing = pages()["docs/testing.md"]
     section = testing.split("## How long it takes", 1)[1].split("\n## ", 1)[0]
-    for figure in re.findall(r"\d+ min(?: \d+ s)?", readme().split("## Quickstart", 1)[1]
-                             .split("\n## ", 1)[0]):
-        assert figure in section, f"README quotes {figure}, docs/testing.md does not"
+    quickstart = readme().split("## Quickstart", 1)[1].split("\n## ", 1)[0]
+    figures = re.findall(r"\b\d+ min(?: \d+ s)?\b", quickstart)
+    assert figures, "the quickstart quotes no time for the suite"
+    for figure in figures:
+        assert re.search(rf"(?<!\d){figure}\b", section), \
+            f"README quotes {figure}, docs/testing.md does not"
 
 
 # An absolute path of somebody's machine: a home, a work tree, a temporary directory (but
 # for mktemp's placeholder the README shows), a macOS home.
-ABSOLUTE = re.compile(r"(?<![\w.~-])/(?:home|root|work|Users|tmp/(?!tmp\.?X{8,}/))[\w.-]*/")
+ABSOLUTE = re.compile(r"(?<![\w.~-])/(?:(?:home|root|work|Users|mnt|var/folders)/[\w.-]*"
+                      r"|tmp/(?!tmp\.?X{8,}/)[\w.-]+)")
 
 
 def test_nothing_committed_names_a_path_of_the_machine_it_was_made_on() -> None:
     tracked = subprocess.run(["git", "ls-files", "README.md", "docs", "bench/results",
                               "assess/data", "tests/data", "domains", "schemas"],
                              cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
-    if not tracked:  # not a git checkout (an sdist): what is on disk
-        tracked = [str(p.relative_to(ROOT)) for d in ("docs", "bench/results")
-                   for p in (ROOT / d).rglob("*") if p.is_file()]
+    assert len(tracked) > 50
     bad = []
     here = str(ROOT)
     for name in tracked:
@@ -159,7 +161,8 @@ def test_nothing_committed_names_a_path_of_the_machine_it_was_made_on() -> None:
 
 def test_the_path_check_finds_what_it_is_for() -> None:
     for path in ("/work/suite-v4/assemble/report.html", "/home/robot/x.db",
-                 "/root/.cache/selfassess/", "/tmp/pytest-of-root/x/", "/Users/me/run/"):
+                 "/root/.cache/selfassess/", "/tmp/pytest-of-root/x/", "/Users/me/run/",
+                 "/tmp/experience.db", "/var/folders/xy/T/run", "/mnt/data/x.db"):
         assert ABSOLUTE.search(f'"files": ["{path}"]'), path
     for fine in ("/tmp/tmp.XXXXXXXXXX/experience.db", "assess/data/suites/calibration.json",
                  "~/work/x", "https://example.org/home/x"):

@@ -95,6 +95,11 @@ def test_a_step_of_a_script_without_its_path_is_refused(fetchit_problem: Problem
     m = Monitor(fetchit_problem, task.target, task.call.args, model, runs=200, seed=5)
     with pytest.raises(ValueError, match="needs its path in the task"):
         m.observe(replace(first, path=""))
+    # A path that cannot be read is refused the same way, after nothing was folded in.
+    for bad in (f"{first.path.split(' / ')[0]} / 99:pickup(robot, largegear)",
+                f"{first.path.split(' / ')[0]} / x:pickup(robot, largegear)"):
+        with pytest.raises(ValueError, match=r"no entry 99|cannot read the step"):
+            m.observe(replace(first, path=bad))
     assert (m.steps, m.elapsed, m.state) == (0, 0.0, fetchit_problem.init)  # as it was
     assert m.observe(first).outlook.success_probability < 1.0
 

@@ -105,6 +105,40 @@ def test_kappa_is_found_to_convergence_in_double_precision() -> None:
     assert k is not None and 2.0 < k < KAPPA_MAX
     assert k == pytest.approx(_digamma_root(s, n, m, 2.0, KAPPA_MAX), rel=1e-12)
     assert k == pytest.approx(_grid_kappa(s, n, m, 2.0), rel=0.01)
+    # Counts of a fleet's store (tens of thousands a key): the score's ψ differences beyond
+    # 16 steps come from ψ's asymptotic series, and κ is as exact.
+    rng = np.random.default_rng(4)
+    n_big = rng.integers(20_000, 60_000, size=5)
+    s_big = rng.binomial(n_big, [0.6, 0.65, 0.7, 0.62, 0.68])
+    m_big = [float(s_big.sum() / n_big.sum())] * 5
+    k = beta_binomial_kappa(s_big.tolist(), n_big.tolist(), m_big, 2.0)
+    assert k is not None and 2.0 < k < KAPPA_MAX
+    assert k == pytest.approx(_digamma_root(s_big.tolist(), n_big.tolist(), m_big, 2.0,
+                                            KAPPA_MAX), rel=1e-12)
+
+
+def test_the_score_s_own_log_and_digamma() -> None:
+    """The score's ln(1 + r) and ψ(y + d) − ψ(y), made of correctly rounded operations
+    alone, against numpy's log1p and scipy's digamma where those are accurate (away from
+    the cancellation of ψ(y + d) − ψ(y) for d ≪ y)."""
+    from scipy.special import digamma
+
+    from selfassess.assess.pooling import _log1p, _psi_difference
+
+    r = np.array([0.0, 1e-300, 1e-10, 0.3, 0.4999, 0.5, 1.0, 7.0, 1e3, 1e9, 1e300])
+    assert _log1p(r) == pytest.approx(np.log1p(r), rel=4e-16, abs=0)
+    y = np.array([16.0, 16.5, 40.0, 100.0, 3e3, 1e5])
+    d = np.array([1.0, 50.0, 7.0, 1e5, 2e4, 1e9])
+    assert _psi_difference(y, d) == pytest.approx(digamma(y + d) - digamma(y), rel=1e-14)
+
+
+def test_a_flat_likelihood_is_no_evidence_of_spread() -> None:
+    """Keys tried (or failed) once each: their likelihood is the same for every κ (λ), so
+    nothing says they differ: complete pooling, not a point that rounding placed."""
+    assert beta_binomial_kappa([1, 0, 1, 0], [1, 1, 1, 1], [0.5] * 4, 2.0) == KAPPA_MAX
+    rows = [{"a": 1}, {"a": 1}, {"b": 1}, {"b": 1}]
+    q = {"a": 0.5, "b": 0.5}
+    assert dirichlet_multinomial_lambda(rows, [q] * 4, 1.0) == KAPPA_MAX  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("seed", range(20))
