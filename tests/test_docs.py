@@ -185,3 +185,10 @@ def test_results_name_their_files_relative_to_where_they_are(tmp_path: Path) -> 
     suite = json.loads((ROOT / "bench/results/calibration/suite.json").read_text("utf-8"))
     assert suite["suite_file"] == "assess/data/suites/calibration.json"
     assert os.path.isfile(ROOT / suite["suite_file"])
+
+
+def test_the_docs_index_lists_every_page() -> None:
+    index = (ROOT / "docs" / "README.md").read_text(encoding="utf-8")
+    listed = set(re.findall(r"\]\(([\w-]+\.md)\)", index))
+    pages_here = {p.name for p in (ROOT / "docs").glob("*.md")} - {"README.md"}
+    assert listed == pages_here
