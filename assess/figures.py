@@ -256,7 +256,8 @@ def report_html(result: dict[str, Any], task: str, figures: Sequence[Figure],
 def write_report(result: dict[str, Any], expected: Sequence[RunRecord],
                  actual: Sequence[RunRecord], task: str, out_dir: str,
                  provenance: str) -> list[str]:
-    """The figures (PNG and SVG) and ``report.html`` in ``out_dir``; returns the paths."""
+    """The figures (PNG and SVG) and ``report.html`` in ``out_dir``; returns their names
+    relative to ``out_dir`` (what a result lists, the same on every machine)."""
     # Everything is drawn before the directory is made: a figure that cannot be drawn
     # leaves nothing behind.
     figures = [locations_figure(expected, actual, task),
@@ -266,7 +267,7 @@ def write_report(result: dict[str, Any], expected: Sequence[RunRecord],
     paths = write_figures(figures, out_dir)
     page = os.path.join(out_dir, "report.html")
     _atomic_write(page, html)
-    return [*paths, page]
+    return [os.path.relpath(p, out_dir) for p in (*paths, page)]
 
 
 # The run's timeline (run.html): what the robot thought of the rest of its task, after every
@@ -561,9 +562,10 @@ def suite_html(result: dict[str, Any], figures: Sequence[Figure]) -> str:
 
 
 def write_suite_report(result: dict[str, Any], out_dir: str) -> list[str]:
-    """The reliability diagram (PNG and SVG) and ``report.html`` in ``out_dir``."""
+    """The reliability diagram (PNG and SVG) and ``report.html`` in ``out_dir``; returns
+    their names relative to ``out_dir``."""
     figures = [reliability_figure(result)]
     paths = write_figures(figures, out_dir)
     page = os.path.join(out_dir, "report.html")
     _atomic_write(page, suite_html(result, figures).encode("utf-8"))
-    return [*paths, page]
+    return [os.path.relpath(p, out_dir) for p in (*paths, page)]

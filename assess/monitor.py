@@ -178,15 +178,9 @@ class Monitor:
         by default the believed state with the atoms the action's conditions mention
         replaced by the observation's ``after``.
         """
-        if frames is None and isinstance(self.target, Script) and " / " not in obs.path:
-            # Without its place, a step of a script would read as the whole task done.
-            # Refused before anything is folded in: the monitor is as it was.
-            raise ValueError(f"an observation of a step of '{self.target.name}' needs its "
-                             f"path in the task ('{obs.path}' names none; e.g. "
-                             f"'{self.target.name}(...) / 5:pickup(...)'), or frames=")
         action = self.problem.domain.actions[obs.action]
-        # The place in the program first: a path that cannot be read is refused before
-        # anything of the observation is folded in.
+        # The place in the program first: a path that is missing or cannot be read is
+        # refused before anything of the observation is folded in.
         frames = frames if frames is not None else self._frames(obs.path)
         self.state = state if state is not None else self._fold(action, obs)
         self.elapsed += obs.duration
@@ -216,6 +210,11 @@ class Monitor:
         segs = path.split(" / ")
         if not isinstance(self.target, Script):
             return ()
+        if len(segs) < 2:
+            # Without its place, a step of a script would read as the whole task done.
+            raise ValueError(f"an observation of a step of '{self.target.name}' needs its "
+                             f"path in the task ('{path}' names none; e.g. "
+                             f"'{self.target.name}(...) / 5:pickup(...)'), or frames=")
         frames: list[Frame] = []
         all_tries: dict[tuple[str, ...], dict[int, int]] = {}
         all_steps: dict[tuple[str, ...], int] = {}

@@ -187,7 +187,8 @@ def _maximise(score: Callable[[float], float], loglik: Callable[[float], float],
     log-likelihood (scipy's log-gamma, the one step not made of correctly rounded
     operations) chooses. The rest is additions, multiplications, divisions and square roots,
     each correctly rounded by IEEE-754, so the answer is the same double on every machine:
-    the end of the last bracket where the score is nearer zero. A floor above the ceiling
+    the end of the last bracket where the score is nearer zero. A score that is zero on the
+    whole grid (a flat likelihood) is ``hi``, complete pooling. A floor above the ceiling
     (a prior worth more than 10^6 observations) is the answer itself."""
     if lo >= hi:
         return lo
@@ -198,12 +199,17 @@ def _maximise(score: Callable[[float], float], loglik: Callable[[float], float],
             finer += [math.sqrt(a * b), b]
         grid = finer
     s = [score(k) for k in grid]
+    if not any(s):
+        # A flat likelihood (keys tried, or failed, once each: each is a draw of its
+        # parent's mean whatever κ; their ±1/κ terms cancel exactly): no evidence that the
+        # keys differ, complete pooling, as τ² = 0 is for the durations.
+        return hi
     found: list[float] = []
     if s[0] <= 0:
         found.append(lo)
     for i in range(len(grid) - 1):
         if s[i] > 0 and s[i + 1] < 0:
-            found.append(_bisect(score, grid[i], grid[i + 1], s[i], s[i + 1]))
+            found.append(_root(score, grid[i], grid[i + 1], s[i], s[i + 1]))
         elif s[i + 1] == 0:
             found.append(grid[i + 1])
     if s[-1] > 0:
@@ -214,7 +220,7 @@ def _maximise(score: Callable[[float], float], loglik: Callable[[float], float],
     return max(found, key=lambda k: (loglik(k), -k))
 
 
-def _bisect(score: Callable[[float], float], a: float, b: float, sa: float, sb: float
+def _root(score: Callable[[float], float], a: float, b: float, sa: float, sb: float
             ) -> float:
     """The root of ``score`` in [a, b] (score(a) > 0 > score(b)): Illinois steps (regula
     falsi, the end that stays halving its score), and a step at the geometric mean of the
@@ -266,11 +272,6 @@ def beta_binomial_kappa(successes: Sequence[int], trials: Sequence[int],
     keep = n > 0
     if int(keep.sum()) < 2:
         return None
-    if not (n > 1).any():
-        # A key tried once is a Bernoulli draw of its parent's mean whatever κ: with none
-        # tried twice the likelihood is flat, no evidence that the keys differ (as τ² = 0 is
-        # for the durations), and rounding alone would place a maximum.
-        return KAPPA_MAX
     s, n, m = s[keep], n[keep], m[keep]
 
     def loglik(k: float) -> float:
@@ -297,10 +298,6 @@ def dirichlet_multinomial_lambda(counts: Sequence[dict[str | None, int]],
     rows = [(c, q) for c, q in zip(counts, means, strict=True) if sum(c.values()) > 0]
     if len(rows) < 2 or all(len([v for v in q.values() if v > 0]) < 2 for _, q in rows):
         return None
-    if all(sum(c.values()) < 2 for c, _ in rows):
-        # A key that failed once shows its parent's mode frequencies whatever λ: with no key
-        # that failed twice the likelihood is flat, no evidence that the keys differ.
-        return KAPPA_MAX
 
     def loglik(lam: float) -> float:
         parts = []

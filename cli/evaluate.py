@@ -34,7 +34,7 @@ from selfassess.cli.common import (
     workers_options,
 )
 from selfassess.cli.execute import Episodes, task_or_plan
-from selfassess.domains.files import portable, write_lines
+from selfassess.domains.files import write_lines
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import Task
@@ -218,9 +218,7 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
         result["actual_overlaps_posterior"] = alo <= hi and lo <= ahi
     where = (f"Expected from {experience.description}; actual runs in "
              f"{os.path.join(out_dir, 'actual.jsonl')}")
-    result["files"] = [portable(f, out_dir)
-                       for f in write_report(result, expected, actual_runs, label, out_dir,
-                                             where)]
+    result["files"] = write_report(result, expected, actual_runs, label, out_dir, where)
     return result, where
 
 

@@ -292,11 +292,9 @@ def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -
     task = exp[0].task or act[0].task
     if report_dir:
         from selfassess.assess.figures import write_report
-        from selfassess.domains.files import portable
 
-        result["files"] = [portable(f, report_dir) for f in write_report(
-            result, exp, act, task, report_dir,
-            f"expected runs {expected}; actual runs {actual}")]
+        result["files"] = write_report(result, exp, act, task, report_dir,
+                                       f"expected runs {expected}; actual runs {actual}")
     if as_json:
         emit_json(result)
     else:

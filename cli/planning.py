@@ -176,9 +176,8 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
         emit_json(plans_json(info, list(found.plans)))
         return
     click.echo(f"{len(found.plans)} plan(s) for {portable(problem.path)} by {planner} "
-               f"({method}; "
-               f"{found.searches} search(es), {found.seconds:.2f} s, {found.duplicates} "
-               "duplicate(s) dropped)")
+               f"({method}; {found.searches} search(es), {found.seconds:.2f} s, "
+               f"{found.duplicates} duplicate(s) dropped)")
     for i, c in enumerate(found.plans, start=1):
         click.echo(f"\nplan {i} ({c.origin}): {len(c.steps)} steps")
         for name, args in c.steps:

@@ -22,7 +22,7 @@ from selfassess.cli.evaluate import ExpectedSide, evaluate_task
 from selfassess.cli.execute import task_or_plan
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.errors import Position, SelfAssessError
-from selfassess.domains.files import portable, write_text
+from selfassess.domains.files import write_text
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import Task
 
@@ -115,7 +115,7 @@ def run_suite(name_or_path: str, *, out_dir: str, side: ExpectedSide, cap: int |
                                      ray)
         rows.append(row(p[0], evaluation, runs))
     result = summary(suite, rows, cap)
-    result["files"] = [portable(f, out_dir) for f in write_suite_report(result, out_dir)]
+    result["files"] = write_suite_report(result, out_dir)
     _write_json(os.path.join(out_dir, "suite.json"), result)
     if as_json:
         emit_json(result)

@@ -33,14 +33,21 @@ FETCH_K = 4
 COMMAND = "python tests/regression.py --write"
 
 
-def measure() -> dict[str, Any]:
-    """The figures the regression tests hold the code to, measured now."""
+def _shipped() -> tuple[Any, Any]:
+    """The bundled domain's default problem and the shipped default experience."""
     from selfassess.assess import load_experience
     from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 
     domain = load_domain(bundled_domain_dir())
-    problem = load_problem(domain, domain.default_problem or "")
-    experience = load_experience("default")
+    return load_problem(domain, domain.default_problem or ""), load_experience("default")
+
+
+def measure() -> dict[str, Any]:
+    """The figures the regression tests hold the code to, measured now."""
+    from selfassess.domains import load_problem
+
+    problem, experience = _shipped()
+    domain = problem.domain
     out: dict[str, Any] = {"command": COMMAND, "experience": experience.description,
                            "sha256": (experience.provenance or {}).get("sha256"),
                            "runs": RUNS, "seed": SEED,
@@ -54,34 +61,22 @@ def measure() -> dict[str, Any]:
 
 def exact_figures() -> dict[str, dict[str, list[float]]]:
     """The exact evaluator's figures alone (success probability, expected duration) for
-    each semantics and task: what ``--exact`` prints."""
-    from selfassess.assess import assess, load_experience
-    from selfassess.domains import bundled_domain_dir, load_domain, load_problem
-    from selfassess.domains.tasks import parse_task
-
-    domain = load_domain(bundled_domain_dir())
-    problem = load_problem(domain, domain.default_problem or "")
-    experience = load_experience("default")
-    out: dict[str, dict[str, list[float]]] = {}
-    for mode in MODES:
-        out[mode] = {}
-        for text in TASKS:
-            task = parse_task(text, problem)
-            a = assess(problem, task.target, task.call.args, experience, runs=1, seed=SEED,
-                       exact=True, mode=mode).assessment
-            assert a.exact is not None
-            out[mode][text] = [a.exact.success_probability, a.exact.expected_duration]
-    return out
+    each semantics and task: what ``--exact`` prints (one Monte-Carlo run each, the rest of
+    the measurement being the exact evaluator's)."""
+    problem, experience = _shipped()
+    return {mode: {text: [t["exact_success_probability"], t["exact_expected_duration"]]
+                   for text, t in _tasks(problem, experience, mode, runs=1).items()}
+            for mode in MODES}
 
 
-def _tasks(problem: Any, experience: Any, mode: Any) -> dict[str, Any]:
+def _tasks(problem: Any, experience: Any, mode: Any, runs: int = RUNS) -> dict[str, Any]:
     from selfassess.assess import assess
     from selfassess.domains.tasks import parse_task
 
     out = {}
     for text in TASKS:
         task = parse_task(text, problem)
-        a = assess(problem, task.target, task.call.args, experience, runs=RUNS, seed=SEED,
+        a = assess(problem, task.target, task.call.args, experience, runs=runs, seed=SEED,
                    exact=True, mode=mode).assessment
         assert a.exact is not None and a.duration is not None
         out[text] = {
