@@ -1,6 +1,6 @@
 """selfassess: a robot's self-assessment of expected task performance, from Python.
 
-The few calls a robot's code needs (docs/api.md):
+The few calls a robot's code needs (docs/guides/api.md):
 
 - :func:`load_domain`, :func:`load_problem`: a domain (PDDL and its companion) and a
   problem of it, from files; :func:`problem_from_up`: from a unified-planning ``Problem``.
@@ -48,8 +48,8 @@ if TYPE_CHECKING:
     from selfassess.assess.report import Assessment
     from selfassess.assess.store import Store
     from selfassess.assess.store_sqlite import ExperienceStore
+    from selfassess.executive.rank import Ranking
     from selfassess.planner.candidates import Candidate, Candidates
-    from selfassess.planner.rank import Ranking
 
 
 __all__ = [
@@ -74,7 +74,7 @@ _LAZY = {
     "Observation": "selfassess.assess.experience",
     "Candidate": "selfassess.planner.candidates",
     "Candidates": "selfassess.planner.candidates",
-    "Ranking": "selfassess.planner.rank",
+    "Ranking": "selfassess.executive.rank",
 }
 
 Path: TypeAlias = str | os.PathLike[str]
@@ -145,7 +145,7 @@ def what_if(problem: Problem, *, set: Iterable[str | Atom] = (),
 
 def open_store(path: Path | str, *, create: bool = True) -> Store:
     """Open (or create) an experience database: a file, or a PostgreSQL server's database
-    named by ``postgresql://USER@HOST:PORT/DB`` (docs/scale.md); use it as a context
+    named by ``postgresql://USER@HOST:PORT/DB`` (docs/guides/scale.md); use it as a context
     manager."""
     from selfassess.assess.store import open_store as opened
 
@@ -187,7 +187,7 @@ def load_experience(db: Path | None, domain: Domain, *, tag: str | None = "train
     experience by name (``"default"``, ``"arena"``, ``"standin"``), or None for the default
     (``$SELFASSESS_DB``, else the user data directory's database, else the embedded
     training). Only observations with ``tag`` (all with None), and only those recorded for
-    ``domain`` (docs/experience.md: experience belongs to a domain)."""
+    ``domain`` (docs/guides/experience.md: experience belongs to a domain)."""
     from selfassess.assess import experience
 
     # Every call of the API that learns reads its experience here, for its domain.
@@ -265,7 +265,7 @@ def _assess(problem: Problem | WhatIf, task: Task, label: str | None,
     model = None
     if changed is not None:
         check_uses(changed, task.target, task.call.args, label or str(task))
-        # Learned with the types the experience was gathered with (docs/semantics.md).
+        # Learned with the types the experience was gathered with (docs/reference/semantics.md).
         model = LearnedModel(base.domain, exp.statistics, changed.types)
     scored = assess(changed.problem if changed else base, task.target, task.call.args, exp,
                     runs=runs, seed=seed, mode=mode, exact=exact, label=label, engine=engine,
@@ -302,7 +302,7 @@ def plan_candidates(problem: Problem, *, k: int = 5, planner: str = "pyperplan",
                     timeout: float = 60.0, without: Iterable[str] = (),
                     experience: Experience | Path | None = None) -> Candidates:
     """Up to ``k`` candidate plans for the problem's goal that differ in what the robot does
-    (docs/planning.md), through a unified-planning engine (``pyperplan``,
+    (docs/guides/planning.md), through a unified-planning engine (``pyperplan``,
     ``fast-downward``, ``symk``, ...). ``without``: domain actions the robot cannot do.
     ``optimize`` (``reliability`` or ``time``) plans with costs learned from ``experience``.
     The result's ``status`` says why there are fewer than ``k`` plans (or none)."""
@@ -322,7 +322,7 @@ def plan_candidates(problem: Problem, *, k: int = 5, planner: str = "pyperplan",
     costs = None
     if optimize != "none":
         from selfassess.assess.learning import LearnedModel
-        from selfassess.planner.costs import action_costs
+        from selfassess.executive.costs import action_costs
 
         observed = _experience(experience, problem.domain).statistics
         model = LearnedModel(problem.domain, observed, problem.objects)
@@ -340,8 +340,8 @@ def rank_candidates(problem: Problem, candidates: Candidates | Sequence[Candidat
     rank them by ``success``, ``time``, ``deadline`` (P(success within ``deadline`` s)) or
     ``reward`` (``reward`` × P(success) − ``time_cost`` × E[duration]); the ranking's
     ``reason`` says why the winner wins."""
+    from selfassess.executive.rank import Options, rank
     from selfassess.planner.candidates import Candidates
-    from selfassess.planner.rank import Options, rank
 
     plans = list(candidates.plans if isinstance(candidates, Candidates) else candidates)
     info: dict[str, Any] = {}

@@ -30,7 +30,7 @@ def problem_from_up(up_problem: Any, domain: Domain | None = None, *,
 
     Without ``domain``, the problem brings its own domain (its types, fluents and actions),
     written by unified-planning's ``PDDLWriter``; it has no companion, so each action succeeds
-    or fails as a whole (docs/companion.md). With ``domain`` (one loaded with its companion,
+    or fails as a whole (docs/guides/companion.md). With ``domain`` (one loaded with its companion,
     such as the bundled FetchIt!), the problem must be a problem of that domain: its objects,
     initial state and goal are written as a problem of it, and the domain's success groups,
     failure modes, priors and scripts apply.

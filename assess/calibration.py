@@ -79,7 +79,7 @@ class LogisticFit:
     reason: str | None = None
 
     def to_json(self) -> dict[str, Any]:
-        """JSON form (docs/json.md)."""
+        """JSON form (docs/reference/json.md)."""
         return {"slope": self.slope,
                 "slope_interval": list(self.slope_interval) if self.slope_interval else None,
                 "intercept": self.intercept,
@@ -149,7 +149,8 @@ def pooled_chi2(groups: Sequence[Group]) -> dict[str, Any]:
 
 
 def calibration(groups: Sequence[Group]) -> dict[str, Any]:
-    """The pooled calibration measures of the module's docstring, as JSON (docs/json.md)."""
+    """The pooled calibration measures of the module's docstring, as JSON
+    (docs/reference/json.md)."""
     p, y = _expand(groups)
     if len(p) == 0:
         raise ValueError("calibration needs at least one actual run")

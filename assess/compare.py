@@ -37,7 +37,7 @@ class RunRecord:
         return cls(task, run.success, run.duration, location(run.stop), location(run.root))
 
     def to_json(self) -> dict[str, Any]:
-        """One line of a runs file (docs/json.md)."""
+        """One line of a runs file (docs/reference/json.md)."""
         return {"schema": RUNS_SCHEMA, "task": self.task, "success": self.success,
                 "duration": self.duration, "failure_location": self.failure_location,
                 "root_cause": self.root_cause}

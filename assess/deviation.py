@@ -85,7 +85,7 @@ class StepScore:
         return self.path.rsplit(" / ", 1)[-1] if self.path else self.call
 
     def to_json(self) -> dict[str, Any]:
-        """JSON form (docs/json.md, ``selfassess explain``)."""
+        """JSON form (docs/reference/json.md, ``selfassess explain``)."""
         return {"call": self.call, "path": self.path, "pre": self.pre, "level": self.level,
                 "observations": self.observations, "outcome": self.outcome,
                 "probability": self.probability, "duration": self.duration,

@@ -1,7 +1,8 @@
 """What the learned model's conditions miss: atoms and contexts that split outcomes.
 
 The model keys an action by its ground arguments (or their types) and the set of
-pre-condition disjuncts Π that held (docs/semantics.md); everything else in the before-state
+pre-condition disjuncts Π that held (docs/reference/semantics.md); everything else in the
+before-state
 is ignored. :func:`diagnose` looks, for each key with enough observations, at what it ignores:
 
 - each atom of the before-state that Π does not mention under the call's binding, present in
@@ -324,7 +325,7 @@ def _pddl_literal(atom: Atom, positive: bool) -> str:
 
 
 def to_json(d: Diagnosis, domain: Any, *, top: int = 0) -> dict[str, Any]:
-    """The ``selfassess.diagnosis/1`` document of a diagnosis (docs/json.md); ``top``: how
+    """The ``selfassess.diagnosis/1`` document of a diagnosis (docs/reference/json.md); ``top``: how
     many of the tests that are not findings to list too, smallest q first."""
     return {
         "schema": "selfassess.diagnosis/1",

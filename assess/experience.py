@@ -3,7 +3,7 @@
 The store is the robot's memory: statistics are derived from it, never stored instead of it,
 so a changed domain is re-read from the same data. Every record the store acknowledges is
 committed (WAL journal, ``synchronous=FULL``) before ``add`` returns. JSON Lines is the
-exchange format (``docs/experience.md``); an import takes the whole file or nothing.
+exchange format (``docs/guides/experience.md``); an import takes the whole file or nothing.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ class Observation:
         return self if self.uid else replace(self, uid=content_uid(self))
 
     def to_json(self) -> dict[str, Any]:
-        """The JSON Lines record of this observation (docs/experience.md); ``domain`` only
+        """The JSON Lines record of this observation (docs/guides/experience.md); ``domain`` only
         where the record knows it."""
         out: dict[str, Any] = {
             "action": self.action,

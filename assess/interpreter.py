@@ -1,4 +1,4 @@
-"""The reference interpreter of Algorithm 1, in both semantics of docs/semantics.md.
+"""The reference interpreter of Algorithm 1, in both semantics of docs/reference/semantics.md.
 
 It runs a task (an action or a script, or a plan as an anonymous script) against a
 :class:`World`: the learned-model world samples outcomes and durations from experience; a

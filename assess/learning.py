@@ -1,6 +1,7 @@
 """The learned model: what the robot's experience says each action will do.
 
-Statistics are derived from observations (docs/semantics.md): conditioned on the action, its
+Statistics are derived from observations (docs/reference/semantics.md): conditioned on the action,
+its
 ground arguments and the *set of pre-condition disjuncts that held* (not on the whole state).
 Each success group is a Beta–Binomial count, failure modes are frequencies over the observed
 post-states, and durations are kept per outcome. Where the robot has no data the estimate

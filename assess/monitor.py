@@ -82,7 +82,7 @@ class Outlook:
     runs: int
 
     def to_json(self) -> dict[str, Any]:
-        """JSON form (docs/json.md, events)."""
+        """JSON form (docs/reference/json.md, events)."""
         return {"success_probability": self.success_probability,
                 "success_interval": list(self.success_interval),
                 "remaining_mean": self.remaining_mean,
@@ -121,7 +121,7 @@ class Reassessment:
         return text
 
     def to_json(self) -> dict[str, Any]:
-        """One event (``selfassess.event/1``, docs/json.md)."""
+        """One event (``selfassess.event/1``, docs/reference/json.md)."""
         return {"schema": "selfassess.event/1", "step": self.step, "episode": self.episode,
                 "observation": self.observation.to_json() if self.observation else None,
                 "score": self.score.to_json() if self.score else None,

@@ -1,7 +1,7 @@
 """Partial pooling: how much a ground estimate borrows from the estimate above it.
 
 The learned model keys every estimate by action, ground arguments and the pre-condition
-disjuncts that held (docs/semantics.md). Under ``pooling="partial"`` (the default) an
+disjuncts that held (docs/reference/semantics.md). Under ``pooling="partial"`` (the default) an
 estimate of a key with few observations is shrunk toward its parent's (ground toward typed,
 typed toward the action's), by as much as the data say the keys of one action differ:
 

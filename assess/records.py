@@ -1,4 +1,4 @@
-"""Reading experience records: JSON Lines and CSV (docs/experience.md), from a file or
+"""Reading experience records: JSON Lines and CSV (docs/guides/experience.md), from a file or
 from a stream such as standard input.
 
 Each CSV row becomes the record dict a JSON Lines line would be, so that one validator,
@@ -106,7 +106,7 @@ def _cells_error(cells: int, columns: int, last: bool, pos: Position) -> Experie
 
 
 def parse_csv(text: str, name: str) -> Iterator[tuple[Position, dict[str, Any]]]:
-    """The records of CSV text read from ``name`` (docs/experience.md), each with the
+    """The records of CSV text read from ``name`` (docs/guides/experience.md), each with the
     position of its row; blank rows are skipped."""
     return csv_records(io.StringIO(text, newline=""), name)
 

@@ -1,9 +1,9 @@
-"""The assessment report, from simulated runs (docs/semantics.md, docs/json.md).
+"""The assessment report, from simulated runs (docs/reference/semantics.md, docs/reference/json.md).
 
 Success probability with a 95% interval; durations over all runs and over successful runs;
 the distribution of failure locations (where execution stopped) at each level of the trace
 and its most likely entry; root causes; the distribution of failure states; and which
-estimates were backed off. ``docs/json.md`` documents the JSON.
+estimates were backed off. ``docs/reference/json.md`` documents the JSON.
 """
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ class Assessment:
         return self.failure_locations[0] if self.failure_locations else None
 
     def to_json(self) -> dict[str, Any]:
-        """The documented JSON form (docs/json.md)."""
+        """The documented JSON form (docs/reference/json.md)."""
         mlf = self.most_likely_failure
         out: dict[str, Any] = {
             "schema": SCHEMA,

@@ -8,7 +8,7 @@ FetchIt! facts (station distances, part sizes and masses, the Fetch robot's spee
 learner sees only the observations it produces. Every report that uses experience from it
 says so.
 
-The parameters (docs/standin.md explains each):
+The parameters (docs/reference/standin.md explains each):
 
 - ``goTo``/``carry`` and their ``-perimeter`` routes: drive time from the distance between
   stations on the 2 m × 2 m floor (×1.3 through the middle, ×1.8 along the tables) at a

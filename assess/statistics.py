@@ -2,7 +2,8 @@
 assessment never reads every record.
 
 The learner reads of a record only its action, its arguments, its before- and after-states
-and its duration (docs/semantics.md): which Π disjuncts held, which groups succeeded, which
+and its duration (docs/reference/semantics.md): which Π disjuncts held, which groups succeeded,
+which
 failure mode was seen, and how long it took. Records that agree on the first four are read
 the same way by every domain, so the store keeps, per *signature* (tag, domain, action,
 arguments, before, after), how many records it has and their durations with the records'

@@ -223,7 +223,7 @@ def observation_of(row: Row, where: str) -> Observation:
             raise ValueError(f"field 'duration' is not a number of seconds ({duration!r})")
     except (ValueError, TypeError) as exc:
         raise ExperienceError(f"row {rid} of the observations table (uid {uid!r}) is corrupt: "
-                              f"{exc}; repair or delete that row (docs/experience.md)",
+                              f"{exc}; repair or delete that row (docs/guides/experience.md)",
                               Position(where, 1, 1)) from None
     return Observation(action, tuple(names), atoms["before"], atoms["after"],
                        float(duration), time, source, path, episode, tag, uid,
@@ -583,7 +583,7 @@ class Store(ABC):
                                len(ids))
             except ValueError as exc:
                 raise ExperienceError(f"row {sig} of the signatures table is corrupt: {exc}; "
-                                      "rebuild the statistics (docs/experience.md)",
+                                      "rebuild the statistics (docs/guides/experience.md)",
                                       Position(self.path, 1, 1)) from None
             out.append((sg, ids, secs))
         return Statistics.assemble(out)

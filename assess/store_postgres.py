@@ -1,4 +1,4 @@
-"""The PostgreSQL store: a server's database that a fleet shares (docs/scale.md).
+"""The PostgreSQL store: a server's database that a fleet shares (docs/guides/scale.md).
 
 ``--db postgresql://USER@HOST:PORT/DB`` (a password in the URL, ``PGPASSWORD`` or
 ``~/.pgpass``, as libpq reads them; the tables go in the connection's current schema). The

@@ -1,4 +1,4 @@
-"""The SQLite store: one file, the embedded default (docs/experience.md).
+"""The SQLite store: one file, the embedded default (docs/guides/experience.md).
 
 WAL journal with ``synchronous=FULL``: a write returns once it is committed, so a record
 that was acknowledged survives a crash. A busy database is waited for (60 s) rather than

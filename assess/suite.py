@@ -1,5 +1,5 @@
 """A calibration suite: a fixed list of tasks and plans, each with its problem, its number of
-actual runs and its seed (``selfassess evaluate --suite NAME|FILE``; docs/evaluation.md).
+actual runs and its seed (``selfassess evaluate --suite NAME|FILE``; docs/measured/evaluation.md).
 
 A suite is a JSON file (``selfassess.suite/1``). The suites shipped with selfassess are in
 ``assess/data/suites/``, named by their file's stem; a plan's path is relative to the suite

@@ -66,7 +66,7 @@ class Posterior:
     basis: Basis | None
 
     def to_json(self) -> dict[str, Any]:
-        """JSON form (docs/json.md)."""
+        """JSON form (docs/reference/json.md)."""
         return {"draws": self.draws, "runs_per_draw": self.runs_per_draw, "seed": self.seed,
                 "success_mean": self.success_mean,
                 "success_interval": list(self.success_interval),

@@ -1,7 +1,7 @@
 """The vectorized Monte-Carlo engine: many rollouts of one task at once, in numpy.
 
 It has exactly the semantics of the reference interpreter (:mod:`selfassess.assess.
-interpreter`, docs/semantics.md), strict and monitor, over the learned-model world; the
+interpreter`, docs/reference/semantics.md), strict and monitor, over the learned-model world; the
 tests hold the two to the same distributions and both to the exact evaluator. What differs
 is how the work is laid out, in one of two layouts over one compiled task:
 

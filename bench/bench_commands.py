@@ -98,9 +98,9 @@ def main() -> None:
     from selfassess.domains import bundled_domain_dir, load_domain, load_problem
     from selfassess.domains.names import check_task
     from selfassess.domains.tasks import parse_task
+    from selfassess.executive.rank import Options, rank
     from selfassess.planner.candidates import candidates
     from selfassess.planner.engines import engine_spec, prepare
-    from selfassess.planner.rank import Options, rank
 
     work = tempfile.mkdtemp(prefix="selfassess-bench-")
     base = {k: v for k, v in os.environ.items() if k != "SELFASSESS_DB"}

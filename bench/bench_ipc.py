@@ -1,5 +1,5 @@
 """Per IPC domain of tests/data/ipc: time of `selfassess check`, of `selfassess plan -k 3`
-with each planner, and the plans found (docs/planning.md). Run: python bench/bench_ipc.py"""
+with each planner, and the plans found (docs/guides/planning.md). Run: python bench/bench_ipc.py"""
 
 from __future__ import annotations
 

@@ -50,9 +50,9 @@ def main() -> None:
     t0 = time.perf_counter()
     from selfassess.assess.experience import embedded
     from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+    from selfassess.executive.rank import Options, rank
     from selfassess.planner.candidates import candidates
     from selfassess.planner.engines import engine_spec, installed_engines, prepare
-    from selfassess.planner.rank import Options, rank
 
     domain = load_domain(bundled_domain_dir())
     load_time = time.perf_counter() - t0

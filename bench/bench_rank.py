@@ -6,7 +6,7 @@ Finds k candidate plans for the FetchIt! assemble goal (pyperplan, without the a
 arena cannot execute), assesses each exactly (the exact evaluator: the truth of the learned
 model, to check the winners against), then prints, side by side in one run:
 
-- racing (planner/race.py): rollouts spent until one plan is left, and whether it is the
+- racing (executive/race.py): rollouts spent until one plan is left, and whether it is the
   exactly best;
 - a fixed equal split: the rollouts per plan, chosen in advance, at which one look with the
   same paired test separates the exactly best from every other at the expected outcome
@@ -29,11 +29,11 @@ from selfassess.assess.experience import embedded
 from selfassess.assess.learning import LearnedModel
 from selfassess.assess.vector import VectorEngine
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+from selfassess.executive.race import race, values
+from selfassess.executive.rank import Options
 from selfassess.planner.candidates import candidates
 from selfassess.planner.engines import engine_spec, prepare, to_plan
 from selfassess.planner.planfile import plan_script
-from selfassess.planner.race import race, values
-from selfassess.planner.rank import Options
 
 WITHOUT = frozenset({"load-caddy", "place-onboard", "deliver-onboard"})
 

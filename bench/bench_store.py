@@ -22,11 +22,11 @@ The targets (an import of 10^6 records in at most 60 s and 500 MB, an assessment
 2 s) are printed beside the figures.
 
 ``throughput``: records per second committed into an SQLite file and into a PostgreSQL
-database (a throwaway server, tests/pgserver.py, with ``fsync=on``: both stores make every
+database (a throwaway server, tests/helpers/pgserver.py, with ``fsync=on``: both stores make every
 commit durable before it returns), one by one (``Store.add``, as a robot records) and in
 batches of 500 (``Store.add_many``), by 1 and by 8 writer processes at once, each its own
 records; the time is from the first writer's first commit to the last writer's last. The
-ratio PostgreSQL / SQLite is printed beside each pair. docs/scale.md has the tables.
+ratio PostgreSQL / SQLite is printed beside each pair. docs/guides/scale.md has the tables.
 """
 
 from __future__ import annotations
@@ -150,7 +150,8 @@ def committed(db: str, writers: int, n: int, batch: int) -> float:
 
 def throughput(one: int, batches: int) -> None:
     """The table of records per second, SQLite and PostgreSQL side by side."""
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
+    here = os.path.dirname(os.path.abspath(__file__))
+    sys.path.insert(0, os.path.join(here, "..", "tests", "helpers"))
     import pgserver
 
     from selfassess.assess.store import open_store

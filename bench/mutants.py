@@ -14,7 +14,7 @@ runs and the failures are counted; ``-x`` stops at the first, for a quick caught
 
 A mutation whose text is no longer in the source is reported ``stale``: update its text
 when the code it mutates moves. Run by hand, like the benchmarks: it is CPU-heavy (the
-default test files take about 1.5 minutes a mutant on one core); docs/testing.md gives the
+default test files take about 1.5 minutes a mutant on one core); docs/measured/testing.md gives the
 last table.
 """
 

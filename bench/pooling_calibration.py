@@ -1,11 +1,13 @@
 """Expected success under ``--pooling partial`` and ``--pooling none`` against the actual
-runs of docs/evaluation.md's Table III (seven tasks, 490 arena episodes, seeds (0, i)), from
+runs of docs/measured/evaluation.md's Table III (seven tasks, 490 arena episodes, seeds (0, i)),
+from
 the embedded arena training: each task's expected P, and the pooled χ² of actual against
 expected for each estimator.
 
     python bench/pooling_calibration.py [--runs 20000]
 
-The actual counts are Table III's (docs/evaluation.md), written here as the table gives them.
+The actual counts are Table III's (docs/measured/evaluation.md), written here as the table gives
+them.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import argparse
 
 from scipy.stats import chi2
 
-ACTUAL = {  # task: (successes, runs), docs/evaluation.md Table III
+ACTUAL = {  # task: (successes, runs), docs/measured/evaluation.md Table III
     "fetch(robot, largegear, caddy)": (89, 100),
     "assemble(robot, caddy)": (6, 100),
     "fetch(robot, screw1, caddy)": (26, 30),

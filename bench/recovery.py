@@ -26,7 +26,7 @@ import numpy as np
 
 ARMS = ("none", "replan")
 # The caddy on the tray: arena 3 had no executors for these, so neither the plan nor the
-# replanner's candidates used them; left out by name (as tests/regression.py's WITHOUT), the
+# replanner's candidates used them; left out by name (as tests/helpers/regression.py's WITHOUT), the
 # arena's executing them changes neither, and the results stay paired with arena 3's.
 WITHOUT = ("load-caddy", "place-onboard", "deliver-onboard")
 
@@ -45,15 +45,15 @@ def choose_plan(out: str) -> str:
         return path
     from selfassess.assess import load_experience
     from selfassess.cli.common import load
-    from selfassess.cli.planning import candidates_for
+    from selfassess.executive.candidates import plan_candidates
+    from selfassess.executive.rank import Options, rank
     from selfassess.planner import write_plan
     from selfassess.planner.engines import to_plan
-    from selfassess.planner.rank import Options, rank
 
     domain, problem = load(None, None)
     cannot = _cannot(domain)
-    found, info, _ = candidates_for(problem, "default", 5, "pyperplan", "eliminate", "none",
-                                    60.0, cannot)
+    planned = plan_candidates(problem, k=5, without=cannot).found(problem)
+    found, info = planned.candidates, planned.account
     ranking = rank(problem, list(found.plans), load_experience("default", domain),
                    opts=Options("success"), runs=10_000, seed=0, mode="strict",
                    task="assemble", planner=info)
@@ -74,7 +74,7 @@ def run_seeds(out: str, seeds: range) -> None:
     """Execute every seed not done yet, both arms, appending each result as it finishes."""
     from selfassess.cli.common import load
     from selfassess.cli.execute import Episodes, Recovery, task_or_plan
-    from selfassess.planner.replan import Replanner
+    from selfassess.executive.replan import Replanner
 
     os.makedirs(out, exist_ok=True)
     plan_path = choose_plan(out)

@@ -1,4 +1,4 @@
-"""What the arena did in a training database, by episode: docs/arena.md's training tables.
+"""What the arena did in a training database, by episode: docs/guides/arena.md's training tables.
 
     python bench/training_tables.py DB
 

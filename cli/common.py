@@ -24,7 +24,7 @@ def domain_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option("--domain", "domain_path", type=click.Path(),
                      help="Domain directory (domain.pddl and domain.assess) or domain .pddl "
                      "file (default: the bundled FetchIt! domain). Read within documented "
-                     f"limits (docs/semantics.md): a formula's DNF at most "
+                     f"limits (docs/reference/semantics.md): a formula's DNF at most "
                      f"{limits.DISJUNCTS.default:,} disjuncts (${limits.DISJUNCTS.env}), "
                      f":max-steps at most {limits.SCRIPT_STEPS.default:,} "
                      f"(${limits.SCRIPT_STEPS.env}), :max-depth at most "
@@ -105,7 +105,8 @@ def pooling_option(f: Callable[..., Any]) -> Callable[..., Any]:
                         callback=use, is_eager=True,
                         help="partial: an estimate with few observations borrows from the "
                         "same action on arguments of its types, and those from the action's, "
-                        "as far as the data say they differ (docs/semantics.md); none: each "
+                        "as far as the data say they differ (docs/reference/semantics.md); none: "
+                        "each "
                         "estimate from its own observations only (the paper's estimator).")(f)
 
 
@@ -119,7 +120,7 @@ def engine_option(f: Callable[..., Any]) -> Callable[..., Any]:
 
 RAY_HELP = ("Run the episodes on a Ray cluster: 'auto' joins the one $RAY_ADDRESS names or "
             "starts one on this machine; ADDRESS joins that cluster (its nodes need "
-            "selfassess installed; the database stays here). docs/scale.md.")
+            "selfassess installed; the database stays here). docs/guides/scale.md.")
 
 
 def workers_options(workers_help: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
@@ -183,7 +184,7 @@ def json_text(data: Any) -> str:
 
 
 def emit_json(data: Any) -> None:
-    """Print a JSON document to standard output (docs/json.md; its schema in
+    """Print a JSON document to standard output (docs/reference/json.md; its schema in
     ``selfassess.schemas``)."""
     click.echo(json_text(data))
 

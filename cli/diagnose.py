@@ -30,13 +30,13 @@ if TYPE_CHECKING:
               "outcomes too (training against evaluation).")
 @click.option("--top", type=click.IntRange(min=0), default=0, show_default=True,
               help="Also list the N tests of smallest q that are not findings.")
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def diagnose(db: str | None, domain_path: str | None, problem_path: str | None,
              alpha: float, min_count: int, tag: str, all_tags: bool, top: int,
              as_json: bool) -> None:
     """Atoms of the before-state outside Π, plan or script contexts, and drift over time that
     split an action's outcomes beyond chance (Fisher's exact test, Benjamini–Hochberg),
-    each with a suggested split of Π (docs/experience.md, "Diagnose")."""
+    each with a suggested split of Π (docs/guides/experience.md, "Diagnose")."""
     from selfassess.assess.diagnose import diagnose as run_diagnosis
     from selfassess.assess.diagnose import to_json
     from selfassess.assess.experience import load_experience

@@ -1,5 +1,5 @@
 """``selfassess check --json``: a domain and a problem as read, the ``selfassess.check/1``
-document (docs/json.md)."""
+document (docs/reference/json.md)."""
 
 from __future__ import annotations
 

@@ -228,7 +228,7 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
               help="Evaluate a plan file instead of a task.")
 @click.option("--suite", "suite_name", metavar="NAME|FILE",
               help="Evaluate every task and plan of a calibration suite (a shipped suite's "
-              "name, e.g. 'calibration', or a suite file; docs/evaluation.md), each into "
+              "name, e.g. 'calibration', or a suite file; docs/measured/evaluation.md), each into "
               "OUT/ENTRY/, then the suite's calibration into OUT/report.html. Resumes.")
 @click.option("--suite-runs", "suite_runs", type=click.IntRange(min=1),
               help="With --suite: at most this many actual runs of each entry (a smoke run; "

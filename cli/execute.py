@@ -34,7 +34,7 @@ from selfassess.domains.files import write_text
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Call, Domain, Problem, Script
 from selfassess.domains.tasks import Task, parse_task
-from selfassess.planner.replan import Choice, Replanner, best_from
+from selfassess.executive.replan import Choice, Replanner, best_from
 
 BACKENDS = ("drake", "standin")
 SCHEMA = "selfassess.execution/1"
@@ -101,7 +101,7 @@ def _node_json(node: Node) -> dict[str, Any]:
 def execution_json(task: str, backend: str, seed: int, mode: str, run: Run, wall: float,
                    observations: list[Observation], db: str | None, replay: str | None,
                    notes: list[tuple[str, str]]) -> dict[str, Any]:
-    """The ``selfassess.execution/1`` document (docs/json.md)."""
+    """The ``selfassess.execution/1`` document (docs/reference/json.md)."""
     return {
         "schema": SCHEMA, "task": task, "backend": backend, "seed": seed, "mode": mode,
         "success": run.success, "duration": run.duration, "wall_seconds": wall,
@@ -150,7 +150,8 @@ class Switch:
                 f"{self.choice.success_probability:.2f} (best of {self.choice.candidates})")
 
     def to_json(self) -> dict[str, Any]:
-        """The events file's ``"switch"`` entry (``selfassess.switch/1``, docs/json.md)."""
+        """The events file's ``"switch"`` entry (``selfassess.switch/1``,
+        docs/reference/json.md)."""
         c = self.choice
         return {"schema": "selfassess.switch/1", "switch": self.number, "episode": self.episode,
                 "why": self.why, "step": self.step, "elapsed": self.elapsed,
@@ -328,7 +329,8 @@ def plan_of(parsed: Task) -> dict[str, Any] | None:
 
 def run_line(label: str, parsed: Task, run: Run, runner: Episodes, observations:
              list[Observation], *, seed: int, episode: str) -> dict[str, Any]:
-    """A runs-file line for an executed run (docs/json.md): what ``compare`` reads, and what
+    """A runs-file line for an executed run (docs/reference/json.md): what ``compare`` reads, and
+    what
     ``explain`` needs to score each step: the episode, the state it started in, the plan,
     and every step's observation."""
     from selfassess.assess.compare import RunRecord
@@ -347,7 +349,7 @@ def monitor_options(f: Any) -> Any:
                                                                 allow_dash=True),
                      help="Re-assess the rest of the task after every action and write one "
                      "JSON Lines event per action to FILE ('-': standard output; schema "
-                     "selfassess.event/1, docs/json.md); a live line on standard error."),
+                     "selfassess.event/1, docs/reference/json.md); a live line on standard error."),
         click.option("--experience", "experience_db", type=click.Path(dir_okay=False),
                      help="Experience the re-assessments learn from (default: --db, else "
                      "the default experience; 'standin' and 'default' name the embedded "
@@ -649,7 +651,7 @@ def _work(w: _Worker, i: int) -> Finished:
                  "the episodes are those of one process, each episode's observations "
                  "committed as it ends. Not with --events or --record.")
 @click.option("--mode", type=click.Choice(["strict", "monitor"]), default="strict",
-              show_default=True, help="Semantics of the interpreter (docs/semantics.md).")
+              show_default=True, help="Semantics of the interpreter (docs/reference/semantics.md).")
 @click.option("--db", type=click.Path(dir_okay=False),
               help="Experience database to record every observation into as it finishes "
               "(without it, nothing is recorded).")
@@ -661,7 +663,7 @@ def _work(w: _Worker, i: int) -> Finished:
               "'selfassess compare'.")
 @click.option("--record", "replay_path", type=click.Path(dir_okay=False),
               help="Write a self-contained Meshcat replay of the episode (HTML; one episode).")
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 @monitor_options
 @pooling_option
 @recover_options

@@ -169,7 +169,7 @@ def explain_run(run: Executed, domain: Domain, experience: Experience, *,
                 problem_path: str | None, read: Callable[[str], Problem],
                 thresholds: Thresholds, runs: int, seed: int, engine: str
                 ) -> tuple[dict[str, Any], list[StepScore]]:
-    """The explanation of one executed run, as its JSON ``runs`` entry (docs/json.md), and
+    """The explanation of one executed run, as its JSON ``runs`` entry (docs/reference/json.md), and
     the scores of its steps. ``read`` reads a problem file of the domain."""
     from selfassess.assess import MODES, assess
     from selfassess.assess.learning import LearnedModel
@@ -240,7 +240,7 @@ def _expected(scored: Scored, actual: RunRecord, runs: int, seed: int) -> dict[s
 @click.option("--seed", type=SEED, default=0, show_default=True)
 @engine_option
 @pooling_option
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def explain(runs_file: str, domain_path: str | None, problem_path: str | None,
             db: str | None, surprise: float, duration_percentile: float, which: int | None,
             runs: int, seed: int, engine: str, as_json: bool) -> None:

@@ -54,4 +54,4 @@ def init(domain_file: str, out: str | None, force: bool, as_json: bool) -> None:
     click.echo(f"wrote {path}: {len(actions)} action(s), each with its effect as one "
                f"success group and a prior marked {PLACEHOLDER}")
     click.echo("  fill in each prior (or record executions), name the failure modes, and "
-               "split effects into groups where they fail apart: docs/companion.md")
+               "split effects into groups where they fail apart: docs/guides/companion.md")

@@ -128,7 +128,8 @@ def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, 
     model = None
     if changed is not None:
         check_uses(changed, task.target, task.call.args, label or str(task))
-        # The experience is learned with the types it was gathered with (docs/semantics.md).
+        # The experience is learned with the types it was gathered with
+        # (docs/reference/semantics.md).
         model = LearnedModel(problem.domain, experience.statistics, changed.types)
         problem = changed.problem
     with progress(runs, f"simulating {label or task}",
@@ -180,7 +181,7 @@ def _save_runs(path: str, task: str, scored: Any) -> None:
 @what_if_options
 @click.option("--save-runs", type=click.Path(dir_okay=False),
               help="Write every simulated run (JSON Lines) for 'selfassess compare'.")
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def assess(task: str | None, plan_path: str | None, domain_path: str | None,
            problem_path: str | None, db: str | None, runs: int, seed: int, mode: str,
            exact: bool, engine: str, posterior_draws: int, set_atoms: tuple[str, ...],
@@ -252,7 +253,7 @@ def ask(question: str, domain_path: str | None, problem_path: str | None, db: st
 @domain_options
 @db_option
 @sim_options
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def report(domain_path: str | None, problem_path: str | None, db: str | None, runs: int,
            seed: int, mode: str, exact: bool, engine: str, posterior_draws: int,
            as_json: bool) -> None:
@@ -277,7 +278,7 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
 @cli.command(short_help="Compare expected (simulated) with actual (executed) runs.")
 @click.argument("expected", type=click.Path(dir_okay=False))
 @click.argument("actual", type=click.Path(dir_okay=False))
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 @click.option("--report", "report_dir", type=click.Path(file_okay=False),
               help="Also write the figures (PNG, SVG) and a self-contained report.html here.")
 def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -> None:
@@ -326,10 +327,10 @@ def _store_path(db: str | None) -> str:
 @click.option("--format", "fmt", type=click.Choice(["jsonl", "csv"]),
               help="The records' format (default: csv for a .csv or .csv.gz file, else JSON "
               "Lines).")
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def experience_import(file: str, db: str | None, domain_path: str | None, fmt: str | None,
                       as_json: bool) -> None:
-    """Import FILE (JSON Lines or CSV, docs/experience.md; '-' for standard input): all
+    """Import FILE (JSON Lines or CSV, docs/guides/experience.md; '-' for standard input): all
     records or none."""
     from selfassess.assess.records import experience_format, read_rows
     from selfassess.assess.store import open_store, redact, spool_rows
@@ -361,7 +362,7 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
               help="Write to this file (.jsonl or .jsonl.gz) instead of standard output.")
 @click.option("--tag", help="Only observations with this tag.")
 @click.option("--json", "as_json", is_flag=True,
-              help="With --out: print what was written as JSON (docs/json.md).")
+              help="With --out: print what was written as JSON (docs/reference/json.md).")
 def experience_export(db: str | None, out: str | None, tag: str | None,
                       as_json: bool) -> None:
     """Export observations as JSON Lines."""
@@ -458,7 +459,7 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
                  "each building its own arena once; the observations are the same, uid for "
                  "uid, as in one process, each episode's committed as it ends.")
 @domain_options
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str, seed: int,
           db: str, workers: int, ray_address: str | None, domain_path: str | None,
           problem_path: str | None, as_json: bool) -> None:
@@ -524,7 +525,7 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
 
 @cli.command("check", short_help="Check a domain and a problem; show what was read.")
 @domain_options
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def check(domain_path: str | None, problem_path: str | None, as_json: bool) -> None:
     """Check a domain (and a problem, when given or the domain names one) and show what was
     read: DNF pre-conditions, effects, scripts, the problem's objects, initial state, goal."""

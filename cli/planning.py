@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, cast
 
 import click
@@ -23,6 +22,7 @@ from selfassess.cli.common import (
 )
 from selfassess.domains.files import check_writable, portable, write_text
 from selfassess.domains.model import Problem
+from selfassess.executive.candidates import Method, Optimize, PlannerChoice, plan_candidates
 
 
 def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -33,7 +33,7 @@ def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      default="auto", show_default=True,
                      help="How the problem is grounded: auto tries unified-planning's "
                      "up_grounder, then fast-downward-grounder, then leaves it to the engine "
-                     "(docs/planning.md).")(f)
+                     "(docs/guides/planning.md).")(f)
     f = click.option("--planner-option", "planner_options", multiple=True,
                      metavar="KEY=VALUE",
                      help="A parameter for the engine (repeatable), e.g. "
@@ -50,7 +50,7 @@ def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      "that honours costs).")(f)
     f = click.option("--method", type=click.Choice(["eliminate", "topk", "diverse"]),
                      default="eliminate", show_default=True,
-                     help="How the k plans are found (docs/planning.md).")(f)
+                     help="How the k plans are found (docs/guides/planning.md).")(f)
     f = click.option("--planner", default="pyperplan", show_default=True,
                      help="Any installed unified-planning OneshotPlanner engine, e.g. "
                      "pyperplan, fast-downward, fast-downward-opt, symk, symk-opt.")(f)
@@ -72,78 +72,18 @@ def excluded(problem: Problem, without: tuple[str, ...]) -> frozenset[str]:
     return names
 
 
-@dataclass(frozen=True)
-class PlannerChoice:
-    """What the user chose of the planner: the engine, its options, the grounder."""
-
-    name: str = "pyperplan"
-    options: tuple[str, ...] = ()
-    grounder: str = "auto"
-
-
 def candidates_for(problem: Problem, db: str | None, k: int, planner: str | PlannerChoice,
                    method: str, optimize: str, timeout: float,
                    without: frozenset[str] = frozenset(), *, experience: Any = None
                    ) -> tuple[Any, dict[str, Any], Any]:
-    """k candidate plans for the problem's goal, the planner's account, and the experience
-    they were planned with: ``experience`` if given, else ``db``'s, read only where the
-    costs need it (``optimize``), else None (planning alone reads no experience, so a
-    database that is named and missing does not stop it). What was done differently from
-    the usual (a grounder that failed) is said on standard error and in the account's
-    ``notes``."""
-    from selfassess.assess import load_experience
-    from selfassess.assess.learning import LearnedModel
-    from selfassess.domains.errors import PlanningError
-    from selfassess.planner.candidates import candidates
-    from selfassess.planner.costs import action_costs
-    from selfassess.planner.engines import (
-        cached_prepared,
-        engine_spec,
-        known_spec,
-        no_plan,
-        parse_options,
-        prepare_cached,
-    )
-
-    choice = planner if isinstance(planner, PlannerChoice) else PlannerChoice(planner)
-    flags = {"costs": optimize != "none", "topk": method == "topk",
-             "options": parse_options(choice.options)}
-    if experience is None and optimize != "none":
-        experience = load_experience(db, problem.domain)
-    # A problem prepared before is taken from the cache without loading unified-planning's
-    # engines (seconds); otherwise the engine is checked and the problem prepared.
-    spec = known_spec(choice.name, **flags)  # type: ignore[arg-type]
-    prepared = cached_prepared(problem, spec, split_disjuncts=optimize != "none",
-                               grounder=choice.grounder) if spec is not None else None
-    if prepared is None:
-        spec = engine_spec(choice.name, **flags)  # type: ignore[arg-type]
-        prepared = prepare_cached(problem, spec, split_disjuncts=optimize != "none",
-                                  grounder=choice.grounder)
-    assert spec is not None
-    for note in prepared.notes:
-        click.echo(f"selfassess: {note}", err=True)
-    if without:
-        prepared = prepared.without_actions(without)
-    costs = None
-    unestimated: tuple[str, ...] = ()
-    if optimize != "none":
-        if prepared.lifted is not None:
-            raise PlanningError("risk-aware costs (--optimize) belong to ground actions: give "
-                                "a --grounder that grounds the problem")
-        model = LearnedModel(problem.domain, experience.statistics, problem.objects)
-        c = action_costs(prepared, model, optimize)
-        costs, unestimated = c.costs, c.unestimated
-    found = candidates(problem, spec, prepared, k=k, method=method, timeout=timeout,
-                       costs=costs)
-    info = {"engine": choice.name, "method": method, "optimize": optimize,
-            "status": found.status, "searches": found.searches,
-            "seconds": round(found.seconds, 3), "duplicates_dropped": found.duplicates,
-            "unestimated_costs": list(unestimated), "without": sorted(without),
-            "notes": list(prepared.notes)}
-    if not found.plans:
-        raise no_plan(f"planner '{choice.name}' found no plan for {portable(problem.path)}: "
-                      f"unified-planning status {found.status}", found.status)
-    return found, info, experience
+    """The executive's candidates (:func:`selfassess.executive.candidates.plan_candidates`)
+    as the commands use them: its notes on standard error, no plan an error."""
+    planned = plan_candidates(problem, k=k, planner=planner, method=cast(Method, method),
+                              optimize=cast(Optimize, optimize), timeout=timeout,
+                              without=without, experience=experience if experience is not None
+                              else db, notes=lambda n: click.echo(f"selfassess: {n}", err=True))
+    planned.found(problem)
+    return planned.candidates, planned.account, planned.experience or experience
 
 
 @click.command(short_help="Find k candidate plans that differ in what the robot does.")
@@ -153,7 +93,7 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str | Plan
 @planner_options
 @click.option("--out-dir", type=click.Path(file_okay=False),
               help="Write each plan to DIR/plan-N.plan (the common plan format).")
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/json.md).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: int,
          planner: str, planner_options: tuple[str, ...], grounder: str, method: str,
          optimize: str, timeout: float, without: tuple[str, ...], out_dir: str | None,
@@ -209,7 +149,7 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 @click.option("--race", "do_race", is_flag=True,
               help="Race the plans instead (vectorized engine, strict): rounds of 2,000 paired "
               "rollouts, dropping a plan once it is behind beyond a Bonferroni bound "
-              "(planner/race.py); text or --json.")
+              "(executive/race.py); text or --json.")
 @click.option("--format", "fmt", type=click.Choice(["text", "json", "markdown", "html"]),
               default="text", show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Same as --format json.")
@@ -225,8 +165,8 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     why."""
     from selfassess.assess import Mode, load_experience
     from selfassess.cli import ranking as render
-    from selfassess.planner.rank import Options, to_json
-    from selfassess.planner.rank import rank as do_rank
+    from selfassess.executive.rank import Options, to_json
+    from selfassess.executive.rank import rank as do_rank
 
     if by == "deadline" and deadline is None:
         raise click.UsageError("--by deadline needs --deadline SECONDS")
@@ -263,7 +203,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 
 def _race(problem: Problem, plans: list[Any], experience: Any, opts: Any, seed: int,
           mode: str, goal: str, as_json: bool) -> None:
-    from selfassess.planner.race import race
+    from selfassess.executive.race import race
 
     if mode != "strict":
         raise click.UsageError("--race pairs rollouts under the strict semantics: drop "

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from selfassess.planner.rank import Entry, Ranking
+from selfassess.executive.rank import Entry, Ranking
 
 LABELS = {"success": "P(success)", "time": "E[duration] (s)", "deadline": "P(success in time)",
           "reward": "E[reward]"}

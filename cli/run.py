@@ -144,7 +144,7 @@ def open_store(path: str, domain: Domain) -> tuple[Any, int]:
 @engine_option
 @pooling_option
 @click.option("--json", "as_json", is_flag=True,
-              help="Print the report as JSON (docs/json.md) instead of text.")
+              help="Print the report as JSON (docs/reference/json.md) instead of text.")
 @recover_options
 @domain_options
 def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
@@ -173,13 +173,13 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
     from selfassess.domains.model import Call
     from selfassess.domains.tasks import Task
     from selfassess.drake_arena.executors import REGISTRY, check_registry
+    from selfassess.executive.rank import Options
+    from selfassess.executive.rank import rank as do_rank
+    from selfassess.executive.rank import to_json as ranking_json
+    from selfassess.executive.replan import Replanner
     from selfassess.planner import write_plan
     from selfassess.planner.engines import to_plan
     from selfassess.planner.planfile import plan_script
-    from selfassess.planner.rank import Options
-    from selfassess.planner.rank import rank as do_rank
-    from selfassess.planner.rank import to_json as ranking_json
-    from selfassess.planner.replan import Replanner
 
     echo = (lambda _text: None) if as_json else click.echo
     drawn = seed is None

@@ -1,5 +1,5 @@
 """``selfassess evaluate --suite NAME|FILE``: every task and plan of a calibration suite, then
-the suite's calibration (docs/evaluation.md).
+the suite's calibration (docs/measured/evaluation.md).
 
 Each entry is the one-task evaluation (:func:`selfassess.cli.evaluate.evaluate_task`) into
 ``OUT/ENTRY/``, so each is resumable on its own; an entry that finished with the same

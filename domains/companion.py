@@ -16,7 +16,7 @@ Beside ``domain.pddl`` stands ``domain.assess``, in the same s-expression syntax
         :effect (in ?p ?c)
         :body ((goto ?a ?p ?c) ... (if (not (holding ?a ?p)) (goto 2)))))
 
-``docs/companion.md`` documents every keyword. The reader checks every name against the
+``docs/guides/companion.md`` documents every keyword. The reader checks every name against the
 PDDL domain and reports mistakes at their ``file:line:col``.
 """
 

@@ -1,4 +1,4 @@
-"""The documented bounds on what an input may ask for (docs/semantics.md, "Limits").
+"""The documented bounds on what an input may ask for (docs/reference/semantics.md, "Limits").
 
 Each bound is checked before any heavy work (when a file is read, when the options are
 parsed), so that an input beyond it is one line naming the value, the bound and how to

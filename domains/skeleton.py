@@ -50,7 +50,7 @@ def companion_skeleton(domain: Domain, domain_file: str) -> str:
     primitive action with its effect as one success group and a placeholder prior."""
     lines = [
         f";; Companion of {domain_file}, written by 'selfassess init': what PDDL has no",
-        ";; place for (docs/companion.md). Every action below has a prior marked",
+        ";; place for (docs/guides/companion.md). Every action below has a prior marked",
         f";; {PLACEHOLDER}: the assessment uses it wherever the robot has no experience,",
         ";; and says so in its report ('backed off to the prior declared in the domain').",
         f"(define (assessment {domain.name})",

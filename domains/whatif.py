@@ -6,7 +6,7 @@ true or false (``pred(a, b)`` in the paper's notation, or PDDL's ``(pred a b)``)
 against the domain's predicates and the problem's objects, and objects taken away with every
 atom of the initial state (and literal of the goal) that mentions them. The statistics an
 assessment simulates with are conditioned on the pre-condition disjuncts that hold, not on
-the whole state (docs/semantics.md), so they carry over to the changed state.
+the whole state (docs/reference/semantics.md), so they carry over to the changed state.
 """
 
 from __future__ import annotations

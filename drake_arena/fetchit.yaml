@@ -80,7 +80,7 @@ sensing:
   # Errors of the robot's perception (a head RGB-D camera at about 1 m) and localisation
   # (a laser localiser on a mapped floor), as standard deviations; and the mean times of a
   # perception and of planning one motion, gamma-distributed with shape time_shape
-  # (docs/arena.md).
+  # (docs/guides/arena.md).
   perception_xy: 0.01
   perception_z: 0.005
   # the caddy, a 23 cm box fitted to the depth image, more closely than a 3 cm part

@@ -1,6 +1,6 @@
 """k candidate plans that differ in what the robot does.
 
-How the k plans are chosen (docs/planning.md):
+How the k plans are chosen (docs/guides/planning.md):
 
 1. A pool of plans comes from one of three methods:
    - ``eliminate`` (default; any engine, pyperplan included): plan, then for each ground

@@ -5,7 +5,7 @@ A problem is prepared once per command. It is grounded by the first grounder of
 is installed) ``fast-downward-grounder``, else none, the engine grounding the lifted problem
 itself; each fallback is said in :attr:`Prepared.notes`. unified-planning 1.3's up_grounder
 fails with ``list.remove(x): x not in list`` when a parameter occurs in two static
-pre-conditions (docs/planning.md has the smallest case): most IPC domains do that.
+pre-conditions (docs/guides/planning.md has the smallest case): most IPC domains do that.
 
 Where an engine cannot take them, disjunctive and negative pre-conditions are compiled away
 (always so when learned costs are set, since a cost belongs to one disjunct of an action's

@@ -1,4 +1,4 @@
-"""JSON Schemas (draft 2020-12) of every JSON document selfassess writes (docs/json.md).
+"""JSON Schemas (draft 2020-12) of every JSON document selfassess writes (docs/reference/json.md).
 
 Every document names its schema in its ``"schema"`` key, ``selfassess.NAME/VERSION``; the
 schema is the file ``NAME-vVERSION.schema.json`` beside this module. The records of an

@@ -134,7 +134,7 @@ def document(text: str) -> Any:
     return data
 
 
-# --- PostgreSQL: a throwaway server for the session (tests/pgserver.py) -------------------
+# --- PostgreSQL: a throwaway server for the session (tests/helpers/pgserver.py) -------------------
 
 @pytest.fixture(scope="session")
 def postgres() -> Iterator[Any]:

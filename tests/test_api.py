@@ -1,4 +1,4 @@
-"""The public Python API (docs/api.md): its example runs as written, unified-planning's
+"""The public Python API (docs/guides/api.md): its example runs as written, unified-planning's
 problems and plans come in, and the package installs and runs as ``python -m selfassess``."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import selfassess
 from selfassess import Domain, Problem, TaskError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DOC = os.path.join(ROOT, "docs", "api.md")
+DOC = os.path.join(ROOT, "docs", "guides", "api.md")
 
 
 def example(which: int = 0) -> str:
@@ -52,13 +52,13 @@ def test_every_public_name_is_there_and_documented() -> None:
         obj = getattr(selfassess, name)
         if callable(obj) and not isinstance(obj, type):
             assert obj.__doc__, name
-            assert f"`{name}(" in doc, f"docs/api.md does not document {name}"
+            assert f"`{name}(" in doc, f"docs/guides/api.md does not document {name}"
 
 
 def test_import_is_light() -> None:
     # The simulation and planning modules load on first use, not with the package.
     code = ("import sys, selfassess; "
-            "print(any(m.startswith(('numpy', 'selfassess.assess', 'selfassess.planner.rank'))"
+            "print(any(m.startswith(('numpy', 'selfassess.assess', 'selfassess.executive.rank'))"
             " for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
@@ -66,7 +66,7 @@ def test_import_is_light() -> None:
 
 
 def test_a_misspelt_object_is_refused_before_numpy_loads() -> None:
-    # The refusal's time is the interpreter's and the check's (docs/performance.md): the
+    # The refusal's time is the interpreter's and the check's (docs/measured/performance.md): the
     # store, numpy and unified-planning load only where a command goes on.
     code = ("import sys\n"
             "from selfassess.cli.main import main\n"

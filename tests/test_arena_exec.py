@@ -547,7 +547,7 @@ def test_a_non_finite_simulator_state_ends_the_step_not_the_command(
     if mode == "strict":
         assert run.reason == "success condition not met: simulator-fault"
         assert run.stop == run.root
-    else:  # monitor semantics goes on to the step that cannot start (docs/semantics.md)
+    else:  # monitor semantics goes on to the step that cannot start (docs/reference/semantics.md)
         assert run.stop is not None and run.stop[-1] == "4:grasp(robot, largegear)"
         assert run.reason == "pre-condition not met: gripper-open(robot)"
     assert [loc for loc, _ in notes] == [f"{FETCH} / 3:opengripper(robot)"]

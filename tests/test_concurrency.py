@@ -35,7 +35,7 @@ print("done", who)
 """
 
 N = 10_000
-# The PostgreSQL store's writers do not wait for each other (tests/fleet.py runs eight under
+# The PostgreSQL store's writers do not wait for each other (tests/helpers/fleet.py runs eight under
 # faults): fewer records keep its share of the suite small.
 N_POSTGRES = 2_000
 

@@ -1,6 +1,6 @@
 """SIGKILL during training, import and execution loses nothing acknowledged, leaves a sound
-database, and the runs resume without duplicating anything: a CI share of ``tests/crash.py``
-(5 kills; 10 under ``-m slow``; the figures in docs/experience.md are from 60 by hand)."""
+database, and the runs resume without duplicating anything: a CI share of ``tests/helpers/crash.py``
+(5 kills; 10 under ``-m slow``; the figures in docs/guides/experience.md are from 60 by hand)."""
 
 from __future__ import annotations
 

@@ -23,7 +23,7 @@ DATA = ROOT / "assess" / "data"
 
 def pages() -> dict[str, str]:
     """Every page a reader is pointed to: the README, docs/, and the data's README."""
-    files = [ROOT / "README.md", DATA / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    files = [ROOT / "README.md", DATA / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
     return {str(f.relative_to(ROOT)): f.read_text(encoding="utf-8") for f in files}
 
 
@@ -88,14 +88,14 @@ def test_the_embedded_training_is_quoted_as_it_is() -> None:
         # (page, pattern, the value it must quote)
         ("assess/data/README.md", r"the embedded default: .*?; ([\d,]+) episodes, ([\d,]+) "
          r"observations", (episodes, n)),
-        ("docs/arena.md", r"arena version (\d+); .*?\): ([\d,]+)\s+episodes, ([\d,]+) "
+        ("docs/guides/arena.md", r"arena version (\d+); .*?\): ([\d,]+)\s+episodes, ([\d,]+) "
          r"observations, ([\d,]+) simulated seconds",
          (provenance["arena_version"], episodes, n, round(provenance["simulated_seconds"]))),
-        ("docs/arena.md", r"\(seed (\d+), arena version", (provenance["seed"],)),
-        ("docs/evaluation.md", r"its training \(([\d,]+) episodes", (episodes,)),
-        ("docs/performance.md", r"arena (\d+)'s ([\d,]+) observations",
+        ("docs/guides/arena.md", r"\(seed (\d+), arena version", (provenance["seed"],)),
+        ("docs/measured/evaluation.md", r"its training \(([\d,]+) episodes", (episodes,)),
+        ("docs/measured/performance.md", r"arena (\d+)'s ([\d,]+) observations",
          (provenance["arena_version"], n)),
-        ("docs/experience.md", r"it holds ([\d,]+) observations of\s+domain fetchit", (n,)),
+        ("docs/guides/experience.md", r"it holds ([\d,]+) observations of\s+domain fetchit", (n,)),
     ]
     for page, pattern, want in claims:
         found = re.findall(pattern, text[page], re.S)
@@ -124,15 +124,15 @@ def test_the_choice_paragraph_says_what_the_example_shows() -> None:
 
 
 def test_the_suite_time_is_the_measured_one() -> None:
-    """The README quotes the test suite's time from docs/testing.md's measurement."""
-    testing = pages()["docs/testing.md"]
+    """The README quotes the test suite's time from docs/measured/testing.md's measurement."""
+    testing = pages()["docs/measured/testing.md"]
     section = testing.split("## How long it takes", 1)[1].split("\n## ", 1)[0]
     quickstart = readme().split("## Quickstart", 1)[1].split("\n## ", 1)[0]
     figures = re.findall(r"\b\d+ min(?: \d+ s)?\b", quickstart)
     assert figures, "the quickstart quotes no time for the suite"
     for figure in figures:
         assert re.search(rf"(?<!\d){figure}\b", section), \
-            f"README quotes {figure}, docs/testing.md does not"
+            f"README quotes {figure}, docs/measured/testing.md does not"
 
 
 # An absolute path of somebody's machine: a home, a work tree, a temporary directory (but
@@ -189,6 +189,24 @@ def test_results_name_their_files_relative_to_where_they_are(tmp_path: Path) -> 
 
 def test_the_docs_index_lists_every_page() -> None:
     index = (ROOT / "docs" / "README.md").read_text(encoding="utf-8")
-    listed = set(re.findall(r"\]\(([\w-]+\.md)\)", index))
-    pages_here = {p.name for p in (ROOT / "docs").glob("*.md")} - {"README.md"}
+    listed = set(re.findall(r"\]\(((?:guides|reference|measured)/[\w-]+\.md)\)", index))
+    docs = ROOT / "docs"
+    pages_here = {str(p.relative_to(docs)) for p in docs.rglob("*.md")} - {"README.md",
+                                                                           "figures/README.md"}
     assert listed == pages_here
+
+
+# A Markdown link: [text](target), the target up to a '#' or ')'.
+LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+
+
+def test_every_relative_link_in_the_docs_leads_to_a_file() -> None:
+    """A page moved (docs/ is in folders) leaves no link behind it that leads nowhere."""
+    broken = []
+    for name, text in pages().items():
+        for target in LINK.findall(text):
+            if re.match(r"[a-z]+:", target):
+                continue  # http:, https:, mailto:
+            if not (ROOT / name).parent.joinpath(target).exists():
+                broken.append(f"{name}: {target}")
+    assert not broken, broken

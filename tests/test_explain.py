@@ -71,7 +71,7 @@ def runs_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 class ByHand:
     """P(outcome) and the duration percentile of one step, from the observations of the same
-    action, arguments and set of holding pre-condition disjuncts (docs/semantics.md)."""
+    action, arguments and set of holding pre-condition disjuncts (docs/reference/semantics.md)."""
 
     def __init__(self, action: Action, args: tuple[str, ...], before: frozenset[Atom],
                  experience: Sequence[Observation]) -> None:
@@ -125,7 +125,7 @@ class ByHand:
     def durations(self, o: Observation, experience: Sequence[Observation],
                   types: dict[str, str]) -> tuple[str, list[float]]:
         """Where the model takes the outcome's durations from: this key's, else those of
-        arguments of the same types, else all of this key's (docs/semantics.md)."""
+        arguments of the same types, else all of this key's (docs/reference/semantics.md)."""
         kinds = [types[a] for a in self.args]
         typed = [e for e in experience if e.action == self.action.name
                  and [types.get(a) for a in e.args] == kinds

@@ -1,6 +1,6 @@
 """A fleet on one PostgreSQL server under faults loses nothing acknowledged and stores
-nothing twice: a CI share of ``tests/fleet.py`` (8 writers, kills, an immediate stop of the
-server; docs/scale.md has the figures of a run by hand)."""
+nothing twice: a CI share of ``tests/helpers/fleet.py`` (8 writers, kills, an immediate stop of the
+server; docs/guides/scale.md has the figures of a run by hand)."""
 
 from __future__ import annotations
 

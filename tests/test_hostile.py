@@ -1,6 +1,6 @@
 """Hostile inputs (issue 16): what nothing bounded before (sizes, depths, magnitudes, output
 paths) is refused in one line, exit status 2 (bad input) or 4 (a documented limit reached:
-docs/semantics.md, "Limits"), with nothing written. Each test names what it pins."""
+docs/reference/semantics.md, "Limits"), with nothing written. Each test names what it pins."""
 
 from __future__ import annotations
 
@@ -390,7 +390,7 @@ def test_a_corrupt_row_is_named_and_refused(tmp_path: Path, column: str) -> None
     assert line.startswith(f"selfassess: {db}:1:1: row 2 of the observations table "
                            f"(uid '{uid}') is corrupt: ")
     assert message in line
-    assert line.endswith("; repair or delete that row (docs/experience.md)")
+    assert line.endswith("; repair or delete that row (docs/guides/experience.md)")
 
 
 # --- 13, 14. Read-only storage, devices ------------------------------------------------------

@@ -27,7 +27,7 @@ ROW = ('pickup,robot;largegear,"grasping(robot, largegear); see(robot, largegear
 
 
 def as_csv(observations: list[Observation]) -> str:
-    """Observations as the CSV docs/experience.md describes."""
+    """Observations as the CSV docs/guides/experience.md describes."""
     out = io.StringIO()
     writer = csv.writer(out)
     writer.writerow(CSV_COLUMNS)

@@ -22,6 +22,7 @@ from selfassess.cli.main import cli
 from selfassess.domains import load_domain, load_problem
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Atom, Domain, Problem
+from selfassess.executive.rank import Options, difference, rank
 from selfassess.planner.candidates import candidates, canonical, reduce
 from selfassess.planner.engines import (
     ENGINES,
@@ -34,7 +35,6 @@ from selfassess.planner.engines import (
     solve_here,
 )
 from selfassess.planner.isolate import WorkerTimeout, run_isolated
-from selfassess.planner.rank import Options, difference, rank
 
 from conftest import HERE, document, need, observe
 
@@ -248,7 +248,7 @@ def test_a_choice_within_noise_says_so_and_what_decided(
 def test_risk_aware_costs_prefer_the_reliable_route(routes: tuple[Domain, Problem]) -> None:
     need("planner", "up_symk")
     from selfassess.assess.learning import LearnedModel
-    from selfassess.planner.costs import action_costs
+    from selfassess.executive.costs import action_costs
 
     domain, problem = routes
     model = LearnedModel(domain, routes_experience(domain).observations, problem.objects)
@@ -444,7 +444,7 @@ def test_planner_options_reach_the_engine(routes: tuple[Domain, Problem]) -> Non
 
 
 def test_up_grounder_bug_falls_back_to_another_grounder(tmp_path: Path) -> None:
-    """tests/domains/twice: a parameter in two static pre-conditions (docs/planning.md)."""
+    """tests/domains/twice: a parameter in two static pre-conditions (docs/guides/planning.md)."""
     from unified_planning.engines import CompilationKind
     from unified_planning.shortcuts import Compiler
 

@@ -11,11 +11,11 @@ from selfassess.assess.experience import embedded
 from selfassess.assess.learning import LearnedModel
 from selfassess.assess.vector import VectorEngine
 from selfassess.domains.model import Problem
+from selfassess.executive.race import race, values
+from selfassess.executive.rank import Options
 from selfassess.planner.candidates import candidates
 from selfassess.planner.engines import engine_spec, prepare, to_plan
 from selfassess.planner.planfile import plan_script
-from selfassess.planner.race import race, values
-from selfassess.planner.rank import Options
 
 WITHOUT = frozenset({"load-caddy", "place-onboard", "deliver-onboard"})
 

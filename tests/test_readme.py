@@ -1,5 +1,5 @@
 """The README's quickstart: its two commands stay what CI runs; its examples print what the
-README shows (made by tests/readme_examples.py), and the main job's writes what it says."""
+README shows (made by tests/helpers/readme_examples.py), and the main job's writes what it says."""
 
 from __future__ import annotations
 
@@ -51,7 +51,8 @@ def test_the_ask_example_prints_what_the_readme_shows(tmp_path) -> None:  # type
 
 
 def test_main_job_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    # The README's example of the main job, run as a new user would (readme_examples.py:
+    # The README's example of the main job, run as a new user would
+    # (tests/helpers/readme_examples.py:
     # no database of their own, a fresh one named); it prints what the README shows, times
     # aside, and writes what it says.
     command, block = _example("run")

@@ -16,12 +16,12 @@ from selfassess.assess.standin import StandinWorld
 from selfassess.cli.common import load
 from selfassess.cli.execute import Episodes, Recovery, task_or_plan
 from selfassess.cli.main import cli
-from selfassess.cli.planning import candidates_for
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Atom, Problem, dnf_holds
+from selfassess.executive.candidates import plan_candidates
+from selfassess.executive.replan import Replanner, problem_at
 from selfassess.planner import write_plan
 from selfassess.planner.engines import to_plan
-from selfassess.planner.replan import Replanner, problem_at
 
 from conftest import document
 
@@ -38,7 +38,7 @@ def problem() -> Problem:
 
 @pytest.fixture(scope="module")
 def plan_file(problem: Problem, tmp_path_factory: pytest.TempPathFactory) -> str:
-    found, _, _ = candidates_for(problem, "standin", 1, "pyperplan", "eliminate", "none", 60.0)
+    found = plan_candidates(problem, k=1).found(problem).candidates
     path = str(tmp_path_factory.mktemp("plan") / "plan.plan")
     write_plan(to_plan(found.plans[0].steps, "candidate 1"), path)
     return path
@@ -72,7 +72,7 @@ def test_a_plan_from_a_mid_task_state_is_valid_from_there(problem: Problem,
     here = problem_at(problem, state)
     assert here.init == state and here.goal == problem.goal
     assert problem.up_problem is not here.up_problem
-    found, _, _ = candidates_for(here, "standin", 2, "pyperplan", "eliminate", "none", 60.0)
+    found = plan_candidates(here, k=2).found(here).candidates
     for cand in found.plans:
         assert up_valid(here, cand.steps)
         # It starts where the robot is (at screw2), not where the task began.

@@ -1,6 +1,6 @@
 """Regression: the assessment of the shipped model under strict and monitor semantics and the
 ranking reports, with pinned seeds, against the values stored in tests/data/regression.json
-(``python tests/regression.py --write`` remakes them).
+(``python tests/helpers/regression.py --write`` remakes them).
 
 The bounds are the sample size's. Same code, same seed, same numbers: a run of the same code
 reproduces every stored value exactly. What the bounds allow for is a change in the noise
@@ -11,7 +11,7 @@ Z = 4.5 of those (a false alarm about once in 150,000 comparisons) is noise; bey
 change of behaviour and fails.
 
 The exact evaluator has no noise, and its answer is the same on every machine to a relative
-EXACT_REL = 1e-12 (docs/semantics.md, "The same figures on every machine"): the fitted
+EXACT_REL = 1e-12 (docs/reference/semantics.md, "The same figures on every machine"): the fitted
 concentrations (κ, λ, σ²/τ²) are computed from correctly rounded operations and sums alone,
 so they are the same double on every IEEE-754 machine, and what is left to differ between
 builds and processors is the last bit or two of numpy's elementary functions and sums
@@ -58,7 +58,7 @@ def mean_bound(std: float, n: int) -> float:
 def test_the_stored_values_are_of_the_shipped_model(stored: dict[str, Any],
                                                     now: dict[str, Any]) -> None:
     assert now["sha256"] == stored["sha256"], \
-        "the shipped experience changed: remake the stored values (tests/regression.py)"
+        "the shipped experience changed: remake the stored values (tests/helpers/regression.py)"
 
 
 @pytest.mark.parametrize("mode", ["strict", "monitor"])
@@ -96,7 +96,7 @@ def test_the_exact_figures_on_another_processor(stored: dict[str, Any]) -> None:
     env = {**os.environ, "NPY_DISABLE_CPU_FEATURES": " ".join(found),
            "SELFASSESS_CACHE": "off"}
     here = os.path.dirname(os.path.abspath(__file__))
-    out = subprocess.run([sys.executable, os.path.join(here, "regression.py"), "--exact"],
+    out = subprocess.run([sys.executable, os.path.join(here, "helpers", "regression.py"), "--exact"],
                          env=env, capture_output=True, text=True, check=True, timeout=600)
     figures = json.loads(out.stdout)
     for mode, tasks in stored["tasks"].items():

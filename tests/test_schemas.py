@@ -67,7 +67,7 @@ def test_every_documented_output_has_a_schema() -> None:
                   "export", "import", "init", "plans", "race", "ranking", "report", "run",
                   "run-report", "suite", "suite-evaluation", "training"}
     assert set(schemas.names()) == {f"selfassess.{n}/1" for n in documented}
-    docs = Path(__file__).parent.parent / "docs" / "json.md"
+    docs = Path(__file__).parent.parent / "docs" / "reference" / "json.md"
     text = docs.read_text(encoding="utf-8")
     assert all(f"`{name}`" in text for name in schemas.names())
 

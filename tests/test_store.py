@@ -1,5 +1,5 @@
 """The store interface, against both stores (an SQLite file, and a database on the session's
-PostgreSQL server, tests/pgserver.py): records, content uids and dedupe, all-or-nothing
+PostgreSQL server, tests/helpers/pgserver.py): records, content uids and dedupe, all-or-nothing
 imports, acknowledgements, domain scoping, schema versions, and the sufficient statistics,
 which must equal a recount of the records after every kind of write."""
 

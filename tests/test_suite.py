@@ -28,7 +28,7 @@ from conftest import CHROMIUM, chromium, document, tag
 
 SUITE = load_suite("calibration")
 PARTS = ("screw1", "screw2", "smallgear", "largegear", "gearboxtop", "gearboxbottom")
-DOCS = Path(__file__).parent.parent / "docs" / "evaluation.md"
+DOCS = Path(__file__).parent.parent / "docs" / "measured" / "evaluation.md"
 
 
 def _goal_parts(fetchit: Domain, entry: Entry) -> set[str]:
@@ -68,7 +68,7 @@ def test_every_entry_is_executable_in_the_arena(fetchit: Domain, entry: Entry) -
 
 def test_the_seeds_are_disjoint_from_the_trainings_and_earlier_evaluations() -> None:
     assert training_seed() == 2019
-    # docs/evaluation.md: the earlier evaluations used seed 0, the recovery runs 1000–1049.
+    # docs/measured/evaluation.md: the earlier evaluations used seed 0, the recovery runs 1000–1049.
     earlier = {0, 2019, *range(1000, 1050)}
     seeds = [e.seed for e in SUITE.entries]
     lo, hi = SUITE.seed_block

@@ -1,5 +1,5 @@
 ; Drives to stations of one type (and a dock of another), written to test partial pooling
-; (docs/semantics.md, "Partial pooling"): the same action on many ground arguments, a few
+; (docs/reference/semantics.md, "Partial pooling"): the same action on many ground arguments, a few
 ; observations each, and two failure modes.
 (define (domain stations)
   (:requirements :strips :typing)

@@ -1,4 +1,4 @@
-; A kit of one part, written to pin down failure locations (docs/semantics.md): a box to
+; A kit of one part, written to pin down failure locations (docs/reference/semantics.md): a box to
 ; open, a part to grasp (retried in a GOTO loop) and stow in the box, a bench to tidy. A
 ; grasp can miss (the part stays within reach) or knock the part off the table (out of
 ; reach, so the next attempt cannot start).

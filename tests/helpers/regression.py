@@ -1,6 +1,6 @@
 """The stored values of the regression tests (tests/test_regression.py), and how to remake them.
 
-    python tests/regression.py --write
+    python tests/helpers/regression.py --write
 
 assesses the paper's two tasks from the shipped default experience under both semantics
 (strict and monitor), ranks the candidate plans of the assemble goal and of fetching the
@@ -20,7 +20,7 @@ import sys
 from typing import Any
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-STORED = os.path.join(HERE, "data", "regression.json")
+STORED = os.path.join(os.path.dirname(HERE), "data", "regression.json")
 TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
 MODES = ("strict", "monitor")
 RUNS = 2000
@@ -30,7 +30,7 @@ RANK_RUNS = 1000
 WITHOUT = ("load-caddy", "place-onboard", "deliver-onboard")
 FETCH_PROBLEM = "fetch-largegear.pddl"
 FETCH_K = 4
-COMMAND = "python tests/regression.py --write"
+COMMAND = "python tests/helpers/regression.py --write"
 
 
 def _shipped() -> tuple[Any, Any]:
@@ -93,9 +93,9 @@ def _tasks(problem: Any, experience: Any, mode: Any, runs: int = RUNS) -> dict[s
 
 def _ranking(problem: Any, experience: Any, k: int, without: tuple[str, ...],
              task: str) -> dict[str, Any]:
+    from selfassess.executive.rank import Options, rank
     from selfassess.planner.candidates import candidates
     from selfassess.planner.engines import engine_spec, prepare
-    from selfassess.planner.rank import Options, rank
 
     spec = engine_spec("pyperplan")
     prepared = prepare(problem, spec).without_actions(frozenset(without))

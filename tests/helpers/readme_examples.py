@@ -1,7 +1,7 @@
 """The README's example outputs, made by running their commands (tests/test_readme.py checks
 that they still print what the README shows).
 
-    python tests/readme_examples.py
+    python tests/helpers/readme_examples.py
 
 runs every command the README marks with ``<!-- example: COMMAND -->`` as a new user would
 (no experience database of their own: the embedded training; the ``run`` example in a fresh
@@ -22,8 +22,8 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-README = os.path.join(os.path.dirname(HERE), "README.md")
-COMMAND = "python tests/readme_examples.py"
+README = os.path.join(os.path.dirname(os.path.dirname(HERE)), "README.md")
+COMMAND = "python tests/helpers/readme_examples.py"
 # A marker, the text block it heads, and for the run example the line about the machine.
 EXAMPLE = re.compile(r"<!-- example: (?P<command>.+?) -->\n```text\n(?P<block>.*?)```\n"
                      r"(?P<note>\*Printed by .*?\*\n)?", re.S)

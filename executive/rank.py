@@ -250,7 +250,7 @@ def _difference(gained: Counter[str], avoided: Counter[str]) -> str:
 
 
 def to_json(r: Ranking) -> dict[str, Any]:
-    """The documented JSON of a ranking (docs/json.md)."""
+    """The documented JSON of a ranking (docs/reference/json.md)."""
     return {
         "schema": SCHEMA,
         "task": r.task,

@@ -71,19 +71,20 @@ def best_from(problem: Problem, state: frozenset[Atom], how: Replanner, *,
     """The best plan from ``state`` to ``problem``'s goal, ranked by the assessor from that
     state; ``label`` names the ranking (e.g. ``"replan 1"``)."""
     from selfassess.assess import load_experience
-    from selfassess.cli.planning import candidates_for
-    from selfassess.planner.rank import Options, rank
+    from selfassess.executive.candidates import plan_candidates
+    from selfassess.executive.rank import Options, rank
 
     here = problem_at(problem, state)
     try:
-        found, info, _ = candidates_for(here, how.db, how.k, how.planner, "eliminate", "none",
-                                        how.timeout, how.without)
+        planned = plan_candidates(here, k=how.k, planner=how.planner, timeout=how.timeout,
+                                  without=how.without).found(here)
     except PlanningError as exc:
         return Choice("none", reason=str(exc))
     experience = load_experience(how.db, problem.domain)
+    found = planned.candidates
     ranking = rank(here, list(found.plans), experience, opts=Options("success"),
                    runs=how.runs, seed=how.seed, mode=_mode(how.mode), task=label,
-                   planner=info)
+                   planner=planned.account)
     best = ranking.entries[0]
     return Choice("found", tuple(best.candidate.steps),
                   best.scored.assessment.success_probability, len(found.plans))

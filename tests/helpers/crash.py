@@ -1,6 +1,6 @@
 """SIGKILL at random moments while selfassess writes experience, and what survives.
 
-    python tests/crash.py [--train 24] [--imports 24] [--executes 12] [--seed 7]
+    python tests/helpers/crash.py [--train 24] [--imports 24] [--executes 12] [--seed 7]
 
 Three jobs, each the real command in its own process, with the store's acknowledgement
 channel (``SELFASSESS_ACK_FD``: the uid of every committed observation, written after its
@@ -19,7 +19,7 @@ database, no uid is stored twice, and the learner's statistics equal a recount o
 records (``Store.verify``). An import leaves all of its records or none. After the
 final runs, the trained and imported databases hold exactly what an uninterrupted run writes:
 resuming duplicated nothing and lost nothing. ``tests/test_crash.py`` runs a share in CI;
-the closing figures in docs/experience.md come from running this by hand.
+the closing figures in docs/guides/experience.md come from running this by hand.
 """
 
 from __future__ import annotations

@@ -38,10 +38,10 @@ from selfassess.assess.vector import VectorEngine
 from selfassess.assess.warm import keep, learned
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Problem
+from selfassess.executive.rank import CRITERIA, Options, values
 from selfassess.planner.candidates import Candidate
 from selfassess.planner.engines import to_plan
 from selfassess.planner.planfile import plan_script
-from selfassess.planner.rank import CRITERIA, Options, values
 
 ALPHA = 0.05
 

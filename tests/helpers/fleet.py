@@ -1,9 +1,9 @@
 """A fleet on one PostgreSQL server, under faults: what survives.
 
-    python tests/fleet.py [--writers 8] [--records 400] [--kills 12] [--stops 3]
+    python tests/helpers/fleet.py [--writers 8] [--records 400] [--kills 12] [--stops 3]
                           [--imports 4] [--seed 7]
 
-On a throwaway server (tests/pgserver.py), ``--writers`` robot processes record at once, a
+On a throwaway server (tests/helpers/pgserver.py), ``--writers`` robot processes record at once, a
 record a transaction (``Store.add``, as ``execute`` and ``train`` do), each its own records
 and, every fifth, one that every robot records alike (the same content: one uid), with the
 store's acknowledgement channel (``SELFASSESS_ACK_FD``) on a pipe. ``--imports`` imports of
@@ -23,7 +23,7 @@ Checked: after every stop and at the end, every acknowledged record is there and
 stored twice; an import whose process said it finished left all of its records, a killed
 one all or none; every snapshot the readers took had statistics equal to its records; and,
 once every writer has been run to its end, the store holds exactly the records of the fleet.
-``tests/test_fleet.py`` runs a small share in CI; docs/scale.md has the figures of a run by
+``tests/test_fleet.py`` runs a small share in CI; docs/guides/scale.md has the figures of a run by
 hand.
 """
 
