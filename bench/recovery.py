@@ -73,7 +73,8 @@ def done(results: str) -> set[tuple[int, str]]:
 def run_seeds(out: str, seeds: range) -> None:
     """Execute every seed not done yet, both arms, appending each result as it finishes."""
     from selfassess.cli.common import load
-    from selfassess.cli.execute import Episodes, Recovery, task_or_plan
+    from selfassess.cli.execute import task_or_plan
+    from selfassess.executive.episodes import Episodes, Recovery
     from selfassess.executive.replan import Replanner
 
     os.makedirs(out, exist_ok=True)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -11,9 +10,10 @@ from typing import Any
 
 import click
 
-from selfassess.domains import bundled_domain_dir, limits, load_domain, load_problem
+from selfassess.domains import limits, load_problem
+from selfassess.domains.files import finite
 from selfassess.domains.model import Domain, Problem
-from selfassess.domains.names import check_task
+from selfassess.executive.loading import load_domain_checked
 
 
 def domain_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -135,12 +135,9 @@ def workers_options(workers_help: str) -> Callable[[Callable[..., Any]], Callabl
 
 def load(domain_path: str | None, problem_path: str | None, *,
          task: str | None = None) -> tuple[Domain, Problem]:
-    """The domain and the problem the user chose, or the defaults. With ``task``, its names
-    are first checked against a quick scan of the files, so that a misspelt object is
-    reported before unified-planning is loaded (seconds), in the words of the full check."""
-    if task is not None:
-        check_task(task, domain_path or bundled_domain_dir(), problem_path)
-    domain = load_domain(domain_path or bundled_domain_dir())
+    """The domain and the problem the user chose, or the defaults (see
+    :func:`selfassess.executive.loading.load`); no default problem is a usage error."""
+    domain = load_domain_checked(domain_path, task, problem_path)
     path = problem_path or domain.default_problem
     if path is None:
         raise click.UsageError("the domain names no default problem: give --problem FILE")
@@ -163,19 +160,6 @@ def progress(total: int, label: str, enabled: bool = True,
             last[0] = n
 
         yield step
-
-
-def finite(data: Any) -> Any:
-    """``data`` with every NaN and infinity replaced by None: JSON has no such numbers, and
-    where one arises the value is undefined (a race's mean over no rollouts); each schema
-    says which fields may be null for that."""
-    if isinstance(data, float):
-        return data if math.isfinite(data) else None
-    if isinstance(data, dict):
-        return {k: finite(v) for k, v in data.items()}
-    if isinstance(data, list | tuple):
-        return [finite(v) for v in data]
-    return data
 
 
 def json_text(data: Any) -> str:

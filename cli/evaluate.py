@@ -1,27 +1,11 @@
-"""``selfassess evaluate``: expected against actual for one task, in one command.
-
-It writes the paper's figures (failure locations, time to completion) as PNG and SVG and one
-self-contained ``report.html`` beside the runs.
-
-The expected side simulates the task from the learned model; the actual side executes it in
-the Drake arena. Evaluation runs are stored as they finish, in their own database with the
-tag ``eval`` (kept out of what any assessment learns from) and one line a run in
-``actual.jsonl``, so a long evaluation runs in parts: run it again with the same options and
-it goes on where it stopped.
-"""
+"""``selfassess evaluate``: expected against actual for one task, in one command
+(:mod:`selfassess.executive.evaluate`), or for every entry of a calibration suite
+(:mod:`selfassess.executive.suite`)."""
 
 from __future__ import annotations
 
-import json
-import os
-from dataclasses import dataclass
-from typing import Any
-
 import click
-import numpy as np
 
-from selfassess.assess.experience import Observation
-from selfassess.assess.store_sqlite import ExperienceStore
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -33,193 +17,8 @@ from selfassess.cli.common import (
     runs_type,
     workers_options,
 )
-from selfassess.cli.execute import Episodes, task_or_plan
-from selfassess.domains.files import write_lines
-from selfassess.domains.identity import domain_tag
-from selfassess.domains.model import Domain, Problem
-from selfassess.domains.tasks import Task
-
-EVAL_TAG = "eval"
-SCHEMA = "selfassess.evaluation/1"
-
-
-def _slug(text: str) -> str:
-    return "".join(c if c.isalnum() else "-" for c in text).strip("-")
-
-
-def _read_runs(path: str) -> dict[str, dict[str, Any]]:
-    """Completed runs by episode id (a line cut short by a crash is not a run)."""
-    out: dict[str, dict[str, Any]] = {}
-    if not os.path.exists(path):
-        return out
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if isinstance(rec, dict) and "episode" in rec:
-                out[rec["episode"]] = rec
-    return out
-
-
-@dataclass(frozen=True)
-class ExpectedSide:
-    """How the expected side is simulated: the same for every task of a suite."""
-
-    simulations: int
-    db: str
-    posterior_draws: int
-    engine: str
-
-
-def _write_expected(out_dir: str, expected: list[Any]) -> None:
-    write_lines(os.path.join(out_dir, "expected.jsonl"),
-                (json.dumps(one.to_json(), allow_nan=False) + "\n" for one in expected),
-                "the expected runs")
-
-
-@dataclass(frozen=True)
-class EpisodeSpec:
-    """What a worker process needs to execute an evaluation's episodes, by name only: the
-    domain and problem files, the task or the plan file, the semantics."""
-
-    domain_path: str
-    problem_path: str
-    task: str | None
-    plan: str | None
-    mode: str
-    label: str
-
-
-@dataclass(frozen=True)
-class _Worker:
-    """A worker's state: its episode runner, built once (its stations with it)."""
-
-    spec: EpisodeSpec
-    runner: Episodes
-
-
-def _init_worker(spec: EpisodeSpec) -> _Worker:
-    domain, problem = load(spec.domain_path, spec.problem_path)
-    parsed = task_or_plan(spec.task, spec.plan, problem)
-    return _Worker(spec, Episodes(domain, problem, parsed, backend="drake",
-                                  mode=spec.mode,  # type: ignore[arg-type]
-                                  tag=EVAL_TAG))
-
-
-def _work(w: _Worker, item: tuple[int, int, str]
-          ) -> tuple[int, str, list[Observation], Any, float]:
-    from selfassess.assess.compare import RunRecord
-
-    seed, i, episode = item
-    out: list[Observation] = []
-    run, wall, _ = w.runner.run(np.random.default_rng([seed, i]), record=out.append,
-                                episode=episode)
-    return i, episode, out, RunRecord.of(w.spec.label, run).to_json(), wall
-
-
-def _execute(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs: int,
-             seed: int, mode: str, out_dir: str, quiet: bool, workers: int = 1,
-             ray: str | None = None, spec: EpisodeSpec | None = None
-             ) -> list[dict[str, Any]]:
-    """The actual side: ``runs`` episodes in the arena, each stored as it finishes; those a
-    previous call stored are not run again. Returns the runs' records, in order. With
-    ``workers`` > 1 (and the ``spec`` they rebuild the task from), that many processes
-    execute episodes at once, each building its stations once (``ray``: actors on that Ray
-    cluster, as :func:`~selfassess.assess.parallel.run_parallel` says); an episode's
-    observations are committed together as it ends, and the records are those of one
-    process."""
-    from selfassess.assess.compare import RunRecord
-
-    runs_path = os.path.join(out_dir, "actual.jsonl")
-    done = _read_runs(runs_path)
-    prefix = f"eval-{_slug(label)}-{mode}-{seed}"
-    todo = [i for i in range(runs) if f"{prefix}-{i:04d}" not in done]
-
-    def finished(i: int, episode: str, rec: dict[str, Any]) -> None:
-        with open(runs_path, "a", encoding="utf-8") as f:
-            f.write(json.dumps(rec, allow_nan=False) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        done[episode] = rec
-        if not quiet:
-            verdict = "success" if rec["success"] else f"failure at {rec['failure_location']}"
-            click.echo(f"actual run {i + 1}/{runs}: {verdict}, {rec['duration']:.1f} s",
-                       err=True)
-
-    with ExperienceStore(os.path.join(out_dir, "eval.db"), domain=domain_tag(domain)) as store:
-        if (workers > 1 or ray is not None) and spec is not None and len(todo) > 1:
-            from selfassess.assess.parallel import run_parallel
-
-            def commit(result: tuple[int, str, list[Observation], Any, float]) -> None:
-                i, episode, observations, rec, wall = result
-                store.add_many(observations)  # the episode's, all or none
-                finished(i, episode, {**rec, "episode": episode, "wall_seconds": wall})
-
-            run_parallel([(seed, i, f"{prefix}-{i:04d}") for i in todo], _work, commit,
-                         init=_init_worker, initargs=(spec,), workers=workers, ray=ray)
-            return [done[f"{prefix}-{i:04d}"] for i in range(runs)]
-        runner = Episodes(domain, problem, parsed, backend="drake", mode=mode,  # type: ignore[arg-type]
-                          tag=EVAL_TAG)
-        for i in todo:
-            episode = f"{prefix}-{i:04d}"
-
-            def record(obs: Observation) -> None:
-                store.add(obs)  # a re-run repeats what a cut-short episode stored: no twins
-
-            run, wall, _ = runner.run(np.random.default_rng([seed, i]), record=record,
-                                      episode=episode)
-            finished(i, episode, {**RunRecord.of(label, run).to_json(), "episode": episode,
-                                  "wall_seconds": wall})
-    return [done[f"{prefix}-{i:04d}"] for i in range(runs)]
-
-
-def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *, runs: int,
-                  seed: int, mode: str, out_dir: str, side: ExpectedSide,
-                  quiet: bool, workers: int = 1, ray: str | None = None,
-                  task: str | None = None, plan: str | None = None
-                  ) -> tuple[dict[str, Any], str]:
-    """Evaluate one task (or plan) into ``out_dir``, resuming: simulate it from experience,
-    execute it ``runs`` times in the arena, compare, and write the figures and report.html.
-    Returns the evaluation (``selfassess.evaluation/1``) and where its two sides came from."""
-    from selfassess.assess import assess, load_experience
-    from selfassess.assess.compare import RunRecord, compare
-    from selfassess.assess.figures import write_report
-    from selfassess.drake_arena.world import Arenas
-
-    Arenas.check(domain, parsed.target, parsed.call.args)
-    experience = load_experience(side.db, domain)
-    os.makedirs(out_dir, exist_ok=True)
-    scored = assess(problem, parsed.target, parsed.call.args, experience,
-                    runs=side.simulations, seed=seed, mode=mode,  # type: ignore[arg-type]
-                    engine=side.engine,
-                    posterior_draws=side.posterior_draws)
-    expected = scored.simulation.records(label)
-    _write_expected(out_dir, expected)
-    spec = EpisodeSpec(os.path.abspath(domain.domain_path), os.path.abspath(problem.path),
-                       task, plan and os.path.abspath(plan), mode, label)
-    mine = _execute(domain, problem, parsed, label, runs=runs, seed=seed, mode=mode,
-                    out_dir=out_dir, quiet=quiet, workers=workers, ray=ray, spec=spec)
-    actual_runs = [RunRecord(label, r["success"], float(r["duration"]), r["failure_location"],
-                             r["root_cause"]) for r in mine]
-    result = compare(expected, actual_runs)
-    result["schema"] = SCHEMA
-    result["task"] = label
-    result["experience"] = experience.description
-    post = scored.assessment.posterior
-    if post is not None:
-        # The Monte-Carlo interval says how well the runs know the model; this one, how well
-        # the experience knows the robot. An actual rate outside the first but inside the
-        # second is what a model learned from this much experience can be expected to miss.
-        lo, hi = post.success_interval
-        alo, ahi = result["actual"]["success_interval"]
-        result["expected"]["posterior"] = post.to_json()
-        result["actual_overlaps_posterior"] = alo <= hi and lo <= ahi
-    where = (f"Expected from {experience.description}; actual runs in "
-             f"{os.path.join(out_dir, 'actual.jsonl')}")
-    result["files"] = write_report(result, expected, actual_runs, label, out_dir, where)
-    return result, where
+from selfassess.cli.execute import task_or_plan
+from selfassess.executive.evaluate import ExpectedSide, evaluate_task
 
 
 @click.command(short_help="Simulate a task, execute it in the arena, compare the two.")
@@ -272,12 +71,17 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
 
     side = ExpectedSide(simulations, db, posterior_draws, engine)
     if suite_name is not None:
-        from selfassess.cli.suite import run_suite
+        from selfassess.cli.suite import suite_text
+        from selfassess.executive.suite import run_suite
 
         _suite_alone(ctx)
-        run_suite(suite_name, out_dir=out_dir, side=side, cap=suite_runs,
-                  domain_path=domain_path, as_json=as_json, workers=workers,
-                  ray=ray_address)
+        summary = run_suite(suite_name, out_dir=out_dir, side=side, cap=suite_runs,
+                            domain_path=domain_path, say=None if as_json else _say,
+                            workers=workers, ray=ray_address)
+        if as_json:
+            emit_json(summary)
+        else:
+            click.echo(suite_text(summary))
         return
     if suite_runs is not None:
         raise click.UsageError("--suite-runs goes with --suite")
@@ -285,7 +89,8 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
     parsed = task_or_plan(task, plan_path, problem)
     label = f"plan {plan_path}" if plan_path else str(parsed)
     result, where = evaluate_task(domain, problem, parsed, label, runs=actual, seed=seed,
-                                  mode=mode, out_dir=out_dir, side=side, quiet=as_json,
+                                  mode=mode, out_dir=out_dir, side=side,
+                                  say=None if as_json else _say,
                                   workers=workers, ray=ray_address,
                                   task=None if plan_path else task,
                                   plan=plan_path)
@@ -295,6 +100,10 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
         click.echo(comparison_text(result, label))
         click.echo(where)
         click.echo(f"Figures and report: {', '.join(result['files'])}")
+
+
+def _say(line: str) -> None:
+    click.echo(line, err=True)
 
 
 def _suite_alone(ctx: click.Context) -> None:

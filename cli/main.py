@@ -16,7 +16,6 @@ from typing import Any, cast
 import click
 
 from selfassess.assess.kit import KIT
-from selfassess.cli.ask import answer, parse_question
 from selfassess.cli.common import (
     SEED,
     db_option,
@@ -34,6 +33,7 @@ from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Problem
 from selfassess.domains.tasks import Task, parse_task
 from selfassess.domains.whatif import WhatIf, check_uses, what_if
+from selfassess.executive.ask import answer, parse_question
 
 PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
 

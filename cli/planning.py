@@ -22,7 +22,13 @@ from selfassess.cli.common import (
 )
 from selfassess.domains.files import check_writable, portable, write_text
 from selfassess.domains.model import Problem
-from selfassess.executive.candidates import Method, Optimize, PlannerChoice, plan_candidates
+from selfassess.executive.candidates import (
+    Grounder,
+    Method,
+    Optimize,
+    PlannerChoice,
+    plan_candidates,
+)
 
 
 def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -99,14 +105,14 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
          optimize: str, timeout: float, without: tuple[str, ...], out_dir: str | None,
          as_json: bool) -> None:
     """Find k candidate plans for the problem's goal that differ in what the robot does."""
-    from selfassess.cli.ranking import plans_json
+    from selfassess.executive.ranking_report import plans_json
     from selfassess.planner import write_plan
     from selfassess.planner.engines import to_plan
 
     _, problem = load(domain_path, problem_path)
-    found, info, _ = candidates_for(problem, db, k,
-                                    PlannerChoice(planner, planner_options, grounder), method,
-                                    optimize, timeout, excluded(problem, without))
+    choice = PlannerChoice(planner, planner_options, cast(Grounder, grounder))
+    found, info, _ = candidates_for(problem, db, k, choice, method, optimize, timeout,
+                                    excluded(problem, without))
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
         for i, (c, cost) in enumerate(zip(found.plans, found.costs, strict=True), start=1):
@@ -164,7 +170,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     """Find k candidate plans, assess each, and rank them: which would the robot choose, and
     why."""
     from selfassess.assess import Mode, load_experience
-    from selfassess.cli import ranking as render
+    from selfassess.executive import ranking_report as render
     from selfassess.executive.rank import Options, to_json
     from selfassess.executive.rank import rank as do_rank
 
@@ -174,9 +180,9 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
         check_writable(out, "the ranking")  # before planning and ranking, not after them
     _, problem = load(domain_path, problem_path)
     experience = load_experience(db, problem.domain)  # a missing database: before planning
-    found, info, _ = candidates_for(
-        problem, db, k, PlannerChoice(planner, planner_options, grounder), method, optimize,
-        timeout, excluded(problem, without), experience=experience)
+    choice = PlannerChoice(planner, planner_options, cast(Grounder, grounder))
+    found, info, _ = candidates_for(problem, db, k, choice, method, optimize, timeout,
+                                    excluded(problem, without), experience=experience)
     goal = f"the goal of {os.path.basename(problem.path)}"
     if do_race:
         _race(problem, list(found.plans), experience, Options(by, deadline, reward, time_cost),

@@ -10,12 +10,26 @@ and renamed over the target only once it is complete. A target that cannot be wr
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 from collections.abc import Iterable, Iterator
-from typing import IO
+from typing import IO, Any
 
 from selfassess.domains.errors import OutputError, Position
+
+
+def finite(data: Any) -> Any:
+    """``data`` with every NaN and infinity replaced by None: JSON has no such numbers, and
+    where one arises the value is undefined (a race's mean over no rollouts); each schema
+    says which fields may be null for that."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: finite(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [finite(v) for v in data]
+    return data
 
 
 def cannot_write(path: str, exc: OSError, what: str) -> OutputError:

@@ -23,6 +23,12 @@ class Task:
         return str(self.call)
 
 
+def script_task(script: Script) -> Task:
+    """A script (a plan's, made by :func:`selfassess.planner.plan_script`) as the task that
+    runs it: the one way a plan becomes a task."""
+    return Task(Call(script.name, (), script.pos), script)
+
+
 @dataclass(frozen=True)
 class Names:
     """What a call's names are checked against: each action's and script's parameters, the

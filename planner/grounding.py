@@ -29,8 +29,8 @@ from selfassess.domains.model import Deferred, Problem, resolve
 from selfassess.domains.pddl import up_environment
 
 if TYPE_CHECKING:
-    from selfassess.planner.engines import EngineSpec
     from selfassess.planner.ground_task import GroundTask
+    from selfassess.planner.registry import EngineSpec
 
 Step = tuple[str, tuple[str, ...]]
 GROUNDERS = ("up_grounder", "fast-downward-grounder", "engine")

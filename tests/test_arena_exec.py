@@ -527,7 +527,7 @@ def test_a_non_finite_simulator_state_ends_the_step_not_the_command(
     """SceneGraph's 'non-finite value' during a step (seen in an evaluation's deliver) is a
     failure of that step with the named mode simulator-fault; the episode ends there, the
     observations before it are recorded and none from it on."""
-    from selfassess.cli.execute import Episodes
+    from selfassess.executive.episodes import Episodes
 
     parsed = parse_task(FETCH, fetchit_problem)
     runner = Episodes(fetchit, fetchit_problem, parsed, backend="drake", mode=mode,  # type: ignore[arg-type]
@@ -565,7 +565,7 @@ def test_a_state_that_diverges_at_the_end_of_a_step_is_not_observed(
     """A solve that diverges in a step's last moments raises nothing within the step: the
     state is checked before it is observed, so the step fails as simulator-fault and no
     atom is read off the non-finite state (nor does a geometry query end the command)."""
-    from selfassess.cli.execute import Episodes
+    from selfassess.executive.episodes import Episodes
 
     find = REGISTRY["find"]
 

@@ -9,10 +9,10 @@ import json
 import pytest
 from click.testing import CliRunner
 
-from selfassess.cli.ask import parse_question
 from selfassess.cli.main import cli
 from selfassess.domains.errors import TaskError
 from selfassess.domains.model import Problem
+from selfassess.executive.ask import parse_question
 
 QUESTIONS = [
     ("How likely am I to succeed at assembling?", "success", "assemble(robot, caddy)"),

@@ -14,11 +14,12 @@ from click.testing import CliRunner
 from selfassess.assess.interpreter import Interpreter
 from selfassess.assess.standin import StandinWorld
 from selfassess.cli.common import load
-from selfassess.cli.execute import Episodes, Recovery, task_or_plan
+from selfassess.cli.execute import task_or_plan
 from selfassess.cli.main import cli
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Atom, Problem, dnf_holds
 from selfassess.executive.candidates import plan_candidates
+from selfassess.executive.episodes import Episodes, Recovery
 from selfassess.executive.replan import Replanner, problem_at
 from selfassess.planner import write_plan
 from selfassess.planner.engines import to_plan

@@ -95,8 +95,8 @@ def test_the_exact_figures_on_another_processor(stored: dict[str, Any]) -> None:
     found = [f for f in umath.__cpu_dispatch__ if umath.__cpu_features__.get(f)]
     env = {**os.environ, "NPY_DISABLE_CPU_FEATURES": " ".join(found),
            "SELFASSESS_CACHE": "off"}
-    here = os.path.dirname(os.path.abspath(__file__))
-    out = subprocess.run([sys.executable, os.path.join(here, "helpers", "regression.py"), "--exact"],
+    helper = os.path.join(os.path.dirname(os.path.abspath(__file__)), "helpers", "regression.py")
+    out = subprocess.run([sys.executable, helper, "--exact"],
                          env=env, capture_output=True, text=True, check=True, timeout=600)
     figures = json.loads(out.stdout)
     for mode, tasks in stored["tasks"].items():

@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 
 from selfassess.assess.experience import ExperienceStore, Observation
-from selfassess.cli.run import claim_run_dir, episode_id, point_latest
 from selfassess.domains import bundled_domain_dir
 from selfassess.domains.identity import DomainTag
 from selfassess.domains.model import Atom
+from selfassess.executive.job import claim_run_dir, episode_id, point_latest
 
 from conftest import document
 

@@ -204,7 +204,7 @@ def test_a_record_with_a_domain_fits() -> None:
 def test_an_evaluation_is_a_comparison_with_more(tmp_path: Path,
                                                   assessment: dict[str, Any]) -> None:
     # evaluate itself needs the Drake arena (tests/test_arena_exec.py): its document is
-    # built here from a real comparison the way cli/evaluate.py builds it.
+    # built here from a real comparison the way executive/evaluate.py builds it.
     exp, act = tmp_path / "exp.jsonl", tmp_path / "act.jsonl"
     invoke("assess", TASK, "--runs", "100", "--db", "standin", "--save-runs", str(exp))
     invoke("assess", TASK, "--runs", "10", "--seed", "1", "--db", "standin", "--save-runs",

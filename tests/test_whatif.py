@@ -14,13 +14,13 @@ from click.testing import CliRunner
 
 import selfassess
 from selfassess.assess.experience import Experience, ExperienceStore
-from selfassess.cli.ask import parse_question
 from selfassess.cli.main import cli
 from selfassess.domains import load_problem
 from selfassess.domains.errors import ModelError, TaskError
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Atom, Domain, Problem
 from selfassess.domains.whatif import what_if
+from selfassess.executive.ask import parse_question
 
 from conftest import SHUTTLE, document, fetch_plan, shuttle_experience
 
