@@ -43,11 +43,12 @@ from selfassess.domains.whatif import WhatIf
 from selfassess.planner.planfile import Plan
 
 if TYPE_CHECKING:
-    from selfassess.assess.experience import Experience, Observation
+    from selfassess.assess.experience.loading import Experience
+    from selfassess.assess.experience.observation import Observation
+    from selfassess.assess.experience.sqlite import ExperienceStore
+    from selfassess.assess.experience.store import Store
     from selfassess.assess.monitor import Alerts, Monitor, Reassessment
-    from selfassess.assess.report import Assessment
-    from selfassess.assess.store import Store
-    from selfassess.assess.store_sqlite import ExperienceStore
+    from selfassess.assess.reports.report import Assessment
     from selfassess.executive.rank import Ranking
     from selfassess.planner.candidates import Candidate, Candidates
 
@@ -67,11 +68,11 @@ _LAZY = {
     "Alerts": "selfassess.assess.monitor",
     "Monitor": "selfassess.assess.monitor",
     "Reassessment": "selfassess.assess.monitor",
-    "Assessment": "selfassess.assess.report",
-    "Experience": "selfassess.assess.experience",
-    "ExperienceStore": "selfassess.assess.store_sqlite",
-    "Store": "selfassess.assess.store",
-    "Observation": "selfassess.assess.experience",
+    "Assessment": "selfassess.assess.reports.report",
+    "Experience": "selfassess.assess.experience.loading",
+    "ExperienceStore": "selfassess.assess.experience.sqlite",
+    "Store": "selfassess.assess.experience.store",
+    "Observation": "selfassess.assess.experience.observation",
     "Candidate": "selfassess.planner.candidates",
     "Candidates": "selfassess.planner.candidates",
     "Ranking": "selfassess.executive.rank",
@@ -147,7 +148,7 @@ def open_store(path: Path | str, *, create: bool = True) -> Store:
     """Open (or create) an experience database: a file, or a PostgreSQL server's database
     named by ``postgresql://USER@HOST:PORT/DB`` (docs/guides/scale.md); use it as a context
     manager."""
-    from selfassess.assess.store import open_store as opened
+    from selfassess.assess.experience.databases import open_store as opened
 
     return opened(os.fspath(path), create=create)
 
@@ -164,7 +165,7 @@ def record(store: Store, domain: Domain, action: str, args: Sequence[str], *,
     ``domain`` (action, arity, predicates) first and stored as that domain's; ``time``
     defaults to now. Returns what was stored (an observation already stored is stored once).
     """
-    from selfassess.assess.experience import Observation, check_against_domain, now_iso
+    from selfassess.assess.experience.observation import Observation, check_against_domain, now_iso
     from selfassess.domains.identity import domain_tag
 
     obs = Observation(action.lower(), tuple(a.lower() for a in args), _atoms(before),
@@ -176,7 +177,7 @@ def record(store: Store, domain: Domain, action: str, args: Sequence[str], *,
 
 
 def _atoms(atoms: Iterable[str | Atom]) -> frozenset[Atom]:
-    from selfassess.assess.experience import parse_atom
+    from selfassess.assess.experience.observation import parse_atom
 
     return frozenset(a if isinstance(a, Atom) else parse_atom(a) for a in atoms)
 
@@ -188,15 +189,14 @@ def load_experience(db: Path | None, domain: Domain, *, tag: str | None = "train
     (``$SELFASSESS_DB``, else the user data directory's database, else the embedded
     training). Only observations with ``tag`` (all with None), and only those recorded for
     ``domain`` (docs/guides/experience.md: experience belongs to a domain)."""
-    from selfassess.assess import experience
+    from selfassess.assess.experience import loading
 
     # Every call of the API that learns reads its experience here, for its domain.
-    return experience.load_experience(os.fspath(db) if db is not None else None, domain,
-                                      tag=tag)
+    return loading.load_experience(os.fspath(db) if db is not None else None, domain, tag=tag)
 
 
 def _experience(source: Experience | Path | None, domain: Domain) -> Experience:
-    from selfassess.assess.experience import Experience
+    from selfassess.assess.experience.loading import Experience
 
     return source if isinstance(source, Experience) else load_experience(source, domain)
 
@@ -321,7 +321,7 @@ def plan_candidates(problem: Problem, *, k: int = 5, planner: str = "pyperplan",
         prepared = prepared.without_actions(names)
     costs = None
     if optimize != "none":
-        from selfassess.assess.learning import LearnedModel
+        from selfassess.assess.model.learned import LearnedModel
         from selfassess.executive.costs import action_costs
 
         observed = _experience(experience, problem.domain).statistics

@@ -4,9 +4,9 @@ is assessed again from where the robot now is, and deviations are flagged with t
 A :class:`Monitor` is held by the robot's executive (or by ``selfassess execute`` and
 ``selfassess run``). It starts with the assessment of the whole task; each
 :meth:`Monitor.observe` folds one observation into the believed state, scores the step
-against the learned model (:mod:`selfassess.assess.deviation`), and simulates the rest of
+against the learned model (:mod:`selfassess.assess.model.deviation`), and simulates the rest of
 the task from the observed state and the place in the program (the frames of the scripts in
-progress, :mod:`selfassess.assess.continuation`) with the vectorized engine. It reports
+progress, :mod:`selfassess.assess.engines.continuation`) with the vectorized engine. It reports
 P(success from here) with its 95% interval, the expected remaining time with its 90%
 interval, the most likely remaining failure, and every deviation:
 
@@ -26,13 +26,13 @@ from typing import Any
 
 import numpy as np
 
-from selfassess.assess.continuation import Continuation, Frame, continuation, original_path
-from selfassess.assess.deviation import StepScore, Thresholds, score_step
-from selfassess.assess.experience import Observation
-from selfassess.assess.interpreter import Mode, Target, location
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.simulate import simulate_vector
-from selfassess.assess.stats import wilson
+from selfassess.assess.engines.continuation import Continuation, Frame, continuation, original_path
+from selfassess.assess.engines.interpreter import Mode, Target, location
+from selfassess.assess.engines.simulate import simulate_vector
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.model.deviation import StepScore, Thresholds, score_step
+from selfassess.assess.model.learned import LearnedModel
+from selfassess.assess.reports.intervals import wilson
 from selfassess.domains.model import (
     Action,
     Atom,

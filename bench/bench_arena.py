@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from selfassess.assess.interpreter import Interpreter
+from selfassess.assess.engines.interpreter import Interpreter
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.tasks import parse_task
 from selfassess.drake_arena.world import Arenas

@@ -92,9 +92,9 @@ def main() -> None:
     import numpy as np
 
     from selfassess.assess import assess
-    from selfassess.assess.experience import embedded
-    from selfassess.assess.learning import LearnedModel
-    from selfassess.assess.vector import VectorEngine, replay_draws
+    from selfassess.assess.engines.vector import VectorEngine, replay_draws
+    from selfassess.assess.experience.loading import embedded
+    from selfassess.assess.model.learned import LearnedModel
     from selfassess.domains import bundled_domain_dir, load_domain, load_problem
     from selfassess.domains.names import check_task
     from selfassess.domains.tasks import parse_task

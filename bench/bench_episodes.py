@@ -20,8 +20,9 @@ import sqlite3
 import tempfile
 import time
 
-from selfassess.assess.experience import ExperienceStore
-from selfassess.assess.training import Episode, Worlds, train
+from selfassess.assess.experience.sqlite import ExperienceStore
+from selfassess.assess.training.protocol import Episode, train
+from selfassess.drake_arena.worlds import Worlds
 
 
 def uids(db: str) -> set[str]:

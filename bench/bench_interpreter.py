@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
-from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import embedded
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.simulate import simulate
+from selfassess.assess.engines.exact import ExactEvaluator
+from selfassess.assess.engines.simulate import simulate
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.tasks import parse_task
 

@@ -20,13 +20,14 @@ import time
 
 import numpy as np
 
-from selfassess.assess.continuation import continuation
-from selfassess.assess.experience import Observation, embedded
-from selfassess.assess.interpreter import Interpreter
-from selfassess.assess.learning import LearnedModel
+from selfassess.assess.engines.continuation import continuation
+from selfassess.assess.engines.interpreter import Interpreter
+from selfassess.assess.engines.simulate import simulate_vector
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.assess.monitor import Monitor
-from selfassess.assess.simulate import simulate_vector
-from selfassess.assess.standin import StandinWorld
+from selfassess.assess.training.standin import StandinWorld
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.tasks import parse_task
 

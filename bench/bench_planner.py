@@ -48,7 +48,7 @@ def main() -> None:
     subprocess.run([sys.executable, "-c", "import unified_planning.shortcuts"], check=True)
     startup = time.perf_counter() - t0
     t0 = time.perf_counter()
-    from selfassess.assess.experience import embedded
+    from selfassess.assess.experience.loading import embedded
     from selfassess.domains import bundled_domain_dir, load_domain, load_problem
     from selfassess.executive.rank import Options, rank
     from selfassess.planner.candidates import candidates

@@ -1,4 +1,4 @@
-"""κ's fit: the converged search (assess/pooling.py) beside the bounded Brent search it
+"""κ's fit: the converged search (assess/model/pooling.py) beside the bounded Brent search it
 replaced (scipy's minimize_scalar, xatol 1e-4 in log κ), on the same keys, in one run.
 
     python bench/bench_pooling.py
@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.special import betaln
 
-from selfassess.assess.pooling import KAPPA_MAX, beta_binomial_kappa
+from selfassess.assess.model.pooling import KAPPA_MAX, beta_binomial_kappa
 
 
 def brent(s: np.ndarray, n: np.ndarray, m: np.ndarray, lo: float) -> float:

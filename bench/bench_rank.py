@@ -24,10 +24,10 @@ import time
 import numpy as np
 from scipy.stats import norm
 
-from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import embedded
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.vector import VectorEngine
+from selfassess.assess.engines.exact import ExactEvaluator
+from selfassess.assess.engines.vector import VectorEngine
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.executive.race import race, values
 from selfassess.executive.rank import Options

@@ -21,8 +21,8 @@ import argparse
 import collections
 from collections.abc import Iterable
 
-from selfassess.assess.experience import Observation
-from selfassess.assess.store_sqlite import ExperienceStore
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.domains.model import Atom
 
 ROWS = ("episodes", "assemble succeeded", "places", "places whose part missed the caddy",

@@ -51,7 +51,7 @@ TASK = "fetch(robot, largegear, caddy)"
 
 def generate(n: int, out: str, seed: int = 2026) -> int:
     """Write ``n`` arena-like records to ``out`` (JSON Lines, gzipped when it ends .gz)."""
-    from selfassess.assess.experience import embedded
+    from selfassess.assess.experience.loading import embedded
 
     rng = np.random.default_rng(seed)
     episodes: dict[str, list[dict[str, Any]]] = defaultdict(list)
@@ -98,8 +98,8 @@ def timed(args: list[str], env: dict[str, str] | None = None
 def component(db: str) -> tuple[float, float]:
     """In-process: seconds to load the store's experience for FetchIt!, and to learn the
     model from it (the part of an assessment the store's size decides)."""
-    from selfassess.assess.experience import load_experience
-    from selfassess.assess.learning import LearnedModel
+    from selfassess.assess.experience.loading import load_experience
+    from selfassess.assess.model.learned import LearnedModel
     from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 
     domain = load_domain(bundled_domain_dir())
@@ -114,8 +114,8 @@ def component(db: str) -> tuple[float, float]:
 WRITER = """
 import sys, time
 from dataclasses import replace
-from selfassess.assess.experience import embedded
-from selfassess.assess.store import open_store
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.experience.databases import open_store
 db, who, n, batch = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 obs = embedded("standin").observations
 mine = [replace(obs[i % len(obs)], source=f"writer{who}", episode=f"w{who}-{i}", uid="")
@@ -154,7 +154,7 @@ def throughput(one: int, batches: int) -> None:
     sys.path.insert(0, os.path.join(here, "..", "tests", "helpers"))
     import pgserver
 
-    from selfassess.assess.store import open_store
+    from selfassess.assess.experience.databases import open_store
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp, pgserver.Server(fsync=True) as server:

@@ -32,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from selfassess.assess.experience import embedded
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.simulate import simulate
-from selfassess.assess.vector import VectorEngine, replay_draws
+from selfassess.assess.engines.simulate import simulate
+from selfassess.assess.engines.vector import VectorEngine, replay_draws
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.tasks import parse_task
 from selfassess.planner.engines import to_plan

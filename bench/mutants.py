@@ -3,14 +3,14 @@ tests catch them.
 
     python bench/mutants.py [--only NAME ...] [--tests FILE ...] [-x]
 
-The three engines are held to each other, so a bug in one of them fails many tests; the
-learned model (assess/learning.py) and the intervals (assess/stats.py) are shared by all
-three, where agreement catches nothing. Each mutation in ``MUTANTS`` replaces an exact piece
-of source text. For each, the import package is laid out afresh in a temporary directory
-(the source folders as pyproject.toml maps them), the mutation is applied to that copy only,
-so that a crash never leaves a mutant in the working tree, and the test files run against
-it (``-p no:cacheprovider``, the copy first on the import path). Without ``-x`` every test
-runs and the failures are counted; ``-x`` stops at the first, for a quick caught/survived.
+The three engines are held to each other, so a bug in one of them fails many tests; the learned
+model (assess/model/learned.py) and the intervals (assess/reports/intervals.py) are shared by all
+three, where agreement catches nothing. Each mutation in ``MUTANTS`` replaces an exact piece of
+source text. For each, the import package is laid out afresh in a temporary directory (the source
+folders as pyproject.toml maps them), the mutation is applied to that copy only, so that a crash
+never leaves a mutant in the working tree, and the test files run against it (``-p
+no:cacheprovider``, the copy first on the import path). Without ``-x`` every test runs and the
+failures are counted; ``-x`` stops at the first, for a quick caught/survived.
 
 A mutation whose text is no longer in the source is reported ``stale``: update its text
 when the code it mutates moves. Run by hand, like the benchmarks: it is CPU-heavy (the
@@ -34,7 +34,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 TESTS = ("tests/test_learning.py", "tests/test_pooling.py", "tests/test_stats.py",
          "tests/test_regression.py")
-LEARNING = "assess/learning.py"
+LEARNING = "assess/model/learned.py"
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ MUTANTS = (
                        "if len(counts.durations.get('success', _NONE)) "
                        "else counts.durations[label])"),)),
     Mutant("wilson-z-1", "Wilson intervals at z = 1 instead of 1.96",
-           "assess/stats.py", (("Z95 = 1.959963984540054", "Z95 = 1.0"),)),
+           "assess/reports/intervals.py", (("Z95 = 1.959963984540054", "Z95 = 1.0"),)),
     Mutant("pool-pi-sets", "all sets of holding disjuncts pooled into one key",
            LEARNING, (("(action.name, sg.args, piset)", "(action.name, sg.args, frozenset())"),
                       ("(action.name, self._types(sg.args), piset)",
@@ -88,7 +88,7 @@ MUTANTS = (
                        "strict=True))):"),)),
     Mutant("groups-share-counts", "every group's successes counted on the first group",
            LEARNING, (("counts.success[gi] += sg.n", "counts.success[0] += sg.n"),)),
-    # Partial pooling (the default estimator; assess/pooling.py).
+    # Partial pooling (the default estimator; assess/model/pooling.py).
     Mutant("pooled-no-shrinkage", "partial pooling's success rates never shrink to the parent",
            LEARNING, (("        if up is None or kappa is None:\n            return a0, b0, None",
                        "        if True:\n            return a0, b0, None"),)),
@@ -142,7 +142,7 @@ def run_tests(site: Path, tests: list[str], stop: bool) -> tuple[int, list[str],
 def imported_from(site: Path) -> str:
     """Where the copy's ``selfassess`` is imported from (it must be the copy)."""
     env = {**os.environ, "PYTHONPATH": str(site)}
-    return subprocess.run([sys.executable, "-c", "import selfassess.assess.learning as m; "
+    return subprocess.run([sys.executable, "-c", "import selfassess.assess.model.learned as m; "
                            "print(m.__file__)"], env=env, capture_output=True, text=True,
                           check=True).stdout.strip()
 

@@ -33,7 +33,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=20_000)
     opts = ap.parse_args()
     from selfassess.assess import assess, load_experience
-    from selfassess.assess.learning import LearnedModel
+    from selfassess.assess.model.learned import LearnedModel
     from selfassess.cli.common import load
     from selfassess.domains.tasks import parse_task
 

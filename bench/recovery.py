@@ -110,7 +110,7 @@ def run_seeds(out: str, seeds: range) -> None:
 def summary(out: str) -> dict[str, Any]:
     """Success rates (Wilson 95%) and times of each arm over the seeds both arms finished,
     and the paired counts."""
-    from selfassess.assess.stats import wilson
+    from selfassess.assess.reports.intervals import wilson
 
     with open(os.path.join(out, "results.jsonl"), encoding="utf-8") as f:
         rows = [json.loads(line) for line in f if line.strip()]

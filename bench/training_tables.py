@@ -17,10 +17,10 @@ import argparse
 import collections
 from typing import Any
 
-from selfassess.assess.store_sqlite import ExperienceStore
-from selfassess.assess.training import Worlds
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.domains.model import Action, Atom, binding_of, ground_conj
 from selfassess.drake_arena.trained import episodes
+from selfassess.drake_arena.worlds import Worlds
 
 
 def failed(action: Action, args: tuple[str, ...], after: frozenset[Atom]) -> bool:

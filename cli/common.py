@@ -95,7 +95,7 @@ def pooling_option(f: Callable[..., Any]) -> Callable[..., Any]:
     """--pooling: how the learned model pools estimates, for this command (every model it
     builds: the assessments, the rankings, the re-assessments during execution)."""
     def use(ctx: click.Context, _param: click.Parameter, value: str) -> None:
-        from selfassess.assess.pooling import use_pooling
+        from selfassess.assess.model.pooling import use_pooling
 
         previous = use_pooling(value)  # type: ignore[arg-type]
         ctx.call_on_close(lambda: use_pooling(previous))
@@ -125,7 +125,7 @@ RAY_HELP = ("Run the episodes on a Ray cluster: 'auto' joins the one $RAY_ADDRES
 
 def workers_options(workers_help: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """--workers (its help ``workers_help``) and --ray: episodes in parallel
-    (:func:`selfassess.assess.parallel.run_parallel`)."""
+    (:func:`selfassess.assess.training.parallel.run_parallel`)."""
     def options(f: Callable[..., Any]) -> Callable[..., Any]:
         f = click.option("--ray", "ray_address", metavar="auto|ADDRESS", help=RAY_HELP)(f)
         return click.option("--workers", type=click.IntRange(min=1), default=1,

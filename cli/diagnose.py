@@ -9,7 +9,7 @@ import click
 from selfassess.cli.common import db_option, domain_options, emit_json, load
 
 if TYPE_CHECKING:
-    from selfassess.assess.diagnose import SplitTest
+    from selfassess.assess.model.diagnose import SplitTest
 
 
 @click.command("diagnose", short_help="Find what splits outcomes beyond chance.")
@@ -37,9 +37,9 @@ def diagnose(db: str | None, domain_path: str | None, problem_path: str | None,
     """Atoms of the before-state outside Π, plan or script contexts, and drift over time that
     split an action's outcomes beyond chance (Fisher's exact test, Benjamini–Hochberg),
     each with a suggested split of Π (docs/guides/experience.md, "Diagnose")."""
-    from selfassess.assess.diagnose import diagnose as run_diagnosis
-    from selfassess.assess.diagnose import to_json
-    from selfassess.assess.experience import load_experience
+    from selfassess.assess.experience.loading import load_experience
+    from selfassess.assess.model.diagnose import diagnose as run_diagnosis
+    from selfassess.assess.model.diagnose import to_json
 
     domain, problem = load(domain_path, problem_path)
     exp = load_experience(db, domain, tag=None if all_tags else tag)

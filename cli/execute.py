@@ -12,8 +12,8 @@ from typing import Any
 import click
 import numpy as np
 
-from selfassess.assess.interpreter import Run, location
-from selfassess.assess.store import open_store
+from selfassess.assess.engines.interpreter import Run, location
+from selfassess.assess.experience.databases import open_store
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -153,7 +153,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     Episode i of a run with --seed S is seeded by (S, i): the same options give the same
     episodes.
     """
-    from selfassess.assess.pooling import default_pooling
+    from selfassess.assess.model.pooling import default_pooling
 
     parallel = workers > 1 or ray_address is not None
     if parallel and events_path is not None:
@@ -176,7 +176,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
 
         Arenas.check(domain, parsed.target, parsed.call.args)
     else:
-        from selfassess.assess.standin import check_task
+        from selfassess.assess.training.standin import check_task
 
         check_task(domain, parsed.target, parsed.call.args)
     label = f"plan {plan_path}" if plan_path else str(parsed)
@@ -200,7 +200,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     runner = None if parallel else Episodes(
         domain, problem, parsed, backend=backend, mode=spec.mode, tag=tag,
         replay=Replay() if replay_path else None, recovery=recovery)
-    from selfassess.assess.experience import EMBEDDED
+    from selfassess.assess.experience.loading import EMBEDDED
 
     if db in EMBEDDED:
         raise click.BadParameter(f"the embedded experience '{db}' is read-only: give a file "
@@ -226,7 +226,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
 
     try:
         if runner is None:
-            from selfassess.assess.parallel import run_parallel
+            from selfassess.assess.training.parallel import run_parallel
 
             run_parallel(range(episodes), work, commit, init=init_worker,
                          initargs=(spec,), workers=workers, ray=ray_address)
@@ -244,7 +244,7 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     if as_json:
         emit_json(docs[0] if episodes == 1 else {"schema": SET_SCHEMA, "episodes": docs})
     elif episodes > 1:
-        from selfassess.assess.stats import wilson
+        from selfassess.assess.reports.intervals import wilson
 
         wins = sum(d["success"] for d in docs)
         lo, hi = wilson(wins, episodes)

@@ -8,7 +8,7 @@ import os
 
 import click
 
-from selfassess.assess.deviation import Thresholds
+from selfassess.assess.model.deviation import Thresholds
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,

@@ -284,15 +284,15 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
 def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -> None:
     """Compare EXPECTED (simulated) with ACTUAL (executed) runs of one task, as runs files
     written by 'assess --save-runs' or by a robot."""
-    from selfassess.assess.compare import compare as do_compare
-    from selfassess.assess.compare import read_runs
+    from selfassess.assess.reports.compare import compare as do_compare
+    from selfassess.assess.reports.compare import read_runs
     from selfassess.cli.render import comparison_text
 
     exp, act = read_runs(expected), read_runs(actual)
     result = do_compare(exp, act)
     task = exp[0].task or act[0].task
     if report_dir:
-        from selfassess.assess.figures import write_report
+        from selfassess.assess.reports.figures import write_report
 
         result["files"] = write_report(result, exp, act, task, report_dir,
                                        f"expected runs {expected}; actual runs {actual}")
@@ -312,7 +312,7 @@ def experience() -> None:
 
 
 def _store_path(db: str | None) -> str:
-    from selfassess.assess.experience import EMBEDDED, default_db_path
+    from selfassess.assess.experience.loading import EMBEDDED, default_db_path
 
     if db in EMBEDDED:
         raise click.UsageError(f"the embedded experience '{db}' is read-only; give --db FILE")
@@ -332,8 +332,10 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
                       as_json: bool) -> None:
     """Import FILE (JSON Lines or CSV, docs/guides/experience.md; '-' for standard input): all
     records or none."""
-    from selfassess.assess.records import experience_format, read_rows
-    from selfassess.assess.store import open_store, redact, spool_rows
+    from selfassess.assess.experience.databases import open_store
+    from selfassess.assess.experience.records import experience_format, read_rows
+    from selfassess.assess.experience.rows import redact
+    from selfassess.assess.experience.store import spool_rows
 
     domain = load_domain(domain_path or bundled_domain_dir())
     name = "<stdin>" if file == "-" else file
@@ -366,7 +368,8 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
 def experience_export(db: str | None, out: str | None, tag: str | None,
                       as_json: bool) -> None:
     """Export observations as JSON Lines."""
-    from selfassess.assess.experience import load_experience, write_jsonl
+    from selfassess.assess.experience.loading import load_experience
+    from selfassess.assess.experience.observation import write_jsonl
 
     if as_json and not out:
         raise click.UsageError("--json needs --out FILE: without it the records themselves "
@@ -390,11 +393,11 @@ def experience_export(db: str | None, out: str | None, tag: str | None,
 def experience_summary(db: str | None, domain_path: str | None, problem_path: str | None,
                        verify: bool, as_json: bool) -> None:
     """What the experience holds, and what the model learns from it, per action."""
-    from selfassess.assess.experience import EMBEDDED, load_experience
-    from selfassess.assess.summary import summarize_experience
+    from selfassess.assess.experience.loading import EMBEDDED, load_experience
+    from selfassess.assess.reports.summary import summarize_experience
 
     domain, problem = load(domain_path, problem_path)
-    from selfassess.assess.store import is_url
+    from selfassess.assess.experience.rows import is_url
 
     where = _store_path(db) if db not in EMBEDDED else db
     if verify and (db in EMBEDDED or (db is None and not is_url(where)
@@ -405,7 +408,7 @@ def experience_summary(db: str | None, domain_path: str | None, problem_path: st
     summary = summarize_experience(problem, exp)
     checked = None
     if verify:
-        from selfassess.assess.store import open_store
+        from selfassess.assess.experience.databases import open_store
 
         with open_store(_store_path(db), create=False) as store:
             checked = store.verify()
@@ -467,12 +470,12 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
 
     Interrupted, it resumes where it stopped when run again with the same options.
     """
-    from selfassess.assess.standin import StandinWorld
-    from selfassess.assess.store import open_store
-    from selfassess.assess.training import Worlds
-    from selfassess.assess.training import protocol as make_protocol
-    from selfassess.assess.training import train as run_training
+    from selfassess.assess.experience.databases import open_store
+    from selfassess.assess.training.protocol import protocol as make_protocol
+    from selfassess.assess.training.protocol import train as run_training
+    from selfassess.assess.training.standin import StandinWorld
     from selfassess.domains.tasks import parse_task
+    from selfassess.drake_arena.worlds import Worlds
 
     domain, problem = load(domain_path, problem_path)
     chosen = tuple(p.strip() for p in parts.split(",") if p.strip())

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from selfassess.assess.report import Assessment, Location
-from selfassess.assess.stats import Summary, kl_text
+from selfassess.assess.reports.intervals import Summary, kl_text
+from selfassess.assess.reports.report import Assessment, Location
 
 STANDIN_WARNING = ("! learned from a stand-in stochastic model of the FetchIt! actions, "
                    "not from a robot or a physical simulation")

@@ -67,7 +67,7 @@ def key(*parts: object) -> str:
 
 def code_digest(*modules: str) -> str:
     """A digest of the source of ``modules`` (dotted names of packages or modules; a
-    package counts with every ``.py`` file directly in it), found without importing them.
+    package counts with every ``.py`` file in it and below it), found without importing them.
     Computed once a process."""
     cached = _digests.get(modules)
     if cached is not None:
@@ -82,9 +82,11 @@ def code_digest(*modules: str) -> str:
             h.update(f"{name}: not found".encode())
             continue
         if spec is not None and spec.submodule_search_locations:
+            # Every module of the package, its sub-packages' too (assess/ has rooms).
             folder = os.path.dirname(origin)
-            files: Iterable[str] = sorted(os.path.join(folder, f) for f in os.listdir(folder)
-                                          if f.endswith(".py"))
+            files: Iterable[str] = sorted(
+                os.path.join(d, f) for d, _, names in os.walk(folder) for f in names
+                if f.endswith(".py"))
         else:
             files = (origin,)
         for path in files:

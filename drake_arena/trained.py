@@ -23,12 +23,13 @@ import sys
 import time
 from typing import Any
 
-from selfassess.assess.experience import write_experience
+from selfassess.assess.experience.loading import write_experience
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.assess.kit import KIT
-from selfassess.assess.store_sqlite import ExperienceStore
-from selfassess.assess.training import Episode, Worlds, protocol, train
+from selfassess.assess.training.protocol import Episode, protocol, train
 from selfassess.domains.identity import domain_tag
 from selfassess.drake_arena import ARENA_VERSION
+from selfassess.drake_arena.worlds import Worlds
 
 SEED = 2019
 FETCHES = 25

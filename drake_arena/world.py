@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from selfassess.assess.interpreter import Outcome
+from selfassess.assess.engines.interpreter import Outcome
 from selfassess.domains.errors import DomainError, choices
 from selfassess.domains.model import (
     Action,

@@ -21,7 +21,7 @@ from selfassess.domains.tasks import Task, ground_call, objects_of, parse_task
 from selfassess.domains.whatif import check_atom, read_atom
 
 if TYPE_CHECKING:
-    from selfassess.assess.report import Assessment
+    from selfassess.assess.reports.report import Assessment
 
 _CALL = re.compile(r"[A-Za-z][\w-]*\s*\([^()]*\)")
 _WORD = re.compile(r"[A-Za-z0-9][\w-]*")

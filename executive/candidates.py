@@ -19,7 +19,7 @@ from selfassess.domains.files import portable
 from selfassess.domains.model import Problem
 
 if TYPE_CHECKING:
-    from selfassess.assess.experience import Experience
+    from selfassess.assess.experience.loading import Experience
     from selfassess.planner.candidates import Candidates
 
 Method: TypeAlias = Literal["eliminate", "topk", "diverse"]
@@ -36,7 +36,7 @@ Source: TypeAlias = "Experience | str | os.PathLike[str] | None"
 
 def experience_of(source: Source, problem_or_domain: Any) -> Experience:
     """The experience ``source`` names, read for the domain (of a problem) it is for."""
-    from selfassess.assess.experience import Experience, load_experience
+    from selfassess.assess.experience.loading import Experience, load_experience
 
     if isinstance(source, Experience):
         return source
@@ -94,7 +94,7 @@ def plan_candidates(problem: Problem, *, k: int = 5, planner: str | PlannerChoic
     the costs need it (``optimize``), so planning alone reads none and a database that is
     named and missing does not stop it. What was done differently from the usual (a
     grounder that failed) is given to ``notes`` and kept in the account's ``notes``."""
-    from selfassess.assess.learning import LearnedModel
+    from selfassess.assess.model.learned import LearnedModel
     from selfassess.executive.costs import action_costs
     from selfassess.planner.candidates import candidates
     from selfassess.planner.engines import (

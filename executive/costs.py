@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from selfassess.assess.learning import LearnedModel
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.domains.errors import ModelError, PlanningError
 from selfassess.domains.model import Atom, binding_of, ground_conj
 from selfassess.planner.engines import Prepared

@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from selfassess.assess.experience import Observation
-from selfassess.assess.interpreter import Interpreter, Mode, Node, Run, location
+from selfassess.assess.engines.interpreter import Interpreter, Mode, Node, Run, location
+from selfassess.assess.experience.observation import Observation
 from selfassess.domains.errors import TaskError
 from selfassess.domains.files import finite, write_text
 from selfassess.domains.model import Atom, Call, Domain, Problem, Script
@@ -206,7 +206,7 @@ class Episodes:
 
     def _world(self, rng: np.random.Generator) -> tuple[Any, frozenset[Atom], Any]:
         if self.arenas is None:
-            from selfassess.assess.standin import StandinWorld
+            from selfassess.assess.training.standin import StandinWorld
 
             return StandinWorld(self.domain, rng), self.problem.init, None
         ep = self.arenas.episode(self.parsed.target, self.parsed.call.args, self.problem.init,
@@ -309,7 +309,7 @@ def run_line(label: str, parsed: Task, run: Run, runner: Episodes, observations:
     what
     ``explain`` needs to score each step: the episode, the state it started in, the plan,
     and every step's observation."""
-    from selfassess.assess.compare import RunRecord
+    from selfassess.assess.engines.interpreter import RunRecord
 
     return {**RunRecord.of(label, run).to_json(), "reason": run.reason, "mode": runner.mode,
             "backend": runner.backend, "seed": seed, "episode": episode,
@@ -467,7 +467,7 @@ def recovery_and_events(spec: ExecuteSpec, problem: Problem, parsed: Task,
                                      seed=spec.seed, mode=spec.mode))
     if events_path is None and spec.replan_below is None:
         return recovery, None
-    from selfassess.assess.deviation import Thresholds
+    from selfassess.assess.model.deviation import Thresholds
     from selfassess.assess.monitor import Alerts
 
     alerts = Alerts(Thresholds(spec.surprise, spec.duration_percentile), spec.alert_below,
@@ -545,7 +545,7 @@ class Worker:
 
 
 def init_worker(spec: ExecuteSpec) -> Worker:
-    from selfassess.assess.pooling import use_pooling
+    from selfassess.assess.model.pooling import use_pooling
 
     use_pooling(spec.pooling)  # type: ignore[arg-type]
     _, problem = load(spec.domain_path, spec.problem_path)

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from selfassess.assess.experience import Observation
-from selfassess.assess.store_sqlite import ExperienceStore
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.domains.files import write_lines
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Domain, Problem
@@ -102,7 +102,7 @@ def _init_worker(spec: EpisodeSpec) -> _Worker:
 
 def _work(w: _Worker, item: tuple[int, int, str]
           ) -> tuple[int, str, list[Observation], Any, float]:
-    from selfassess.assess.compare import RunRecord
+    from selfassess.assess.engines.interpreter import RunRecord
 
     seed, i, episode = item
     out: list[Observation] = []
@@ -119,10 +119,10 @@ def execute_runs(domain: Domain, problem: Problem, parsed: Task, label: str, *, 
     previous call stored are not run again. Returns the runs' records, in order. With
     ``workers`` > 1 (and the ``spec`` they rebuild the task from), that many processes
     execute episodes at once, each building its stations once (``ray``: actors on that Ray
-    cluster, as :func:`~selfassess.assess.parallel.run_parallel` says); an episode's
+    cluster, as :func:`~selfassess.assess.training.parallel.run_parallel` says); an episode's
     observations are committed together as it ends, and the records are those of one
     process."""
-    from selfassess.assess.compare import RunRecord
+    from selfassess.assess.engines.interpreter import RunRecord
 
     runs_path = os.path.join(out_dir, "actual.jsonl")
     done = _read_runs(runs_path)
@@ -141,7 +141,7 @@ def execute_runs(domain: Domain, problem: Problem, parsed: Task, label: str, *, 
 
     with ExperienceStore(os.path.join(out_dir, "eval.db"), domain=domain_tag(domain)) as store:
         if (workers > 1 or ray is not None) and spec is not None and len(todo) > 1:
-            from selfassess.assess.parallel import run_parallel
+            from selfassess.assess.training.parallel import run_parallel
 
             def commit(result: tuple[int, str, list[Observation], Any, float]) -> None:
                 i, episode, observations, rec, wall = result
@@ -175,8 +175,9 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
     execute it ``runs`` times in the arena, compare, and write the figures and report.html.
     Returns the evaluation (``selfassess.evaluation/1``) and where its two sides came from."""
     from selfassess.assess import assess, load_experience
-    from selfassess.assess.compare import RunRecord, compare
-    from selfassess.assess.figures import write_report
+    from selfassess.assess.engines.interpreter import RunRecord
+    from selfassess.assess.reports.compare import compare
+    from selfassess.assess.reports.figures import write_report
     from selfassess.drake_arena.world import Arenas
 
     Arenas.check(domain, parsed.target, parsed.call.args)

@@ -1,7 +1,7 @@
 """After a run, how what happened sat in what was expected (``selfassess explain``).
 
 For each executed step, the probability the learned model gave to the outcome seen and the
-duration's percentile among that outcome's durations (:mod:`selfassess.assess.deviation`);
+duration's percentile among that outcome's durations (:mod:`selfassess.assess.model.deviation`);
 the first step that deviated; and whether the failure was foreseen: its rank and
 probability among the failure locations of the task simulated from the state the run
 started in, with the same experience. The experience is the robot's as it was before the
@@ -18,9 +18,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
-from selfassess.assess.compare import RunRecord, read_runs
-from selfassess.assess.deviation import StepScore, Thresholds, first_deviation, score_steps
-from selfassess.assess.experience import json_lines, observation_from_json
+from selfassess.assess.engines.interpreter import RunRecord
+from selfassess.assess.experience.observation import json_lines, observation_from_json
+from selfassess.assess.model.deviation import StepScore, Thresholds, first_deviation, score_steps
+from selfassess.assess.reports.compare import read_runs
 from selfassess.domains.errors import ExperienceError, Position, TaskError
 from selfassess.domains.model import Call, Domain, Problem
 from selfassess.domains.tasks import Task, parse_task, script_task
@@ -157,7 +158,7 @@ def explain_run(run: Executed, domain: Domain, experience: Experience, *,
     """The explanation of one executed run, as its JSON ``runs`` entry (docs/reference/json.md), and
     the scores of its steps. ``read`` reads a problem file of the domain."""
     from selfassess.assess import MODES, assess
-    from selfassess.assess.learning import LearnedModel
+    from selfassess.assess.model.learned import LearnedModel
 
     if run.mode not in MODES:
         raise ExperienceError(f"unknown mode '{run.mode}'; valid: {', '.join(MODES)}", run.pos)
@@ -188,7 +189,7 @@ def explain_run(run: Executed, domain: Domain, experience: Experience, *,
 def _expected(scored: Scored, actual: RunRecord, runs: int, seed: int) -> dict[str, Any]:
     """Where the simulated runs put the actual outcome: its probability, and for a failure
     its rank among the failure locations (None: no simulated run failed there)."""
-    from selfassess.assess.compare import one_run
+    from selfassess.assess.reports.compare import one_run
 
     cmp = one_run(scored.simulation.records(actual.task), actual)
     locations = list(cmp["expected"]["failure_locations"])

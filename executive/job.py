@@ -42,7 +42,7 @@ from selfassess.domains.tasks import Task, script_task
 from selfassess.executive.loading import load
 
 if TYPE_CHECKING:
-    from selfassess.assess.interpreter import Run
+    from selfassess.assess.engines.interpreter import Run
     from selfassess.executive.rank import Ranking
 
 Mode: TypeAlias = Literal["strict", "monitor"]
@@ -146,8 +146,8 @@ def seeded_store(path: str, domain: Domain) -> tuple[Any, int]:
     """The experience database at ``path``, recording for ``domain``; when it holds nothing
     yet, it is first filled with the embedded training (if that is this domain's). Returns
     the store and how many observations were seeded."""
-    from selfassess.assess.experience import embedded
-    from selfassess.assess.store import open_store as opened
+    from selfassess.assess.experience.databases import open_store as opened
+    from selfassess.assess.experience.loading import embedded
 
     store = opened(path, domain=domain_tag(domain))
     seeded = 0
@@ -175,7 +175,7 @@ def run_job(*, out_dir: str = "selfassess-run", db: str | os.PathLike[str] | Non
     ``events.jsonl``, ``run.html``, ``report.json``); ``progress`` hears each step.
     ``domain`` and ``problem`` are files (the bundled FetchIt! domain and its problem by
     default)."""
-    from selfassess.assess.experience import EMBEDDED, default_db_path
+    from selfassess.assess.experience.loading import EMBEDDED, default_db_path
     from selfassess.drake_arena.executors import check_registry
 
     if recover == "none" and replan_below is not None:
@@ -346,7 +346,7 @@ class _Job:
         """Steps 4 and 5: the plan assessed again from the experience that now holds the
         run, and the run against what was expected of it."""
         from selfassess.assess import assess, load_experience
-        from selfassess.assess.compare import one_run
+        from selfassess.assess.reports.compare import one_run
 
         say, seen = self.say, ex.seen
         after = load_experience(self.path, self.domain)
@@ -425,7 +425,7 @@ class _Executed:
 
     def actual(self, number: int) -> Any:
         """The run as a record to compare with the expected runs."""
-        from selfassess.assess.compare import RunRecord
+        from selfassess.assess.engines.interpreter import RunRecord
 
         return RunRecord.of(f"plan {number}", self.run)
 

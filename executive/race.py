@@ -32,10 +32,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import norm
 
-from selfassess.assess.experience import Experience
-from selfassess.assess.interpreter import Mode
-from selfassess.assess.vector import VectorEngine
-from selfassess.assess.warm import keep, learned
+from selfassess.assess.engines.interpreter import Mode
+from selfassess.assess.engines.vector import VectorEngine
+from selfassess.assess.experience.loading import Experience
+from selfassess.assess.model.warm import keep, learned
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Problem
 from selfassess.executive.rank import CRITERIA, Options, values

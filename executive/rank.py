@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from selfassess.assess import Scored, assess
-from selfassess.assess.experience import Experience
-from selfassess.assess.interpreter import Mode
-from selfassess.assess.stats import Z95, wilson
-from selfassess.assess.warm import keep, learned
+from selfassess.assess.engines.interpreter import Mode
+from selfassess.assess.experience.loading import Experience
+from selfassess.assess.model.warm import keep, learned
+from selfassess.assess.reports.intervals import Z95, wilson
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Problem
 from selfassess.planner.candidates import Candidate

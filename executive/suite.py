@@ -14,7 +14,7 @@ import json
 import os
 from typing import Any
 
-from selfassess.assess.suite import Entry, Suite, load_suite, row, summary
+from selfassess.assess.reports.suite import Entry, Suite, load_suite, row, summary
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.errors import Position, SelfAssessError
 from selfassess.domains.files import write_text
@@ -48,7 +48,7 @@ def _prepare(domain: Domain, suite: Suite) -> list[Prepared]:
 
 def _settings(entry: Entry, runs: int, side: ExpectedSide) -> dict[str, Any]:
     """What an entry's evaluation depends on: a stored one with other settings runs again."""
-    from selfassess.assess.pooling import default_pooling
+    from selfassess.assess.model.pooling import default_pooling
 
     return {"task": entry.label, "problem": entry.problem, "runs": runs, "seed": entry.seed,
             "mode": entry.mode, "simulations": side.simulations, "db": side.db,
@@ -98,7 +98,7 @@ def run_suite(name_or_path: str, *, out_dir: str, side: ExpectedSide, cap: int |
     """Evaluate every entry of the suite into ``out_dir`` (resuming), then summarise and
     write ``suite.json`` and ``report.html``; ``say`` hears each entry begin. Returns the
     summary (``selfassess.suite/1``)."""
-    from selfassess.assess.figures import write_suite_report
+    from selfassess.assess.reports.figures import write_suite_report
 
     suite = load_suite(name_or_path)
     domain = load_domain(domain_path or bundled_domain_dir())

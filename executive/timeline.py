@@ -21,7 +21,7 @@ def read_events(path: str) -> list[dict[str, Any]]:
     """The events of a JSON Lines events file, each checked against its schema; the first
     bad line is an error at its ``file:line:col``."""
     from selfassess import schemas
-    from selfassess.assess.experience import json_lines
+    from selfassess.assess.experience.observation import json_lines
 
     out: list[dict[str, Any]] = []
     for pos, rec in json_lines(path, "events file"):
@@ -43,7 +43,7 @@ def read_events(path: str) -> list[dict[str, Any]]:
 
 def write_page(events_path: str, out_dir: str) -> str:
     """Draw the events at ``events_path`` into ``out_dir``; returns the page's path."""
-    from selfassess.assess.figures import write_run_page
+    from selfassess.assess.reports.figures import write_run_page
 
     events = read_events(events_path)
     os.makedirs(out_dir, exist_ok=True)

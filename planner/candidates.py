@@ -74,7 +74,7 @@ def trace(steps: Sequence[Step], problem: Problem,
     """The set of Π disjuncts that holds at each step in the deterministic model, or None
     when the plan does not run or does not reach the goal. ``ground`` keeps the ground
     formulas of the steps between calls (reducing a plan traces it once a step)."""
-    from selfassess.assess.learning import pre_set
+    from selfassess.domains.ground import pre_set
 
     ground = ground if ground is not None else Grounded()
     state = problem.init

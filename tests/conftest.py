@@ -16,7 +16,8 @@ from typing import Any
 import pytest
 
 from selfassess import schemas
-from selfassess.assess.experience import Experience, Observation, embedded
+from selfassess.assess.experience.loading import Experience, embedded
+from selfassess.assess.experience.observation import Observation
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.cache import ENV as CACHE_ENV
 from selfassess.domains.model import Atom, Domain, Problem, apply, binding_of, ground_conj

@@ -73,7 +73,7 @@ def test_a_misspelt_object_is_refused_before_numpy_loads() -> None:
             "sys.argv = ['selfassess', 'assess', 'fetch(robot, bolt, caddy)']\n"
             "try:\n    main()\n"
             "except SystemExit as e:\n"
-            "    print(e.code, sorted(m for m in ('numpy', 'selfassess.assess.store',"
+            "    print(e.code, sorted(m for m in ('numpy', 'selfassess.assess.experience.store',"
             " 'unified_planning') if m in sys.modules))\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.stdout.strip() == "2 []", (done.stdout, done.stderr)

@@ -17,8 +17,8 @@ need("drake", "pydrake")
 
 from click.testing import CliRunner
 
-from selfassess.assess.experience import ExperienceStore
-from selfassess.assess.interpreter import Interpreter
+from selfassess.assess.engines.interpreter import Interpreter
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.cli.main import cli
 from selfassess.domains.errors import DomainError
 from selfassess.domains.model import Atom, Domain, Problem

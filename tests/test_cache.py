@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.experience import embedded
+from selfassess.assess.experience.loading import embedded
 from selfassess.cli.main import cli
 from selfassess.domains import bundled_domain_dir, cache, load_domain, load_problem
 from selfassess.domains.model import Atom, Deferred

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.stats import binom, chi2, chisquare
 
-from selfassess.assess.calibration import (
+from selfassess.assess.reports.calibration import (
     Group,
     brier,
     calibration,
@@ -20,7 +20,7 @@ from selfassess.assess.calibration import (
     pooled_chi2,
     reliability_bins,
 )
-from selfassess.assess.stats import Z95
+from selfassess.assess.reports.intervals import Z95
 
 
 def _slope_se(p: np.ndarray, a: float, b: float) -> float:

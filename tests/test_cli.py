@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.compare import read_runs
-from selfassess.assess.experience import ExperienceStore, embedded
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.experience.sqlite import ExperienceStore
+from selfassess.assess.reports.compare import read_runs
 from selfassess.cli.main import cli
 
 from conftest import document

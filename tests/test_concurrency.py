@@ -12,12 +12,12 @@ import sys
 
 import pytest
 
-from selfassess.assess.store import open_store
+from selfassess.assess.experience.databases import open_store
 
 WRITER = """
 import sys
-from selfassess.assess.experience import Observation
-from selfassess.assess.store import open_store
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.experience.databases import open_store
 from selfassess.domains.model import Atom
 path, who, n, mode, tag = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5]
 before = frozenset({Atom("at", ("robot", "screw1"))})

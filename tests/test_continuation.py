@@ -10,11 +10,11 @@ from collections import defaultdict
 
 import pytest
 
-from selfassess.assess.continuation import Frame, continuation, original_path
-from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import Experience
-from selfassess.assess.interpreter import Mode, call_label, location
-from selfassess.assess.learning import LearnedModel
+from selfassess.assess.engines.continuation import Frame, continuation, original_path
+from selfassess.assess.engines.exact import ExactEvaluator
+from selfassess.assess.engines.interpreter import Mode, call_label, location
+from selfassess.assess.experience.loading import Experience
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.domains.model import Action, Atom, Call, Domain, Problem, Script, apply
 
 from conftest import shuttle_experience

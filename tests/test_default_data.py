@@ -7,8 +7,8 @@ import hashlib
 from importlib import resources
 from pathlib import Path
 
-from selfassess.assess.experience import DEFAULT_DATA, embedded, load_experience
-from selfassess.assess.standin_data import generate
+from selfassess.assess.experience.loading import DEFAULT_DATA, embedded, load_experience
+from selfassess.assess.training.standin_data import generate
 
 
 def _sha(name: str) -> str:

@@ -19,8 +19,10 @@ import pytest
 from click.testing import CliRunner
 from scipy.stats import binom
 
-from selfassess.assess.diagnose import Diagnosis, SplitTest, bh, diagnose, fisher
-from selfassess.assess.experience import Experience, ExperienceStore, Observation
+from selfassess.assess.experience.loading import Experience
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.experience.sqlite import ExperienceStore
+from selfassess.assess.model.diagnose import Diagnosis, SplitTest, bh, diagnose, fisher
 from selfassess.cli.main import cli
 from selfassess.domains import load_domain, load_problem
 from selfassess.domains.identity import domain_tag

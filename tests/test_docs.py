@@ -170,7 +170,7 @@ def test_the_path_check_finds_what_it_is_for() -> None:
 
 
 def test_results_name_their_files_relative_to_where_they_are(tmp_path: Path) -> None:
-    from selfassess.assess.suite import load_suite
+    from selfassess.assess.reports.suite import load_suite
     from selfassess.domains import bundled_domain_dir
     from selfassess.domains.files import portable
 

@@ -11,13 +11,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.experience import (
-    ExperienceStore,
-    Observation,
-    embedded,
-    load_experience,
-    read_jsonl,
-)
+from selfassess.assess.experience.loading import embedded, load_experience
+from selfassess.assess.experience.observation import Observation, read_jsonl
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.cli.main import cli
 from selfassess.domains import load_domain, load_problem
 from selfassess.domains.identity import DomainTag, domain_tag, fingerprint

@@ -96,7 +96,7 @@ def test_every_fetchit_problem_loads(fetchit: Domain) -> None:
 def test_place_and_deliver_are_learned_by_what_the_caddy_holds(fetchit: Domain) -> None:
     """place's pre-condition tells an empty caddy from an occupied one, and deliver's a full
     caddy from any other, so that each case is learned from its own observations."""
-    from selfassess.assess.learning import pre_set
+    from selfassess.domains.ground import pre_set
     from selfassess.domains.model import binding_of, ground_conj
 
     def atoms(*text: str) -> frozenset[Atom]:

@@ -10,11 +10,11 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import Experience
-from selfassess.assess.interpreter import location
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.simulate import simulate
+from selfassess.assess.engines.exact import ExactEvaluator
+from selfassess.assess.engines.interpreter import location
+from selfassess.assess.engines.simulate import simulate
+from selfassess.assess.experience.loading import Experience
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import parse_task
 

@@ -11,13 +11,10 @@ import sys
 import textwrap
 from pathlib import Path
 
-from selfassess.assess.experience import (
-    SCHEMA_VERSION,
-    ExperienceStore,
-    embedded,
-    read_jsonl,
-    write_jsonl,
-)
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.experience.observation import read_jsonl, write_jsonl
+from selfassess.assess.experience.rows import SCHEMA_VERSION
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.domains.model import Domain
 
 
@@ -46,7 +43,8 @@ def test_wal_and_schema_version(tmp_path: Path) -> None:
 
 WRITER = textwrap.dedent("""
     import sys
-    from selfassess.assess.experience import ExperienceStore, embedded
+    from selfassess.assess.experience.loading import embedded
+    from selfassess.assess.experience.sqlite import ExperienceStore
     obs = embedded("standin").observations
     with ExperienceStore(sys.argv[1]) as store:
         for o in obs:

@@ -1,5 +1,5 @@
 """``selfassess explain``: an executed run's steps scored against the learned model
-(assess/deviation.py), the first deviation, and whether the failure was foreseen.
+(assess/model/deviation.py), the first deviation, and whether the failure was foreseen.
 
 The runs come from ``selfassess execute --backend standin --save-runs`` (fast); each step's
 probability and duration percentile are checked against the statistics computed here, in
@@ -15,12 +15,9 @@ from typing import Any
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.experience import (
-    ExperienceStore,
-    Observation,
-    embedded,
-    observation_from_json,
-)
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.experience.observation import Observation, observation_from_json
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.cli.main import cli
 from selfassess.domains.errors import Position
 from selfassess.domains.identity import domain_tag

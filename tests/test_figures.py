@@ -131,7 +131,7 @@ def test_timeline_page_is_self_contained(timeline_dir: Path) -> None:
 
 
 def test_a_deviation_is_on_the_page(tmp_path: Path) -> None:
-    from selfassess.assess.figures import run_html, timeline_figures
+    from selfassess.assess.reports.figures import run_html, timeline_figures
 
     # A deadline no run of fetch meets: every step after the start is flagged.
     events = _events(tmp_path / "events.jsonl", "--deadline", "1")

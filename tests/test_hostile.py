@@ -22,16 +22,14 @@ from hypothesis import strategies as st
 from unified_planning.model import Fluent
 from unified_planning.model.walkers import Simplifier
 
-from selfassess.assess.compare import RunRecord, read_runs
-from selfassess.assess.compare import compare as compare_runs
-from selfassess.assess.experience import (
-    ExperienceStore,
-    embedded,
-    observation_from_json,
-    parse_json_lines,
-)
-from selfassess.assess.figures import locations_figure
-from selfassess.assess.stats import kl_gaussian, kl_knn
+from selfassess.assess.engines.interpreter import RunRecord
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.experience.observation import observation_from_json, parse_json_lines
+from selfassess.assess.experience.sqlite import ExperienceStore
+from selfassess.assess.reports.compare import compare as compare_runs
+from selfassess.assess.reports.compare import read_runs
+from selfassess.assess.reports.figures import locations_figure
+from selfassess.assess.reports.intervals import kl_gaussian, kl_knn
 from selfassess.cli.common import json_text
 from selfassess.cli.main import cli
 from selfassess.cli.render import comparison_text

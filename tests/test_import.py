@@ -12,8 +12,10 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.experience import ExperienceStore, Observation, embedded
-from selfassess.assess.records import CSV_COLUMNS, experience_format, parse_experience
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.experience.records import CSV_COLUMNS, experience_format, parse_experience
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.cli.main import cli
 from selfassess.domains.errors import ExperienceError
 from selfassess.domains.model import Domain
@@ -191,9 +193,9 @@ def _variants() -> list[dict[str, object]]:
 
 def test_quick_rows_are_the_checked_rows(fetchit: Domain) -> None:
     # Most records take the quick way to their row: it must be the row the full check makes.
-    from selfassess.assess.experience import observation_from_json
-    from selfassess.assess.records import RowReader
-    from selfassess.assess.store import row_of
+    from selfassess.assess.experience.observation import observation_from_json
+    from selfassess.assess.experience.records import RowReader
+    from selfassess.assess.experience.rows import row_of
     from selfassess.domains.errors import Position
     from selfassess.domains.identity import domain_tag
 
@@ -217,8 +219,8 @@ def test_quick_rows_are_the_checked_rows(fetchit: Domain) -> None:
 ])
 def test_quick_rows_leave_every_bad_record_to_the_full_check(fetchit: Domain,
                                                               change: dict[str, object]) -> None:
-    from selfassess.assess.experience import observation_from_json
-    from selfassess.assess.records import RowReader
+    from selfassess.assess.experience.observation import observation_from_json
+    from selfassess.assess.experience.records import RowReader
     from selfassess.domains.errors import Position
 
     record = {**embedded("standin").observations[3].to_json(), **change}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from selfassess.assess.interpreter import Interpreter, Outcome, location
+from selfassess.assess.engines.interpreter import Interpreter, Outcome, location
 from selfassess.domains.model import (
     Action,
     Atom,

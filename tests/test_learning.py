@@ -9,8 +9,9 @@ from fractions import Fraction as F
 
 import pytest
 
-from selfassess.assess.experience import Observation
-from selfassess.assess.learning import ActionModel, LearnedModel, classify, outcome_label
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.model.learned import ActionModel, LearnedModel
+from selfassess.assess.model.outcomes import classify, outcome_label
 from selfassess.domains import load_domain, load_problem
 from selfassess.domains.errors import ModelError
 from selfassess.domains.model import Atom, Domain, Problem
@@ -108,9 +109,10 @@ def test_the_estimate_moves_toward_the_truth_as_experience_accumulates(
     import math
 
     from selfassess.assess import assess
-    from selfassess.assess.experience import ExperienceStore, load_experience
-    from selfassess.assess.standin import PARTS, SHORT_ROUTE, StandinWorld
-    from selfassess.assess.training import paper_protocol, train
+    from selfassess.assess.experience.loading import load_experience
+    from selfassess.assess.experience.sqlite import ExperienceStore
+    from selfassess.assess.training.protocol import paper_protocol, train
+    from selfassess.assess.training.standin import PARTS, SHORT_ROUTE, StandinWorld
     from selfassess.domains.tasks import parse_task
 
     g = PARTS["largegear"]

@@ -28,12 +28,12 @@ from fractions import Fraction as F
 import numpy as np
 import pytest
 
-from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.interpreter import location
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.report import Location
-from selfassess.assess.simulate import simulate
-from selfassess.assess.vector import VectorEngine
+from selfassess.assess.engines.exact import ExactEvaluator
+from selfassess.assess.engines.interpreter import location
+from selfassess.assess.engines.simulate import simulate
+from selfassess.assess.engines.vector import VectorEngine
+from selfassess.assess.model.learned import LearnedModel
+from selfassess.assess.reports.report import Location
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import parse_task
 

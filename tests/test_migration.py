@@ -14,9 +14,11 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess import experience
-from selfassess.assess.experience import SCHEMA_VERSION, ExperienceStore
+from selfassess.assess.experience import sqlite
+from selfassess.assess.experience.rows import SCHEMA_VERSION
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.cli.main import cli
+from selfassess.domains.errors import ExperienceError
 
 V1 = Path(__file__).parent / "data" / "experience-v1.db"
 
@@ -75,7 +77,7 @@ def test_a_failed_migration_changes_nothing(tmp_path: Path,
     shutil.copy(V1, db)
     before = rows(db)
     # The first statement succeeds and the second fails: the first must not stay.
-    monkeypatch.setitem(experience.MIGRATIONS, 1, (
+    monkeypatch.setitem(sqlite.MIGRATIONS, 1, (
         "CREATE INDEX observations_tag ON observations (tag)",
         "ALTER TABLE no_such_table ADD COLUMN x TEXT"))
     result = CliRunner().invoke(cli, ["experience", "summary", "--db", str(db)])
@@ -93,7 +95,7 @@ def test_a_failed_migration_changes_nothing(tmp_path: Path,
 def test_two_processes_opening_one_old_database_migrate_it_once(tmp_path: Path) -> None:
     db = tmp_path / "experience.db"
     shutil.copy(V1, db)
-    code = ("import sys; from selfassess.assess.experience import ExperienceStore\n"
+    code = ("import sys; from selfassess.assess.experience.sqlite import ExperienceStore\n"
             "with ExperienceStore(sys.argv[1]) as s: print(s.count())")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(db)], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for _ in range(2)]
@@ -110,7 +112,7 @@ def test_a_newer_database_is_refused_naming_both_versions(tmp_path: Path) -> Non
     shutil.copy(V1, db)
     with sqlite3.connect(db) as con:
         con.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
-    with pytest.raises(experience.ExperienceError) as err:
+    with pytest.raises(ExperienceError) as err:
         ExperienceStore(str(db))
     assert str(err.value) == (
         f"{db}:1:1: database schema version {SCHEMA_VERSION + 1} is newer than this "

@@ -13,11 +13,12 @@ import pytest
 from click.testing import CliRunner
 
 from selfassess.assess import assess
-from selfassess.assess.deviation import Thresholds
-from selfassess.assess.experience import Experience, Observation
-from selfassess.assess.learning import LearnedModel
+from selfassess.assess.experience.loading import Experience
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.model.deviation import Thresholds
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.assess.monitor import Alerts, Monitor
-from selfassess.assess.standin import StandinWorld
+from selfassess.assess.training.standin import StandinWorld
 from selfassess.cli.main import cli
 from selfassess.domains.model import Problem
 from selfassess.domains.tasks import parse_task
@@ -105,7 +106,7 @@ def test_a_step_of_a_script_without_its_path_is_refused(fetchit_problem: Problem
 
 
 def _episode(problem: Problem, seed: int) -> list[Observation]:
-    from selfassess.assess.interpreter import Interpreter
+    from selfassess.assess.engines.interpreter import Interpreter
 
     seen: list[Observation] = []
     task = parse_task(TASK, problem)
@@ -149,8 +150,8 @@ def test_a_late_step_names_whose_durations_it_was_measured_against() -> None:
     # A pooled key's durations include its parents': their number is not the key's own.
     import numpy as np
 
-    from selfassess.assess.deviation import _late
-    from selfassess.assess.learning import Durations
+    from selfassess.assess.model.deviation import _late
+    from selfassess.assess.model.durations import Durations
 
     own = Durations(np.array([10.0, 12.0, 14.0]), 12.0, 1.6)
     pooled = Durations(np.array([10.0, 12.0, 14.0, 30.0]), 15.0, 8.0,

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.experience import Experience
+from selfassess.assess.experience.loading import Experience
 from selfassess.cli.main import cli
 from selfassess.domains import load_domain, load_problem
 from selfassess.domains.errors import PlanningError
@@ -247,7 +247,7 @@ def test_a_choice_within_noise_says_so_and_what_decided(
 
 def test_risk_aware_costs_prefer_the_reliable_route(routes: tuple[Domain, Problem]) -> None:
     need("planner", "up_symk")
-    from selfassess.assess.learning import LearnedModel
+    from selfassess.assess.model.learned import LearnedModel
     from selfassess.executive.costs import action_costs
 
     domain, problem = routes

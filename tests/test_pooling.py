@@ -1,4 +1,4 @@
-"""Partial pooling (selfassess.assess.pooling), against values derived here independently of
+"""Partial pooling (selfassess.assess.model.pooling), against values derived here independently of
 the code: the Beta–Binomial marginal likelihood from scipy.stats.betabinom, the
 Dirichlet–multinomial from its gamma functions, DerSimonian–Laird's τ² by hand, and on
 generated data with known per-station rates."""
@@ -12,9 +12,9 @@ import pytest
 from scipy.special import gammaln
 from scipy.stats import betabinom
 
-from selfassess.assess.experience import Observation
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.pooling import (
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.model.learned import LearnedModel
+from selfassess.assess.model.pooling import (
     KAPPA_MAX,
     beta_binomial_kappa,
     dirichlet_multinomial_lambda,
@@ -123,7 +123,7 @@ def test_the_score_s_own_log_and_digamma() -> None:
     the cancellation of ψ(y + d) − ψ(y) for d ≪ y)."""
     from scipy.special import digamma
 
-    from selfassess.assess.pooling import _log1p, _psi_difference
+    from selfassess.assess.model.pooling import _log1p, _psi_difference
 
     r = np.array([0.0, 1e-300, 1e-10, 0.3, 0.4999, 0.5, 1.0, 7.0, 1e3, 1e9, 1e300])
     assert _log1p(r) == pytest.approx(np.log1p(r), rel=4e-16, abs=0)
@@ -343,7 +343,7 @@ def test_weighted_duration_draws_are_the_searched_ones() -> None:
     """Durations.sample gives samples[pick(u)] to the value, whether it searches each u
     (a few draws) or, once asked for as many draws as it has buckets, looks most of them up
     in its table; u at the cumulative weights themselves included."""
-    from selfassess.assess.learning import Durations
+    from selfassess.assess.model.durations import Durations
 
     rng = np.random.default_rng(5)
     samples = rng.gamma(2.0, 3.0, size=300)

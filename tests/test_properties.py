@@ -21,9 +21,10 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from selfassess.assess import assess
-from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import Experience, observation_from_json
-from selfassess.assess.learning import LearnedModel
+from selfassess.assess.engines.exact import ExactEvaluator
+from selfassess.assess.experience.loading import Experience
+from selfassess.assess.experience.observation import observation_from_json
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.cli.main import cli
 from selfassess.domains import load_domain
 from selfassess.domains.errors import ExperienceError, Position, SelfAssessError

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import embedded
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.vector import VectorEngine
+from selfassess.assess.engines.exact import ExactEvaluator
+from selfassess.assess.engines.vector import VectorEngine
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.domains.model import Problem
 from selfassess.executive.race import race, values
 from selfassess.executive.rank import Options

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.interpreter import Interpreter
-from selfassess.assess.standin import StandinWorld
+from selfassess.assess.engines.interpreter import Interpreter
+from selfassess.assess.training.standin import StandinWorld
 from selfassess.cli.common import load
 from selfassess.cli.execute import task_or_plan
 from selfassess.cli.main import cli

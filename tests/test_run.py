@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from selfassess.assess.experience import ExperienceStore, Observation
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.domains import bundled_domain_dir
 from selfassess.domains.identity import DomainTag
 from selfassess.domains.model import Atom

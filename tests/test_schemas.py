@@ -17,8 +17,8 @@ from click.testing import CliRunner
 from jsonschema import Draft202012Validator
 
 from selfassess import schemas
-from selfassess.assess.compare import one_run, read_runs
-from selfassess.assess.experience import embedded
+from selfassess.assess.experience.loading import embedded
+from selfassess.assess.reports.compare import one_run, read_runs
 from selfassess.cli.common import json_text
 from selfassess.cli.main import cli
 from selfassess.domains import bundled_domain_dir
@@ -338,9 +338,9 @@ def test_a_step_scored_at_the_action_level_fits(fetchit_problem: Any) -> None:
     (its onboard assemblies go from the screws to the gears to the gearbox parts, never from
     a gearbox part back to a screw) is estimated from goto on arguments of other types: its
     score, as the run's events and explain carry it, fits the schema."""
-    from selfassess.assess.deviation import score_step
-    from selfassess.assess.experience import Observation
-    from selfassess.assess.learning import LearnedModel
+    from selfassess.assess.experience.observation import Observation
+    from selfassess.assess.model.deviation import score_step
+    from selfassess.assess.model.learned import LearnedModel
     from selfassess.domains.model import Atom
 
     model = LearnedModel(fetchit_problem.domain, embedded("default").observations,

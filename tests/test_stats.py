@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from selfassess.assess.stats import kl_gaussian, kl_knn, total_variation, wilson
+from selfassess.assess.reports.intervals import kl_gaussian, kl_knn, total_variation, wilson
 
 
 def test_wilson_contains_the_estimate_and_narrows() -> None:
@@ -106,8 +106,9 @@ def test_total_variation() -> None:
 
 def test_noise_floor_shrinks_with_runs_and_separates_another_model() -> None:
     from selfassess.assess import assess
-    from selfassess.assess.compare import RunRecord, compare, noise_floor
-    from selfassess.assess.experience import embedded
+    from selfassess.assess.engines.interpreter import RunRecord
+    from selfassess.assess.experience.loading import embedded
+    from selfassess.assess.reports.compare import compare, noise_floor
     from selfassess.domains import bundled_domain_dir, load_domain, load_problem
     from selfassess.domains.tasks import parse_task
 

@@ -19,11 +19,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess import store as common
-from selfassess.assess.experience import Observation, embedded, load_experience
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.statistics import Statistics
-from selfassess.assess.store import MERGE_AT, SCHEMA_VERSION, open_store, redact
+from selfassess.assess.experience import rows as common
+from selfassess.assess.experience.databases import open_store
+from selfassess.assess.experience.loading import embedded, load_experience
+from selfassess.assess.experience.observation import Observation
+from selfassess.assess.experience.rows import MERGE_AT, SCHEMA_VERSION, redact
+from selfassess.assess.experience.statistics import Statistics
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.cli.main import cli
 from selfassess.domains.errors import ExperienceError
 from selfassess.domains.identity import DomainTag, domain_tag
@@ -127,8 +129,8 @@ def test_domain_scoping(store_db: str, fetchit: Domain) -> None:
 
 ACKED = textwrap.dedent("""
     import sys
-    from selfassess.assess.experience import embedded
-    from selfassess.assess.store import open_store
+    from selfassess.assess.experience.loading import embedded
+    from selfassess.assess.experience.databases import open_store
     obs = embedded("standin").observations
     with open_store(sys.argv[1]) as store:
         for o in obs:
@@ -260,8 +262,8 @@ def test_postgres_a_version_3_database_is_migrated_with_a_backup(postgres_url: s
     # A database laid out as version 3 was (no statistics), with records in it.
     import psycopg
 
-    from selfassess.assess.store import COLUMNS, row_of
-    from selfassess.assess.store_postgres import RECORDS
+    from selfassess.assess.experience.postgres import RECORDS
+    from selfassess.assess.experience.rows import COLUMNS, row_of
 
     obs = [o.with_uid() for o in embedded("standin").observations[:60]]
     with psycopg.connect(postgres_url, autocommit=True) as conn:

@@ -14,8 +14,8 @@ from typing import Any
 import pytest
 from click.testing import CliRunner
 
-from selfassess.assess.figures import write_suite_report
-from selfassess.assess.suite import Entry, load_suite, row, summary, training_seed
+from selfassess.assess.reports.figures import write_suite_report
+from selfassess.assess.reports.suite import Entry, load_suite, row, summary, training_seed
 from selfassess.cli.common import json_text
 from selfassess.cli.execute import task_or_plan
 from selfassess.cli.main import cli

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from selfassess.assess import assess
-from selfassess.assess.experience import Experience, embedded
-from selfassess.assess.learning import LearnedModel, PosteriorModel
-from selfassess.assess.uncertainty import posterior
+from selfassess.assess.engines.uncertainty import posterior
+from selfassess.assess.experience.loading import Experience, embedded
+from selfassess.assess.model.learned import LearnedModel
+from selfassess.assess.model.posterior import PosteriorModel
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import parse_task
 
@@ -26,9 +27,10 @@ def test_the_interval_narrows_as_observations_grow(fetchit: Domain, fetchit_prob
     """Fetches of the large gear on the stand-in world, 20, 80 and 320 of them: each four
     times the experience must at least shrink the interval by a third (the Beta posteriors
     alone would halve it)."""
-    from selfassess.assess.experience import ExperienceStore, load_experience
-    from selfassess.assess.standin import StandinWorld
-    from selfassess.assess.training import paper_protocol, train
+    from selfassess.assess.experience.loading import load_experience
+    from selfassess.assess.experience.sqlite import ExperienceStore
+    from selfassess.assess.training.protocol import paper_protocol, train
+    from selfassess.assess.training.standin import StandinWorld
 
     t = parse_task(TASK, fetchit_problem)
     db = str(tmp_path / "grow.db")

@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 from selfassess.assess import assess
-from selfassess.assess.exact import ExactEvaluator
-from selfassess.assess.experience import Experience, embedded
-from selfassess.assess.interpreter import location
-from selfassess.assess.learning import LearnedModel
-from selfassess.assess.simulate import simulate
-from selfassess.assess.vector import CHUNK, MATRIX_CHUNK, VectorEngine, VectorRuns
+from selfassess.assess.engines.exact import ExactEvaluator
+from selfassess.assess.engines.interpreter import location
+from selfassess.assess.engines.simulate import simulate
+from selfassess.assess.engines.vector import CHUNK, MATRIX_CHUNK, VectorEngine, VectorRuns
+from selfassess.assess.experience.loading import Experience, embedded
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import parse_task
 

@@ -13,7 +13,8 @@ import pytest
 from click.testing import CliRunner
 
 import selfassess
-from selfassess.assess.experience import Experience, ExperienceStore
+from selfassess.assess.experience.loading import Experience
+from selfassess.assess.experience.sqlite import ExperienceStore
 from selfassess.cli.main import cli
 from selfassess.domains import load_problem
 from selfassess.domains.errors import ModelError, TaskError

@@ -27,9 +27,10 @@ def _episodes(db: Path) -> dict[str, int]:
 
 def test_workers_give_the_sequential_observations(fetchit, fetchit_problem,  # type: ignore[no-untyped-def]
                                                    tmp_path: Path) -> None:
-    from selfassess.assess.experience import ExperienceStore
-    from selfassess.assess.standin import StandinWorld
-    from selfassess.assess.training import Worlds, paper_protocol, train
+    from selfassess.assess.experience.sqlite import ExperienceStore
+    from selfassess.assess.training.protocol import paper_protocol, train
+    from selfassess.assess.training.standin import StandinWorld
+    from selfassess.drake_arena.worlds import Worlds
 
     episodes = paper_protocol(fetches=3, assembles=2, parts=("screw1", "largegear"),
                               name="w")
@@ -186,8 +187,9 @@ def test_execute_refuses_events_and_record_in_workers(tmp_path: Path) -> None:
 def test_drake_workers_give_the_sequential_observations(fetchit, fetchit_problem,  # type: ignore[no-untyped-def]
                                                         tmp_path: Path) -> None:
     need("drake", "pydrake")
-    from selfassess.assess.experience import ExperienceStore
-    from selfassess.assess.training import Episode, Worlds, train
+    from selfassess.assess.experience.sqlite import ExperienceStore
+    from selfassess.assess.training.protocol import Episode, train
+    from selfassess.drake_arena.worlds import Worlds
 
     episodes = [Episode(f"d-{i}", i, "fetch(robot, screw1, caddy)") for i in range(3)]
     one, two = tmp_path / "one.db", tmp_path / "two.db"
@@ -276,7 +278,7 @@ def test_workers_end_with_the_command_that_started_them(tmp_path: Path) -> None:
     (tmp_path / "parallel_helpers.py").write_text(HELPERS)
     script = (f"import sys; sys.path.insert(0, {str(tmp_path)!r})\n"
               "import parallel_helpers as h\n"
-              "from selfassess.assess.parallel import run_parallel\n"
+              "from selfassess.assess.training.parallel import run_parallel\n"
               f"run_parallel([0, 1], h.sleepy, lambda r: None, init=h.init, "
               f"initargs=({str(tmp_path)!r},), workers=2)\n")
     parent = subprocess.Popen([sys.executable, "-c", script])

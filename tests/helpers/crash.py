@@ -106,7 +106,7 @@ def check(db: Path, acked: set[str], tally: Tally) -> set[str]:
     assert n == distinct, "an observation was stored twice"
     # The statistics are written in each record's transaction: a kill leaves them equal to
     # the records it left.
-    from selfassess.assess.store_sqlite import ExperienceStore
+    from selfassess.assess.experience.sqlite import ExperienceStore
 
     with ExperienceStore(str(db), create=False) as store:
         checked = store.verify()

@@ -53,8 +53,8 @@ import pgserver  # noqa: E402
 # A robot: its records, one transaction each, as execute and train record them.
 ROBOT = """
 import sys
-from selfassess.assess.experience import read_jsonl
-from selfassess.assess.store import open_store
+from selfassess.assess.experience.observation import read_jsonl
+from selfassess.assess.experience.databases import open_store
 from selfassess.domains.identity import DomainTag
 with open_store(sys.argv[1], domain=DomainTag(sys.argv[3], sys.argv[4])) as store:
     for o in read_jsonl(sys.argv[2], None):
@@ -64,8 +64,9 @@ with open_store(sys.argv[1], domain=DomainTag(sys.argv[3], sys.argv[4])) as stor
 # without reading the domain's files first.
 IMPORT = """
 import sys
-from selfassess.assess.records import read_experience
-from selfassess.assess.store import open_store, spool_records
+from selfassess.assess.experience.records import read_experience
+from selfassess.assess.experience.databases import open_store
+from selfassess.assess.experience.store import spool_records
 from selfassess.domains.identity import DomainTag
 tag = DomainTag(sys.argv[3], sys.argv[4])
 with spool_records(read_experience(sys.argv[2], "jsonl", None, recorded_for=tag), tag,
@@ -77,8 +78,8 @@ with spool_records(read_experience(sys.argv[2], "jsonl", None, recorded_for=tag)
 def write_records(path: Path, observations: list[Any], domain: Any) -> list[str]:
     """Write records (without uids, as a robot's log leaves them) to ``path``; their uids
     once recorded for ``domain``."""
-    from selfassess.assess.experience import write_jsonl
-    from selfassess.assess.store import stamp
+    from selfassess.assess.experience.observation import write_jsonl
+    from selfassess.assess.experience.store import stamp
 
     write_jsonl(observations, str(path))
     return [stamp(o, domain).uid for o in observations]
@@ -197,9 +198,9 @@ class Readers(threading.Thread):
         self.failure: BaseException | None = None
 
     def run(self) -> None:
-        from selfassess.assess.experience import load_experience
-        from selfassess.assess.learning import LearnedModel
-        from selfassess.assess.store import open_store
+        from selfassess.assess.experience.databases import open_store
+        from selfassess.assess.experience.loading import load_experience
+        from selfassess.assess.model.learned import LearnedModel
 
         seen = 0
         try:
@@ -240,8 +241,8 @@ def main(argv: list[str] | None = None) -> Tally:
     tag = domain_tag(domain)
     with tempfile.TemporaryDirectory() as tmp, pgserver.Server() as server:
         url = server.database("fleet")
-        from selfassess.assess.experience import embedded
-        from selfassess.assess.store import open_store
+        from selfassess.assess.experience.databases import open_store
+        from selfassess.assess.experience.loading import embedded
 
         open_store(url).close()  # the tables, before the rush
         obs = embedded("standin").observations
@@ -329,7 +330,7 @@ def main(argv: list[str] | None = None) -> Tally:
         # Every process ran to its end: the store holds the fleet's records, once each.
         assert stored == expected, (f"{len(expected - stored)} record(s) missing, "
                                     f"{len(stored - expected)} not the fleet's")
-        from selfassess.assess.store import open_store
+        from selfassess.assess.experience.databases import open_store
 
         with open_store(url, create=False) as store:
             checked = store.verify()

@@ -1,0 +1,2 @@
+"""The experience and its stores: observations, the statistics learned from them, the SQLite and
+PostgreSQL stores and the import formats."""

@@ -1,0 +1,1 @@
+"""Training protocols, the stand-in world, and the process pool episodes run in."""
