@@ -15,7 +15,15 @@ The few calls a robot's code needs (docs/guides/api.md):
   ``monitor.observe(observation)`` re-assesses the rest of the task and flags deviations.
 - :func:`what_if`: a problem with its starting state changed (atoms set or unset, objects
   taken away), which :func:`assess_task` and :func:`assess_plan` take in place of the
-  problem.
+  problem; :func:`ask`: a question in the paper's words, answered in sentences.
+- :func:`run_job`, :func:`execute`, :func:`train`, :func:`evaluate`, :func:`explain`: the
+  executive's jobs, the commands' own: the main job (plan, rank, execute in the Drake arena,
+  learn, compare), episodes of a task, a training protocol, expected against actual runs,
+  and an executed run explained step by step.
+
+Every call that learns a model takes ``pooling`` (``"partial"``, the default, or
+``"none"``) and its experience as ``experience``: an :class:`Experience`, a database file or
+URL, an embedded experience's name, or None for the default.
 
 Mistakes in the input raise :class:`SelfAssessError` (its subclasses say which kind), with
 the file, line and column where there is one. ``import selfassess`` is cheap: the modules
@@ -43,27 +51,39 @@ from selfassess.domains.whatif import WhatIf
 from selfassess.planner.planfile import Plan
 
 if TYPE_CHECKING:
+    from selfassess.assess.experience.databases import open_store
     from selfassess.assess.experience.loading import Experience
     from selfassess.assess.experience.observation import Observation
     from selfassess.assess.experience.sqlite import ExperienceStore
     from selfassess.assess.experience.store import Store
+    from selfassess.assess.model.pooling import Pooling
     from selfassess.assess.monitor import Alerts, Monitor, Reassessment
+    from selfassess.assess.registry import EngineName
     from selfassess.assess.reports.report import Assessment
+    from selfassess.executive.assessing import Answer, ask
+    from selfassess.executive.candidates import Method, Optimize, PlannerChoice
+    from selfassess.executive.evaluate import Evaluation, evaluate
+    from selfassess.executive.execution import Executions, execute
+    from selfassess.executive.explain import Explanations, explain
+    from selfassess.executive.job import RunReport, run_job
     from selfassess.executive.rank import Ranking
+    from selfassess.executive.training import Trained, train
     from selfassess.planner.candidates import Candidate, Candidates
 
 
 __all__ = [
-    "Alerts", "Assessment", "Atom", "Candidate", "Candidates", "Domain", "DomainError",
-    "Experience", "ExperienceError", "ExperienceStore", "ModelError", "Monitor", "Observation",
-    "Plan", "PlanningError", "Problem", "Ranking", "Reassessment", "SelfAssessError", "Store",
-    "Task",
-    "TaskError", "WhatIf", "__version__", "assess_plan", "assess_task", "load_domain",
+    "Alerts", "Answer", "Assessment", "Atom", "Candidate", "Candidates", "Domain",
+    "DomainError", "Evaluation", "Executions", "Experience", "ExperienceError",
+    "ExperienceStore", "Explanations", "ModelError", "Monitor", "Observation", "Plan",
+    "PlannerChoice", "PlanningError", "Problem", "Ranking", "Reassessment", "RunReport",
+    "SelfAssessError", "Store", "Task", "TaskError", "Trained", "WhatIf", "__version__", "ask",
+    "assess_plan", "assess_task", "evaluate", "execute", "explain", "load_domain",
     "load_experience", "load_problem", "monitor", "open_store", "plan_candidates",
-    "problem_from_up", "rank_candidates", "record", "what_if",
+    "problem_from_up", "rank_candidates", "record", "run_job", "train", "what_if",
 ]
 
-# The result types live beside the numpy code that makes them: imported on first use.
+# What lives beside the numpy code that makes it, and the executive's jobs: imported on
+# first use, so that ``import selfassess`` stays cheap.
 _LAZY = {
     "Alerts": "selfassess.assess.monitor",
     "Monitor": "selfassess.assess.monitor",
@@ -73,13 +93,28 @@ _LAZY = {
     "ExperienceStore": "selfassess.assess.experience.sqlite",
     "Store": "selfassess.assess.experience.store",
     "Observation": "selfassess.assess.experience.observation",
+    "open_store": "selfassess.assess.experience.databases",
     "Candidate": "selfassess.planner.candidates",
     "Candidates": "selfassess.planner.candidates",
+    "PlannerChoice": "selfassess.executive.candidates",
     "Ranking": "selfassess.executive.rank",
+    "Answer": "selfassess.executive.assessing",
+    "ask": "selfassess.executive.assessing",
+    "Evaluation": "selfassess.executive.evaluate",
+    "evaluate": "selfassess.executive.evaluate",
+    "Executions": "selfassess.executive.execution",
+    "execute": "selfassess.executive.execution",
+    "Explanations": "selfassess.executive.explain",
+    "explain": "selfassess.executive.explain",
+    "RunReport": "selfassess.executive.job",
+    "run_job": "selfassess.executive.job",
+    "Trained": "selfassess.executive.training",
+    "train": "selfassess.executive.training",
 }
 
 Path: TypeAlias = str | os.PathLike[str]
 Mode: TypeAlias = Literal["strict", "monitor"]
+By: TypeAlias = Literal["success", "time", "deadline", "reward"]
 
 
 def __getattr__(name: str) -> Any:
@@ -144,15 +179,6 @@ def what_if(problem: Problem, *, set: Iterable[str | Atom] = (),
 
 # --- experience -------------------------------------------------------------------------------
 
-def open_store(path: Path | str, *, create: bool = True) -> Store:
-    """Open (or create) an experience database: a file, or a PostgreSQL server's database
-    named by ``postgresql://USER@HOST:PORT/DB`` (docs/guides/scale.md); use it as a context
-    manager."""
-    from selfassess.assess.experience.databases import open_store as opened
-
-    return opened(os.fspath(path), create=create)
-
-
 def record(store: Store, domain: Domain, action: str, args: Sequence[str], *,
            before: Iterable[str | Atom], after: Iterable[str | Atom], duration: float,
            source: str = "api", path: str = "", episode: str | None = None,
@@ -195,36 +221,35 @@ def load_experience(db: Path | None, domain: Domain, *, tag: str | None = "train
     return loading.load_experience(os.fspath(db) if db is not None else None, domain, tag=tag)
 
 
-def _experience(source: Experience | Path | None, domain: Domain) -> Experience:
-    from selfassess.assess.experience.loading import Experience
-
-    return source if isinstance(source, Experience) else load_experience(source, domain)
-
-
 # --- assessments ------------------------------------------------------------------------------
 
 def assess_task(problem: Problem | WhatIf, task: str | Task, *,
                 experience: Experience | Path | None = None, runs: int = 1000,
-                seed: int = 0, mode: Mode = "strict", engine: str = "vector",
-                posterior_draws: int = 0, exact: bool = False) -> Assessment:
+                seed: int = 0, mode: Mode = "strict", engine: EngineName = "vector",
+                posterior_draws: int = 0, exact: bool = False,
+                pooling: Pooling = "partial") -> Assessment:
     """Assess a task, ``"fetch(robot, largegear, caddy)"`` (an action or a script, checked
     against the problem), from the problem's initial state: ``runs`` Monte-Carlo runs,
     seeded (same seed, same numbers), under the ``strict`` or ``monitor`` semantics.
     ``posterior_draws`` > 0 adds the interval the experience allows; ``exact`` adds the
-    exact evaluator's figures. ``problem`` may be a :func:`what_if` of a problem: the task
-    is read in the problem it was made from and assessed in the changed one."""
+    exact evaluator's figures; ``pooling`` is how the model is learned. ``problem`` may be
+    a :func:`what_if` of a problem: the task is read in the problem it was made from and
+    assessed in the changed one."""
     from selfassess.domains.tasks import parse_task
+    from selfassess.executive.assessing import assess_in
 
     base = problem.base if isinstance(problem, WhatIf) else problem
     parsed = parse_task(task, base) if isinstance(task, str) else task
-    return _assess(problem, parsed, None, experience, runs=runs, seed=seed, mode=mode,
-                   engine=engine, posterior_draws=posterior_draws, exact=exact)
+    return assess_in(problem, parsed, experience=experience, runs=runs, seed=seed, mode=mode,
+                     engine=engine, posterior_draws=posterior_draws, exact=exact,
+                     pooling=pooling).assessment
 
 
 def assess_plan(problem: Problem | WhatIf, plan: Path | Plan | Any, *,
                 experience: Experience | Path | None = None, runs: int = 1000,
-                seed: int = 0, mode: Mode = "strict", engine: str = "vector",
-                posterior_draws: int = 0, exact: bool = False) -> Assessment:
+                seed: int = 0, mode: Mode = "strict", engine: EngineName = "vector",
+                posterior_draws: int = 0, exact: bool = False,
+                pooling: Pooling = "partial") -> Assessment:
     """Assess a plan from the problem's initial state, as :func:`assess_task` does a task.
 
     ``plan`` is a plan file (one ``(action arg ...)`` a line), a :class:`Plan`, or a
@@ -233,8 +258,8 @@ def assess_plan(problem: Problem | WhatIf, plan: Path | Plan | Any, *,
     :func:`what_if`, the plan is checked in the problem it was made from and assessed in
     the changed one (whose goal has no literal of an object taken away).
     """
-    from selfassess.domains.model import Call
-    from selfassess.planner import check_plan, plan_script, read_plan
+    from selfassess.executive.assessing import assess_in, plan_in
+    from selfassess.planner import read_plan
     from selfassess.up import plan_from_up
 
     base = problem.base if isinstance(problem, WhatIf) else problem
@@ -242,42 +267,16 @@ def assess_plan(problem: Problem | WhatIf, plan: Path | Plan | Any, *,
         plan = read_plan(os.fspath(plan), base)
     elif not isinstance(plan, Plan):
         plan = plan_from_up(plan, base)
-    check_plan(plan, base)
-    script = plan_script(plan, problem.problem if isinstance(problem, WhatIf) else problem)
-    task = Task(Call(script.name, (), script.pos), script)
-    return _assess(problem, task, f"plan {plan.source} ({len(plan.steps)} steps)", experience,
-                   runs=runs, seed=seed, mode=mode, engine=engine,
-                   posterior_draws=posterior_draws, exact=exact)
-
-
-def _assess(problem: Problem | WhatIf, task: Task, label: str | None,
-            experience: Experience | Path | None, *, runs: int, seed: int, mode: Mode,
-            engine: str, posterior_draws: int, exact: bool) -> Assessment:
-    from dataclasses import replace
-
-    from selfassess.assess import LearnedModel, assess
-    from selfassess.domains.whatif import check_uses
-
-    changed = problem if isinstance(problem, WhatIf) else None
-    base = changed.base if changed else problem
-    assert isinstance(base, Problem)
-    exp = _experience(experience, base.domain)
-    model = None
-    if changed is not None:
-        check_uses(changed, task.target, task.call.args, label or str(task))
-        # Learned with the types the experience was gathered with (docs/reference/semantics.md).
-        model = LearnedModel(base.domain, exp.statistics, changed.types)
-    scored = assess(changed.problem if changed else base, task.target, task.call.args, exp,
-                    runs=runs, seed=seed, mode=mode, exact=exact, label=label, engine=engine,
-                    posterior_draws=posterior_draws, model=model)
-    if changed is None:
-        return scored.assessment
-    return replace(scored.assessment, what_if=changed.changes)
+    task, label = plan_in(problem, plan)
+    return assess_in(problem, task, label=label, experience=experience, runs=runs, seed=seed,
+                     mode=mode, engine=engine, posterior_draws=posterior_draws, exact=exact,
+                     pooling=pooling).assessment
 
 
 def monitor(problem: Problem, task: str | Task, *,
             experience: Experience | Path | None = None, runs: int = 10_000, seed: int = 0,
-            mode: Mode = "strict", alerts: Alerts | None = None) -> Monitor:
+            mode: Mode = "strict", alerts: Alerts | None = None,
+            pooling: Pooling = "partial") -> Monitor:
     """A :class:`Monitor` of ``task`` (a task such as ``"fetch(robot, largegear, caddy)"``,
     or a :class:`Task`, e.g. a plan's) from the problem's initial state: its ``start`` is
     the assessment before anything runs, and each ``observe(observation)`` re-assesses the
@@ -286,10 +285,11 @@ def monitor(problem: Problem, task: str | Task, *,
     from selfassess.assess import LearnedModel, require_estimates
     from selfassess.assess.monitor import Monitor
     from selfassess.domains.tasks import parse_task
+    from selfassess.executive.candidates import experience_of
 
     parsed = parse_task(task, problem) if isinstance(task, str) else task
-    exp = _experience(experience, problem.domain)
-    model = LearnedModel(problem.domain, exp.statistics, problem.objects)
+    exp = experience_of(experience, problem)
+    model = LearnedModel(problem.domain, exp.statistics, problem.objects, pooling=pooling)
     require_estimates(model, parsed.target, exp)
     return Monitor(problem, parsed.target, parsed.call.args, model, mode=mode, runs=runs,
                    seed=seed, alerts=alerts)
@@ -297,49 +297,35 @@ def monitor(problem: Problem, task: str | Task, *,
 
 # --- planning ---------------------------------------------------------------------------------
 
-def plan_candidates(problem: Problem, *, k: int = 5, planner: str = "pyperplan",
-                    method: str = "eliminate", optimize: str = "none",
+def plan_candidates(problem: Problem, *, k: int = 5, planner: str | PlannerChoice = "pyperplan",
+                    method: Method = "eliminate", optimize: Optimize = "none",
                     timeout: float = 60.0, without: Iterable[str] = (),
-                    experience: Experience | Path | None = None) -> Candidates:
+                    experience: Experience | Path | None = None,
+                    pooling: Pooling = "partial") -> Candidates:
     """Up to ``k`` candidate plans for the problem's goal that differ in what the robot does
     (docs/guides/planning.md), through a unified-planning engine (``pyperplan``,
-    ``fast-downward``, ``symk``, ...). ``without``: domain actions the robot cannot do.
-    ``optimize`` (``reliability`` or ``time``) plans with costs learned from ``experience``.
-    The result's ``status`` says why there are fewer than ``k`` plans (or none)."""
-    from selfassess.domains.errors import choices
-    from selfassess.planner.candidates import candidates
-    from selfassess.planner.engines import engine_spec, prepare
+    ``fast-downward``, ``symk``, ...; a :class:`PlannerChoice` gives its options and the
+    grounder). ``without``: domain actions the robot cannot do. ``optimize``
+    (``reliability`` or ``time``) plans with costs learned from ``experience``. The
+    result's ``status`` says why there are fewer than ``k`` plans (or none)."""
+    from selfassess.executive.candidates import plan_candidates as plan
 
-    names = frozenset(w.lower() for w in without)
-    unknown = sorted(names - set(problem.domain.actions))
-    if unknown:
-        raise PlanningError(f"unknown action '{unknown[0]}' to plan without; actions: "
-                            f"{choices(problem.domain.actions)}")
-    spec = engine_spec(planner, costs=optimize != "none", topk=method == "topk")
-    prepared = prepare(problem, spec, split_disjuncts=optimize != "none")
-    if names:
-        prepared = prepared.without_actions(names)
-    costs = None
-    if optimize != "none":
-        from selfassess.assess.model.learned import LearnedModel
-        from selfassess.executive.costs import action_costs
-
-        observed = _experience(experience, problem.domain).statistics
-        model = LearnedModel(problem.domain, observed, problem.objects)
-        costs = action_costs(prepared, model, optimize).costs
-    return candidates(problem, spec, prepared, k=k, method=method, timeout=timeout,
-                      costs=costs)
+    return plan(problem, k=k, planner=planner, method=method, optimize=optimize,
+                timeout=timeout, without=without, experience=experience,
+                pooling=pooling).candidates
 
 
 def rank_candidates(problem: Problem, candidates: Candidates | Sequence[Candidate], *,
-                    experience: Experience | Path | None = None, by: str = "success",
+                    experience: Experience | Path | None = None, by: By = "success",
                     deadline: float | None = None, reward: float = 100.0,
                     time_cost: float = 0.1, runs: int = 1000, seed: int = 0,
-                    mode: Mode = "strict", engine: str = "vector") -> Ranking:
+                    mode: Mode = "strict", engine: EngineName = "vector",
+                    pooling: Pooling = "partial") -> Ranking:
     """Assess every candidate from the same initial state, with paired random numbers, and
     rank them by ``success``, ``time``, ``deadline`` (P(success within ``deadline`` s)) or
     ``reward`` (``reward`` × P(success) − ``time_cost`` × E[duration]); the ranking's
     ``reason`` says why the winner wins."""
+    from selfassess.executive.candidates import experience_of
     from selfassess.executive.rank import Options, rank
     from selfassess.planner.candidates import Candidates
 
@@ -349,7 +335,7 @@ def rank_candidates(problem: Problem, candidates: Candidates | Sequence[Candidat
         info = {"status": candidates.status, "searches": candidates.searches,
                 "seconds": round(candidates.seconds, 3),
                 "duplicates_dropped": candidates.duplicates}
-    return rank(problem, plans, _experience(experience, problem.domain),
+    return rank(problem, plans, experience_of(experience, problem),
                 opts=Options(by, deadline, reward, time_cost), runs=runs, seed=seed,
                 mode=mode, task=f"the goal of {os.path.basename(problem.path)}",
-                planner=info, engine=engine)
+                planner=info, engine=engine, pooling=pooling)

@@ -19,6 +19,7 @@ from selfassess.assess.engines.simulate import Simulation, VectorSimulation
 from selfassess.assess.engines.uncertainty import posterior
 from selfassess.assess.experience.loading import Experience
 from selfassess.assess.model.learned import LearnedModel
+from selfassess.assess.model.pooling import DEFAULT_POOLING, Pooling
 from selfassess.assess.model.warm import keep, learned
 from selfassess.assess.registry import ENGINES, Request
 from selfassess.assess.registry import engine as engine_of
@@ -59,7 +60,7 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
            label: str | None = None, model: LearnedModel | None = None,
            progress: Callable[[int], None] | None = None,
            engine: str = "vector", posterior_draws: int = 0,
-           common_random_numbers: bool = False) -> Scored:
+           common_random_numbers: bool = False, pooling: Pooling = DEFAULT_POOLING) -> Scored:
     """Assess ``target(args)`` from the problem's initial state. Same seed, same numbers.
 
     ``engine``: ``vector`` (the default; many runs at once, :mod:`selfassess.assess.engines.vector`)
@@ -67,11 +68,12 @@ def assess(problem: Problem, target: Target, args: tuple[str, ...], experience: 
     The two agree in distribution, not draw for draw. ``posterior_draws`` > 0 adds the
     interval the experience itself allows (:mod:`selfassess.assess.engines.uncertainty`).
     ``common_random_numbers`` pairs the runs of plans that are compared (a ranking).
+    ``pooling`` is how the model is learned (a ``model`` given has its own).
     """
     chosen = engine_of(engine)
     limits.check(limits.RUNS, runs, "runs")
     fresh = model is None
-    model = model or learned(problem.domain, experience, problem.objects)
+    model = model or learned(problem.domain, experience, problem.objects, pooling)
     require_estimates(model, target, experience)
     ex = ExactEvaluator(model, mode).evaluate(target, args, problem.init) if exact else None
     post = posterior(model, target, args, problem.init, mode=mode, draws=posterior_draws,

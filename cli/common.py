@@ -93,16 +93,10 @@ def sim_options(f: Callable[..., Any]) -> Callable[..., Any]:
 
 def pooling_option(f: Callable[..., Any]) -> Callable[..., Any]:
     """--pooling: how the learned model pools estimates, for this command (every model it
-    builds: the assessments, the rankings, the re-assessments during execution)."""
-    def use(ctx: click.Context, _param: click.Parameter, value: str) -> None:
-        from selfassess.assess.model.pooling import use_pooling
-
-        previous = use_pooling(value)  # type: ignore[arg-type]
-        ctx.call_on_close(lambda: use_pooling(previous))
-
+    builds: the assessments, the rankings, the re-assessments during execution), given to
+    each call as its ``pooling``."""
     return click.option("--pooling", type=click.Choice(["partial", "none"]),
-                        default="partial", show_default=True, expose_value=False,
-                        callback=use, is_eager=True,
+                        default="partial", show_default=True,
                         help="partial: an estimate with few observations borrows from the "
                         "same action on arguments of its types, and those from the action's, "
                         "as far as the data say they differ (docs/reference/semantics.md); none: "

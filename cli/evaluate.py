@@ -4,21 +4,23 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import click
 
+from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
     domain_options,
     emit_json,
     engine_option,
-    load,
     pooling_option,
     runs_type,
     workers_options,
 )
-from selfassess.cli.execute import task_or_plan
-from selfassess.executive.evaluate import ExpectedSide, evaluate_task
+from selfassess.executive.evaluate import ExpectedSide
+from selfassess.executive.evaluate import evaluate as evaluate_one
 
 
 @click.command(short_help="Simulate a task, execute it in the arena, compare the two.")
@@ -64,12 +66,12 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
              suite_name: str | None, suite_runs: int | None, actual: int, simulations: int,
              seed: int, mode: str, db: str, out_dir: str, as_json: bool,
              posterior_draws: int, workers: int, ray_address: str | None, engine: str,
-             domain_path: str | None, problem_path: str | None) -> None:
+             domain_path: str | None, problem_path: str | None, pooling: str) -> None:
     """Simulate TASK from experience and execute it in the Drake arena; compare the two as
     the paper's Tables III and IV do. With --suite, every task of a calibration suite."""
     from selfassess.cli.render import comparison_text
 
-    side = ExpectedSide(simulations, db, posterior_draws, engine)
+    side = ExpectedSide(simulations, db, posterior_draws, engine, cast(Pooling, pooling))
     if suite_name is not None:
         from selfassess.cli.suite import suite_text
         from selfassess.executive.suite import run_suite
@@ -85,20 +87,20 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
         return
     if suite_runs is not None:
         raise click.UsageError("--suite-runs goes with --suite")
-    domain, problem = load(domain_path, problem_path, task=None if plan_path else task)
-    parsed = task_or_plan(task, plan_path, problem)
-    label = f"plan {plan_path}" if plan_path else str(parsed)
-    result, where = evaluate_task(domain, problem, parsed, label, runs=actual, seed=seed,
-                                  mode=mode, out_dir=out_dir, side=side,
-                                  say=None if as_json else _say,
-                                  workers=workers, ray=ray_address,
-                                  task=None if plan_path else task,
-                                  plan=plan_path)
+    if (task is None) == (plan_path is None):
+        raise click.UsageError("give either a TASK or --plan FILE")
+    done = evaluate_one(task, plan=plan_path, out_dir=out_dir, runs=actual,
+                        simulations=simulations, seed=seed, mode=mode, experience=db,
+                        posterior_draws=posterior_draws, engine=engine,
+                        pooling=cast(Pooling, pooling), workers=workers, ray=ray_address,
+                        domain=domain_path, problem=problem_path,
+                        say=None if as_json else _say)
+    result = done.result
     if as_json:
         emit_json(result)
     else:
-        click.echo(comparison_text(result, label))
-        click.echo(where)
+        click.echo(comparison_text(result, result["task"]))
+        click.echo(done.sources)
         click.echo(f"Figures and report: {', '.join(result['files'])}")
 
 

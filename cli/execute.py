@@ -5,42 +5,28 @@ optionally write a replay of the episode (the episodes themselves:
 
 from __future__ import annotations
 
-import os
-import time
-from typing import Any
+from typing import Any, cast
 
 import click
 import numpy as np
 
-from selfassess.assess.engines.interpreter import Run, location
-from selfassess.assess.experience.databases import open_store
+from selfassess.assess.engines.interpreter import Mode, Run, location
+from selfassess.assess.experience.loading import EMBEDDED
+from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
     domain_options,
     emit_json,
-    load,
     pooling_option,
     runs_type,
     workers_options,
 )
-from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Problem
 from selfassess.domains.tasks import Task
-from selfassess.executive.episodes import (
-    BACKENDS,
-    SET_SCHEMA,
-    Episodes,
-    ExecuteSpec,
-    Finished,
-    Replay,
-    append_run,
-    episode,
-    init_worker,
-    recovery_and_events,
-    trace_lines,
-    work,
-)
+from selfassess.executive.episodes import BACKENDS, Finished, trace_lines
+from selfassess.executive.execution import Backend, Recover
+from selfassess.executive.execution import execute as run_episodes
 from selfassess.executive.loading import task_of
 
 
@@ -146,15 +132,13 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
             surprise: float, duration_percentile: float, alert_below: float | None,
             alert_drop: float, deadline: float | None, recover: str,
             replan_below: float | None, max_replans: int, domain_path: str | None,
-            problem_path: str | None) -> None:
+            problem_path: str | None, pooling: str) -> None:
     """Execute TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file, and record
     what happened.
 
     Episode i of a run with --seed S is seeded by (S, i): the same options give the same
     episodes.
     """
-    from selfassess.assess.model.pooling import default_pooling
-
     parallel = workers > 1 or ray_address is not None
     if parallel and events_path is not None:
         raise click.UsageError("--events writes one live sequence of events: drop --events "
@@ -162,8 +146,8 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     if parallel and replay_path:
         raise click.UsageError("--record writes the replay of one episode in this process: "
                                "drop --workers/--ray")
-    domain, problem = load(domain_path, problem_path, task=None if plan_path else task)
-    parsed = task_or_plan(task, plan_path, problem)
+    if (task is None) == (plan_path is None):
+        raise click.UsageError("give either a TASK or --plan FILE")
     if replay_path and episodes > 1:
         raise click.UsageError("--record writes the replay of one episode: drop --episodes")
     if replay_path and backend != "drake":
@@ -171,84 +155,35 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
                                "nothing to show)")
     if recover == "none" and replan_below is not None:
         raise click.UsageError("--replan-below needs --recover replan")
-    if backend == "drake":
-        from selfassess.drake_arena.world import Arenas
-
-        Arenas.check(domain, parsed.target, parsed.call.args)
-    else:
-        from selfassess.assess.training.standin import check_task
-
-        check_task(domain, parsed.target, parsed.call.args)
-    label = f"plan {plan_path}" if plan_path else str(parsed)
     if events_path == "-" and as_json:
         raise click.UsageError("--events - and --json both write to standard output: give "
                                "--events FILE")
-
-    def absolute(path: str | None) -> str | None:
-        return path and os.path.abspath(path)
-
-    spec = ExecuteSpec(absolute(domain_path), absolute(problem_path),
-                       None if plan_path else task, absolute(plan_path), label, backend,
-                       mode, tag, seed,  # type: ignore[arg-type]
-                       f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}",
-                       db, experience_db or db, recover, replan_below, max_replans,
-                       monitor_runs, surprise, duration_percentile, alert_below, alert_drop,
-                       deadline, bool(save_runs), default_pooling())
-    # In parallel too: a refused option or experience is one line here, not every worker's.
-    recovery, events = recovery_and_events(spec, problem, parsed, events_path,
-                                           lambda line: click.echo(line, err=True))
-    runner = None if parallel else Episodes(
-        domain, problem, parsed, backend=backend, mode=spec.mode, tag=tag,
-        replay=Replay() if replay_path else None, recovery=recovery)
-    from selfassess.assess.experience.loading import EMBEDDED
-
     if db in EMBEDDED:
         raise click.BadParameter(f"the embedded experience '{db}' is read-only: give a file "
                                  "to record into", param_hint="'--db'")
-    store = open_store(db, domain=domain_tag(domain)) if db else None
-    docs: list[dict[str, Any]] = [{} for _ in range(episodes)]
 
-    def finished(done: Finished) -> None:
-        if save_runs and done.line is not None:
-            append_run(save_runs, done.line)
-        docs[done.index] = done.doc
+    def shown(done: Finished) -> None:
         if not as_json:
-            _print_episode(done.doc, done.run, label, backend, done.index, episodes, tag)
+            _print_episode(done.doc, done.run, done.label, backend, done.index, episodes, tag)
 
-    def commit(done: Finished) -> None:
-        # A worker's episode: its observations in one transaction, then as one process.
-        if store is not None:
-            store.add_many(done.observations)
-        if not as_json:
-            for line in done.switches:
-                click.echo(line)
-        finished(done)
-
-    try:
-        if runner is None:
-            from selfassess.assess.training.parallel import run_parallel
-
-            run_parallel(range(episodes), work, commit, init=init_worker,
-                         initargs=(spec,), workers=workers, ray=ray_address)
-        else:
-            for i in range(episodes):
-                finished(episode(spec, parsed, runner, events, i,
-                                  record=store.add if store is not None else None,
-                                  say=None if as_json else click.echo,
-                                  replay_path=replay_path))
-    finally:
-        if store is not None:
-            store.close()
-        if events is not None:
-            events.close()
+    done = run_episodes(task if not plan_path else None, plan=plan_path, backend=cast(
+        Backend, backend), seed=seed, episodes=episodes, workers=workers, ray=ray_address,
+        mode=cast(Mode, mode), db=db, tag=tag, save_runs=save_runs, replay=replay_path,
+        events=events_path, experience=experience_db, monitor_runs=monitor_runs,
+        surprise=surprise, duration_percentile=duration_percentile, alert_below=alert_below,
+        alert_drop=alert_drop, deadline=deadline, recover=cast(Recover, recover),
+        replan_below=replan_below, max_replans=max_replans, domain=domain_path,
+        problem=problem_path, pooling=cast(Pooling, pooling),
+        live=lambda line: click.echo(line, err=True),
+        lines=None if as_json else click.echo, finished=shown)
     if as_json:
-        emit_json(docs[0] if episodes == 1 else {"schema": SET_SCHEMA, "episodes": docs})
+        emit_json(done.to_json())
     elif episodes > 1:
         from selfassess.assess.reports.intervals import wilson
 
-        wins = sum(d["success"] for d in docs)
+        wins = done.successes
         lo, hi = wilson(wins, episodes)
-        durations = np.array([d["duration"] for d in docs])
+        durations = np.array([d["duration"] for d in done.docs])
         click.echo(f"{wins} of {episodes} succeeded: {wins / episodes:.2f} (95% between "
                    f"{lo:.2f} and {hi:.2f}); {durations.mean():.1f} ± {durations.std():.1f} s")
 

@@ -3,12 +3,11 @@
 
 from __future__ import annotations
 
-import functools
-import os
+from typing import cast
 
 import click
 
-from selfassess.assess.model.deviation import Thresholds
+from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -18,8 +17,8 @@ from selfassess.cli.common import (
     pooling_option,
     runs_type,
 )
-from selfassess.domains import bundled_domain_dir, load_domain, load_problem
-from selfassess.executive.explain import SCHEMA, explain_run, explanation_text, read_executed
+from selfassess.executive.explain import NoSuchRun
+from selfassess.executive.explain import explain as explain_runs
 
 
 @click.command(short_help="Explain an executed run, step by step.")
@@ -48,36 +47,21 @@ from selfassess.executive.explain import SCHEMA, explain_run, explanation_text, 
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def explain(runs_file: str, domain_path: str | None, problem_path: str | None,
             db: str | None, surprise: float, duration_percentile: float, which: int | None,
-            runs: int, seed: int, engine: str, as_json: bool) -> None:
+            runs: int, seed: int, engine: str, as_json: bool, pooling: str) -> None:
     """Explain an executed run: each step's probability and duration percentile under the
     model, the first deviation, and whether the failure was foreseen.
 
     RUNS-FILE is written by 'selfassess execute --save-runs'; REPORT is the report.json of
     'selfassess run'.
     """
-    domain = load_domain(domain_path or bundled_domain_dir())
-    executed = read_executed(runs_file)
-    if which is not None:
-        if which > len(executed):
-            raise click.BadParameter(f"the file holds {len(executed)} run(s), not {which}",
-                                     param_hint="'--run'")
-        executed = [executed[which - 1]]
-    from selfassess.assess import load_experience
-
-    thresholds = Thresholds(surprise, duration_percentile)
-    experience = load_experience(db, domain)
-    read = functools.cache(functools.partial(load_problem, domain))  # runs share a problem
-    explained = [explain_run(r, domain, experience, problem_path=problem_path, read=read,
-                             thresholds=thresholds, runs=runs, seed=seed, engine=engine)
-                 for r in executed]
-    done = [d for d, _ in explained]
+    try:
+        done = explain_runs(runs_file, run=which, domain=domain_path, problem=problem_path,
+                            experience=db, surprise=surprise,
+                            duration_percentile=duration_percentile, runs=runs, seed=seed,
+                            engine=engine, pooling=cast(Pooling, pooling))
+    except NoSuchRun as exc:
+        raise click.BadParameter(exc.message, param_hint="'--run'") from None
     if as_json:
-        emit_json({"schema": SCHEMA, "source": os.path.abspath(runs_file),
-                   "thresholds": {"surprise": surprise,
-                                  "duration_percentile": duration_percentile},
-                   "runs": done})
-        return
-    for i, (d, s) in enumerate(explained):
-        if i:
-            click.echo("")
-        click.echo("\n".join(explanation_text(d, s, thresholds, which or i + 1)))
+        emit_json(done.to_json())
+    else:
+        click.echo(done.text())

@@ -6,12 +6,13 @@ where there is a file, and exit status 2; nothing is half-written.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import os
 import sys
-from collections.abc import Callable, Sequence
-from typing import Any, cast
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, cast
 
 import click
 
@@ -30,10 +31,16 @@ from selfassess.domains import bundled_domain_dir, load_domain
 from selfassess.domains.errors import SelfAssessError
 from selfassess.domains.files import check_writable, write_lines
 from selfassess.domains.identity import domain_tag
-from selfassess.domains.model import Atom, Problem
+from selfassess.domains.model import Problem
 from selfassess.domains.tasks import Task, parse_task
-from selfassess.domains.whatif import WhatIf, check_uses, what_if
-from selfassess.executive.ask import answer, parse_question
+from selfassess.domains.whatif import WhatIf
+from selfassess.executive.assessing import changed, plan_in
+
+if TYPE_CHECKING:
+    from selfassess.assess.engines.interpreter import Mode
+    from selfassess.assess.model.pooling import Pooling
+    from selfassess.assess.registry import EngineName
+    from selfassess.executive.training import Backend, ProtocolName
 
 PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
 
@@ -115,32 +122,19 @@ def main() -> None:
     cli()
 
 
-def _assess(problem: Problem, task: Task, db: str | None, runs: int, seed: int, mode: str,
-            exact: bool, engine: str, posterior_draws: int, label: str | None = None,
-            changed: WhatIf | None = None) -> Any:
-    """Assess ``task``; with ``changed``, in the what-if's problem (``problem`` is then the
-    one it was made from), and the assessment says what was changed."""
-    from dataclasses import replace
+def _assess(problem: Problem | WhatIf, task: Task, db: str | None, runs: int, seed: int,
+            mode: str, exact: bool, engine: str, posterior_draws: int, pooling: str,
+            label: str | None = None) -> Any:
+    """Assess ``task`` (in a what-if, the assessment says what was changed), with a
+    progress bar for a long simulation."""
+    from selfassess.executive.assessing import assess_in
 
-    from selfassess.assess import LearnedModel, Mode, assess, load_experience
-
-    experience = load_experience(db, problem.domain)
-    model = None
-    if changed is not None:
-        check_uses(changed, task.target, task.call.args, label or str(task))
-        # The experience is learned with the types it was gathered with
-        # (docs/reference/semantics.md).
-        model = LearnedModel(problem.domain, experience.statistics, changed.types)
-        problem = changed.problem
     with progress(runs, f"simulating {label or task}",
                   minimum=200 if engine == "reference" else 200_000) as step:
-        scored = assess(problem, task.target, task.call.args, experience, runs=runs,
-                        seed=seed, mode=cast(Mode, mode), exact=exact, label=label,
-                        progress=step, engine=engine, posterior_draws=posterior_draws,
-                        model=model)
-    if changed is None:
-        return scored
-    return replace(scored, assessment=replace(scored.assessment, what_if=changed.changes))
+        return assess_in(problem, task, label=label, experience=db, runs=runs, seed=seed,
+                         mode=cast("Mode", mode), exact=exact, engine=cast("EngineName", engine),
+                         posterior_draws=posterior_draws, pooling=cast("Pooling", pooling),
+                         progress=step)
 
 
 def what_if_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -155,13 +149,6 @@ def what_if_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      help="As if ATOM were true at the start, e.g. 'gripper-open(robot)' or "
                      "'(gripper-open robot)' (repeatable).")(f)
     return f
-
-
-def _changed(problem: Problem, set_atoms: Sequence[str | Atom], unset: Sequence[str | Atom],
-             without: Sequence[str]) -> WhatIf | None:
-    if not (set_atoms or unset or without):
-        return None
-    return what_if(problem, set=set_atoms, unset=unset, without=without)
 
 
 def _save_runs(path: str, task: str, scored: Any) -> None:
@@ -184,31 +171,26 @@ def _save_runs(path: str, task: str, scored: Any) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def assess(task: str | None, plan_path: str | None, domain_path: str | None,
            problem_path: str | None, db: str | None, runs: int, seed: int, mode: str,
-           exact: bool, engine: str, posterior_draws: int, set_atoms: tuple[str, ...],
-           unset: tuple[str, ...], without: tuple[str, ...], save_runs: str | None,
-           as_json: bool) -> None:
+           exact: bool, engine: str, posterior_draws: int, pooling: str,
+           set_atoms: tuple[str, ...], unset: tuple[str, ...], without: tuple[str, ...],
+           save_runs: str | None, as_json: bool) -> None:
     """Assess TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file; with --set,
     --unset or --without, as if the starting state were so changed."""
-    from selfassess.domains.model import Call
-    from selfassess.planner import check_plan, plan_script, read_plan
+    from selfassess.planner import read_plan
 
     if (task is None) == (plan_path is None):
         raise click.UsageError("give either a TASK or --plan FILE")
     if save_runs:
         check_writable(save_runs, "the runs")  # before the simulation, not after it
     _, problem = load(domain_path, problem_path, task=task)
-    changed = _changed(problem, set_atoms, unset, without)
+    where = changed(problem, set_atoms, unset, without)
     label = None
     if plan_path is not None:
-        plan = read_plan(plan_path, problem)
-        check_plan(plan, problem)  # a plan for the problem, assessed in the what-if's
-        script = plan_script(plan, changed.problem if changed else problem)
-        parsed = Task(Call(script.name, (), script.pos), script)
-        label = f"plan {plan_path} ({len(plan.steps)} steps)"
+        parsed, label = plan_in(where, read_plan(plan_path, problem))
     else:
         parsed = parse_task(task or "", problem)
-    scored = _assess(problem, parsed, db, runs, seed, mode, exact, engine, posterior_draws,
-                     label, changed)
+    scored = _assess(where, parsed, db, runs, seed, mode, exact, engine, posterior_draws,
+                     pooling, label)
     if save_runs:
         _save_runs(save_runs, scored.assessment.task, scored)
     if as_json:
@@ -228,25 +210,25 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
 @click.option("--json", "as_json", is_flag=True, help="Print the answer and the assessment.")
 def ask(question: str, domain_path: str | None, problem_path: str | None, db: str | None,
         runs: int, seed: int, mode: str, exact: bool, engine: str, posterior_draws: int,
-        set_atoms: tuple[str, ...], unset: tuple[str, ...], without: tuple[str, ...],
-        as_json: bool) -> None:
+        pooling: str, set_atoms: tuple[str, ...], unset: tuple[str, ...],
+        without: tuple[str, ...], as_json: bool) -> None:
     """Answer a QUESTION in the paper's words, e.g.
     "What are your expected performance measures for task fetch a large gear?", or a
     what-if: "What if there were no small gear, how likely am I to fetch the large gear?"."""
+    from selfassess.executive.assessing import ask as answer_question
+
     _, problem = load(domain_path, problem_path)
-    q = parse_question(question, problem)
-    changed = _changed(problem, (*q.set_atoms, *set_atoms), (*q.unset_atoms, *unset),
-                       (*q.without, *without))
-    scored = _assess(problem, q.task, db, runs, seed, mode, exact, engine, posterior_draws,
-                     changed=changed)
-    text = answer(q, scored.assessment)
+    with progress(runs, "simulating", minimum=200 if engine == "reference" else 200_000
+                  ) as step:
+        answered = answer_question(
+            problem, question, set_atoms=set_atoms, unset=unset, without=without,
+            experience=db, runs=runs, seed=seed, mode=cast("Mode", mode), exact=exact,
+            engine=cast("EngineName", engine), posterior_draws=posterior_draws,
+            pooling=cast("Pooling", pooling), progress=step)
     if as_json:
-        emit_json({"schema": "selfassess.answer/1", "question": question, "kind": q.kind,
-                   "task": str(q.task), "answer": text,
-                   "what_if": list(changed.changes) if changed else [],
-                   "assessment": scored.assessment.to_json()})
+        emit_json(answered.to_json())
     else:
-        click.echo(text)
+        click.echo(answered.text)
 
 
 @cli.command(short_help="The paper's FetchIt! report: fetch and assemble assessed.")
@@ -255,7 +237,7 @@ def ask(question: str, domain_path: str | None, problem_path: str | None, db: st
 @sim_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (docs/reference/json.md).")
 def report(domain_path: str | None, problem_path: str | None, db: str | None, runs: int,
-           seed: int, mode: str, exact: bool, engine: str, posterior_draws: int,
+           seed: int, mode: str, exact: bool, engine: str, posterior_draws: int, pooling: str,
            as_json: bool) -> None:
     """The FetchIt! report: assess fetch(robot, largegear, caddy) and assemble(robot, caddy)."""
     from selfassess.cli.render import assessment_text
@@ -264,7 +246,7 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
     results = []
     for text in PAPER_TASKS:
         scored = _assess(problem, parse_task(text, problem), db, runs, seed, mode, exact,
-                         engine, posterior_draws)
+                         engine, posterior_draws, pooling)
         results.append(scored.assessment)
     if as_json:
         emit_json({"schema": "selfassess.report/1",
@@ -470,58 +452,34 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
 
     Interrupted, it resumes where it stopped when run again with the same options.
     """
-    from selfassess.assess.experience.databases import open_store
-    from selfassess.assess.training.protocol import protocol as make_protocol
-    from selfassess.assess.training.protocol import train as run_training
-    from selfassess.assess.training.standin import StandinWorld
-    from selfassess.domains.tasks import parse_task
-    from selfassess.drake_arena.worlds import Worlds
+    from selfassess.executive.training import UnknownPart
+    from selfassess.executive.training import train as run_training
 
-    domain, problem = load(domain_path, problem_path)
     chosen = tuple(p.strip() for p in parts.split(",") if p.strip())
-    for p in chosen:
-        if not domain.is_subtype(problem.objects.get(p, ""), "part"):
-            raise click.BadParameter(f"unknown part '{p}'; parts: {', '.join(KIT)}",
-                                     param_hint="'--parts'")
-    episodes = make_protocol(protocol, fetches=fetches, assembles=assembles,
-                             episode_prefix=f"{protocol}-{backend}-{seed}", parts=chosen)
-    make_world: Any
-    if backend == "drake":
-        from selfassess.drake_arena.world import Arenas
+    with contextlib.ExitStack() as stack:
+        bars: list[Callable[[int], None]] = []
 
-        for task in sorted({ep.task for ep in episodes}):
-            t = parse_task(task, problem)
-            Arenas.check(domain, t.target, t.call.args)  # before anything runs
-        arenas = Arenas(domain)
+        def tick(done: int, total: int) -> None:
+            if not bars:  # the protocol's length is known once it is made
+                # Drake episodes take seconds each: show progress from the first.
+                bars.append(stack.enter_context(progress(
+                    total, "training", enabled=True,
+                    minimum=1 if backend == "drake" else 200)))
+            bars[0](done)
 
-        def make_world(rng: Any, task: Any) -> Any:
-            return arenas.episode(task.target, task.call.args, problem.init, rng).world
-    else:
-        def make_world(rng: Any, _task: Any) -> Any:
-            return StandinWorld(domain, rng)
-    # Drake episodes take seconds each: show progress from the first.
-    with open_store(db, domain=domain_tag(domain)) as store, \
-            progress(len(episodes), "training", enabled=True,
-                     minimum=1 if backend == "drake" else 200) as step:
-        count = [0]
-
-        def tick(_ep: Any, _run: Any) -> None:
-            count[0] += 1
-            step(count[0])
-
-        ran = run_training(problem, episodes, store, make_world, seed=seed,
-                           source=f"{backend}", progress=tick, workers=workers, ray=ray_address,
-                           worlds=Worlds(backend, domain_path and os.path.abspath(domain_path),
-                                         problem_path and os.path.abspath(problem_path)))
-        total = store.count()
+        try:
+            trained = run_training(db, backend=cast("Backend", backend),
+                                   protocol=cast("ProtocolName", protocol), fetches=fetches,
+                                   assembles=assembles, parts=chosen, seed=seed,
+                                   workers=workers, ray=ray_address, domain=domain_path,
+                                   problem=problem_path, progress=tick)
+        except UnknownPart as exc:
+            raise click.BadParameter(exc.message, param_hint="'--parts'") from None
     if as_json:
-        emit_json({"schema": "selfassess.training/1", "backend": backend,
-                   "protocol": protocol, "seed": seed, "database": db,
-                   "episodes": len(episodes), "ran": ran,
-                   "already_recorded": len(episodes) - ran, "observations": total})
+        emit_json(trained.to_json())
         return
-    click.echo(f"ran {ran} episode(s) ({len(episodes) - ran} already recorded); "
-               f"{total} observation(s) in {db}")
+    click.echo(f"ran {trained.ran} episode(s) ({trained.episodes - trained.ran} already "
+               f"recorded); {trained.observations} observation(s) in {db}")
 
 
 # --- domains ----------------------------------------------------------------------------------

@@ -8,6 +8,7 @@ from typing import Any, cast
 
 import click
 
+from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -80,14 +81,15 @@ def excluded(problem: Problem, without: tuple[str, ...]) -> frozenset[str]:
 
 def candidates_for(problem: Problem, db: str | None, k: int, planner: str | PlannerChoice,
                    method: str, optimize: str, timeout: float,
-                   without: frozenset[str] = frozenset(), *, experience: Any = None
-                   ) -> tuple[Any, dict[str, Any], Any]:
+                   without: frozenset[str] = frozenset(), *, experience: Any = None,
+                   pooling: str = "partial") -> tuple[Any, dict[str, Any], Any]:
     """The executive's candidates (:func:`selfassess.executive.candidates.plan_candidates`)
     as the commands use them: its notes on standard error, no plan an error."""
     planned = plan_candidates(problem, k=k, planner=planner, method=cast(Method, method),
                               optimize=cast(Optimize, optimize), timeout=timeout,
                               without=without, experience=experience if experience is not None
-                              else db, notes=lambda n: click.echo(f"selfassess: {n}", err=True))
+                              else db, pooling=cast(Pooling, pooling),
+                              notes=lambda n: click.echo(f"selfassess: {n}", err=True))
     planned.found(problem)
     return planned.candidates, planned.account, planned.experience or experience
 
@@ -103,7 +105,7 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str | Plan
 def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: int,
          planner: str, planner_options: tuple[str, ...], grounder: str, method: str,
          optimize: str, timeout: float, without: tuple[str, ...], out_dir: str | None,
-         as_json: bool) -> None:
+         as_json: bool, pooling: str) -> None:
     """Find k candidate plans for the problem's goal that differ in what the robot does."""
     from selfassess.executive.ranking_report import plans_json
     from selfassess.planner import write_plan
@@ -112,7 +114,7 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     _, problem = load(domain_path, problem_path)
     choice = PlannerChoice(planner, planner_options, cast(Grounder, grounder))
     found, info, _ = candidates_for(problem, db, k, choice, method, optimize, timeout,
-                                    excluded(problem, without))
+                                    excluded(problem, without), pooling=pooling)
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
         for i, (c, cost) in enumerate(zip(found.plans, found.costs, strict=True), start=1):
@@ -166,7 +168,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
          without: tuple[str, ...], by: str,
          deadline: float | None, reward: float, time_cost: float, runs: int, seed: int,
          mode: str, engine: str, do_race: bool, fmt: str, as_json: bool,
-         out: str | None) -> None:
+         out: str | None, pooling: str) -> None:
     """Find k candidate plans, assess each, and rank them: which would the robot choose, and
     why."""
     from selfassess.assess import Mode, load_experience
@@ -182,15 +184,17 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     experience = load_experience(db, problem.domain)  # a missing database: before planning
     choice = PlannerChoice(planner, planner_options, cast(Grounder, grounder))
     found, info, _ = candidates_for(problem, db, k, choice, method, optimize, timeout,
-                                    excluded(problem, without), experience=experience)
+                                    excluded(problem, without), experience=experience,
+                                    pooling=pooling)
     goal = f"the goal of {os.path.basename(problem.path)}"
     if do_race:
         _race(problem, list(found.plans), experience, Options(by, deadline, reward, time_cost),
-              seed, mode, goal, as_json or fmt == "json")
+              seed, mode, goal, as_json or fmt == "json", cast(Pooling, pooling))
         return
     result = do_rank(problem, list(found.plans), experience,
                      opts=Options(by, deadline, reward, time_cost), runs=runs, seed=seed,
-                     mode=cast(Mode, mode), task=goal, planner=info, engine=engine)
+                     mode=cast(Mode, mode), task=goal, planner=info, engine=engine,
+                     pooling=cast(Pooling, pooling))
     fmt = "json" if as_json else fmt
     if fmt == "json":
         text = json_text(to_json(result))
@@ -208,13 +212,13 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
 
 
 def _race(problem: Problem, plans: list[Any], experience: Any, opts: Any, seed: int,
-          mode: str, goal: str, as_json: bool) -> None:
+          mode: str, goal: str, as_json: bool, pooling: Pooling) -> None:
     from selfassess.executive.race import race
 
     if mode != "strict":
         raise click.UsageError("--race pairs rollouts under the strict semantics: drop "
                                "--mode monitor")
-    r = race(problem, plans, experience, opts=opts, seed=seed)
+    r = race(problem, plans, experience, opts=opts, seed=seed, pooling=pooling)
     rows = sorted(r.lanes, key=lambda lane: (lane.dropped_after is not None,
                                              -(lane.dropped_after or 0), -lane.mean))
     if as_json:

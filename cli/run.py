@@ -8,6 +8,7 @@ from typing import cast
 
 import click
 
+from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -85,7 +86,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
         seed: int | None,
         mode: str, no_replay: bool, engine: str, as_json: bool, recover: str,
         replan_below: float | None, max_replans: int, domain_path: str | None,
-        problem_path: str | None) -> None:
+        problem_path: str | None, pooling: str) -> None:
     """The main job: plan, rank, execute the chosen plan in the Drake arena, learn from it,
     and compare what happened with what was expected."""
     if recover == "none" and replan_below is not None:
@@ -94,6 +95,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
                    seed=seed, mode=cast(Mode, mode), replay=not no_replay,
                    engine=cast(Engine, engine), recover=cast(Recover, recover),
                    replan_below=replan_below, max_replans=max_replans, domain=domain_path,
-                   problem=problem_path, progress=Printed(as_json))
+                   problem=problem_path, pooling=cast(Pooling, pooling),
+                   progress=Printed(as_json))
     if as_json:
         emit_json(done.to_json())

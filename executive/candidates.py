@@ -20,6 +20,7 @@ from selfassess.domains.model import Problem
 
 if TYPE_CHECKING:
     from selfassess.assess.experience.loading import Experience
+    from selfassess.assess.model.pooling import Pooling
     from selfassess.planner.candidates import Candidates
 
 Method: TypeAlias = Literal["eliminate", "topk", "diverse"]
@@ -88,12 +89,13 @@ def check_without(problem: Problem, without: Iterable[str]) -> frozenset[str]:
 def plan_candidates(problem: Problem, *, k: int = 5, planner: str | PlannerChoice = "pyperplan",
                     method: Method = "eliminate", optimize: Optimize = "none",
                     timeout: float = 60.0, without: Iterable[str] = (),
-                    experience: Source = None,
+                    experience: Source = None, pooling: Pooling = "partial",
                     notes: Callable[[str], None] | None = None) -> Planned:
     """Up to ``k`` candidate plans for the problem's goal. ``experience`` is read only where
     the costs need it (``optimize``), so planning alone reads none and a database that is
     named and missing does not stop it. What was done differently from the usual (a
-    grounder that failed) is given to ``notes`` and kept in the account's ``notes``."""
+    grounder that failed) is given to ``notes`` and kept in the account's ``notes``;
+    ``pooling`` is how the costs' model is learned."""
     from selfassess.assess.model.learned import LearnedModel
     from selfassess.executive.costs import action_costs
     from selfassess.planner.candidates import candidates
@@ -131,7 +133,7 @@ def plan_candidates(problem: Problem, *, k: int = 5, planner: str | PlannerChoic
         if prepared.lifted is not None:
             raise PlanningError("risk-aware costs (--optimize) belong to ground actions: give "
                                 "a --grounder that grounds the problem")
-        model = LearnedModel(problem.domain, read.statistics, problem.objects)
+        model = LearnedModel(problem.domain, read.statistics, problem.objects, pooling=pooling)
         c = action_costs(prepared, model, optimize)
         costs, unestimated = c.costs, c.unestimated
     found = candidates(problem, spec, prepared, k=k, method=method, timeout=timeout,

@@ -19,6 +19,7 @@ import numpy as np
 
 from selfassess.assess.engines.interpreter import Interpreter, Mode, Node, Run, location
 from selfassess.assess.experience.observation import Observation
+from selfassess.assess.model.pooling import DEFAULT_POOLING, Pooling
 from selfassess.domains.errors import TaskError
 from selfassess.domains.files import finite, write_text
 from selfassess.domains.model import Atom, Call, Domain, Problem, Script
@@ -326,11 +327,13 @@ class Events:
 
     def __init__(self, path: str | None, problem: Problem, parsed: Task, db: str | None, *,
                  mode: str, runs: int, seed: int, alerts: Any,
-                 say: Callable[[str], None] | None = None) -> None:
+                 say: Callable[[str], None] | None = None,
+                 pooling: Pooling = DEFAULT_POOLING) -> None:
         from selfassess.assess import LearnedModel, load_experience, require_estimates
 
         experience = load_experience(db, problem.domain)
-        self.model = LearnedModel(problem.domain, experience.statistics, problem.objects)
+        self.model = LearnedModel(problem.domain, experience.statistics, problem.objects,
+                                  pooling=pooling)
         require_estimates(self.model, parsed.target, experience)
         self.problem, self.parsed = problem, parsed
         self.mode, self.runs, self.seed, self.alerts = mode, runs, seed, alerts
@@ -445,7 +448,7 @@ class ExecuteSpec:
     alert_drop: float
     deadline: float | None
     save_runs: bool
-    pooling: str
+    pooling: Pooling
 
     def episode(self, i: int) -> str:
         """The name of episode ``i``."""
@@ -464,7 +467,7 @@ def recovery_and_events(spec: ExecuteSpec, problem: Problem, parsed: Task,
         cannot = frozenset(a for a in problem.domain.actions if a not in REGISTRY)
     recovery = recovery_of(spec.recover, spec.replan_below, spec.max_replans,
                            Replanner(spec.experience, without=cannot, runs=spec.monitor_runs,
-                                     seed=spec.seed, mode=spec.mode))
+                                     seed=spec.seed, mode=spec.mode, pooling=spec.pooling))
     if events_path is None and spec.replan_below is None:
         return recovery, None
     from selfassess.assess.model.deviation import Thresholds
@@ -474,7 +477,8 @@ def recovery_and_events(spec: ExecuteSpec, problem: Problem, parsed: Task,
                     spec.alert_drop, spec.deadline)
     return recovery, Events(events_path, problem, parsed, spec.experience, mode=spec.mode,
                             runs=spec.monitor_runs, seed=spec.seed, alerts=alerts,
-                            say=say if events_path is not None else None)
+                            say=say if events_path is not None else None,
+                            pooling=spec.pooling)
 
 
 @dataclass(frozen=True)
@@ -489,6 +493,7 @@ class Finished:
     doc: dict[str, Any]
     line: dict[str, Any] | None
     switches: list[str]
+    label: str = ""  # the task's or the plan file's, as the episode's lines name it
 
 
 def episode(spec: ExecuteSpec, parsed: Task, runner: Episodes, events: Events | None,
@@ -530,7 +535,8 @@ def episode(spec: ExecuteSpec, parsed: Task, runner: Episodes, events: Events | 
                          spec.db, replay_path, notes)
     doc["episode"] = episode
     doc["switches"] = [sw.to_json() for sw in runner.switches]
-    return Finished(i, run, seen, doc, line, [f"  {sw.line()}" for sw in runner.switches])
+    return Finished(i, run, seen, doc, line, [f"  {sw.line()}" for sw in runner.switches],
+                    spec.label)
 
 
 @dataclass(frozen=True)
@@ -545,9 +551,7 @@ class Worker:
 
 
 def init_worker(spec: ExecuteSpec) -> Worker:
-    from selfassess.assess.model.pooling import use_pooling
-
-    use_pooling(spec.pooling)  # type: ignore[arg-type]
+    """A worker's runner and re-assessment, built once from the spec."""
     _, problem = load(spec.domain_path, spec.problem_path)
     parsed = task_of(spec.task, spec.plan, problem)
     recovery, events = recovery_and_events(spec, problem, parsed, None)

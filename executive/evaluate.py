@@ -22,6 +22,7 @@ import numpy as np
 
 from selfassess.assess.experience.observation import Observation
 from selfassess.assess.experience.sqlite import ExperienceStore
+from selfassess.assess.model.pooling import DEFAULT_POOLING, Pooling
 from selfassess.domains.files import write_lines
 from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Domain, Problem
@@ -63,6 +64,7 @@ class ExpectedSide:
     db: str
     posterior_draws: int
     engine: str
+    pooling: Pooling = DEFAULT_POOLING
 
 
 def _write_expected(out_dir: str, expected: list[Any]) -> None:
@@ -185,8 +187,8 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
     os.makedirs(out_dir, exist_ok=True)
     scored = assess(problem, parsed.target, parsed.call.args, experience,
                     runs=side.simulations, seed=seed, mode=mode,  # type: ignore[arg-type]
-                    engine=side.engine,
-                    posterior_draws=side.posterior_draws)
+                    engine=side.engine, posterior_draws=side.posterior_draws,
+                    pooling=side.pooling)
     expected = scored.simulation.records(label)
     _write_expected(out_dir, expected)
     spec = EpisodeSpec(os.path.abspath(domain.domain_path), os.path.abspath(problem.path),
@@ -214,3 +216,43 @@ def evaluate_task(domain: Domain, problem: Problem, parsed: Task, label: str, *,
     return result, where
 
 
+
+
+def evaluate(task: str | None = None, *, out_dir: str | os.PathLike[str],
+             plan: str | os.PathLike[str] | None = None, runs: int = 15,
+             simulations: int = 10_000, seed: int = 0, mode: str = "strict",
+             experience: str | os.PathLike[str] = "arena", posterior_draws: int = 100,
+             engine: str = "vector", pooling: Pooling = DEFAULT_POOLING, workers: int = 1,
+             ray: str | None = None, domain: str | os.PathLike[str] | None = None,
+             problem: str | os.PathLike[str] | None = None, say: Say = None
+             ) -> Evaluation:
+    """Simulate ``task`` (or the ``plan`` file) from ``experience`` (``simulations`` runs),
+    execute it ``runs`` times in the Drake arena, and compare the two as the paper's
+    Tables III and IV do, into ``out_dir`` (resuming what an earlier call there stored):
+    an :class:`Evaluation` (``selfassess.evaluation/1``, with the figures and
+    ``report.html`` it wrote); ``say`` hears each actual run end."""
+    plan_path = os.fspath(plan) if plan is not None else None
+    the_domain, the_problem = load(os.fspath(domain) if domain is not None else None,
+                                   os.fspath(problem) if problem is not None else None,
+                                   task=None if plan_path else task)
+    parsed = task_of(None if plan_path else task, plan_path, the_problem)
+    label = f"plan {plan_path}" if plan_path else str(parsed)
+    side = ExpectedSide(simulations, os.fspath(experience), posterior_draws, engine, pooling)
+    result, sources = evaluate_task(the_domain, the_problem, parsed, label, runs=runs,
+                                    seed=seed, mode=mode, out_dir=os.fspath(out_dir),
+                                    side=side, say=say, workers=workers, ray=ray,
+                                    task=None if plan_path else task, plan=plan_path)
+    return Evaluation(result, sources)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """A task's evaluation: ``result`` (``selfassess.evaluation/1``: the expected and the
+    actual side, their comparison, the files written) and where its two sides came from."""
+
+    result: dict[str, Any]
+    sources: str
+
+    def to_json(self) -> dict[str, Any]:
+        """``selfassess.evaluation/1`` (docs/reference/json.md)."""
+        return self.result

@@ -14,6 +14,7 @@ It reads a runs file written by ``selfassess execute --save-runs`` (one run a li
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
@@ -21,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 from selfassess.assess.engines.interpreter import RunRecord
 from selfassess.assess.experience.observation import json_lines, observation_from_json
 from selfassess.assess.model.deviation import StepScore, Thresholds, first_deviation, score_steps
+from selfassess.assess.model.pooling import DEFAULT_POOLING, Pooling
 from selfassess.assess.reports.compare import read_runs
 from selfassess.domains.errors import ExperienceError, Position, TaskError
 from selfassess.domains.model import Call, Domain, Problem
@@ -153,8 +155,8 @@ def _task(run: Executed, problem: Problem) -> Task:
 
 def explain_run(run: Executed, domain: Domain, experience: Experience, *,
                 problem_path: str | None, read: Callable[[str], Problem],
-                thresholds: Thresholds, runs: int, seed: int, engine: str
-                ) -> tuple[dict[str, Any], list[StepScore]]:
+                thresholds: Thresholds, runs: int, seed: int, engine: str,
+                pooling: Pooling = DEFAULT_POOLING) -> tuple[dict[str, Any], list[StepScore]]:
     """The explanation of one executed run, as its JSON ``runs`` entry (docs/reference/json.md), and
     the scores of its steps. ``read`` reads a problem file of the domain."""
     from selfassess.assess import MODES, assess
@@ -167,7 +169,7 @@ def explain_run(run: Executed, domain: Domain, experience: Experience, *,
     observed = [observation_from_json(o, domain, run.pos) for o in run.observations]
     before = tuple(o for o in experience.observations
                    if run.episode is None or o.episode != run.episode)
-    model = LearnedModel(domain, before, problem.objects)
+    model = LearnedModel(domain, before, problem.objects, pooling=pooling)
     scores = score_steps(model, observed, thresholds)
     first = first_deviation(scores)
     scored = assess(problem, task.target, task.call.args,
@@ -245,3 +247,68 @@ def _foresight(d: dict[str, Any]) -> str:
                                               if e["most_likely_failure"] else ""))
     return (f"the failure was foreseen: ranked {e['rank']} of the {e['failure_locations']} "
             f"failure locations of {among}, probability {e['probability']:.3f}")
+
+
+class NoSuchRun(TaskError):
+    """A run number past the end of the runs file."""
+
+
+@dataclass(frozen=True)
+class Explanations:
+    """The explanations of the runs of a runs file (or a report): each run's JSON entry and
+    the scores of its steps, with the thresholds they were judged by."""
+
+    source: str
+    thresholds: Thresholds
+    runs: list[tuple[dict[str, Any], list[StepScore]]]
+    first: int = 1  # the number of the first run explained
+
+    def to_json(self) -> dict[str, Any]:
+        """``selfassess.explain/1`` (docs/reference/json.md)."""
+        return {"schema": SCHEMA, "source": self.source,
+                "thresholds": {"surprise": self.thresholds.surprise,
+                               "duration_percentile": self.thresholds.duration_percentile},
+                "runs": [d for d, _ in self.runs]}
+
+    def text(self) -> str:
+        """Every run's explanation as text, a blank line between two."""
+        return "\n\n".join("\n".join(explanation_text(d, s, self.thresholds, self.first + i))
+                           for i, (d, s) in enumerate(self.runs))
+
+
+def explain(runs_file: str | os.PathLike[str], *, run: int | None = None,
+            domain: str | os.PathLike[str] | None = None,
+            problem: str | os.PathLike[str] | None = None,
+            experience: str | os.PathLike[str] | None = None, surprise: float = 0.01,
+            duration_percentile: float = 99.0, runs: int = 1000, seed: int = 0,
+            engine: str = "vector", pooling: Pooling = DEFAULT_POOLING) -> Explanations:
+    """Explain the executed runs of ``runs_file`` (``execute --save-runs``, or ``run``'s
+    report.json; ``run``: only that one, numbered from 1): each step's probability and
+    duration percentile under the model learned from ``experience`` as it was before the
+    run, the first step that deviated (an outcome under ``surprise``, a duration past the
+    ``duration_percentile``-th percentile), and whether the failure was foreseen in
+    ``runs`` simulated runs from where the run started."""
+    import functools
+
+    from selfassess.assess import load_experience
+    from selfassess.domains import bundled_domain_dir, load_domain, load_problem
+
+    path = os.fspath(runs_file)
+    the_domain = load_domain(os.fspath(domain) if domain is not None
+                             else bundled_domain_dir())
+    executed = read_executed(path)
+    if run is not None:
+        if run > len(executed):
+            raise NoSuchRun(f"the file holds {len(executed)} run(s), not {run}")
+        executed = [executed[run - 1]]
+    thresholds = Thresholds(surprise, duration_percentile)
+    learned_from = load_experience(os.fspath(experience) if experience is not None else None,
+                                   the_domain)
+    # Runs share a problem: read each file once.
+    read = functools.cache(functools.partial(load_problem, the_domain))
+    explained = [explain_run(r, the_domain, learned_from,
+                             problem_path=os.fspath(problem) if problem is not None else None,
+                             read=read, thresholds=thresholds, runs=runs, seed=seed,
+                             engine=engine, pooling=pooling)
+                 for r in executed]
+    return Explanations(os.path.abspath(path), thresholds, explained, run or 1)

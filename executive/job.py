@@ -43,6 +43,7 @@ from selfassess.executive.loading import load
 
 if TYPE_CHECKING:
     from selfassess.assess.engines.interpreter import Run
+    from selfassess.assess.model.pooling import Pooling
     from selfassess.executive.rank import Ranking
 
 Mode: TypeAlias = Literal["strict", "monitor"]
@@ -163,7 +164,7 @@ def run_job(*, out_dir: str = "selfassess-run", db: str | os.PathLike[str] | Non
             replan_below: float | None = None, max_replans: int = 3,
             domain: str | os.PathLike[str] | None = None,
             problem: str | os.PathLike[str] | None = None,
-            progress: Progress | None = None) -> RunReport:
+            pooling: Pooling = "partial", progress: Progress | None = None) -> RunReport:
     """The main job: ``k`` candidate plans for the problem's goal with only the actions the
     Drake arena can execute, ranked ``by`` from the experience in ``db`` (``runs``
     Monte-Carlo runs each), the chosen plan executed in the arena with every observation
@@ -174,7 +175,7 @@ def run_job(*, out_dir: str = "selfassess-run", db: str | os.PathLike[str] | Non
     files go to ``out_dir``/EPISODE/ (``ranking.html``, ``plan.plan``, ``replay.html``,
     ``events.jsonl``, ``run.html``, ``report.json``); ``progress`` hears each step.
     ``domain`` and ``problem`` are files (the bundled FetchIt! domain and its problem by
-    default)."""
+    default); ``pooling`` is how every model of the run is learned."""
     from selfassess.assess.experience.loading import EMBEDDED, default_db_path
     from selfassess.drake_arena.executors import check_registry
 
@@ -193,7 +194,7 @@ def run_job(*, out_dir: str = "selfassess-run", db: str | os.PathLike[str] | Non
     job = _Job(the_domain, the_problem, path, out_dir, k=k, planner=planner, by=by, runs=runs,
                seed=secrets.randbelow(2**31) if seed is None else seed, drawn=seed is None,
                mode=mode, replay=replay, engine=engine,
-               recovery=(recover, replan_below, max_replans),
+               recovery=(recover, replan_below, max_replans), pooling=pooling,
                say=progress or Progress())
     # OUT is this run's until it ends: two runs into one --out at once could claim one
     # episode twice (a repeated seed) before either has recorded it.
@@ -221,6 +222,7 @@ class _Job:
     replay: bool
     engine: Engine
     recovery: tuple[str, float | None, int]
+    pooling: Pooling
     say: Progress
 
     def run(self, store: Any, seeded: int) -> RunReport:
@@ -288,7 +290,7 @@ class _Job:
             ranking = rank(self.problem, list(found.plans), experience,
                            opts=Options(self.by), runs=self.runs, seed=self.seed,
                            mode=self.mode, task=self.goal, planner=info, progress=step,
-                           engine=self.engine)
+                           engine=self.engine, pooling=self.pooling)
         return ranking, len(experience.observations)
 
     def _write_ranking(self, ranking: Ranking, run_dir: str) -> None:
@@ -326,14 +328,16 @@ class _Job:
         # Replans plan as step 1 did, and rank from the experience as it grows.
         recovery = recovery_of(recover, below, most,
                                Replanner(self.path, self.planner, self.k, self.cannot,
-                                         self.runs, self.seed, self.mode))
+                                         self.runs, self.seed, self.mode,
+                                         pooling=self.pooling))
         runner = Episodes(self.domain, self.problem, parsed, backend="drake", mode=self.mode,
                           tag="train", replay=Replay() if self.replay else None,
                           recovery=recovery)
         # After every action, the rest of the plan re-assessed from where the robot is.
         events_path = os.path.join(run_dir, "events.jsonl")
         events = Events(events_path, self.problem, parsed, self.path, mode=self.mode,
-                        runs=self.runs, seed=self.seed, alerts=Alerts())
+                        runs=self.runs, seed=self.seed, alerts=Alerts(),
+                        pooling=self.pooling)
         ex = _Executed(parsed, plan_path, replay_path, events_path, runner)
         ex.execute(self.seed, episode, store if recording else None, events, say,
                    len(chosen.candidate.steps))
@@ -352,7 +356,7 @@ class _Job:
         after = load_experience(self.path, self.domain)
         again = assess(self.problem, ex.parsed.target, (), after, runs=self.runs,
                        seed=self.seed, mode=self.mode, label=f"plan {chosen.number}",
-                       engine=self.engine,
+                       engine=self.engine, pooling=self.pooling,
                        common_random_numbers=True)  # as the ranking drew: only learning differs
         p0 = chosen.scored.assessment.success_probability
         p1 = again.assessment.success_probability

@@ -35,6 +35,7 @@ from scipy.stats import norm
 from selfassess.assess.engines.interpreter import Mode
 from selfassess.assess.engines.vector import VectorEngine
 from selfassess.assess.experience.loading import Experience
+from selfassess.assess.model.pooling import DEFAULT_POOLING, Pooling
 from selfassess.assess.model.warm import keep, learned
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Problem
@@ -79,13 +80,13 @@ class Race:
 
 def race(problem: Problem, plans: list[Candidate], experience: Experience, *, opts: Options,
          seed: int = 0, mode: Mode = "strict", batch: int = 2000, max_rounds: int = 50,
-         alpha: float = ALPHA) -> Race:
+         alpha: float = ALPHA, pooling: Pooling = DEFAULT_POOLING) -> Race:
     """Race the candidate plans on ``opts.by`` (see the module docstring)."""
     if opts.by not in CRITERIA:
         raise PlanningError(f"unknown criterion '{opts.by}'; valid: {', '.join(CRITERIA)}")
     if len(plans) < 1:
         raise PlanningError("no candidate plans to race")
-    model = learned(problem.domain, experience, problem.objects)  # warm from the cache
+    model = learned(problem.domain, experience, problem.objects, pooling)  # warm, cached
     lanes = [Lane(i, c) for i, c in enumerate(plans, start=1)]
     engines = [VectorEngine(model, plan_script(to_plan(c.steps, f"candidate {i}"), problem),
                             (), problem.init, mode, common_random_numbers=True)

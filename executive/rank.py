@@ -20,6 +20,7 @@ import numpy as np
 from selfassess.assess import Scored, assess
 from selfassess.assess.engines.interpreter import Mode
 from selfassess.assess.experience.loading import Experience
+from selfassess.assess.model.pooling import DEFAULT_POOLING, Pooling
 from selfassess.assess.model.warm import keep, learned
 from selfassess.assess.reports.intervals import Z95, wilson
 from selfassess.domains.errors import PlanningError
@@ -94,7 +95,8 @@ def _score(scored: Scored, opts: Options) -> tuple[float, tuple[float, float]]:
 
 def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, opts: Options,
          runs: int, seed: int, mode: Mode, task: str, planner: dict[str, Any],
-         progress: Callable[[int], None] | None = None, engine: str = "vector") -> Ranking:
+         progress: Callable[[int], None] | None = None, engine: str = "vector",
+         pooling: Pooling = DEFAULT_POOLING) -> Ranking:
     """Assess every candidate and rank them on ``opts.by``; ``progress(i)`` is called as the
     i-th plan's assessment is done."""
     if opts.by not in CRITERIA:
@@ -103,7 +105,7 @@ def rank(problem: Problem, plans: list[Candidate], experience: Experience, *, op
         raise PlanningError("ranking by deadline needs --deadline SECONDS")
     if not plans:
         raise PlanningError("no candidate plans to rank")
-    model = learned(problem.domain, experience, problem.objects)  # warm from the cache
+    model = learned(problem.domain, experience, problem.objects, pooling)  # warm, cached
     scored = []
     for i, cand in enumerate(plans, start=1):
         script = plan_script(to_plan(cand.steps, f"candidate {i}"), problem)

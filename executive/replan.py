@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
+from selfassess.assess.model.pooling import DEFAULT_POOLING, Pooling
 from selfassess.domains.errors import PlanningError
 from selfassess.domains.model import Atom, Problem
 
@@ -52,6 +53,7 @@ class Replanner:
     seed: int = 0
     mode: str = "strict"
     timeout: float = 60.0
+    pooling: Pooling = DEFAULT_POOLING
 
 
 @dataclass(frozen=True)
@@ -84,7 +86,7 @@ def best_from(problem: Problem, state: frozenset[Atom], how: Replanner, *,
     found = planned.candidates
     ranking = rank(here, list(found.plans), experience, opts=Options("success"),
                    runs=how.runs, seed=how.seed, mode=_mode(how.mode), task=label,
-                   planner=planned.account)
+                   planner=planned.account, pooling=how.pooling)
     best = ranking.entries[0]
     return Choice("found", tuple(best.candidate.steps),
                   best.scored.assessment.success_probability, len(found.plans))

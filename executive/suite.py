@@ -48,12 +48,10 @@ def _prepare(domain: Domain, suite: Suite) -> list[Prepared]:
 
 def _settings(entry: Entry, runs: int, side: ExpectedSide) -> dict[str, Any]:
     """What an entry's evaluation depends on: a stored one with other settings runs again."""
-    from selfassess.assess.model.pooling import default_pooling
-
     return {"task": entry.label, "problem": entry.problem, "runs": runs, "seed": entry.seed,
             "mode": entry.mode, "simulations": side.simulations, "db": side.db,
             "posterior": side.posterior_draws, "engine": side.engine,
-            "pooling": default_pooling()}
+            "pooling": side.pooling}
 
 
 def _stored(path: str, settings: dict[str, Any]) -> dict[str, Any] | None:

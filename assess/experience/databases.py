@@ -1,7 +1,10 @@
-"""Opening the store a name gives: a PostgreSQL server's database for a ``postgresql://`` URL, else
-an SQLite file."""
+"""Opening the store a name gives: a PostgreSQL server's database for a ``postgresql://``
+URL, else an SQLite file. The one ``open_store`` of the package: the commands, the executive
+and the public API (``selfassess.open_store``) all call it."""
 
 from __future__ import annotations
+
+import os
 
 from selfassess.assess.experience.rows import URL_SCHEMES, is_url, redact
 from selfassess.assess.experience.store import Store
@@ -9,11 +12,13 @@ from selfassess.domains.errors import ExperienceError, Position
 from selfassess.domains.identity import DomainTag
 
 
-def open_store(db: str, *, create: bool = True, domain: DomainTag | None = None) -> Store:
+def open_store(db: str | os.PathLike[str], *, create: bool = True,
+               domain: DomainTag | None = None) -> Store:
     """The store ``db`` names: ``postgresql://USER@HOST:PORT/DB`` a PostgreSQL server's
-    database, anything else an SQLite file. ``create``: make it (its tables) when it has
-    none, else an error; ``domain``: the domain recorded observations get when they name
-    none."""
+    database (docs/guides/scale.md), anything else an SQLite file; use it as a context
+    manager. ``create``: make it (its tables) when it has none, else an error; ``domain``:
+    the domain recorded observations get when they name none."""
+    db = os.fspath(db)
     if is_url(db):
         scheme = db.split("://", 1)[0]
         if scheme.lower() not in URL_SCHEMES:

@@ -33,11 +33,11 @@ from selfassess.assess.model.durations import (
 )
 from selfassess.assess.model.outcomes import classify, outcome_label
 from selfassess.assess.model.pooling import (
+    DEFAULT_POOLING,
     POOLINGS,
     Borrow,
     Pooling,
     beta_binomial_kappa,
-    default_pooling,
     dirichlet_multinomial_lambda,
     duration_kappa,
     mixture,
@@ -104,8 +104,7 @@ class LearnedModel:
     """
 
     def __init__(self, domain: Domain, observations: Iterable[Observation] | Statistics,
-                 objects: Mapping[str, str], pooling: Pooling | None = None) -> None:
-        pooling = pooling or default_pooling()
+                 objects: Mapping[str, str], pooling: Pooling = DEFAULT_POOLING) -> None:
         if pooling not in POOLINGS:
             raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, not {pooling!r}")
         self.domain = domain

@@ -35,22 +35,10 @@ if TYPE_CHECKING:  # imported where used: the commands read --pooling before any
 Pooling = Literal["partial", "none"]
 POOLINGS: tuple[Pooling, ...] = ("partial", "none")
 
-_POOLING: list[Pooling] = ["partial"]
+# The pooling a learned model uses when none is given; every call that builds one takes a
+# ``pooling`` parameter (the commands' --pooling), never a setting held by the process.
+DEFAULT_POOLING: Pooling = "partial"
 
-
-def default_pooling() -> Pooling:
-    """The pooling a learned model uses when none is given: ``"partial"``, or what a
-    command's ``--pooling`` set for the command's duration (:func:`use_pooling`)."""
-    return _POOLING[0]
-
-
-def use_pooling(pooling: Pooling) -> Pooling:
-    """Make ``pooling`` the default of models built from now on; returns the previous one
-    (the commands restore it when they finish)."""
-    if pooling not in POOLINGS:
-        raise ValueError(f"pooling must be one of {', '.join(POOLINGS)}, not {pooling!r}")
-    previous, _POOLING[0] = _POOLING[0], pooling
-    return previous
 
 KAPPA_MAX = 1e6
 

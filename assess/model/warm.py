@@ -20,7 +20,7 @@ from collections.abc import Mapping
 
 from selfassess.assess.experience.loading import Experience
 from selfassess.assess.model.learned import LearnedModel
-from selfassess.assess.model.pooling import default_pooling
+from selfassess.assess.model.pooling import DEFAULT_POOLING, Pooling
 from selfassess.domains import cache
 from selfassess.domains.model import Deferred, Domain
 
@@ -28,27 +28,28 @@ from selfassess.domains.model import Deferred, Domain
 _kept: weakref.WeakKeyDictionary[LearnedModel, tuple[str, int]] = weakref.WeakKeyDictionary()
 
 
-def _key(domain: Domain, experience: Experience, objects: Mapping[str, str]) -> str | None:
+def _key(domain: Domain, experience: Experience, objects: Mapping[str, str],
+         pooling: Pooling) -> str | None:
     source = domain.up_reading.source if isinstance(domain.up_reading, Deferred) else None
     domain_key = getattr(source, "key", None)
     if experience.digest is None or domain_key is None:
         return None
     return cache.key("model", cache.code_digest("selfassess.assess", "selfassess.domains",
                                                 "numpy", "scipy"),
-                     domain_key, experience.digest, sorted(objects.items()), default_pooling())
+                     domain_key, experience.digest, sorted(objects.items()), pooling)
 
 
-def learned(domain: Domain, experience: Experience, objects: Mapping[str, str]
-            ) -> LearnedModel:
-    """The model learned from ``experience`` for ``domain`` and ``objects`` under the
-    pooling in force: from the cache when it holds one, else learned now."""
-    k = _key(domain, experience, objects)
+def learned(domain: Domain, experience: Experience, objects: Mapping[str, str],
+            pooling: Pooling = DEFAULT_POOLING) -> LearnedModel:
+    """The model learned from ``experience`` for ``domain`` and ``objects`` under
+    ``pooling``: from the cache when it holds one, else learned now."""
+    k = _key(domain, experience, objects, pooling)
     hit = cache.load("model", k) if k is not None else None
     if isinstance(hit, LearnedModel):
         hit.domain = domain
         model = hit
     else:
-        model = LearnedModel(domain, experience.statistics, objects)
+        model = LearnedModel(domain, experience.statistics, objects, pooling=pooling)
     if k is not None:
         _kept[model] = (k, model.estimates() if hit is not None else -1)
     return model
