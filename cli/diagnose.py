@@ -6,10 +6,10 @@ from typing import TYPE_CHECKING
 
 import click
 
-from selfassess.cli.common import db_option, domain_options, emit_json, load
+from selfassess.cli.common import db_option, domain_options, emit_json
 
 if TYPE_CHECKING:
-    from selfassess.assess.model.diagnose import SplitTest
+    from selfassess.executive.experience import SplitTest
 
 
 @click.command("diagnose", short_help="Find what splits outcomes beyond chance.")
@@ -37,15 +37,13 @@ def diagnose(db: str | None, domain_path: str | None, problem_path: str | None,
     """Atoms of the before-state outside Π, plan or script contexts, and drift over time that
     split an action's outcomes beyond chance (Fisher's exact test, Benjamini–Hochberg),
     each with a suggested split of Π (docs/guides/experience.md, "Diagnose")."""
-    from selfassess.assess.experience.loading import load_experience
-    from selfassess.assess.model.diagnose import diagnose as run_diagnosis
-    from selfassess.assess.model.diagnose import to_json
+    from selfassess.executive.experience import diagnose_experience, diagnosis_json
 
-    domain, problem = load(domain_path, problem_path)
-    exp = load_experience(db, domain, tag=None if all_tags else tag)
-    result = run_diagnosis(domain, exp, problem.objects, alpha=alpha, min_count=min_count)
+    result, recorded_for = diagnose_experience(db, domain=domain_path, problem=problem_path,
+                                               alpha=alpha, min_count=min_count,
+                                               tag=None if all_tags else tag)
     if as_json:
-        emit_json(to_json(result, exp.domain.to_json() if exp.domain else None, top=top))
+        emit_json(diagnosis_json(result, recorded_for, top=top))
         return
     click.echo(f"Experience  {result.experience}")
     click.echo(f"Keys        {result.keys} with at least {min_count} observations, "

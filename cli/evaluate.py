@@ -8,7 +8,6 @@ from typing import cast
 
 import click
 
-from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -21,6 +20,7 @@ from selfassess.cli.common import (
 )
 from selfassess.executive.evaluate import ExpectedSide
 from selfassess.executive.evaluate import evaluate as evaluate_one
+from selfassess.executive.options import Pooling
 
 
 @click.command(short_help="Simulate a task, execute it in the arena, compare the two.")
@@ -69,7 +69,7 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
              domain_path: str | None, problem_path: str | None, pooling: str) -> None:
     """Simulate TASK from experience and execute it in the Drake arena; compare the two as
     the paper's Tables III and IV do. With --suite, every task of a calibration suite."""
-    from selfassess.cli.render import comparison_text
+    from selfassess.executive.text import comparison_text
 
     side = ExpectedSide(simulations, db, posterior_draws, engine, cast(Pooling, pooling))
     if suite_name is not None:

@@ -8,11 +8,7 @@ from __future__ import annotations
 from typing import Any, cast
 
 import click
-import numpy as np
 
-from selfassess.assess.engines.interpreter import Mode, Run, location
-from selfassess.assess.experience.loading import EMBEDDED
-from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -24,10 +20,11 @@ from selfassess.cli.common import (
 )
 from selfassess.domains.model import Problem
 from selfassess.domains.tasks import Task
-from selfassess.executive.episodes import BACKENDS, Finished, trace_lines
-from selfassess.executive.execution import Backend, Recover
+from selfassess.executive.episodes import BACKENDS, Finished
 from selfassess.executive.execution import execute as run_episodes
 from selfassess.executive.loading import task_of
+from selfassess.executive.options import EMBEDDED_NAMES, Backend, Mode, Pooling, Recover
+from selfassess.executive.text import episode_lines, episodes_line
 
 
 def task_or_plan(task: str | None, plan_path: str | None, problem: Problem) -> Task:
@@ -158,13 +155,13 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     if events_path == "-" and as_json:
         raise click.UsageError("--events - and --json both write to standard output: give "
                                "--events FILE")
-    if db in EMBEDDED:
+    if db in EMBEDDED_NAMES:
         raise click.BadParameter(f"the embedded experience '{db}' is read-only: give a file "
                                  "to record into", param_hint="'--db'")
 
     def shown(done: Finished) -> None:
         if not as_json:
-            _print_episode(done.doc, done.run, done.label, backend, done.index, episodes, tag)
+            click.echo("\n".join(episode_lines(done, backend, episodes, tag)))
 
     done = run_episodes(task if not plan_path else None, plan=plan_path, backend=cast(
         Backend, backend), seed=seed, episodes=episodes, workers=workers, ray=ray_address,
@@ -179,39 +176,4 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     if as_json:
         emit_json(done.to_json())
     elif episodes > 1:
-        from selfassess.assess.reports.intervals import wilson
-
-        wins = done.successes
-        lo, hi = wilson(wins, episodes)
-        durations = np.array([d["duration"] for d in done.docs])
-        click.echo(f"{wins} of {episodes} succeeded: {wins / episodes:.2f} (95% between "
-                   f"{lo:.2f} and {hi:.2f}); {durations.mean():.1f} ± {durations.std():.1f} s")
-
-
-def _print_episode(doc: dict[str, Any], run: Run, label: str, backend: str, i: int, n: int,
-                   tag: str) -> None:
-    where = "the Drake arena" if backend == "drake" else "the stand-in model"
-    if n > 1:
-        verdict = "success" if run.success else f"failure at {doc['stop']}"
-        click.echo(f"episode {i + 1}/{n}: {verdict}, {run.duration:.1f} s "
-                   f"({doc['wall_seconds']:.1f} s wall)")
-        return
-    click.echo(f"executed {label} in {where} (seed {doc['seed']}, {doc['mode']})")
-    verdict = "success" if run.success else f"failure at {location(run.stop)}: {run.reason}"
-    wall = doc["wall_seconds"]
-    speed = f", {run.duration / wall:.1f}x real time" if wall > 0 else ""
-    click.echo(f"  {verdict}")
-    click.echo(f"  {run.duration:.1f} s simulated in {wall:.1f} s{speed}")
-    if run.root and run.root != run.stop:
-        click.echo(f"  root cause: {location(run.root)}")
-    for line in trace_lines(run.trace):
-        click.echo(f"  {line}")
-    for note in doc["skill_errors"]:
-        click.echo(f"  note: at {note['location']}: {note['message']}")
-    if doc["recorded_into"]:
-        click.echo(f"  recorded {len(doc['observations'])} observation(s) into "
-                   f"{doc['recorded_into']} (episode {doc['episode']}, tag {tag})")
-    else:
-        click.echo("  not recorded: give --db FILE to keep these observations")
-    if doc["replay"]:
-        click.echo(f"  replay: {doc['replay']}")
+        click.echo(episodes_line(done.docs))

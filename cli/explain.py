@@ -7,7 +7,6 @@ from typing import cast
 
 import click
 
-from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -19,6 +18,7 @@ from selfassess.cli.common import (
 )
 from selfassess.executive.explain import NoSuchRun
 from selfassess.executive.explain import explain as explain_runs
+from selfassess.executive.options import Pooling
 
 
 @click.command(short_help="Explain an executed run, step by step.")

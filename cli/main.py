@@ -9,14 +9,12 @@ from __future__ import annotations
 import contextlib
 import importlib
 import json
-import os
 import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
 
 import click
 
-from selfassess.assess.kit import KIT
 from selfassess.cli.common import (
     SEED,
     db_option,
@@ -35,12 +33,11 @@ from selfassess.domains.model import Problem
 from selfassess.domains.tasks import Task, parse_task
 from selfassess.domains.whatif import WhatIf
 from selfassess.executive.assessing import changed, plan_in
+from selfassess.executive.options import KIT
 
 if TYPE_CHECKING:
-    from selfassess.assess.engines.interpreter import Mode
-    from selfassess.assess.model.pooling import Pooling
-    from selfassess.assess.registry import EngineName
-    from selfassess.executive.training import Backend, ProtocolName
+    from selfassess.executive.options import Backend, EngineName, Mode, Pooling
+    from selfassess.executive.training import ProtocolName
 
 PAPER_TASKS = ("fetch(robot, largegear, caddy)", "assemble(robot, caddy)")
 
@@ -106,9 +103,9 @@ def cli() -> None:
     Before it acts, the robot answers from its own experience: how likely am I to succeed,
     where will I most likely fail and why, and how long will it take.
     """
-    from selfassess.assess import notices
+    from selfassess.executive.options import on_notice
 
-    notices.hook = _notice
+    on_notice(_notice)
 
 
 def _notice(message: str) -> None:
@@ -176,7 +173,7 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
            save_runs: str | None, as_json: bool) -> None:
     """Assess TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file; with --set,
     --unset or --without, as if the starting state were so changed."""
-    from selfassess.planner import read_plan
+    from selfassess.executive.loading import read_plan_file
 
     if (task is None) == (plan_path is None):
         raise click.UsageError("give either a TASK or --plan FILE")
@@ -186,7 +183,7 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
     where = changed(problem, set_atoms, unset, without)
     label = None
     if plan_path is not None:
-        parsed, label = plan_in(where, read_plan(plan_path, problem))
+        parsed, label = plan_in(where, read_plan_file(plan_path, problem))
     else:
         parsed = parse_task(task or "", problem)
     scored = _assess(where, parsed, db, runs, seed, mode, exact, engine, posterior_draws,
@@ -196,7 +193,7 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
     if as_json:
         emit_json(scored.assessment.to_json())
     else:
-        from selfassess.cli.render import assessment_text
+        from selfassess.executive.text import assessment_text
 
         click.echo(assessment_text(scored.assessment))
 
@@ -240,7 +237,7 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
            seed: int, mode: str, exact: bool, engine: str, posterior_draws: int, pooling: str,
            as_json: bool) -> None:
     """The FetchIt! report: assess fetch(robot, largegear, caddy) and assemble(robot, caddy)."""
-    from selfassess.cli.render import assessment_text
+    from selfassess.executive.text import assessment_text
 
     _, problem = load(domain_path, problem_path)
     results = []
@@ -266,18 +263,10 @@ def report(domain_path: str | None, problem_path: str | None, db: str | None, ru
 def compare(expected: str, actual: str, as_json: bool, report_dir: str | None) -> None:
     """Compare EXPECTED (simulated) with ACTUAL (executed) runs of one task, as runs files
     written by 'assess --save-runs' or by a robot."""
-    from selfassess.assess.reports.compare import compare as do_compare
-    from selfassess.assess.reports.compare import read_runs
-    from selfassess.cli.render import comparison_text
+    from selfassess.executive.experience import compare_files
+    from selfassess.executive.text import comparison_text
 
-    exp, act = read_runs(expected), read_runs(actual)
-    result = do_compare(exp, act)
-    task = exp[0].task or act[0].task
-    if report_dir:
-        from selfassess.assess.reports.figures import write_report
-
-        result["files"] = write_report(result, exp, act, task, report_dir,
-                                       f"expected runs {expected}; actual runs {actual}")
+    result, task = compare_files(expected, actual, report_dir=report_dir)
     if as_json:
         emit_json(result)
     else:
@@ -293,14 +282,6 @@ def experience() -> None:
     """Import, export, summarise and diagnose the robot's experience."""
 
 
-def _store_path(db: str | None) -> str:
-    from selfassess.assess.experience.loading import EMBEDDED, default_db_path
-
-    if db in EMBEDDED:
-        raise click.UsageError(f"the embedded experience '{db}' is read-only; give --db FILE")
-    return db or default_db_path()
-
-
 @experience.command("import", short_help="Import JSON Lines or CSV: all records or none.")
 @click.argument("file", type=click.Path(dir_okay=False, allow_dash=True))
 @db_option
@@ -314,30 +295,18 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
                       as_json: bool) -> None:
     """Import FILE (JSON Lines or CSV, docs/guides/experience.md; '-' for standard input): all
     records or none."""
-    from selfassess.assess.experience.databases import open_store
-    from selfassess.assess.experience.records import experience_format, read_rows
-    from selfassess.assess.experience.rows import redact
-    from selfassess.assess.experience.store import spool_rows
+    from selfassess.executive.experience import ReadOnly, import_experience
 
-    domain = load_domain(domain_path or bundled_domain_dir())
-    name = "<stdin>" if file == "-" else file
-    fmt = fmt or experience_format(file)
-    path = _store_path(db)
-    # Every record is read and checked (into a spool) before the store is opened: a bad
-    # one leaves nothing behind, not even a new empty database.
-    mine = domain_tag(domain)
-    with spool_rows(read_rows(file, fmt, domain, recorded_for=mine), path) as spool, \
-            open_store(path, domain=mine) as store:
-        inserted, dup = store.import_spool(spool)
-        total = store.count()
-    path = redact(path)
+    try:
+        done = import_experience(file, db, domain=domain_path, fmt=fmt)
+    except ReadOnly as exc:
+        raise click.UsageError(exc.message) from None
     if as_json:
-        emit_json({"schema": "selfassess.import/1", "file": name, "format": fmt,
-                   "database": path, "records": spool.total, "imported": inserted,
-                   "already_present": dup, "observations": total})
+        emit_json(done)
         return
-    click.echo(f"imported {inserted} observation(s) into {path}"
-               + (f" ({dup} already there)" if dup else "") + f"; {total} in all")
+    dup = done["already_present"]
+    click.echo(f"imported {done['imported']} observation(s) into {done['database']}"
+               + (f" ({dup} already there)" if dup else "") + f"; {done['observations']} in all")
 
 
 @experience.command("export")
@@ -350,19 +319,16 @@ def experience_import(file: str, db: str | None, domain_path: str | None, fmt: s
 def experience_export(db: str | None, out: str | None, tag: str | None,
                       as_json: bool) -> None:
     """Export observations as JSON Lines."""
-    from selfassess.assess.experience.loading import load_experience
-    from selfassess.assess.experience.observation import write_jsonl
+    from selfassess.executive.experience import export_experience
 
     if as_json and not out:
         raise click.UsageError("--json needs --out FILE: without it the records themselves "
                                "go to standard output")
-    exp = load_experience(db, tag=tag)
-    n = write_jsonl(exp.observations, out)
+    done = export_experience(db, out, tag=tag)
     if as_json:
-        emit_json({"schema": "selfassess.export/1", "experience": exp.description,
-                   "tag": tag, "file": out, "observations": n})
+        emit_json(done)
     elif out:
-        click.echo(f"exported {n} observation(s) to {out}")
+        click.echo(f"exported {done['observations']} observation(s) to {out}")
 
 
 @experience.command("summary", short_help="What the experience holds, and what is learned.")
@@ -375,27 +341,13 @@ def experience_export(db: str | None, out: str | None, tag: str | None,
 def experience_summary(db: str | None, domain_path: str | None, problem_path: str | None,
                        verify: bool, as_json: bool) -> None:
     """What the experience holds, and what the model learns from it, per action."""
-    from selfassess.assess.experience.loading import EMBEDDED, load_experience
-    from selfassess.assess.reports.summary import summarize_experience
+    from selfassess.executive.experience import ReadOnly, summarize
 
-    domain, problem = load(domain_path, problem_path)
-    from selfassess.assess.experience.rows import is_url
-
-    where = _store_path(db) if db not in EMBEDDED else db
-    if verify and (db in EMBEDDED or (db is None and not is_url(where)
-                                      and not os.path.exists(where))):
-        raise click.UsageError("--verify checks a store's statistics; the embedded experience "
-                               "has none: give --db FILE or --db postgresql://...")
-    exp = load_experience(db, domain, tag=None)
-    summary = summarize_experience(problem, exp)
-    checked = None
-    if verify:
-        from selfassess.assess.experience.databases import open_store
-
-        with open_store(_store_path(db), create=False) as store:
-            checked = store.verify()
-        summary["verified"] = {"records": checked.records, "signatures": checked.signatures,
-                               "equal": checked.ok, "differences": list(checked.differences)}
+    try:
+        done = summarize(db, domain=domain_path, problem=problem_path, verify=verify)
+    except ReadOnly as exc:
+        raise click.UsageError(exc.message) from None
+    summary, checked = done.summary, done.verified
     if as_json:
         emit_json(summary)
         if checked is not None and not checked.ok:

@@ -8,7 +8,6 @@ from typing import Any, cast
 
 import click
 
-from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -30,6 +29,7 @@ from selfassess.executive.candidates import (
     PlannerChoice,
     plan_candidates,
 )
+from selfassess.executive.options import Mode, Pooling
 
 
 def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -107,19 +107,15 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
          optimize: str, timeout: float, without: tuple[str, ...], out_dir: str | None,
          as_json: bool, pooling: str) -> None:
     """Find k candidate plans for the problem's goal that differ in what the robot does."""
+    from selfassess.executive.candidates import write_plans
     from selfassess.executive.ranking_report import plans_json
-    from selfassess.planner import write_plan
-    from selfassess.planner.engines import to_plan
 
     _, problem = load(domain_path, problem_path)
     choice = PlannerChoice(planner, planner_options, cast(Grounder, grounder))
     found, info, _ = candidates_for(problem, db, k, choice, method, optimize, timeout,
                                     excluded(problem, without), pooling=pooling)
     if out_dir:
-        os.makedirs(out_dir, exist_ok=True)
-        for i, (c, cost) in enumerate(zip(found.plans, found.costs, strict=True), start=1):
-            write_plan(to_plan(c.steps, planner), os.path.join(out_dir, f"plan-{i}.plan"),
-                       cost=cost)
+        write_plans(found, out_dir, planner)
     if as_json:
         emit_json(plans_json(info, list(found.plans)))
         return
@@ -171,8 +167,8 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
          out: str | None, pooling: str) -> None:
     """Find k candidate plans, assess each, and rank them: which would the robot choose, and
     why."""
-    from selfassess.assess import Mode, load_experience
     from selfassess.executive import ranking_report as render
+    from selfassess.executive.candidates import experience_of
     from selfassess.executive.rank import Options, to_json
     from selfassess.executive.rank import rank as do_rank
 
@@ -181,7 +177,7 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     if out:
         check_writable(out, "the ranking")  # before planning and ranking, not after them
     _, problem = load(domain_path, problem_path)
-    experience = load_experience(db, problem.domain)  # a missing database: before planning
+    experience = experience_of(db, problem)  # a missing database: before planning
     choice = PlannerChoice(planner, planner_options, cast(Grounder, grounder))
     found, info, _ = candidates_for(problem, db, k, choice, method, optimize, timeout,
                                     excluded(problem, without), experience=experience,

@@ -8,7 +8,6 @@ from typing import cast
 
 import click
 
-from selfassess.assess.model.pooling import Pooling
 from selfassess.cli.common import (
     RUNS_HELP,
     SEED,
@@ -20,7 +19,8 @@ from selfassess.cli.common import (
     runs_type,
 )
 from selfassess.cli.execute import recover_options
-from selfassess.executive.job import By, Engine, Mode, Progress, Recover, run_job
+from selfassess.executive.job import By, Progress, run_job
+from selfassess.executive.options import EngineName, Mode, Pooling, Recover
 
 
 class Printed(Progress):
@@ -93,7 +93,7 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
         raise click.UsageError("--replan-below needs --recover replan")
     done = run_job(out_dir=out_dir, db=db, k=k, planner=planner, by=cast(By, by), runs=runs,
                    seed=seed, mode=cast(Mode, mode), replay=not no_replay,
-                   engine=cast(Engine, engine), recover=cast(Recover, recover),
+                   engine=cast(EngineName, engine), recover=cast(Recover, recover),
                    replan_below=replan_below, max_replans=max_replans, domain=domain_path,
                    problem=problem_path, pooling=cast(Pooling, pooling),
                    progress=Printed(as_json))

@@ -144,3 +144,18 @@ def plan_candidates(problem: Problem, *, k: int = 5, planner: str | PlannerChoic
                "unestimated_costs": list(unestimated), "without": sorted(names),
                "notes": list(prepared.notes)}
     return Planned(found, account, read)
+
+
+def write_plans(found: Candidates, out_dir: str, planner: str) -> list[str]:
+    """Each candidate as ``OUT_DIR/plan-N.plan`` in the common plan format, with its cost;
+    returns the files."""
+    from selfassess.planner import write_plan
+    from selfassess.planner.engines import to_plan
+
+    os.makedirs(out_dir, exist_ok=True)
+    out = []
+    for i, (c, cost) in enumerate(zip(found.plans, found.costs, strict=True), start=1):
+        path = os.path.join(out_dir, f"plan-{i}.plan")
+        write_plan(to_plan(c.steps, planner), path, cost=cost)
+        out.append(path)
+    return out

@@ -8,7 +8,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal, TypeAlias
+from typing import TYPE_CHECKING, Any
 
 from selfassess.domains.errors import ExperienceError, TaskError
 from selfassess.domains.identity import domain_tag
@@ -25,13 +25,12 @@ from selfassess.executive.episodes import (
     work,
 )
 from selfassess.executive.loading import load, task_of
+from selfassess.executive.options import Backend, Recover
 
 if TYPE_CHECKING:
     from selfassess.assess.engines.interpreter import Mode
     from selfassess.assess.model.pooling import Pooling
 
-Backend: TypeAlias = Literal["drake", "standin"]
-Recover: TypeAlias = Literal["none", "replan"]
 
 
 @dataclass(frozen=True)

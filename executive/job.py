@@ -40,18 +40,17 @@ from selfassess.domains.identity import DomainTag, domain_tag
 from selfassess.domains.model import Atom, Domain, Problem
 from selfassess.domains.tasks import Task, script_task
 from selfassess.executive.loading import load
+from selfassess.executive.options import Recover
 
 if TYPE_CHECKING:
-    from selfassess.assess.engines.interpreter import Run
+    from selfassess.assess.engines.interpreter import Mode, Run
     from selfassess.assess.model.pooling import Pooling
+    from selfassess.assess.registry import EngineName
     from selfassess.executive.rank import Ranking
 
-Mode: TypeAlias = Literal["strict", "monitor"]
-Engine: TypeAlias = Literal["vector", "reference"]
 
 SCHEMA = "selfassess.run-report/1"
 By: TypeAlias = Literal["success", "time", "reward"]
-Recover: TypeAlias = Literal["none", "replan"]
 
 
 class Progress:
@@ -160,7 +159,7 @@ def seeded_store(path: str, domain: Domain) -> tuple[Any, int]:
 def run_job(*, out_dir: str = "selfassess-run", db: str | os.PathLike[str] | None = None,
             k: int = 5, planner: str = "pyperplan", by: By = "success", runs: int = 10_000,
             seed: int | None = None, mode: Mode = "strict", replay: bool = True,
-            engine: Engine = "vector", recover: Recover = "none",
+            engine: EngineName = "vector", recover: Recover = "none",
             replan_below: float | None = None, max_replans: int = 3,
             domain: str | os.PathLike[str] | None = None,
             problem: str | os.PathLike[str] | None = None,
@@ -220,7 +219,7 @@ class _Job:
     drawn: bool
     mode: Mode
     replay: bool
-    engine: Engine
+    engine: EngineName
     recovery: tuple[str, float | None, int]
     pooling: Pooling
     say: Progress

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.errors import DomainError
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.names import check_task
 from selfassess.domains.tasks import Task, parse_task, script_task
+
+if TYPE_CHECKING:
+    from selfassess.planner.planfile import Plan
 
 
 def load_domain_checked(domain_path: str | None, task: str | None = None,
@@ -44,3 +49,10 @@ def task_of(task: str | None, plan_path: str | None, problem: Problem) -> Task:
     if task is None:
         raise DomainError("give a task or a plan file")
     return parse_task(task, problem)
+
+
+def read_plan_file(path: str, problem: Problem) -> Plan:
+    """A plan file (one ``(action arg ...)`` a line) of ``problem``."""
+    from selfassess.planner import read_plan
+
+    return read_plan(path, problem)

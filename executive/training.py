@@ -14,8 +14,8 @@ from selfassess.assess.kit import KIT
 from selfassess.domains.errors import TaskError
 from selfassess.domains.identity import domain_tag
 from selfassess.executive.loading import load
+from selfassess.executive.options import Backend
 
-Backend: TypeAlias = Literal["drake", "standin"]
 ProtocolName: TypeAlias = Literal["paper", "explore"]
 SCHEMA = "selfassess.training/1"
 

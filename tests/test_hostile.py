@@ -32,7 +32,6 @@ from selfassess.assess.reports.figures import locations_figure
 from selfassess.assess.reports.intervals import kl_gaussian, kl_knn
 from selfassess.cli.common import json_text
 from selfassess.cli.main import cli
-from selfassess.cli.render import comparison_text
 from selfassess.domains import load_domain
 from selfassess.domains.errors import ExperienceError, OutputError, Position
 from selfassess.domains.files import claim_dir
@@ -41,6 +40,7 @@ from selfassess.domains.limits import LimitError
 from selfassess.domains.model import Call
 from selfassess.domains.pddl import up_environment
 from selfassess.domains.sexp import parse as sexp_parse
+from selfassess.executive.text import comparison_text
 from selfassess.planner import Plan, write_plan
 
 from conftest import SHUTTLE

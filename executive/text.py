@@ -1,11 +1,14 @@
-"""Readable text for reports: tables a person reads in a terminal."""
+"""Assessments and comparisons as text: the tables a person reads in a terminal (the commands
+print them)."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from selfassess.assess.engines.interpreter import location
 from selfassess.assess.reports.intervals import Summary, kl_text
 from selfassess.assess.reports.report import Assessment, Location
+from selfassess.executive.episodes import Finished, trace_lines
 
 STANDIN_WARNING = ("! learned from a stand-in stochastic model of the FetchIt! actions, "
                    "not from a robot or a physical simulation")
@@ -135,3 +138,45 @@ def comparison_text(c: dict[str, Any], task: str) -> str:
     rows.append(f"Expected success probability is {verdict} the actual 95% interval; "
                 f"{c['note']}")
     return "\n".join(rows)
+
+
+def episode_lines(done: Finished, backend: str, episodes: int, tag: str) -> list[str]:
+    """An executed episode as ``execute`` shows it: one line of many, or the whole account
+    of one (the outcome, the time, the trace, the notes, where it was recorded)."""
+    doc, run = done.doc, done.run
+    if episodes > 1:
+        verdict = "success" if run.success else f"failure at {doc['stop']}"
+        return [f"episode {done.index + 1}/{episodes}: {verdict}, {run.duration:.1f} s "
+                f"({doc['wall_seconds']:.1f} s wall)"]
+    where = "the Drake arena" if backend == "drake" else "the stand-in model"
+    verdict = "success" if run.success else f"failure at {location(run.stop)}: {run.reason}"
+    wall = doc["wall_seconds"]
+    speed = f", {run.duration / wall:.1f}x real time" if wall > 0 else ""
+    lines = [f"executed {done.label} in {where} (seed {doc['seed']}, {doc['mode']})",
+             f"  {verdict}", f"  {run.duration:.1f} s simulated in {wall:.1f} s{speed}"]
+    if run.root and run.root != run.stop:
+        lines.append(f"  root cause: {location(run.root)}")
+    lines += [f"  {line}" for line in trace_lines(run.trace)]
+    lines += [f"  note: at {note['location']}: {note['message']}"
+              for note in doc["skill_errors"]]
+    if doc["recorded_into"]:
+        lines.append(f"  recorded {len(doc['observations'])} observation(s) into "
+                     f"{doc['recorded_into']} (episode {doc['episode']}, tag {tag})")
+    else:
+        lines.append("  not recorded: give --db FILE to keep these observations")
+    if doc["replay"]:
+        lines.append(f"  replay: {doc['replay']}")
+    return lines
+
+
+def episodes_line(docs: list[dict[str, Any]]) -> str:
+    """How many of the episodes succeeded, with the rate's interval, and their durations."""
+    import numpy as np
+
+    from selfassess.assess.reports.intervals import wilson
+
+    wins, n = sum(bool(d["success"]) for d in docs), len(docs)
+    lo, hi = wilson(wins, n)
+    durations = np.array([d["duration"] for d in docs])
+    return (f"{wins} of {n} succeeded: {wins / n:.2f} (95% between {lo:.2f} and {hi:.2f}); "
+            f"{durations.mean():.1f} ± {durations.std():.1f} s")
