@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, Any
 
 from selfassess.domains.errors import ExperienceError, TaskError
 from selfassess.domains.identity import domain_tag
+from selfassess.domains.model import Domain
+from selfassess.domains.tasks import Task
 from selfassess.executive.episodes import (
     SET_SCHEMA,
     Episodes,
@@ -90,21 +92,10 @@ def execute(task: str | None = None, *, plan: str | os.PathLike[str] | None = No
     plan_path, db_path, runs_path, replay_path, events_path, exp_path, dom, prob = paths
     the_domain, the_problem = load(dom, prob, task=None if plan_path else task)
     parsed = task_of(None if plan_path else task, plan_path, the_problem)
-    if backend == "drake":
-        from selfassess.drake_arena.world import Arenas
-
-        Arenas.check(the_domain, parsed.target, parsed.call.args)
-    else:
-        from selfassess.assess.training.standin import check_task
-
-        check_task(the_domain, parsed.target, parsed.call.args)
-    label = f"plan {plan_path}" if plan_path else str(parsed)
-
-    def absolute(path: str | None) -> str | None:
-        return path and os.path.abspath(path)
-
-    spec = ExecuteSpec(absolute(dom), absolute(prob), None if plan_path else task,
-                       absolute(plan_path), label, backend, mode, tag, seed,
+    _check_world(backend, the_domain, parsed)
+    spec = ExecuteSpec(_absolute(dom), _absolute(prob), None if plan_path else task,
+                       _absolute(plan_path), f"plan {plan_path}" if plan_path else str(parsed),
+                       backend, mode, tag, seed,
                        f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}",
                        db_path, exp_path or db_path, recover, replan_below, max_replans,
                        monitor_runs, surprise, duration_percentile, alert_below, alert_drop,
@@ -118,6 +109,23 @@ def execute(task: str | None = None, *, plan: str | os.PathLike[str] | None = No
         raise ExperienceError(f"the embedded experience '{db_path}' is read-only: give a file "
                               "to record into")
     store = open_store(db_path, domain=domain_tag(the_domain)) if db_path else None
+    try:
+        docs = _run(spec, parsed, runner, monitor, store, episodes=episodes, workers=workers,
+                    ray=ray, runs_path=runs_path, replay_path=replay_path, lines=lines,
+                    finished=finished)
+    finally:
+        if store is not None:
+            store.close()
+        if monitor is not None:
+            monitor.close()
+    return Executions(spec.label, docs)
+
+
+def _run(spec: ExecuteSpec, parsed: Task, runner: Episodes | None, monitor: Any, store: Any,
+         *, episodes: int, workers: int, ray: str | None, runs_path: str | None,
+         replay_path: str | None, lines: Callable[[str], None] | None,
+         finished: Callable[[Finished], None] | None) -> list[dict[str, Any]]:
+    """The episodes, in this process (``runner``) or in workers; their documents in order."""
     docs: list[dict[str, Any]] = [{} for _ in range(episodes)]
 
     def done(one: Finished) -> None:
@@ -136,23 +144,34 @@ def execute(task: str | None = None, *, plan: str | os.PathLike[str] | None = No
                 lines(line)
         done(one)
 
-    try:
-        if runner is None:
-            from selfassess.assess.training.parallel import run_parallel
+    if runner is None:
+        from selfassess.assess.training.parallel import run_parallel
 
-            run_parallel(range(episodes), work, commit, init=init_worker, initargs=(spec,),
-                         workers=workers, ray=ray)
-        else:
-            for i in range(episodes):
-                done(episode(spec, parsed, runner, monitor, i,
-                             record=store.add if store is not None else None, say=lines,
-                             replay_path=replay_path))
-    finally:
-        if store is not None:
-            store.close()
-        if monitor is not None:
-            monitor.close()
-    return Executions(label, docs)
+        run_parallel(range(episodes), work, commit, init=init_worker, initargs=(spec,),
+                     workers=workers, ray=ray)
+        return docs
+    for i in range(episodes):
+        done(episode(spec, parsed, runner, monitor, i,
+                     record=store.add if store is not None else None, say=lines,
+                     replay_path=replay_path))
+    return docs
+
+
+def _absolute(path: str | None) -> str | None:
+    return path and os.path.abspath(path)
+
+
+def _check_world(backend: str, domain: Domain, parsed: Task) -> None:
+    """The world can execute the task: the arena has an executor for each action it may run,
+    the stand-in model a documented behaviour."""
+    if backend == "drake":
+        from selfassess.drake_arena.world import Arenas
+
+        Arenas.check(domain, parsed.target, parsed.call.args)
+    else:
+        from selfassess.assess.training.standin import check_task
+
+        check_task(domain, parsed.target, parsed.call.args)
 
 
 def _check(*, parallel: bool, events: Any, replay: Any, episodes: int, backend: str,

@@ -10,7 +10,8 @@ from fractions import Fraction as F
 import pytest
 
 from selfassess.assess.experience.observation import Observation
-from selfassess.assess.model.learned import ActionModel, LearnedModel
+from selfassess.assess.model.action import ActionModel
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.assess.model.outcomes import classify, outcome_label
 from selfassess.domains import load_domain, load_problem
 from selfassess.domains.errors import ModelError

@@ -43,7 +43,7 @@ from selfassess.assess.engines.vector_task import (
     Numbering,
     draw_durations,
 )
-from selfassess.assess.model.learned import ActionModel
+from selfassess.assess.model.action import ActionModel
 from selfassess.domains.ground import pre_set
 from selfassess.domains.model import (
     Action,

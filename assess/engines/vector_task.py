@@ -17,8 +17,9 @@ from typing import Generic, TypeVar
 import numpy as np
 
 from selfassess.assess.engines.interpreter import Mode, Target, failure_text, loop_atoms
+from selfassess.assess.model.action import ActionModel
 from selfassess.assess.model.durations import Backoff, Durations
-from selfassess.assess.model.learned import ActionModel, LearnedModel
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.assess.model.pooling import Borrow
 from selfassess.assess.model.posterior import PosteriorModel
 from selfassess.domains.model import Action, Atom, Call, Conj, Dnf, Grounded, Script, ground_dnf

@@ -20,8 +20,9 @@ from typing import Any, Literal
 import numpy as np
 
 from selfassess.assess.experience.observation import Observation
+from selfassess.assess.model.action import ActionModel
 from selfassess.assess.model.durations import Durations
-from selfassess.assess.model.learned import ActionModel, LearnedModel
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.assess.model.outcomes import classify, outcome_label
 from selfassess.domains.ground import pre_set
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from selfassess.assess.model.learned import ActionModel, Key, LearnedModel
+from selfassess.assess.model.action import ActionModel, Key
+from selfassess.assess.model.learned import LearnedModel
 from selfassess.domains.ground import pre_set
 from selfassess.domains.model import (
     Action,
