@@ -210,3 +210,24 @@ def test_every_relative_link_in_the_docs_leads_to_a_file() -> None:
             if not (ROOT / name).parent.joinpath(target).exists():
                 broken.append(f"{name}: {target}")
     assert not broken, broken
+
+
+def test_the_readme_draws_the_layers_the_contract_checks() -> None:
+    """The README's Layout diagram is the import-linter contract CI checks: its packages in
+    the contract's order, and assess/'s rooms in theirs."""
+    import tomllib
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))
+    contracts = {c["id"]: c for c in config["tool"]["importlinter"]["contracts"]}
+    block = re.search(r"<!-- layers:.*?-->\n```text\n(.*?)```", pages()["README.md"], re.S)
+    assert block is not None
+    drawn = [line.split()[0].rstrip("/") for line in block.group(1).splitlines()
+             if line and not line.startswith(" ")]
+    assert drawn == [name.removeprefix("selfassess.")
+                     for name in contracts["layers"]["layers"]]
+    lines = block.group(1).splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("assess/"))
+    rooms = " ".join(line.strip() for line in lines[at:at + 2]).split("in rooms: ", 1)[1]
+    assert rooms == " > ".join(
+        f"({layer})" if "|" in layer else layer
+        for layer in contracts["assess-rooms"]["layers"])
