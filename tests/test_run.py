@@ -130,3 +130,43 @@ def _drawn_seed_repeated(tmp_path: Path, problem: str) -> None:
     assert sorted(os.listdir(runs)) == sorted([".selfassess.lock", "latest",
                                                str(first["episode"]), f"{first['episode']}-2"])
     assert json.loads((runs / str(first["episode"]) / "report.json").read_text())["recorded"]
+
+
+# What differs between two runs of one episode: where they wrote (the experience is named by
+# its database), and the clock (an observation's uid is made with its time).
+ELSEWHERE = frozenset({"database", "directory", "plan_file", "replay", "events", "timeline",
+                       "experience", "wall_seconds", "seconds", "time", "uid"})
+
+
+def _same_job(doc: object) -> object:
+    if isinstance(doc, dict):
+        return {k: _same_job(v) for k, v in doc.items() if k not in ELSEWHERE}
+    if isinstance(doc, list):
+        return [_same_job(v) for v in doc]
+    return doc
+
+
+def test_the_main_job_is_the_same_through_the_api_and_the_command(tmp_path: Path) -> None:
+    """``selfassess.run_job`` and ``selfassess run`` are one job: with the same seed, each
+    from a fresh database, the same report (but where each wrote, and the clock)."""
+    problem = tmp_path / "open-gripper.pddl"
+    problem.write_text(OPEN_GRIPPER, encoding="utf-8")
+    exe = os.path.join(os.path.dirname(sys.executable), "selfassess")
+    subprocess.run([exe, "run", "--problem", str(problem), "-k", "2", "--runs", "200",
+                    "--no-replay", "--seed", "5", "--db", str(tmp_path / "cli.db"),
+                    "--out", str(tmp_path / "cli")], capture_output=True, text=True,
+                   check=True)
+    by_cli = document((tmp_path / "cli" / "latest" / "report.json").read_text("utf-8"))
+    code = ("import sys, json, selfassess\n"
+            "done = selfassess.run_job(problem=sys.argv[1], k=2, runs=200, replay=False,\n"
+            "                          seed=5, db=sys.argv[2], out_dir=sys.argv[3])\n"
+            "print(json.dumps({'success': done.success, 'directory': done.directory}))\n")
+    out = subprocess.run([sys.executable, "-c", code, str(problem), str(tmp_path / "api.db"),
+                          str(tmp_path / "api")], capture_output=True, text=True,
+                         check=True).stdout
+    by_api = document((tmp_path / "api" / "latest" / "report.json").read_text("utf-8"))
+    said = json.loads(out)
+    assert said["success"] == by_api["execution"]["success"]
+    assert os.path.samefile(said["directory"], tmp_path / "api" / "latest")
+    assert by_api["recorded"] and by_api["seed"] == 5
+    assert _same_job(by_api) == _same_job(by_cli)
