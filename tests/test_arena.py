@@ -166,7 +166,7 @@ def test_gravity_compensation_holds_the_arm_out(scenario) -> None:  # type: igno
 
 @pytest.mark.parametrize("grasp", ["side", "top"])
 def test_ik_reaches_the_large_gear(scenario, grasp: str) -> None:  # type: ignore[no-untyped-def]
-    from selfassess.drake_arena.executors import STEP_IN
+    from selfassess.drake_arena.acting import STEP_IN
     from selfassess.drake_arena.motion import (
         P_GQ,
         ArmIK,
@@ -205,7 +205,7 @@ def _pick(scenario, seed: int, part: str, *, top: bool):  # type: ignore[no-unty
     info = next(p for p in scenario.parts if p.name == part)
     skills.drive_to(part)
     if top:
-        from selfassess.drake_arena.executors import STEP_IN
+        from selfassess.drake_arena.acting import STEP_IN
 
         skills.step(STEP_IN)
     start = st.pose(part).translation().copy()

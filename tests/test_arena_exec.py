@@ -134,7 +134,8 @@ def test_the_tray_rides_on_the_base_within_reach_of_the_arm(arenas: Arenas,
     usual posture (the upper arm not turned over)."""
     from pydrake.all import RollPitchYaw
 
-    from selfassess.drake_arena import executors as ex
+    from selfassess.drake_arena import acting as ex
+    from selfassess.drake_arena import tray as onboard
     from selfassess.drake_arena.models import caddy_layout
     from selfassess.drake_arena.motion import side_grasp_rotation, top_grasp_rotation
     from selfassess.drake_arena.station import ROBOT_JOINTS
@@ -161,7 +162,7 @@ def test_the_tray_rides_on_the_base_within_reach_of_the_arm(arenas: Arenas,
     # to the base is all that counts.
     q0 = st.commanded()
     st.set_robot_positions(q0)
-    origin, cyaw = ex._tray_caddy_frame(arena)
+    origin, cyaw = onboard._tray_caddy_frame(arena)
     byaw = float(q0[2])
     roll = ROBOT_JOINTS.index("upperarm_roll")
 
@@ -170,13 +171,13 @@ def test_the_tray_rides_on_the_base_within_reach_of_the_arm(arenas: Arenas,
         lines on the same branch (straight_path raises when it cannot)."""
         q = arena.skills.ik.solve(q0, points[0], R, angle=0.15)
         assert q is not None, points[0]
-        path = ex.straight_path(arena.skills, q, points[0], R, *points[1:])
+        path = onboard.straight_path(arena.skills, q, points[0], R, *points[1:])
         assert max(abs(p[roll]) for p in [q, *path]) < math.pi / 2
 
     handle = origin + np.array(caddy_layout(sc.caddy).handle)
     pre = handle + np.array([0.0, 0.0, ex.ABOVE])
-    reach(top_grasp_rotation(byaw), ex._column(arena, pre, 1.05),
-          ex._column(arena, pre, float(pre[2])), pre, handle)
+    reach(top_grasp_rotation(byaw), onboard._column(arena, pre, 1.05),
+          onboard._column(arena, pre, float(pre[2])), pre, handle)
     c, s_ = math.cos(cyaw), math.sin(cyaw)
     for part in sc.parts:
         sx, sy, _ = part.slot
@@ -184,12 +185,12 @@ def test_the_tray_rides_on_the_base_within_reach_of_the_arm(arenas: Arenas,
         if part.shape == "box":  # held by its near end
             at -= (max(part.size[:2]) / 2 - ex.END_GRASP) * np.array(
                 [math.cos(byaw), math.sin(byaw), 0.0])
-        at[2] = origin[2] + sc.caddy.size[2] + sc.caddy.handle_height + ex.CLEAR + \
+        at[2] = origin[2] + sc.caddy.size[2] + sc.caddy.handle_height + onboard.CLEAR + \
             part.size[2] / 2
         release = at.copy()
         release[2] = origin[2] + sc.caddy.size[2] + ex.RELEASE
-        reach(side_grasp_rotation(byaw), ex._column(arena, at, ex.CARRY_BOTTOM + 0.05),
-              ex._column(arena, at, float(at[2])), at, release)
+        reach(side_grasp_rotation(byaw), onboard._column(arena, at, ex.CARRY_BOTTOM + 0.05),
+              onboard._column(arena, at, float(at[2])), at, release)
 
 
 @pytest.mark.parametrize("mode", ["strict", "monitor"])
