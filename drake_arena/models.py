@@ -249,7 +249,13 @@ def robot_sdf(r: Robot) -> str:
     for side in FINGER_JOINTS:
         vis = _box(side, FINGER, f"{FINGER[0] / 2:.6g} 0 0 0 0 0", dark, pad)
         body += _link(f"{side}_link", 0.05, _inertia_box(0.05, *FINGER), vis, relative_to=side)
-    joints = [
+    return _sdf("robot", body + "".join(_robot_joints(r, torso_h)))
+
+
+def _robot_joints(r: Robot, torso_h: float) -> list[str]:
+    """The robot's joints: the base's x, y and yaw, the torso lift, the arm's six, the
+    gripper's mount and its two fingers."""
+    return [
         _joint("base_x", "prismatic", "world", "base_x_link", "1 0 0", -2, 2, 2000,
                r.nav_speed * 3),
         _joint("base_y", "prismatic", "base_x_link", "base_y_link", "0 1 0", -2, 2, 2000,
@@ -281,7 +287,6 @@ def robot_sdf(r: Robot) -> str:
                r.finger_travel, r.finger_force, r.finger_speed * 2,
                pose=f"0.04 {-FINGER[1] / 2:.6g} 0 0 0 0"),
     ]
-    return _sdf("robot", body + "".join(joints))
 
 
 def _tray(t: Tray) -> str:
