@@ -25,6 +25,12 @@ NEEDED = [
     "selfassess/domains/fetchit/problems/fetch-largegear.pddl",
     "selfassess/domains/fetchit/problems/fetch-two.pddl",
     "selfassess/cli/main.py",
+    "selfassess/executive/job.py",
+    "selfassess/assess/engines/vector.py",
+    "selfassess/assess/experience/sqlite.py",
+    "selfassess/assess/model/learned.py",
+    "selfassess/assess/reports/report.py",
+    "selfassess/assess/training/standin.py",
     "selfassess/planner/planfile.py",
     "selfassess/schemas/__init__.py",
     "selfassess/schemas/common.schema.json",
@@ -97,3 +103,28 @@ def test_ci_installs_fresh_and_from_the_lock() -> None:
         run = f.read()
     assert "export PIP_NO_CACHE_DIR=1" in run
     assert "pip install -c requirements.lock -e '.[dev]'" in run
+
+
+# The size a module and a function may grow to before they are split (issue 28: a file a
+# reader holds in mind, a function a screen or two).
+MAX_FILE_LINES = 600
+MAX_FUNCTION_LINES = 80
+
+
+def test_no_module_or_function_of_the_package_outgrows_its_limit() -> None:
+    import ast
+
+    over = []
+    for folder in ("api", "assess", "cli", "domains", "drake_arena", "executive", "planner",
+                   "schemas"):
+        for path in sorted(Path(ROOT, folder).rglob("*.py")):
+            text = path.read_text(encoding="utf-8")
+            if text.count("\n") > MAX_FILE_LINES:
+                over.append(f"{path.relative_to(ROOT)}: {text.count(chr(10))} lines")
+            for node in ast.walk(ast.parse(text)):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    n = (node.end_lineno or node.lineno) - node.lineno + 1
+                    if n > MAX_FUNCTION_LINES:
+                        over.append(f"{path.relative_to(ROOT)}: {node.name}() {n} lines")
+    assert not over, over
+
