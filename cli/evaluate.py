@@ -4,7 +4,7 @@
 
 from __future__ import annotations
 
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import click
 
@@ -18,9 +18,9 @@ from selfassess.cli.common import (
     runs_type,
     workers_options,
 )
-from selfassess.executive.evaluate import ExpectedSide
-from selfassess.executive.evaluate import evaluate as evaluate_one
-from selfassess.executive.options import Pooling
+
+if TYPE_CHECKING:
+    from selfassess.executive.options import Pooling
 
 
 @click.command(short_help="Simulate a task, execute it in the arena, compare the two.")
@@ -69,9 +69,11 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
              domain_path: str | None, problem_path: str | None, pooling: str) -> None:
     """Simulate TASK from experience and execute it in the Drake arena; compare the two as
     the paper's Tables III and IV do. With --suite, every task of a calibration suite."""
+    from selfassess.executive.evaluate import ExpectedSide
+    from selfassess.executive.evaluate import evaluate as evaluate_one
     from selfassess.executive.text import comparison_text
 
-    side = ExpectedSide(simulations, db, posterior_draws, engine, cast(Pooling, pooling))
+    side = ExpectedSide(simulations, db, posterior_draws, engine, cast("Pooling", pooling))
     if suite_name is not None:
         from selfassess.cli.suite import suite_text
         from selfassess.executive.suite import run_suite
@@ -92,7 +94,7 @@ def evaluate(ctx: click.Context, task: str | None, plan_path: str | None,
     done = evaluate_one(task, plan=plan_path, out_dir=out_dir, runs=actual,
                         simulations=simulations, seed=seed, mode=mode, experience=db,
                         posterior_draws=posterior_draws, engine=engine,
-                        pooling=cast(Pooling, pooling), workers=workers, ray=ray_address,
+                        pooling=cast("Pooling", pooling), workers=workers, ray=ray_address,
                         domain=domain_path, problem=problem_path,
                         say=None if as_json else _say)
     result = done.result

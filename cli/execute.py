@@ -5,7 +5,7 @@ optionally write a replay of the episode (the episodes themselves:
 
 from __future__ import annotations
 
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import click
 
@@ -20,17 +20,19 @@ from selfassess.cli.common import (
 )
 from selfassess.domains.model import Problem
 from selfassess.domains.tasks import Task
-from selfassess.executive.episodes import BACKENDS, Finished
-from selfassess.executive.execution import execute as run_episodes
-from selfassess.executive.loading import task_of
-from selfassess.executive.options import EMBEDDED_NAMES, Backend, Mode, Pooling, Recover
-from selfassess.executive.text import episode_lines, episodes_line
+from selfassess.executive.options import BACKENDS, EMBEDDED_NAMES
+
+if TYPE_CHECKING:
+    from selfassess.executive.episodes import Finished
+    from selfassess.executive.options import Backend, Mode, Pooling, Recover
 
 
 def task_or_plan(task: str | None, plan_path: str | None, problem: Problem) -> Task:
     """The task the user named, or their plan file as an anonymous script."""
     if (task is None) == (plan_path is None):
         raise click.UsageError("give either a TASK or --plan FILE")
+    from selfassess.executive.loading import task_of
+
     return task_of(task, plan_path, problem)
 
 
@@ -158,6 +160,8 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
     if db in EMBEDDED_NAMES:
         raise click.BadParameter(f"the embedded experience '{db}' is read-only: give a file "
                                  "to record into", param_hint="'--db'")
+    from selfassess.executive.execution import execute as run_episodes
+    from selfassess.executive.text import episode_lines, episodes_line
 
     def shown(done: Finished) -> None:
         if not as_json:
@@ -165,12 +169,12 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
 
     done = run_episodes(task if not plan_path else None, plan=plan_path, backend=cast(
         Backend, backend), seed=seed, episodes=episodes, workers=workers, ray=ray_address,
-        mode=cast(Mode, mode), db=db, tag=tag, save_runs=save_runs, replay=replay_path,
+        mode=cast("Mode", mode), db=db, tag=tag, save_runs=save_runs, replay=replay_path,
         events=events_path, experience=experience_db, monitor_runs=monitor_runs,
         surprise=surprise, duration_percentile=duration_percentile, alert_below=alert_below,
-        alert_drop=alert_drop, deadline=deadline, recover=cast(Recover, recover),
+        alert_drop=alert_drop, deadline=deadline, recover=cast("Recover", recover),
         replan_below=replan_below, max_replans=max_replans, domain=domain_path,
-        problem=problem_path, pooling=cast(Pooling, pooling),
+        problem=problem_path, pooling=cast("Pooling", pooling),
         live=lambda line: click.echo(line, err=True),
         lines=None if as_json else click.echo, finished=shown)
     if as_json:

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import click
 
@@ -16,9 +16,9 @@ from selfassess.cli.common import (
     pooling_option,
     runs_type,
 )
-from selfassess.executive.explain import NoSuchRun
-from selfassess.executive.explain import explain as explain_runs
-from selfassess.executive.options import Pooling
+
+if TYPE_CHECKING:
+    from selfassess.executive.options import Pooling
 
 
 @click.command(short_help="Explain an executed run, step by step.")
@@ -54,11 +54,14 @@ def explain(runs_file: str, domain_path: str | None, problem_path: str | None,
     RUNS-FILE is written by 'selfassess execute --save-runs'; REPORT is the report.json of
     'selfassess run'.
     """
+    from selfassess.executive.explain import NoSuchRun
+    from selfassess.executive.explain import explain as explain_runs
+
     try:
         done = explain_runs(runs_file, run=which, domain=domain_path, problem=problem_path,
                             experience=db, surprise=surprise,
                             duration_percentile=duration_percentile, runs=runs, seed=seed,
-                            engine=engine, pooling=cast(Pooling, pooling))
+                            engine=engine, pooling=cast("Pooling", pooling))
     except NoSuchRun as exc:
         raise click.BadParameter(exc.message, param_hint="'--run'") from None
     if as_json:

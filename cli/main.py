@@ -32,7 +32,6 @@ from selfassess.domains.identity import domain_tag
 from selfassess.domains.model import Problem
 from selfassess.domains.tasks import Task, parse_task
 from selfassess.domains.whatif import WhatIf
-from selfassess.executive.assessing import changed, plan_in
 from selfassess.executive.options import KIT
 
 if TYPE_CHECKING:
@@ -173,6 +172,7 @@ def assess(task: str | None, plan_path: str | None, domain_path: str | None,
            save_runs: str | None, as_json: bool) -> None:
     """Assess TASK, e.g. "fetch(robot, largegear, caddy)", or a --plan file; with --set,
     --unset or --without, as if the starting state were so changed."""
+    from selfassess.executive.assessing import changed, plan_in
     from selfassess.executive.loading import read_plan_file
 
     if (task is None) == (plan_path is None):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import click
 
@@ -29,7 +29,9 @@ from selfassess.executive.candidates import (
     PlannerChoice,
     plan_candidates,
 )
-from selfassess.executive.options import Mode, Pooling
+
+if TYPE_CHECKING:
+    from selfassess.executive.options import Mode, Pooling
 
 
 def planner_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -85,10 +87,10 @@ def candidates_for(problem: Problem, db: str | None, k: int, planner: str | Plan
                    pooling: str = "partial") -> tuple[Any, dict[str, Any], Any]:
     """The executive's candidates (:func:`selfassess.executive.candidates.plan_candidates`)
     as the commands use them: its notes on standard error, no plan an error."""
-    planned = plan_candidates(problem, k=k, planner=planner, method=cast(Method, method),
-                              optimize=cast(Optimize, optimize), timeout=timeout,
+    planned = plan_candidates(problem, k=k, planner=planner, method=cast("Method", method),
+                              optimize=cast("Optimize", optimize), timeout=timeout,
                               without=without, experience=experience if experience is not None
-                              else db, pooling=cast(Pooling, pooling),
+                              else db, pooling=cast("Pooling", pooling),
                               notes=lambda n: click.echo(f"selfassess: {n}", err=True))
     planned.found(problem)
     return planned.candidates, planned.account, planned.experience or experience
@@ -111,7 +113,7 @@ def plan(domain_path: str | None, problem_path: str | None, db: str | None, k: i
     from selfassess.executive.ranking_report import plans_json
 
     _, problem = load(domain_path, problem_path)
-    choice = PlannerChoice(planner, planner_options, cast(Grounder, grounder))
+    choice = PlannerChoice(planner, planner_options, cast("Grounder", grounder))
     found, info, _ = candidates_for(problem, db, k, choice, method, optimize, timeout,
                                     excluded(problem, without), pooling=pooling)
     if out_dir:
@@ -178,19 +180,19 @@ def rank(domain_path: str | None, problem_path: str | None, db: str | None, k: i
         check_writable(out, "the ranking")  # before planning and ranking, not after them
     _, problem = load(domain_path, problem_path)
     experience = experience_of(db, problem)  # a missing database: before planning
-    choice = PlannerChoice(planner, planner_options, cast(Grounder, grounder))
+    choice = PlannerChoice(planner, planner_options, cast("Grounder", grounder))
     found, info, _ = candidates_for(problem, db, k, choice, method, optimize, timeout,
                                     excluded(problem, without), experience=experience,
                                     pooling=pooling)
     goal = f"the goal of {os.path.basename(problem.path)}"
     if do_race:
         _race(problem, list(found.plans), experience, Options(by, deadline, reward, time_cost),
-              seed, mode, goal, as_json or fmt == "json", cast(Pooling, pooling))
+              seed, mode, goal, as_json or fmt == "json", cast("Pooling", pooling))
         return
     result = do_rank(problem, list(found.plans), experience,
                      opts=Options(by, deadline, reward, time_cost), runs=runs, seed=seed,
-                     mode=cast(Mode, mode), task=goal, planner=info, engine=engine,
-                     pooling=cast(Pooling, pooling))
+                     mode=cast("Mode", mode), task=goal, planner=info, engine=engine,
+                     pooling=cast("Pooling", pooling))
     fmt = "json" if as_json else fmt
     if fmt == "json":
         text = json_text(to_json(result))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import click
 
@@ -20,7 +20,9 @@ from selfassess.cli.common import (
 )
 from selfassess.cli.execute import recover_options
 from selfassess.executive.job import By, Progress, run_job
-from selfassess.executive.options import EngineName, Mode, Pooling, Recover
+
+if TYPE_CHECKING:
+    from selfassess.executive.options import EngineName, Mode, Pooling, Recover
 
 
 class Printed(Progress):
@@ -91,11 +93,11 @@ def run(out_dir: str, db: str | None, k: int, planner: str, by: str, runs: int,
     and compare what happened with what was expected."""
     if recover == "none" and replan_below is not None:
         raise click.UsageError("--replan-below needs --recover replan")
-    done = run_job(out_dir=out_dir, db=db, k=k, planner=planner, by=cast(By, by), runs=runs,
-                   seed=seed, mode=cast(Mode, mode), replay=not no_replay,
-                   engine=cast(EngineName, engine), recover=cast(Recover, recover),
+    done = run_job(out_dir=out_dir, db=db, k=k, planner=planner, by=cast("By", by), runs=runs,
+                   seed=seed, mode=cast("Mode", mode), replay=not no_replay,
+                   engine=cast("EngineName", engine), recover=cast("Recover", recover),
                    replan_below=replan_below, max_replans=max_replans, domain=domain_path,
-                   problem=problem_path, pooling=cast(Pooling, pooling),
+                   problem=problem_path, pooling=cast("Pooling", pooling),
                    progress=Printed(as_json))
     if as_json:
         emit_json(done.to_json())

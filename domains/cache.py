@@ -67,7 +67,8 @@ def key(*parts: object) -> str:
 
 def code_digest(*modules: str) -> str:
     """A digest of the source of ``modules`` (dotted names of packages or modules; a
-    package counts with every ``.py`` file in it and below it), found without importing them.
+    package of selfassess counts with every ``.py`` file in it and below it, another with
+    those directly in it), found without importing them.
     Computed once a process."""
     cached = _digests.get(modules)
     if cached is not None:
@@ -82,11 +83,14 @@ def code_digest(*modules: str) -> str:
             h.update(f"{name}: not found".encode())
             continue
         if spec is not None and spec.submodule_search_locations:
-            # Every module of the package, its sub-packages' too (assess/ has rooms).
             folder = os.path.dirname(origin)
-            files: Iterable[str] = sorted(
-                os.path.join(d, f) for d, _, names in os.walk(folder) for f in names
-                if f.endswith(".py"))
+            # Our packages with their sub-packages (assess/ has rooms); another package by
+            # the modules directly in it, which change with its version (numpy's whole tree
+            # is two thousand files: a tenth of a second to read each time).
+            walked = os.walk(folder) if name.split(".")[0] == "selfassess" else \
+                [(folder, [], os.listdir(folder))]
+            files: Iterable[str] = sorted(os.path.join(d, f) for d, _, names in walked
+                                          for f in names if f.endswith(".py"))
         else:
             files = (origin,)
         for path in files:

@@ -32,8 +32,6 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal, TypeAlias
 
-import numpy as np
-
 from selfassess.domains.errors import ExperienceError, TaskError
 from selfassess.domains.files import claim_dir, finite, write_text
 from selfassess.domains.identity import DomainTag, domain_tag
@@ -396,6 +394,8 @@ class _Executed:
                 total: int) -> None:
         """Run the episode: each observation recorded into ``store`` (None: not recorded)
         before the next action starts, so that a crash loses none, and re-assessed."""
+        import numpy as np
+
         runner, seen = self.runner, self.seen
         steps = [total]
 

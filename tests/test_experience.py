@@ -78,3 +78,12 @@ def test_export_to_stdout(capsys, tmp_path: Path) -> None:  # type: ignore[no-un
     assert write_jsonl(obs, None) == 3
     lines = capsys.readouterr().out.splitlines()
     assert [json.loads(x)["uid"] for x in lines] == [o.uid for o in obs]
+
+
+def test_the_options_name_every_embedded_experience() -> None:
+    # The commands check --db against these names without loading the store.
+    from selfassess.assess.experience.loading import EMBEDDED
+    from selfassess.executive.options import EMBEDDED_NAMES
+
+    assert tuple(EMBEDDED) == EMBEDDED_NAMES
+

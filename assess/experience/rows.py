@@ -12,12 +12,12 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from selfassess.assess import notices
 from selfassess.assess.experience.observation import (
     Observation,
     parse_atom,
     state_text,
 )
+from selfassess.domains import notices
 from selfassess.domains.errors import ExperienceError, Position
 from selfassess.domains.identity import DomainTag
 from selfassess.domains.model import Atom
@@ -147,7 +147,7 @@ class Cursor(Protocol):
 
 def notify(message: str) -> None:
     """Say what a store did on the user's behalf (created, migrated), through
-    :data:`selfassess.assess.notices.hook` (the CLI prints it)."""
+    :data:`selfassess.domains.notices.hook` (the CLI prints it)."""
     notices.hook(message)
 
 
