@@ -34,8 +34,8 @@ def main() -> None:
     opts = ap.parse_args()
     from selfassess.assess import assess, load_experience
     from selfassess.assess.model.learned import LearnedModel
-    from selfassess.cli.common import load
     from selfassess.domains.tasks import parse_task
+    from selfassess.executive.loading import load
 
     domain, problem = load(None, None)
     experience = load_experience("arena", domain)

@@ -44,8 +44,8 @@ def choose_plan(out: str) -> str:
     if os.path.exists(path):
         return path
     from selfassess.assess import load_experience
-    from selfassess.cli.common import load
     from selfassess.executive.candidates import plan_candidates
+    from selfassess.executive.loading import load
     from selfassess.executive.rank import Options, rank
     from selfassess.planner import write_plan
     from selfassess.planner.engines import to_plan
@@ -72,9 +72,8 @@ def done(results: str) -> set[tuple[int, str]]:
 
 def run_seeds(out: str, seeds: range) -> None:
     """Execute every seed not done yet, both arms, appending each result as it finishes."""
-    from selfassess.cli.common import load
-    from selfassess.cli.execute import task_or_plan
     from selfassess.executive.episodes import Episodes, Recovery
+    from selfassess.executive.loading import load, task_of
     from selfassess.executive.replan import Replanner
 
     os.makedirs(out, exist_ok=True)
@@ -82,7 +81,7 @@ def run_seeds(out: str, seeds: range) -> None:
     results = os.path.join(out, "results.jsonl")
     have = done(results)
     domain, problem = load(None, None)
-    parsed = task_or_plan(None, plan_path, problem)
+    parsed = task_of(None, plan_path, problem)
     cannot = _cannot(domain)
     recovery = Recovery(Replanner("default", without=cannot))
     runner = Episodes(domain, problem, parsed, backend="drake", mode="strict", tag="eval")

@@ -167,8 +167,9 @@ def execute(task: str | None, plan_path: str | None, backend: str, seed: int, ep
         if not as_json:
             click.echo("\n".join(episode_lines(done, backend, episodes, tag)))
 
-    done = run_episodes(task if not plan_path else None, plan=plan_path, backend=cast(
-        Backend, backend), seed=seed, episodes=episodes, workers=workers, ray=ray_address,
+    done = run_episodes(
+        task if not plan_path else None, plan=plan_path, backend=cast("Backend", backend),
+        seed=seed, episodes=episodes, workers=workers, ray=ray_address,
         mode=cast("Mode", mode), db=db, tag=tag, save_runs=save_runs, replay=replay_path,
         events=events_path, experience=experience_db, monitor_runs=monitor_runs,
         surprise=surprise, duration_percentile=duration_percentile, alert_below=alert_below,

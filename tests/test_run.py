@@ -126,7 +126,7 @@ def _drawn_seed_repeated(tmp_path: Path, problem: str) -> None:
     runs = tmp_path / "selfassess-run"
     assert os.path.isfile(str(first["directory"]).replace("selfassess-run", str(runs), 1)
                           + "/report.json")
-    # Beside the runs, the lock the runs held while they ran (cli/run.py).
+    # Beside the runs, the lock the runs held while they ran (executive/job.py).
     assert sorted(os.listdir(runs)) == sorted([".selfassess.lock", "latest",
                                                str(first["episode"]), f"{first['episode']}-2"])
     assert json.loads((runs / str(first["episode"]) / "report.json").read_text())["recorded"]

@@ -297,8 +297,8 @@ def test_a_run_report(ranked: dict[str, Any],
                       executed: tuple[Path, dict[str, Any], dict[str, Any]],
                       tmp_path: Path) -> None:
     # run itself needs the Drake arena (tests/test_readme.py checks its report.json): this
-    # report is built from a stand-in execution of the ranked plan the way cli/run.py builds
-    # it. The run was recorded nowhere, so the update leaves the experience as it was.
+    # report is built from a stand-in execution of the ranked plan the way executive/job.py
+    # builds it. The run was recorded nowhere, so the update leaves the experience as it was.
     runs, line, ex = executed
     expected = tmp_path / "expected.jsonl"
     invoke("assess", "--plan", str(runs.parent / "chosen.plan"), "--problem", GEAR, "--runs",
