@@ -187,25 +187,24 @@ def record(store: Store, domain: Domain, action: str, args: Sequence[str], *,
 
     ``before`` and ``after`` are the atoms that were true (``"at(robot, caddy)"``; closed
     world), ``duration`` its seconds, ``path`` where in a script it ran (``"fetch(robot,
-    largegear, caddy) / 5:pickup(robot, largegear)"``). The observation is checked against
-    ``domain`` (action, arity, predicates) first and stored as that domain's; ``time``
-    defaults to now. Returns what was stored (an observation already stored is stored once).
+    largegear, caddy) / 5:pickup(robot, largegear)"``). The observation is checked as an
+    import checks a record (``<record>:1:1: field 'duration' must be finite and
+    non-negative, ...``) and against ``domain`` (action, arity, predicates), and stored as
+    that domain's; ``time`` defaults to now. Returns what was stored (an observation already
+    stored is stored once).
     """
-    from selfassess.assess.experience.observation import Observation, check_against_domain, now_iso
+    from selfassess.assess.experience.observation import now_iso, observation_from_json
+    from selfassess.domains.errors import Position
     from selfassess.domains.identity import domain_tag
 
-    obs = Observation(action.lower(), tuple(a.lower() for a in args), _atoms(before),
-                      _atoms(after), float(duration), time or now_iso(), source, path,
-                      episode, tag, domain=domain_tag(domain)).with_uid()
-    check_against_domain(obs, domain, None)
+    record = {"action": action, "args": list(args), "before": sorted(map(str, before)),
+              "after": sorted(map(str, after)), "duration": duration,
+              "time": time or now_iso(), "source": source, "path": path, "episode": episode,
+              "tag": tag}
+    obs = observation_from_json(record, domain, Position("<record>", 1, 1),
+                                recorded_for=domain_tag(domain))
     store.add(obs)
     return obs
-
-
-def _atoms(atoms: Iterable[str | Atom]) -> frozenset[Atom]:
-    from selfassess.assess.experience.observation import parse_atom
-
-    return frozenset(a if isinstance(a, Atom) else parse_atom(a) for a in atoms)
 
 
 def load_experience(db: Path | None, domain: Domain, *, tag: str | None = "train"

@@ -290,3 +290,37 @@ def test_postgres_a_version_3_database_is_migrated_with_a_backup(postgres_url: s
                             ).fetchone() == (60,)
         assert conn.execute("SELECT value FROM meta WHERE key = 'schema_version'"
                             ).fetchone() == (str(SCHEMA_VERSION),)
+
+
+@pytest.mark.parametrize("duration", [-3.0, float("nan"), float("inf"), 2e9])
+def test_a_record_import_refuses_is_refused_through_the_api_and_never_acknowledged(
+        store_db: str, fetchit: Domain, duration: float,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``selfassess.record`` checks what an import checks, in both stores, and the store
+    refuses such an observation however it comes (nothing stored, nothing acknowledged):
+    an acknowledgement means stored."""
+    import selfassess
+
+    template = embedded("standin").observations[0]
+    read, write = os.pipe()
+    monkeypatch.setenv("SELFASSESS_ACK_FD", str(write))
+    try:
+        with open_store(store_db) as store:
+            before = store.count()
+            with pytest.raises(ExperienceError, match="'duration'"):
+                selfassess.record(store, fetchit, template.action, template.args,
+                                  before=template.before, after=template.after,
+                                  duration=duration)
+            bad = Observation(template.action, template.args, template.before,
+                              template.after, duration, template.time, "api")
+            with pytest.raises(ExperienceError, match="'duration'"):
+                store.add(bad)
+            assert store.count() == before
+            good = selfassess.record(store, fetchit, template.action, template.args,
+                                     before=template.before, after=template.after,
+                                     duration=1.5)
+            assert store.count() == before + 1
+    finally:
+        os.close(write)
+    with os.fdopen(read) as acks:
+        assert acks.read().split() == [good.uid]

@@ -32,6 +32,7 @@ import numpy as np
 from selfassess.assess.experience.observation import (
     ENV_ACK_FD,
     Observation,
+    check_duration,
     stamped,
 )
 from selfassess.assess.experience.rows import (
@@ -75,6 +76,17 @@ class Verification:
 
 
 Groups: TypeAlias = "dict[SigKey, tuple[array[int], array[float]]]"
+
+
+def _checked(obs: Observation) -> Observation:
+    """``obs``, if a store may keep it: its duration as an import checks a record's (a
+    database may refuse a negative one by its own constraint, quietly, or keep a NaN), so
+    that nothing is acknowledged that was not stored."""
+    def fail(msg: str) -> ExperienceError:
+        return ExperienceError(f"{obs.action}({', '.join(obs.args)}): {msg}")
+
+    check_duration(obs.duration, fail)
+    return obs
 
 
 def stamp(obs: Observation, domain: DomainTag | None) -> Observation:
@@ -209,7 +221,7 @@ class Store(ABC):
 
         Returns (inserted, already present).
         """
-        rows = [row_of(stamp(o, self.domain)) for o in observations]
+        rows = [row_of(stamp(_checked(o), self.domain)) for o in observations]
 
         def write(cur: Cursor) -> int:
             groups = _groups()
