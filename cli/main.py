@@ -431,7 +431,7 @@ def train(backend: str, protocol: str, fetches: int, assembles: int, parts: str,
         emit_json(trained.to_json())
         return
     click.echo(f"ran {trained.ran} episode(s) ({trained.episodes - trained.ran} already "
-               f"recorded); {trained.observations} observation(s) in {db}")
+               f"recorded); {trained.observations} observation(s) in {trained.database}")
 
 
 # --- domains ----------------------------------------------------------------------------------

@@ -19,6 +19,7 @@ import numpy as np
 
 from selfassess.assess.engines.interpreter import Interpreter, Mode, Node, Run, location
 from selfassess.assess.experience.observation import Observation
+from selfassess.assess.experience.rows import redact
 from selfassess.assess.model.pooling import DEFAULT_POOLING, Pooling
 from selfassess.domains.errors import TaskError
 from selfassess.domains.files import finite, write_text
@@ -86,7 +87,7 @@ def execution_json(task: str, backend: str, seed: int, mode: str, run: Run, wall
         "root_cause": location(run.root) if run.root else None, "reason": run.reason,
         "state": sorted(map(str, run.state)),
         "observations": [o.to_json() for o in observations],
-        "recorded_into": db, "replay": replay,
+        "recorded_into": db and redact(db), "replay": replay,
         "skill_errors": [{"location": loc, "message": msg} for loc, msg in notes],
         "trace": _node_json(run.trace),
     }

@@ -224,6 +224,8 @@ class _Job:
 
     def run(self, store: Any, seeded: int) -> RunReport:
         """Plan and rank, execute the chosen plan, learn and compare; write the report."""
+        from selfassess.assess.experience.rows import redact
+
         ranking, before_n = self._rank(seeded)
         chosen = ranking.entries[0]
         recover = self.recovery[0]
@@ -239,7 +241,7 @@ class _Job:
         update, cmp = self._learn(chosen, ex, episode, recording, before_n)
         report = {
             "schema": SCHEMA, "goal": self.goal, "problem": os.path.abspath(self.problem.path),
-            "database": self.path, "seeded": seeded, "seed": self.seed,
+            "database": redact(self.path), "seeded": seeded, "seed": self.seed,
             "recorded": recording, "directory": run_dir,
             "ranking": _ranking_json(ranking), "chosen": chosen.number,
             "plan_file": ex.plan_path, "episode": episode, "replay": ex.replay_path,
@@ -347,6 +349,7 @@ class _Job:
         """Steps 4 and 5: the plan assessed again from the experience that now holds the
         run, and the run against what was expected of it."""
         from selfassess.assess import assess, load_experience
+        from selfassess.assess.experience.rows import redact
         from selfassess.assess.reports.compare import one_run
 
         say, seen = self.say, ex.seen
@@ -357,9 +360,9 @@ class _Job:
                        common_random_numbers=True)  # as the ranking drew: only learning differs
         p0 = chosen.scored.assessment.success_probability
         p1 = again.assessment.success_probability
-        say.step(4, f"learning: {len(seen)} observation(s) recorded into {self.path} "
+        say.step(4, f"learning: {len(seen)} observation(s) recorded into {redact(self.path)} "
                  f"(episode {episode}); {before_n} → {before_n + len(seen)} observations"
-                 if recording else f"learning: nothing recorded into {self.path}, "
+                 if recording else f"learning: nothing recorded into {redact(self.path)}, "
                  f"{len(after.observations)} observations: {_repeat(episode)}")
         say.line(f"      plan {chosen.number}'s P(success), same random numbers: "
                  f"{p0:.4f} → {p1:.4f}")

@@ -57,6 +57,7 @@ def train(db: str | os.PathLike[str], *, backend: Backend = "drake",
     actors at ``ray``) run episodes at once, with the same observations, uid for uid.
     ``progress(done, total)`` hears each episode end."""
     from selfassess.assess.experience.databases import open_store
+    from selfassess.assess.experience.rows import redact
     from selfassess.assess.training.protocol import protocol as make_protocol
     from selfassess.assess.training.protocol import train as run_training
     from selfassess.drake_arena.worlds import Worlds
@@ -92,4 +93,4 @@ def train(db: str | os.PathLike[str], *, backend: Backend = "drake",
                            source=backend, progress=tick, workers=workers, ray=ray,
                            worlds=worlds)
         total = store.count()
-    return Trained(backend, protocol, seed, path, len(episodes), ran, total)
+    return Trained(backend, protocol, seed, redact(path), len(episodes), ran, total)

@@ -7,6 +7,7 @@ import functools
 import hashlib
 import json
 import math
+import re
 from collections.abc import Iterable, Sequence
 from typing import Any, Protocol, TypeVar
 
@@ -156,14 +157,20 @@ def is_url(db: str) -> bool:
     return "://" in db and db.split("://", 1)[0].isidentifier()
 
 
+# A password given as a URL parameter (postgresql://robot@host/db?password=PW).
+_PASSWORD_PARAMETER = re.compile(r"(?i)([?&]password=)[^&#]*")
+
+
 def redact(url: str) -> str:
-    """A database URL without its password, as messages name it."""
+    """A database URL without its password, as every output, file and message names it:
+    ``user:PW@`` and a ``password=PW`` parameter both become ``***``."""
     if "://" not in url:
         return url
     scheme, rest = url.split("://", 1)
+    rest = _PASSWORD_PARAMETER.sub(r"\1***", rest)
     who, at, where = rest.rpartition("@")
     if not at or ":" not in who:
-        return url
+        return f"{scheme}://{rest}"
     return f"{scheme}://{who.split(':', 1)[0]}:***@{where}"
 
 
