@@ -80,6 +80,9 @@ def test_the_start_is_the_assessment(fetchit_problem: Problem,
                                                            if a.duration else 0.0)
     mlf = a.most_likely_failure
     assert mlf is not None and m.start.outlook.likely_failure == mlf.path
+    # Of all runs, as the assessment says it (not of the failed ones alone).
+    assert m.start.outlook.likely_failure_probability == pytest.approx(mlf.probability,
+                                                                        rel=1e-12)
 
 
 def test_a_step_of_a_script_without_its_path_is_refused(fetchit_problem: Problem,

@@ -49,9 +49,8 @@ def _written(work: Path) -> str:
     return "\n".join(out)
 
 
-@pytest.mark.parametrize("form", ["userinfo", "parameter"])
-def test_no_command_shows_the_password(postgres_url: str, tmp_path: Path, form: str) -> None:
-    url = _with_password(postgres_url, form)
+def test_no_command_shows_the_password(postgres_url: str, tmp_path: Path) -> None:
+    url = _with_password(postgres_url, "userinfo")
     said = [
         _run(tmp_path, "train", "--backend", "standin", "--fetches", "2", "--assembles", "1",
              "--parts", "screw1", "--db", url),
@@ -76,6 +75,22 @@ def test_no_command_shows_the_password(postgres_url: str, tmp_path: Path, form: 
     ]
     assert not [s for s in said if SECRET in s]
     assert SECRET not in _written(tmp_path)
+
+
+def test_a_password_parameter_is_masked_too(postgres_url: str, tmp_path: Path) -> None:
+    """``?password=PW``: the same redaction, in a line, a document and an error."""
+    url = _with_password(postgres_url, "parameter")
+    said = [
+        _run(tmp_path, "train", "--backend", "standin", "--fetches", "2", "--assembles", "1",
+             "--parts", "screw1", "--db", url),
+        _run(tmp_path, "experience", "summary", "--db", url, "--json"),
+        _run(tmp_path, "execute", "fetch(robot, screw1, caddy)", "--backend", "standin",
+             "--db", url, "--json"),
+        _run(tmp_path, "assess", FETCH, "--db", url.replace("/test_", "/missing_"),
+             ok=False),
+    ]
+    assert not [s for s in said if SECRET in s]
+    assert "password=***" in said[0]
 
 
 @pytest.mark.drake

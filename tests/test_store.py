@@ -324,3 +324,24 @@ def test_a_record_import_refuses_is_refused_through_the_api_and_never_acknowledg
         os.close(write)
     with os.fdopen(read) as acks:
         assert acks.read().split() == [good.uid]
+
+
+@pytest.mark.parametrize("change", [
+    {"duration": 9.25}, {"time": "2026-01-02T03:04:05.000Z"}, {"source": "elsewhere"},
+    {"path": "fetch(robot, largegear, caddy) / 1:find(robot, largegear)"},
+    {"episode": "another-episode"}, {"tag": "eval"}, {"args": ("robot", "smallgear")},
+    {"after": frozenset()}, {"before": frozenset()},
+])
+def test_two_records_that_differ_in_one_field_are_two(store_db: str,
+                                                      change: dict[str, Any]) -> None:
+    """The content uid covers every field: were it to leave one out (an episode, a time, a
+    duration), a second episode's steps would be dropped as duplicates of the first's."""
+    import dataclasses
+
+    first = dataclasses.replace(embedded("standin").observations[0], uid="",
+                                episode="an-episode")
+    second = dataclasses.replace(first, **change)
+    with open_store(store_db) as store:
+        before = store.count()
+        assert store.add(first) and store.add(second)
+        assert store.count() == before + 2
