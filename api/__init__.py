@@ -66,6 +66,7 @@ if TYPE_CHECKING:
     from selfassess.executive.execution import Executions, execute
     from selfassess.executive.explain import Explanations, explain
     from selfassess.executive.job import RunReport, run_job
+    from selfassess.executive.options import By
     from selfassess.executive.rank import Ranking
     from selfassess.executive.training import Trained, train
     from selfassess.planner.candidates import Candidate, Candidates
@@ -114,7 +115,6 @@ _LAZY = {
 
 Path: TypeAlias = str | os.PathLike[str]
 Mode: TypeAlias = Literal["strict", "monitor"]
-By: TypeAlias = Literal["success", "time", "deadline", "reward"]
 
 
 def __getattr__(name: str) -> Any:

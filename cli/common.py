@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -11,7 +10,7 @@ from typing import Any
 import click
 
 from selfassess.domains import limits, load_problem
-from selfassess.domains.files import finite
+from selfassess.domains.files import json_text as json_text
 from selfassess.domains.model import Domain, Problem
 from selfassess.executive.loading import load_domain_checked
 
@@ -154,11 +153,6 @@ def progress(total: int, label: str, enabled: bool = True,
             last[0] = n
 
         yield step
-
-
-def json_text(data: Any) -> str:
-    """The JSON text of a document, indented; never NaN or Infinity (see :func:`finite`)."""
-    return json.dumps(finite(data), indent=2, sort_keys=False, allow_nan=False)
 
 
 def emit_json(data: Any) -> None:

@@ -32,6 +32,13 @@ def finite(data: Any) -> Any:
     return data
 
 
+def json_text(data: Any) -> str:
+    """The JSON text of a document, indented; never NaN or Infinity (see :func:`finite`)."""
+    import json
+
+    return json.dumps(finite(data), indent=2, sort_keys=False, allow_nan=False)
+
+
 def cannot_write(path: str, exc: OSError, what: str) -> OutputError:
     """The error for ``path`` that the system refused with ``exc``."""
     reason = exc.strerror or type(exc).__name__

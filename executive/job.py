@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal, TypeAlias
 
 from selfassess.domains.errors import ExperienceError, TaskError
-from selfassess.domains.files import claim_dir, finite, write_text
+from selfassess.domains.files import claim_dir, json_text, write_text
 from selfassess.domains.identity import DomainTag, domain_tag
 from selfassess.domains.model import Atom, Domain, Problem
 from selfassess.domains.tasks import Task, script_task
@@ -91,11 +91,6 @@ class RunReport:
     def to_json(self) -> dict[str, Any]:
         """``report.json``'s document."""
         return self.report
-
-
-def json_text(data: Any) -> str:
-    """The JSON text of a document, indented; never NaN or Infinity."""
-    return json.dumps(finite(data), indent=2, sort_keys=False, allow_nan=False)
 
 
 def _atomic(path: str, text: str) -> None:

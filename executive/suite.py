@@ -17,11 +17,10 @@ from typing import Any
 from selfassess.assess.reports.suite import Entry, Suite, load_suite, row, summary
 from selfassess.domains import bundled_domain_dir, load_domain, load_problem
 from selfassess.domains.errors import Position, SelfAssessError
-from selfassess.domains.files import write_text
+from selfassess.domains.files import json_text, write_text
 from selfassess.domains.model import Domain, Problem
 from selfassess.domains.tasks import Task
 from selfassess.executive.evaluate import ExpectedSide, Say, evaluate_task
-from selfassess.executive.job import json_text
 from selfassess.executive.loading import task_of
 
 Prepared = tuple[Entry, Problem, Task]
